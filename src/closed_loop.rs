@@ -1,0 +1,366 @@
+//! One tick of the closed loop: sensors(plant) → controller → plant over one 2 ms sample.
+//! Owns the tick count (sim time = tick × [`DT`], never the wall clock), the motion plan and
+//! the divergence rule of spec §10. Both the live server and the headless runner drive this.
+
+use crate::control::{
+    Controller, ControllerConfig, ControllerModel, Gains, Reference, Sensors, Trajectory,
+    TrajectoryKind,
+};
+use crate::metrics::MetricsInput;
+use crate::sim::{Plant, PlantParams, PlantState};
+
+/// Controller sample period [s] (500 Hz).
+pub const DT: f64 = 0.002;
+/// Sample rate [Hz].
+pub const SAMPLE_HZ: f64 = 500.0;
+
+/// Divergence limits (spec §10).
+pub const MAX_BASE_EXCURSION: f64 = 0.5;
+/// |q̇| limit [rad/s].
+pub const MAX_JOINT_RATE: f64 = 100.0;
+/// |τ| limit [N m].
+pub const MAX_TORQUE: f64 = 50.0;
+
+/// Everything that configures a loop except the gains.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LoopConfig {
+    /// Controller options.
+    pub controller: ControllerConfig,
+    /// Quantise the encoders (default: on).
+    pub quantize: bool,
+    /// True plant parameters (what-ifs change these; the controller keeps its nominal model).
+    pub plant: PlantParams,
+}
+
+impl Default for LoopConfig {
+    fn default() -> Self {
+        Self { controller: ControllerConfig::default(), quantize: true, plant: PlantParams::default() }
+    }
+}
+
+/// Why a run was stopped.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Divergence {
+    /// A state or torque became NaN or infinite.
+    NonFinite,
+    /// |y_b| > 0.5 m.
+    BaseExcursion,
+    /// |q̇| > 100 rad/s.
+    JointRate,
+    /// |τ| > 50 N m.
+    Torque,
+}
+
+impl Divergence {
+    /// A human-readable reason.
+    pub fn describe(self) -> &'static str {
+        match self {
+            Self::NonFinite => "state or torque became non-finite",
+            Self::BaseExcursion => "|y_b| exceeded 0.5 m",
+            Self::JointRate => "|q̇| exceeded 100 rad/s",
+            Self::Torque => "|τ| exceeded 50 N m",
+        }
+    }
+}
+
+/// One recorded row: the true state at t_k and the torque applied over [t_k, t_k+1).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Sample {
+    /// Tick index since the loop was built or reset.
+    pub tick: u64,
+    /// Simulation time tick × DT [s].
+    pub t: f64,
+    /// Base displacement [m].
+    pub y: f64,
+    /// Base velocity [m/s].
+    pub y_dot: f64,
+    /// Joint angles [rad].
+    pub q: [f64; 2],
+    /// Joint rates [rad/s].
+    pub q_dot: [f64; 2],
+    /// Applied torques [N m].
+    pub tau: [f64; 2],
+    /// Desired joint angles [rad].
+    pub q_d: [f64; 2],
+    /// World-frame tip [m].
+    pub tip: [f64; 2],
+    /// ‖H12‖ at the H12 argument [1/(kg m)].
+    pub sigma_h12: f64,
+    /// Whether the torque limit clipped this sample.
+    pub clipped: bool,
+    /// Set on the sample where the divergence rule fired.
+    pub diverged: Option<Divergence>,
+}
+
+impl Sample {
+    /// The metrics' view of this row, with time measured from `t0` [s].
+    pub fn metrics_input(&self, t0: f64) -> MetricsInput {
+        MetricsInput {
+            t: self.t - t0,
+            y: self.y,
+            q: self.q,
+            q_d: self.q_d,
+            tip: self.tip,
+            tau: self.tau,
+            clipped: self.clipped,
+        }
+    }
+}
+
+/// The current motion: an optional transfer to the trajectory's start, then the trajectory.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Motion {
+    /// Which reference motion, `None` for a plain hold.
+    pub kind: Option<TrajectoryKind>,
+    /// Tick the motion started at.
+    pub start_tick: u64,
+    /// Transfer from the previous hold to the trajectory's start, if one was needed.
+    pub transfer: Option<Trajectory>,
+    /// The trajectory proper.
+    pub main: Trajectory,
+}
+
+impl Motion {
+    /// Time from the motion start to the end of the moving part [s] (the metrics' t_m).
+    pub fn duration(&self) -> f64 {
+        self.transfer.map_or(0.0, |t| t.duration()) + self.main.duration()
+    }
+
+    /// Time from the start of the motion to the start of the main trajectory [s].
+    pub fn main_offset(&self) -> f64 {
+        self.transfer.map_or(0.0, |t| t.duration())
+    }
+
+    fn eval(&self, t: f64) -> Reference {
+        match self.transfer {
+            Some(tr) if t < tr.duration() => tr.eval(t),
+            _ => self.main.eval(t - self.main_offset()),
+        }
+    }
+}
+
+/// Length of the transfer cubic that brings the arm to a trajectory's start [s].
+pub const TRANSFER_DURATION: f64 = 1.5;
+
+/// The closed loop: plant, sensors, controller, motion plan and tick count.
+#[derive(Debug, Clone, Copy)]
+pub struct ClosedLoop {
+    config: LoopConfig,
+    plant: Plant,
+    state: PlantState,
+    sensors: Sensors,
+    controller: Controller,
+    motion: Motion,
+    tick: u64,
+    diverged: Option<(u64, Divergence)>,
+}
+
+impl ClosedLoop {
+    /// A loop at rest at the start of `kind`, already running it from tick 0 (the headless
+    /// experiment of the spec). `config` must be validated.
+    pub fn new(config: LoopConfig, kind: TrajectoryKind) -> Self {
+        let main = Trajectory::of_kind(kind, [config.plant.l1, config.plant.l2]);
+        let motion = Motion { kind: Some(kind), start_tick: 0, transfer: None, main };
+        Self::at_rest(config, motion)
+    }
+
+    /// A loop at rest holding `q` [rad].
+    pub fn holding(config: LoopConfig, q: [f64; 2]) -> Self {
+        let motion = Motion { kind: None, start_tick: 0, transfer: None, main: Trajectory::Hold { q } };
+        Self::at_rest(config, motion)
+    }
+
+    fn at_rest(config: LoopConfig, motion: Motion) -> Self {
+        let q0 = motion.eval(0.0).q;
+        let state = PlantState::at_rest(q0);
+        let model = ControllerModel::default();
+        Self {
+            config,
+            plant: Plant::new(config.plant),
+            state,
+            sensors: Sensors::new(config.quantize, q0, 0.0),
+            controller: Controller::new(config.controller, model, DT),
+            motion,
+            tick: 0,
+            diverged: None,
+        }
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &LoopConfig {
+        &self.config
+    }
+
+    /// Applies options that need no reset (tde, sign, H12 argument, M̂, torque limit,
+    /// quantisation). The caller rebuilds the loop for filter or plant changes.
+    pub fn set_live_config(&mut self, config: LoopConfig) {
+        self.controller.set_live_options(config.controller);
+        self.config.controller = *self.controller.config();
+        self.config.quantize = config.quantize;
+        // The encoder model switches on the next read; its history is kept.
+        self.sensors.set_quantize(config.quantize);
+    }
+
+    /// Ticks since the loop was built.
+    pub fn tick_count(&self) -> u64 {
+        self.tick
+    }
+
+    /// Simulation time of the next sample [s].
+    pub fn time(&self) -> f64 {
+        self.tick as f64 * DT
+    }
+
+    /// The current plant state.
+    pub fn state(&self) -> &PlantState {
+        &self.state
+    }
+
+    /// The current motion plan.
+    pub fn motion(&self) -> &Motion {
+        &self.motion
+    }
+
+    /// The tick and reason of the divergence, if the run diverged.
+    pub fn divergence(&self) -> Option<(u64, Divergence)> {
+        self.diverged
+    }
+
+    /// The plant model.
+    pub fn plant(&self) -> &Plant {
+        &self.plant
+    }
+
+    /// Starts `kind` now from the current hold; if the arm is not at the trajectory's start, a
+    /// [`TRANSFER_DURATION`] cubic brings it there first. Returns the new motion.
+    pub fn start_motion(&mut self, kind: TrajectoryKind) -> Motion {
+        let t = self.time() - self.motion.start_tick as f64 * DT;
+        let hold = self.motion.eval(t.max(self.motion.duration())).q;
+        let l = [self.config.plant.l1, self.config.plant.l2];
+        let mut main = Trajectory::of_kind(kind, l);
+        if kind == TrajectoryKind::Cubic {
+            // The paper's cubic goes (0,0) → (1,1); from (1,1) it goes back, so repeated presses
+            // alternate and each one is the same kind of experiment.
+            let back = (hold[0] - 1.0).abs() < 1e-6 && (hold[1] - 1.0).abs() < 1e-6;
+            if back {
+                main = Trajectory::Cubic { q0: [1.0, 1.0], qf: [0.0, 0.0], tf: crate::control::CUBIC_DURATION };
+            }
+        }
+        let start = main.eval(0.0).q;
+        let far = (start[0] - hold[0]).abs().max((start[1] - hold[1]).abs()) > 1e-6;
+        let transfer = far.then_some(Trajectory::Cubic { q0: hold, qf: start, tf: TRANSFER_DURATION });
+        self.motion = Motion { kind: Some(kind), start_tick: self.tick, transfer, main };
+        self.motion
+    }
+
+    /// Adds `dv` [m/s] to the base velocity (a disturbance).
+    pub fn kick(&mut self, dv: f64) {
+        self.state.v[0] += dv;
+    }
+
+    /// Runs one sample with `gains` and returns its row. After a divergence the loop stays
+    /// stopped and returns the last row again with the divergence set.
+    pub fn tick(&mut self, gains: &Gains) -> Sample {
+        let t = self.time();
+        let reference = self.motion.eval(t - self.motion.start_tick as f64 * DT);
+        let m = self.sensors.read(self.state.q(), self.state.y(), DT);
+        let out = self.controller.step(&m, &reference, gains);
+        let s = &self.state;
+        let mut sample = Sample {
+            tick: self.tick,
+            t,
+            y: s.x[0],
+            y_dot: s.v[0],
+            q: s.q(),
+            q_dot: s.qdot(),
+            tau: out.tau,
+            q_d: reference.q,
+            tip: self.plant.tip(s),
+            sigma_h12: out.sigma_h12,
+            clipped: out.clipped,
+            diverged: None,
+        };
+        if let Some((_, why)) = self.diverged {
+            sample.diverged = Some(why);
+            return sample;
+        }
+        if let Some(why) = check_divergence(s, out.tau) {
+            self.diverged = Some((self.tick, why));
+            sample.diverged = Some(why);
+            return sample;
+        }
+        self.state = self.plant.step(&self.state, out.tau, DT);
+        self.tick += 1;
+        sample
+    }
+}
+
+fn check_divergence(s: &PlantState, tau: [f64; 2]) -> Option<Divergence> {
+    if !s.is_finite() || !tau.iter().all(|t| t.is_finite()) {
+        Some(Divergence::NonFinite)
+    } else if s.x[0].abs() > MAX_BASE_EXCURSION {
+        Some(Divergence::BaseExcursion)
+    } else if s.v[1].abs() > MAX_JOINT_RATE || s.v[2].abs() > MAX_JOINT_RATE {
+        Some(Divergence::JointRate)
+    } else if tau[0].abs() > MAX_TORQUE || tau[1].abs() > MAX_TORQUE {
+        Some(Divergence::Torque)
+    } else {
+        None
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn sim_time_is_tick_times_dt() {
+        let mut cl = ClosedLoop::new(LoopConfig::default(), TrajectoryKind::Cubic);
+        let g = Gains::default();
+        for k in 0..10 {
+            let s = cl.tick(&g);
+            assert_eq!(s.tick, k);
+            assert_eq!(s.t, k as f64 * DT);
+        }
+    }
+
+    #[test]
+    fn first_row_is_at_rest_at_q_d0() {
+        let mut cl = ClosedLoop::new(LoopConfig::default(), TrajectoryKind::Circle);
+        let s = cl.tick(&Gains::default());
+        assert_eq!(s.q, s.q_d);
+        assert_eq!(s.y, 0.0);
+        assert_eq!(s.tau, [0.0, 0.0]);
+    }
+
+    #[test]
+    fn cubic_alternates_and_circle_transfers() {
+        let mut cl = ClosedLoop::holding(LoopConfig::default(), [0.0, 0.0]);
+        let g = Gains::default();
+        let m = cl.start_motion(TrajectoryKind::Cubic);
+        assert!(m.transfer.is_none());
+        for _ in 0..600 {
+            cl.tick(&g);
+        }
+        let m = cl.start_motion(TrajectoryKind::Cubic);
+        assert_eq!(m.main.eval(0.0).q, [1.0, 1.0]);
+        assert_eq!(m.main.eval(2.0).q, [0.0, 0.0]);
+        let m = cl.start_motion(TrajectoryKind::Circle);
+        assert!(m.transfer.is_some());
+        assert!((m.duration() - (TRANSFER_DURATION + 5.0)).abs() < 1e-12);
+    }
+
+    #[test]
+    fn divergence_rule() {
+        let mut s = PlantState::at_rest([0.0, 0.0]);
+        assert_eq!(check_divergence(&s, [0.0, 0.0]), None);
+        assert_eq!(check_divergence(&s, [51.0, 0.0]), Some(Divergence::Torque));
+        assert_eq!(check_divergence(&s, [f64::NAN, 0.0]), Some(Divergence::NonFinite));
+        s.x[0] = 0.6;
+        assert_eq!(check_divergence(&s, [0.0, 0.0]), Some(Divergence::BaseExcursion));
+        s.x[0] = 0.0;
+        s.v[2] = -101.0;
+        assert_eq!(check_divergence(&s, [0.0, 0.0]), Some(Divergence::JointRate));
+    }
+}

@@ -1,0 +1,19 @@
+//! The controller side: sensors (§5), Butterworth filters (§6.1), the Lew & Moon control law
+//! (§6.2–6.4) and the reference trajectories (§7). Pure: no threads, clocks or I/O; every
+//! step takes `dt`.
+
+mod controller;
+mod filter;
+mod sensors;
+mod trajectory;
+
+pub use controller::{
+    ConfigError, Controller, ControllerConfig, ControllerModel, DampingSign, Gains, H12_EPSILON,
+    H12Arg, Output, Tde,
+};
+pub use filter::{Butterworth, Iir, MAX_ORDER};
+pub use sensors::{BASE_QUANTUM, JOINT_QUANTUM, Measurement, Sensors};
+pub use trajectory::{
+    CIRCLE_CENTRE, CIRCLE_DURATION, CIRCLE_RADIUS, CUBIC_DURATION, Reference, Trajectory,
+    TrajectoryKind, circle_tip, forward_kinematics, inverse_kinematics,
+};

@@ -1,0 +1,129 @@
+//! Headless experiments: one closed-loop run from rest, its metrics and the report JSON of
+//! spec §9. Pure and deterministic: the same experiment gives bit-identical rows.
+
+use serde::Serialize;
+
+use crate::closed_loop::{ClosedLoop, DT, LoopConfig, Sample};
+use crate::control::{DampingSign, Gains, H12Arg, Tde, TrajectoryKind};
+use crate::metrics::{Metrics, MetricsTracker};
+
+/// One headless run.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Experiment {
+    /// Reference motion (default: cubic).
+    pub trajectory: TrajectoryKind,
+    /// Run length [s] (default: 30).
+    pub duration: f64,
+    /// Gains (default: the spec's, Kbd = 40 1/s).
+    pub gains: Gains,
+    /// Controller, sensor and plant configuration.
+    pub config: LoopConfig,
+}
+
+impl Default for Experiment {
+    fn default() -> Self {
+        Self { trajectory: TrajectoryKind::Cubic, duration: 30.0, gains: Gains::default(), config: LoopConfig::default() }
+    }
+}
+
+/// The settings echoed with the metrics, so a report says what produced it.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct SettingsEcho {
+    /// Trajectory name.
+    pub trajectory: TrajectoryKind,
+    /// Run length [s].
+    pub duration_s: f64,
+    /// Kp [N m/rad].
+    pub kp: [f64; 2],
+    /// Kd [N m s/rad].
+    pub kd: [f64; 2],
+    /// Kbd [1/s] (0 when damping is off).
+    pub kbd: f64,
+    /// Encoders quantised.
+    pub quantize: bool,
+    /// tde variant.
+    pub tde: Tde,
+    /// Damping sign.
+    pub damping_sign: DampingSign,
+    /// H12 argument.
+    pub h12_arg: H12Arg,
+    /// Filter cutoff [Hz].
+    pub filter_hz: f64,
+    /// Filter order.
+    pub filter_order: usize,
+    /// M̂ [kg m²].
+    pub mhat: [f64; 2],
+    /// Torque limit [N m], if any.
+    pub torque_limit: Option<f64>,
+    /// Base stiffness [N/m].
+    pub base_stiffness: f64,
+}
+
+/// Metrics plus the settings echo: the JSON line `simulate` prints (spec §9).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Report {
+    /// The metrics.
+    #[serde(flatten)]
+    pub metrics: Metrics,
+    /// The settings that produced them.
+    pub settings: SettingsEcho,
+}
+
+impl Experiment {
+    /// The settings echo of this experiment.
+    pub fn echo(&self) -> SettingsEcho {
+        let c = &self.config.controller;
+        SettingsEcho {
+            trajectory: self.trajectory,
+            duration_s: self.duration,
+            kp: self.gains.kp,
+            kd: self.gains.kd,
+            kbd: if self.gains.damping { self.gains.kbd } else { 0.0 },
+            quantize: self.config.quantize,
+            tde: c.tde,
+            damping_sign: c.damping_sign,
+            h12_arg: c.h12_arg,
+            filter_hz: c.filter_hz,
+            filter_order: c.filter_order,
+            mhat: c.mhat,
+            torque_limit: c.torque_limit,
+            base_stiffness: self.config.plant.base_stiffness,
+        }
+    }
+
+    /// Number of rows the run records: samples k = 0 … N with t_N = duration.
+    pub fn rows(&self) -> u64 {
+        (self.duration / DT).round() as u64 + 1
+    }
+
+    /// Runs the experiment, calling `on_sample` for every recorded row, and returns the report.
+    /// A divergence stops the run at that sample (the row is passed with `diverged` set).
+    pub fn run(&self, mut on_sample: impl FnMut(&Sample)) -> Report {
+        let mut cl = ClosedLoop::new(self.config, self.trajectory);
+        let t_m = cl.motion().duration();
+        let mut metrics = MetricsTracker::new(t_m, self.trajectory == TrajectoryKind::Circle, DT);
+        for _ in 0..self.rows() {
+            let s = cl.tick(&self.gains);
+            on_sample(&s);
+            if s.diverged.is_some() {
+                metrics.diverged(s.t);
+                break;
+            }
+            metrics.push(&s.metrics_input(0.0));
+        }
+        Report { metrics: metrics.report(true), settings: self.echo() }
+    }
+}
+
+/// The CSV header of spec §9.
+pub const CSV_HEADER: &str = "t,y_b,y_b_dot,q1,q2,q1_dot,q2_dot,tau1,tau2,q1_d,q2_d,tip_x,tip_y";
+
+/// Appends one CSV row of spec §9 for `s` to `out` (full round-trip precision).
+pub fn csv_row(s: &Sample, out: &mut String) {
+    use std::fmt::Write;
+    let _ = write!(
+        out,
+        "{},{},{},{},{},{},{},{},{},{},{},{},{}",
+        s.t, s.y, s.y_dot, s.q[0], s.q[1], s.q_dot[0], s.q_dot[1], s.tau[0], s.tau[1], s.q_d[0], s.q_d[1], s.tip[0], s.tip[1]
+    );
+}

@@ -1,0 +1,370 @@
+//! Run metrics of spec §8, computed incrementally from the true plant state so a live run
+//! can show them while it goes on. Pure; the only allocation is the bounded post-motion trace
+//! reserved up front.
+
+use serde::Serialize;
+
+use crate::control::{CIRCLE_CENTRE, CIRCLE_RADIUS};
+
+/// Settling band as a fraction of the run's peak base excursion (spec §8).
+pub const SETTLING_FRACTION: f64 = 0.05;
+/// Longest stretch after the end of the motion kept for the frequency and ζ estimates [s].
+pub const TRACE_SECONDS: f64 = 120.0;
+
+/// Overall state of a run.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Status {
+    /// Still going; the settling time is "so far".
+    Running,
+    /// Inside the band at the last sample.
+    Settled,
+    /// Outside the band at the last sample.
+    NotSettled,
+    /// The divergence rule stopped the run.
+    Diverged,
+}
+
+/// One row the metrics need (true state, time relative to the motion start).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct MetricsInput {
+    /// Time since the motion started [s].
+    pub t: f64,
+    /// Base displacement [m].
+    pub y: f64,
+    /// Joint angles [rad].
+    pub q: [f64; 2],
+    /// Desired joint angles [rad].
+    pub q_d: [f64; 2],
+    /// World-frame tip [m].
+    pub tip: [f64; 2],
+    /// Applied torque [N m].
+    pub tau: [f64; 2],
+    /// Whether the torque limit clipped this sample.
+    pub clipped: bool,
+}
+
+/// The metrics of spec §8/§9; `None` where a metric does not apply or is not available yet.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Metrics {
+    /// Run status.
+    pub status: Status,
+    /// Time the run diverged [s], if it did.
+    pub diverged_at_s: Option<f64>,
+    /// 5 % settling time [s] (so far, while running).
+    pub settling_time_s: Option<f64>,
+    /// max |y| [m].
+    pub peak_base_excursion_m: f64,
+    /// Half-width of the settling band, 5 % of the peak [m].
+    pub band_m: f64,
+    /// RMS of y over t ≥ t_m [m].
+    pub rms_base_after_motion_m: Option<f64>,
+    /// RMS joint tracking error over the whole run [rad].
+    pub rms_track_err_rad: [f64; 2],
+    /// Max |q_d − q| [rad].
+    pub max_track_err_rad: [f64; 2],
+    /// Damped base frequency from Schmitt-triggered upward zero crossings [rad/s].
+    pub base_damped_freq_rad_s: Option<f64>,
+    /// Damping ratio from the log decrement of positive-lobe maxima.
+    pub base_zeta_logdec: Option<f64>,
+    /// Max | ‖tip − c‖ − R | over the circle [m] (circle only).
+    pub max_tip_dev_from_circle_m: Option<f64>,
+    /// RMS of the same quantity [m] (circle only).
+    pub rms_tip_dev_from_circle_m: Option<f64>,
+    /// max |τ| over both joints [N m].
+    pub max_abs_tau_nm: f64,
+    /// Fraction of samples the torque limit clipped.
+    pub clipped_fraction: f64,
+    /// Number of samples in the run.
+    pub samples: u64,
+}
+
+/// Incremental metrics of one run.
+#[derive(Debug, Clone)]
+pub struct MetricsTracker {
+    t_motion: f64,
+    circle: bool,
+    dt: f64,
+    samples: u64,
+    peak: f64,
+    last_exceed_next_t: Option<f64>,
+    outside_now: bool,
+    sum_y2_after: f64,
+    n_after: u64,
+    sum_e2: [f64; 2],
+    max_e: [f64; 2],
+    tip_max: f64,
+    tip_sum2: f64,
+    tip_n: u64,
+    max_tau: f64,
+    clipped: u64,
+    diverged_at: Option<f64>,
+    trace_t0: Option<f64>,
+    trace: Vec<f64>,
+    trace_cap: usize,
+}
+
+impl MetricsTracker {
+    /// A tracker for a motion that ends at `t_motion` [s] (the spec's t_m); `circle` enables
+    /// the tip-deviation metrics over 0 ≤ t ≤ t_m; `dt` [s] is the sample period.
+    pub fn new(t_motion: f64, circle: bool, dt: f64) -> Self {
+        let trace_cap = (TRACE_SECONDS / dt).ceil() as usize;
+        Self {
+            t_motion,
+            circle,
+            dt,
+            samples: 0,
+            peak: 0.0,
+            last_exceed_next_t: None,
+            outside_now: false,
+            sum_y2_after: 0.0,
+            n_after: 0,
+            sum_e2: [0.0; 2],
+            max_e: [0.0; 2],
+            tip_max: 0.0,
+            tip_sum2: 0.0,
+            tip_n: 0,
+            max_tau: 0.0,
+            clipped: 0,
+            diverged_at: None,
+            trace_t0: None,
+            trace: Vec::with_capacity(trace_cap),
+            trace_cap,
+        }
+    }
+
+    /// Adds one sample.
+    pub fn push(&mut self, s: &MetricsInput) {
+        self.samples += 1;
+        let ay = s.y.abs();
+        self.peak = self.peak.max(ay);
+        // When the peak grows the new peak sample itself is outside the band, so tracking the
+        // last outside sample against the running peak gives the batch definition exactly.
+        self.outside_now = ay > SETTLING_FRACTION * self.peak;
+        if self.outside_now {
+            self.last_exceed_next_t = Some(s.t + self.dt);
+        }
+        if s.t >= self.t_motion - 1e-9 {
+            self.sum_y2_after += s.y * s.y;
+            self.n_after += 1;
+            if self.trace_t0.is_none() {
+                self.trace_t0 = Some(s.t);
+            }
+            if self.trace.len() < self.trace_cap {
+                self.trace.push(s.y);
+            }
+        }
+        for j in 0..2 {
+            let e = s.q_d[j] - s.q[j];
+            self.sum_e2[j] += e * e;
+            self.max_e[j] = self.max_e[j].max(e.abs());
+        }
+        if self.circle && s.t <= self.t_motion + 1e-9 {
+            let dx = s.tip[0] - CIRCLE_CENTRE[0];
+            let dy = s.tip[1] - CIRCLE_CENTRE[1];
+            let dev = ((dx * dx + dy * dy).sqrt() - CIRCLE_RADIUS).abs();
+            self.tip_max = self.tip_max.max(dev);
+            self.tip_sum2 += dev * dev;
+            self.tip_n += 1;
+        }
+        self.max_tau = self.max_tau.max(s.tau[0].abs()).max(s.tau[1].abs());
+        if s.clipped {
+            self.clipped += 1;
+        }
+    }
+
+    /// Marks the run diverged at `t` [s] (relative to the motion start).
+    pub fn diverged(&mut self, t: f64) {
+        self.diverged_at.get_or_insert(t);
+    }
+
+    /// Settling time so far [s]; `None` while the latest sample is outside the band.
+    pub fn settling_time(&self) -> Option<f64> {
+        if self.samples == 0 || self.outside_now {
+            None
+        } else {
+            Some(self.last_exceed_next_t.unwrap_or(0.0))
+        }
+    }
+
+    /// The metrics now. `finished` says whether the run is over (final status) or running.
+    pub fn report(&self, finished: bool) -> Metrics {
+        let settling = self.settling_time();
+        let band = SETTLING_FRACTION * self.peak;
+        let (freq, zeta) = self.oscillation(settling, band);
+        let n = self.samples.max(1) as f64;
+        let status = match (self.diverged_at, finished, settling) {
+            (Some(_), ..) => Status::Diverged,
+            (None, false, _) => Status::Running,
+            (None, true, Some(_)) => Status::Settled,
+            (None, true, None) => Status::NotSettled,
+        };
+        Metrics {
+            status,
+            diverged_at_s: self.diverged_at,
+            settling_time_s: if self.diverged_at.is_some() { None } else { settling },
+            peak_base_excursion_m: self.peak,
+            band_m: band,
+            rms_base_after_motion_m: (self.n_after > 0)
+                .then(|| (self.sum_y2_after / self.n_after as f64).sqrt()),
+            rms_track_err_rad: [(self.sum_e2[0] / n).sqrt(), (self.sum_e2[1] / n).sqrt()],
+            max_track_err_rad: self.max_e,
+            base_damped_freq_rad_s: freq,
+            base_zeta_logdec: zeta,
+            max_tip_dev_from_circle_m: (self.circle && self.tip_n > 0).then_some(self.tip_max),
+            rms_tip_dev_from_circle_m: (self.circle && self.tip_n > 0)
+                .then(|| (self.tip_sum2 / self.tip_n as f64).sqrt()),
+            max_abs_tau_nm: self.max_tau,
+            clipped_fraction: self.clipped as f64 / n,
+            samples: self.samples,
+        }
+    }
+
+    /// Damped frequency and ζ over t_m ≤ t ≤ t_s (or the end) with a Schmitt trigger of ±band.
+    fn oscillation(&self, settling: Option<f64>, band: f64) -> (Option<f64>, Option<f64>) {
+        let Some(t0) = self.trace_t0 else { return (None, None) };
+        if band <= 0.0 {
+            return (None, None);
+        }
+        let t_end = settling.unwrap_or(f64::INFINITY);
+        let mut crossings = 0usize;
+        let (mut first_cross, mut last_cross) = (0.0, 0.0);
+        let mut armed = false; // has been below −band since the last counted crossing
+        let mut zero_up = None; // latest interpolated upward zero crossing while armed
+        let mut lobe_max: Option<f64> = None;
+        let (mut first_lobe, mut last_lobe, mut lobes) = (0.0, 0.0, 0usize);
+        let mut add_lobe = |a: f64| {
+            if lobes == 0 {
+                first_lobe = a;
+            }
+            last_lobe = a;
+            lobes += 1;
+        };
+        let mut prev: Option<(f64, f64)> = None;
+        for (i, &y) in self.trace.iter().enumerate() {
+            let t = t0 + i as f64 * self.dt;
+            if t > t_end + 1e-9 {
+                break;
+            }
+            if y < -band {
+                armed = true;
+                if let Some(a) = lobe_max.take() {
+                    add_lobe(a);
+                }
+            }
+            if let Some((tp, yp)) = prev
+                && armed
+                && yp < 0.0
+                && y >= 0.0
+            {
+                zero_up = Some(tp + (t - tp) * (-yp) / (y - yp));
+            }
+            if y > band {
+                lobe_max = Some(lobe_max.map_or(y, |m: f64| m.max(y)));
+                if armed && let Some(tc) = zero_up.take() {
+                    if crossings == 0 {
+                        first_cross = tc;
+                    }
+                    last_cross = tc;
+                    crossings += 1;
+                    armed = false;
+                }
+            }
+            prev = Some((t, y));
+        }
+        // A last lobe that has already come back inside the band counts too.
+        if let (Some(a), Some((_, y))) = (lobe_max, prev)
+            && y < band
+        {
+            add_lobe(a);
+        }
+        let freq = (crossings >= 2)
+            .then(|| 2.0 * std::f64::consts::PI * (crossings - 1) as f64 / (last_cross - first_cross));
+        let zeta = (lobes >= 2).then(|| {
+            let delta = (first_lobe / last_lobe).ln() / (lobes - 1) as f64;
+            delta / (4.0 * std::f64::consts::PI * std::f64::consts::PI + delta * delta).sqrt()
+        });
+        (freq, zeta)
+    }
+}
+
+/// Percentage improvement `100·(baseline − value)/baseline`; `None` if either is missing or
+/// the baseline is zero.
+pub fn improvement_pct(value: Option<f64>, baseline: Option<f64>) -> Option<f64> {
+    match (value, baseline) {
+        (Some(v), Some(b)) if b != 0.0 => Some(100.0 * (b - v) / b),
+        _ => None,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use approx::assert_abs_diff_eq;
+
+    fn ringdown(omega: f64, zeta: f64, tracker: &mut MetricsTracker, seconds: f64) {
+        let dt = 0.002;
+        let wd = omega * (1.0 - zeta * zeta).sqrt();
+        for k in 0..(seconds / dt) as usize {
+            let t = k as f64 * dt;
+            // Motion phase (t < 1): ramp up; afterwards a damped sine.
+            let y = if t < 1.0 { 0.01 * t } else { 0.01 * (-zeta * omega * (t - 1.0)).exp() * (wd * (t - 1.0)).cos() };
+            tracker.push(&MetricsInput { t, y, ..Default::default() });
+        }
+    }
+
+    #[test]
+    fn recovers_frequency_and_zeta_of_a_damped_sine() {
+        let mut m = MetricsTracker::new(1.0, false, 0.002);
+        ringdown(2.85, 0.05, &mut m, 30.0);
+        let r = m.report(true);
+        let wd = 2.85 * (1.0f64 - 0.0025).sqrt();
+        assert_abs_diff_eq!(r.base_damped_freq_rad_s.unwrap(), wd, epsilon = 1e-3 * wd);
+        assert_abs_diff_eq!(r.base_zeta_logdec.unwrap(), 0.05, epsilon = 2e-3);
+        assert_abs_diff_eq!(r.peak_base_excursion_m, 0.01, epsilon = 1e-6);
+        assert_eq!(r.status, Status::Settled);
+        // Envelope 0.01 e^{−ζω t'} reaches 5 % at t' = ln 20 / (ζω) ≈ 21.0 s; the last
+        // excursion above the band is a little earlier.
+        let ts = r.settling_time_s.unwrap();
+        assert!(ts > 18.0 && ts < 22.1, "settling {ts}");
+    }
+
+    #[test]
+    fn incremental_settling_equals_batch_definition() {
+        let mut m = MetricsTracker::new(1.0, false, 0.002);
+        let mut ys = Vec::new();
+        for k in 0..5000 {
+            let t = k as f64 * 0.002;
+            let y = (t * 3.0).sin() * (-(t - 2.0).powi(2)).exp() + if k == 4000 { 0.3 } else { 0.0 };
+            ys.push(y);
+            m.push(&MetricsInput { t, y, ..Default::default() });
+        }
+        let peak = ys.iter().fold(0.0f64, |a, y| a.max(y.abs()));
+        let last = ys.iter().rposition(|y| y.abs() > 0.05 * peak).unwrap();
+        assert_eq!(m.settling_time(), Some((last + 1) as f64 * 0.002));
+    }
+
+    #[test]
+    fn not_settled_and_diverged_statuses() {
+        let mut m = MetricsTracker::new(1.0, false, 0.002);
+        for k in 0..100 {
+            m.push(&MetricsInput { t: k as f64 * 0.002, y: 0.01, ..Default::default() });
+        }
+        assert_eq!(m.report(false).status, Status::Running);
+        let r = m.report(true);
+        assert_eq!(r.status, Status::NotSettled);
+        assert_eq!(r.settling_time_s, None);
+        m.diverged(4.0);
+        let r = m.report(true);
+        assert_eq!(r.status, Status::Diverged);
+        assert_eq!(r.diverged_at_s, Some(4.0));
+        assert_eq!(r.settling_time_s, None);
+    }
+
+    #[test]
+    fn improvement() {
+        assert_eq!(improvement_pct(Some(5.0), Some(10.0)), Some(50.0));
+        assert_eq!(improvement_pct(None, Some(10.0)), None);
+        assert_eq!(improvement_pct(Some(1.0), Some(0.0)), None);
+    }
+}

@@ -1,0 +1,8 @@
+//! The plant: a base mass-spring-damper along y carrying a planar 2R arm (spec §1–4).
+//! Pure: no threads, clocks, I/O or allocation per step; every step takes `dt`.
+
+mod dynamics;
+mod params;
+
+pub use dynamics::{Plant, PlantState, SUBSTEPS};
+pub use params::{ParamError, PlantParams};

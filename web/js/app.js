@@ -1,0 +1,768 @@
+// app.js owns the wiring: controls ⇄ REST, stream → charts/arm/metrics/loop health, URL-hash experiments; all state is local to this module.
+
+import {
+  api, connect, mergeLimits, paperValue, request, MSG, EVENT, DEFAULT_GAINS, DEFAULT_CONFIG,
+} from "./protocol.js";
+import { StripChart, XYChart, fmt } from "./chart.js";
+import { ArmView } from "./arm.js";
+
+const $ = (id) => document.getElementById(id);
+const clone = (o) => JSON.parse(JSON.stringify(o));
+const round = (v) => (typeof v === "number" && Number.isFinite(v) ? Number(v.toPrecision(10)) : v);
+
+const SEND_INTERVAL_MS = 50;   // ~20 Hz while dragging
+const STABILITY_LIMIT_KBD = 115; // spec §10, sampled-loop limit with the nominal plant [1/s]
+const CIRCLE = { cx: 0.30, cy: 0.0, r: 0.2 };
+
+const state = {
+  limits: mergeLimits(null),
+  gains: clone(DEFAULT_GAINS),
+  config: clone(DEFAULT_CONFIG),
+  connected: false,
+  paused: false,
+  motion: null,         // last started trajectory
+  motionRunning: false,
+  motionStartT: null,   // sim time of motion_start [s]
+  fault: null,
+  expectedSeq: null,
+  missed: 0,
+  lastT: -Infinity,
+  sigma: NaN,
+  clippedSeen: 0,
+  samplesSeen: 0,
+  metrics: null,
+  gotHello: false,
+  hashApplied: false,
+};
+
+// ---------------------------------------------------------------- charts + arm
+const charts = {
+  base: new StripChart($("chart-base"), {
+    yLabel: "y_b [mm]", unit: "mm", window: 20, minSpan: 0.5,
+    series: [
+      { name: "y_b live", key: "y_b", scale: 1000, color: "#1d4e89", width: 2 },
+      { name: "y_b twin (damping off)", key: "y_b_twin", scale: 1000, color: "#8d99a6", width: 1.5 },
+    ],
+  }),
+  joints: new StripChart($("chart-joints"), {
+    yLabel: "angle [rad]", unit: "rad", window: 20, minSpan: 0.05,
+    series: [
+      { name: "q1", key: "q1", color: "#1d4e89", width: 1.8 },
+      { name: "q1_d", key: "q1_d", color: "#6aa5e0", dash: [5, 3] },
+      { name: "q2", key: "q2", color: "#c2410c", width: 1.8 },
+      { name: "q2_d", key: "q2_d", color: "#f59e6b", dash: [5, 3] },
+    ],
+  }),
+  torque: new StripChart($("chart-torque"), {
+    yLabel: "torque [N m]", unit: "N m", window: 20, minSpan: 0.02,
+    series: [
+      { name: "tau1", key: "tau1", color: "#1d4e89", width: 1.5 },
+      { name: "tau2", key: "tau2", color: "#c2410c", width: 1.5 },
+    ],
+  }),
+  tip: new XYChart($("chart-tip"), {
+    xKey: "tip_x", yKey: "tip_y", xLabel: "tip_x [m]", yLabel: "tip_y [m]", unit: "m",
+    series: [
+      { name: "tip (world)", color: "#c2410c", width: 1.5 },
+      { name: "ideal path", color: "#52606d", dash: [6, 4], width: 1.2 },
+    ],
+  }),
+};
+const arm = new ArmView($("arm-canvas"));
+
+const circleRef = new Float64Array(2 * 129);
+for (let i = 0; i <= 128; i++) {
+  const a = (2 * Math.PI * i) / 128;
+  circleRef[2 * i] = CIRCLE.cx + CIRCLE.r * Math.cos(a);
+  circleRef[2 * i + 1] = CIRCLE.cy + CIRCLE.r * Math.sin(a);
+}
+const cubicRef = arm.cubicPath;
+
+function setPath(motion) {
+  arm.setPath(motion);
+  if (motion === "circle") { charts.tip.series[1].name = "ideal circle R 0.2 m"; charts.tip.setReference(circleRef); }
+  else if (motion === "cubic") { charts.tip.series[1].name = "desired path (FK of q_d)"; charts.tip.setReference(cubicRef); }
+  else charts.tip.setReference(null);
+}
+
+const markers = [];
+const markerPool = [
+  { t: NaN, label: "motion start", color: "#52606d" },
+  { t: NaN, label: "", color: "#1d4e89" },
+  { t: NaN, label: "", color: "#6b7785" },
+];
+
+function clearViews() {
+  for (const c of Object.values(charts)) c.clear();
+  arm.clear();
+  state.clippedSeen = 0; state.samplesSeen = 0;
+}
+
+// ---------------------------------------------------------------- gain controls
+const GAIN_CTRLS = [
+  { id: "kp1", field: "kp", j: 0 }, { id: "kp2", field: "kp", j: 1 },
+  { id: "kd1", field: "kd", j: 0 }, { id: "kd2", field: "kd", j: 1 },
+  { id: "kbd", field: "kbd", j: null },
+].map((c) => ({
+  ...c, num: $(c.id), slider: $(`${c.id}-slider`), err: $(`${c.id}-error`), server: $(`${c.id}-server`),
+  dragging: false, dirty: false, invalid: false, lastServer: undefined,
+}));
+
+const gainOf = (g, c) => (c.j === null ? g[c.field] : g[c.field][c.j]);
+
+function showError(el, input, text) {
+  if (text) { el.textContent = text; el.hidden = false; } else { el.textContent = ""; el.hidden = true; }
+  if (input) {
+    if (text) input.setAttribute("aria-invalid", "true"); else input.removeAttribute("aria-invalid");
+  }
+}
+
+function niceStep(span) { return Math.pow(10, Math.floor(Math.log10(span / 1000))); }
+
+function setupGainRanges() {
+  for (const c of GAIN_CTRLS) {
+    const lim = state.limits.gains[c.field];
+    const step = lim.step || niceStep(lim.max - lim.min);
+    for (const el of [c.slider, c.num]) { el.min = lim.min; el.max = lim.max; }
+    c.slider.step = step;
+    const wrap = c.slider.parentElement.querySelector(".marks");
+    wrap.textContent = "";
+    const span = lim.max - lim.min;
+    const addMark = (v, text, cls) => {
+      if (typeof v !== "number" || v < lim.min || v > lim.max) return;
+      const m = document.createElement("span");
+      const pct = ((v - lim.min) / span) * 100;
+      m.className = `mark ${cls}${pct > 75 ? " mark-end" : " mark-start"}`;
+      m.style.left = `${pct}%`;
+      m.textContent = text;
+      wrap.appendChild(m);
+    };
+    const paper = paperValue(lim, c.j ?? 0);
+    const unit = lim.unit || "";
+    c.slider.title = `${lim.min}…${lim.max} ${unit}${paper !== null ? `, paper ${paper}` : ""}`;
+    if (c.field === "kbd") {
+      const def = DEFAULT_GAINS.kbd;
+      const stab = typeof lim.stability_limit === "number" ? lim.stability_limit : STABILITY_LIMIT_KBD;
+      const zone = document.createElement("span");
+      zone.className = "unstable-zone";
+      zone.style.left = `${((stab - lim.min) / span) * 100}%`;
+      zone.style.right = "0";
+      zone.textContent = `unstable ≳ ${stab}`;
+      wrap.appendChild(zone);
+      addMark(def, `default ${def}`, "mark-default");
+      addMark(stab, "", "mark-limit");
+      if (paper !== null && paper !== def) addMark(paper, `paper ${paper}`, "mark-paper");
+    } else if (paper !== null) {
+      addMark(paper, `paper ${paper}`, "mark-paper");
+    }
+    // native ticks too (datalist)
+    let dl = document.getElementById(`${c.id}-ticks`);
+    if (!dl) { dl = document.createElement("datalist"); dl.id = `${c.id}-ticks`; document.body.appendChild(dl); }
+    dl.textContent = "";
+    if (paper !== null) { const o = document.createElement("option"); o.value = paper; o.label = "paper"; dl.appendChild(o); }
+    c.slider.setAttribute("list", dl.id);
+  }
+}
+
+function applyGains(g) {
+  for (const c of GAIN_CTRLS) {
+    const v = round(gainOf(g, c));
+    c.server.textContent = `${fmt(v, 6)} ${state.limits.gains[c.field].unit || ""}`;
+    const keepInvalid = c.invalid && v === c.lastServer;
+    const typing = c.dirty && document.activeElement === c.num;
+    c.lastServer = v;
+    if (c.dragging || typing || keepInvalid) continue;
+    c.num.value = String(v);
+    c.slider.value = String(v);
+    if (c.invalid) { c.invalid = false; showError(c.err, c.num, ""); }
+  }
+  const d = $("damping");
+  if (!dampingPending) d.checked = !!g.damping;
+  document.querySelector('.gain[data-gain="kbd"]').classList.toggle("ignored", !g.damping);
+  $("kbd-ignored").hidden = !!g.damping;
+  updateWarnings();
+}
+
+// throttled PATCH /api/gains: one request in flight, trailing send, pending fields merged
+let pending = null;
+const pendingCtrls = new Set();
+let inflight = false, lastSend = 0, sendTimer = 0, dampingPending = false;
+
+function queueGain(c, value) {
+  pending = pending || {};
+  if (c.j === null) pending[c.field] = value;
+  else {
+    const arr = pending[c.field] || state.gains[c.field].slice();
+    arr[c.j] = value;
+    pending[c.field] = arr;
+  }
+  pendingCtrls.add(c);
+  scheduleFlush();
+}
+
+function scheduleFlush() {
+  if (inflight || sendTimer || !pending) return;
+  const wait = Math.max(0, lastSend + SEND_INTERVAL_MS - performance.now());
+  sendTimer = setTimeout(flushGains, wait);
+}
+
+async function flushGains() {
+  sendTimer = 0;
+  if (inflight || !pending) return;
+  const body = pending, ctrls = [...pendingCtrls];
+  pending = null; pendingCtrls.clear();
+  inflight = true; lastSend = performance.now();
+  const hadDamping = "damping" in body;
+  const r = await api.patchGains(body);
+  inflight = false;
+  if (hadDamping) dampingPending = false;
+  if (r.ok && r.data) {
+    for (const c of ctrls) { c.invalid = false; showError(c.err, c.num, ""); }
+    if (hadDamping) showError($("damping-error"), null, "");
+    state.gains = r.data;
+    applyGains(state.gains);
+    onAccepted();
+  } else {
+    const field = r.field ? String(r.field).replace(/\[.*$/, "") : null;
+    let shown = false;
+    for (const c of ctrls) {
+      if (field && field !== c.field && field !== c.id) continue;
+      c.invalid = true; showError(c.err, c.num, r.error); shown = true;
+    }
+    if (!shown && ctrls.length) { for (const c of ctrls) { c.invalid = true; showError(c.err, c.num, r.error); } }
+    if (hadDamping) { showError($("damping-error"), null, r.error); $("damping").checked = !!state.gains.damping; }
+  }
+  scheduleFlush();
+}
+
+function commitNumber(c) {
+  if (!c.dirty) return;
+  c.dirty = false;
+  const raw = c.num.value.trim();
+  const v = Number(raw);
+  if (raw === "" || !Number.isFinite(v)) {
+    c.invalid = true; showError(c.err, c.num, "enter a number"); return;
+  }
+  c.slider.value = String(v); // the slider snaps visually; the typed value is what goes
+  queueGain(c, v);
+}
+
+for (const c of GAIN_CTRLS) {
+  c.slider.addEventListener("pointerdown", () => { c.dragging = true; });
+  c.slider.addEventListener("input", () => {
+    c.num.value = c.slider.value; c.dirty = false;
+    queueGain(c, Number(c.slider.value));
+  });
+  const endDrag = () => {
+    if (!c.dragging) return;
+    c.dragging = false;
+    queueGain(c, Number(c.slider.value)); // the final value always goes
+  };
+  c.slider.addEventListener("change", endDrag);
+  c.slider.addEventListener("pointerup", endDrag);
+  c.slider.addEventListener("pointercancel", endDrag);
+  c.num.addEventListener("input", () => { c.dirty = true; });
+  c.num.addEventListener("change", () => commitNumber(c));
+  c.num.addEventListener("blur", () => commitNumber(c));
+  c.num.addEventListener("keydown", (e) => {
+    if (e.key === "Enter") { c.dirty = true; commitNumber(c); }
+    else if (e.key === "Escape") { c.dirty = false; c.num.value = String(c.lastServer ?? ""); c.invalid = false; showError(c.err, c.num, ""); }
+  });
+}
+
+$("damping").addEventListener("change", (e) => {
+  pending = pending || {};
+  pending.damping = e.target.checked;
+  dampingPending = true;
+  scheduleFlush();
+});
+
+// ---------------------------------------------------------------- config controls
+const CFG_CTRLS = [
+  { key: "tde", kind: "select" }, { key: "damping_sign", kind: "select" }, { key: "h12_arg", kind: "select" },
+  { key: "filter_hz", kind: "number" }, { key: "filter_order", kind: "int" },
+  { key: "mhat", j: 0, id: "cfg-mhat1", kind: "number" }, { key: "mhat", j: 1, id: "cfg-mhat2", kind: "number" },
+  { key: "quantize", kind: "check" }, { key: "torque_limit", kind: "nullable" },
+  { key: "base_stiffness", kind: "number" }, { key: "base_mass", kind: "number" },
+  { key: "base_damping", kind: "number" }, { key: "friction_scale", kind: "number" },
+].map((c) => {
+  const id = c.id || `cfg-${c.key}`;
+  return { j: null, ...c, id, el: $(id), err: $(`${id}-error`), invalid: false, dirty: false, lastServer: undefined };
+});
+
+function setupConfigRanges() {
+  for (const c of CFG_CTRLS) {
+    const lim = state.limits.config[c.key];
+    if (!lim || c.kind === "select" || c.kind === "check") continue;
+    c.el.min = lim.min; c.el.max = lim.max;
+    const paper = paperValue(lim, c.j ?? 0);
+    c.el.title = `${lim.min}…${lim.max} ${lim.unit || ""}${paper !== null ? ` (paper/default ${paper})` : ""}`;
+  }
+}
+
+function cfgValue(cfg, c) { return c.j === null ? cfg[c.key] : (cfg[c.key] || [])[c.j]; }
+
+function applyConfig(cfg) {
+  for (const c of CFG_CTRLS) {
+    const v = cfgValue(cfg, c);
+    const keepInvalid = c.invalid && v === c.lastServer;
+    c.lastServer = v;
+    if (keepInvalid || (c.dirty && document.activeElement === c.el)) continue;
+    if (c.invalid) { c.invalid = false; showError(c.err, c.el, ""); }
+    if (c.kind === "check") c.el.checked = !!v;
+    else if (c.kind === "nullable") c.el.value = v === null || v === undefined ? "" : String(round(v));
+    else if (v !== undefined) c.el.value = String(round(v));
+  }
+  updateWarnings();
+}
+
+let noticeTimer = 0;
+function showResetNotice() {
+  const n = $("cfg-notice");
+  n.hidden = false;
+  clearTimeout(noticeTimer);
+  noticeTimer = setTimeout(() => { n.hidden = true; }, 8000);
+}
+
+async function sendConfig(c) {
+  c.dirty = false;
+  let v;
+  if (c.kind === "check") v = c.el.checked;
+  else if (c.kind === "select") v = c.el.value;
+  else {
+    const raw = c.el.value.trim();
+    if (c.kind === "nullable" && raw === "") v = null;
+    else {
+      v = Number(raw);
+      if (raw === "" || !Number.isFinite(v)) { c.invalid = true; showError(c.err, c.el, "enter a number"); return; }
+    }
+  }
+  const body = {};
+  if (c.j === null) body[c.key] = v;
+  else { const arr = (state.config[c.key] || [0, 0]).slice(); arr[c.j] = v; body[c.key] = arr; }
+  const r = await api.patchConfig(body);
+  if (r.ok && r.data) {
+    c.invalid = false; showError(c.err, c.el, "");
+    state.config = r.data.config || state.config;
+    applyConfig(state.config);
+    if (r.data.reset) showResetNotice();
+    onAccepted();
+  } else {
+    if (c.kind === "check" || c.kind === "select") {
+      // a select/checkbox can't hold a rejected value: show the server's value again, keep the message
+      applyConfig(state.config);
+      showError(c.err, c.el, r.error);
+    } else { c.invalid = true; showError(c.err, c.el, r.error); }
+  }
+}
+
+for (const c of CFG_CTRLS) {
+  if (c.kind === "select" || c.kind === "check") c.el.addEventListener("change", () => sendConfig(c));
+  else {
+    c.el.addEventListener("input", () => { c.dirty = true; });
+    c.el.addEventListener("change", () => { if (c.dirty) sendConfig(c); });
+    c.el.addEventListener("keydown", (e) => { if (e.key === "Enter") sendConfig(c); });
+  }
+}
+
+// ---------------------------------------------------------------- run buttons
+const runError = $("run-error");
+async function act(promise) {
+  const r = await promise;
+  showError(runError, null, r.ok ? "" : r.error);
+  return r;
+}
+
+$("btn-cubic").addEventListener("click", async () => {
+  const r = await act(api.motion("cubic"));
+  if (r.ok) { state.motion = "cubic"; setPath("cubic"); updateStatus(); }
+});
+$("btn-circle").addEventListener("click", async () => {
+  const r = await act(api.motion("circle"));
+  if (r.ok) { state.motion = "circle"; setPath("circle"); updateStatus(); }
+});
+const doReset = async () => { await act(api.reset()); };
+$("btn-reset").addEventListener("click", doReset);
+$("fault-reset").addEventListener("click", doReset);
+$("btn-pause").addEventListener("click", async () => {
+  const r = await act(state.paused ? api.resume() : api.pause());
+  if (r.ok && r.data && typeof r.data.paused === "boolean") { state.paused = r.data.paused; updateButtons(); }
+});
+$("btn-step").addEventListener("click", () => act(api.step(Math.round(Number($("step-ticks").value) || 1))));
+$("btn-kick").addEventListener("click", () => act(api.kick(Number($("kick-impulse").value) || 0)));
+
+$("exaggeration").addEventListener("input", (e) => {
+  const x = Number(e.target.value);
+  $("exaggeration-out").textContent = `×${x}`;
+  arm.setExaggeration(x);
+});
+
+function updateButtons() {
+  const on = state.connected, f = !!state.fault;
+  $("btn-cubic").disabled = !on || f;
+  $("btn-circle").disabled = !on || f;
+  $("btn-reset").disabled = !on;
+  const p = $("btn-pause");
+  p.disabled = !on || f;
+  p.textContent = state.paused ? "Resume" : "Pause";
+  p.setAttribute("aria-pressed", String(state.paused));
+  $("btn-step").disabled = !on || f || !state.paused;
+  $("step-ticks").disabled = !on || f || !state.paused;
+  $("btn-kick").disabled = !on || f;
+  for (const c of GAIN_CTRLS) { c.num.disabled = !on; c.slider.disabled = !on; }
+  $("damping").disabled = !on;
+  for (const c of CFG_CTRLS) c.el.disabled = !on;
+  updateStatus();
+}
+
+function updateStatus() {
+  const parts = [];
+  parts.push(state.motion ? `motion: ${state.motion}${state.motionRunning ? " (moving)" : ""}` : "no motion yet");
+  if (state.motionStartT !== null) parts.push(`started at t = ${state.motionStartT.toFixed(2)} s`);
+  if (state.paused) parts.push("paused");
+  $("run-status").textContent = parts.join(" · ");
+}
+
+// ---------------------------------------------------------------- fault
+function setFault(f) {
+  state.fault = f || null;
+  const b = $("fault-banner");
+  if (state.fault) {
+    const t = Number.isFinite(state.fault.t) ? state.fault.t.toFixed(3) : "?";
+    $("fault-text").textContent = `Run diverged at t = ${t} s: ${state.fault.reason || "unknown reason"}`;
+    b.hidden = false;
+  } else b.hidden = true;
+  updateButtons();
+}
+
+// ---------------------------------------------------------------- metrics
+const rows = {};
+for (const tr of document.querySelectorAll("#metrics tbody tr")) rows[tr.dataset.metric] = tr.children;
+
+const mm = (v) => (typeof v === "number" ? v * 1000 : null);
+const ok = (v) => typeof v === "number" && Number.isFinite(v);
+function pct(twin, live, higherBetter) {
+  if (!ok(twin) || !ok(live) || twin === 0) return null;
+  return higherBetter ? (100 * (live - twin)) / twin : (100 * (twin - live)) / twin;
+}
+
+function setRow(key, live, twin, imp, digits = 3) {
+  const cells = rows[key];
+  cells[1].textContent = ok(live) ? fmt(live, digits) : "—";
+  cells[2].textContent = ok(twin) ? fmt(twin, digits) : "—";
+  const c = cells[3];
+  c.className = "";
+  if (ok(imp)) {
+    c.textContent = `${imp >= 0 ? "+" : "−"}${Math.abs(imp).toFixed(1)} %`;
+    c.className = imp > 0.5 ? "good" : imp < -0.5 ? "bad" : "";
+  } else c.textContent = "—";
+}
+
+function renderMetrics(m) {
+  state.metrics = m;
+  const live = m.live || {}, twin = m.twin || {}, imp = m.improvement_pct || {};
+  if (!m.motion && !live.status) { clearMetrics(); return; }
+  const status = live.status || "—";
+  const badge = $("metrics-status");
+  badge.textContent = `${m.motion ? m.motion + ": " : ""}${status}${twin.status ? ` · baseline ${twin.status}` : ""}`;
+  badge.className = `badge badge-${status}`;
+  const st = ok(imp.settling_time) ? imp.settling_time : pct(twin.settling_time_s, live.settling_time_s, false);
+  setRow("settling", live.settling_time_s, twin.settling_time_s, st);
+  setRow("peak", mm(live.peak_base_excursion_m), mm(twin.peak_base_excursion_m),
+    ok(imp.peak) ? imp.peak : pct(twin.peak_base_excursion_m, live.peak_base_excursion_m, false));
+  setRow("rms", mm(live.rms_base_after_motion_m), mm(twin.rms_base_after_motion_m),
+    ok(imp.rms_base) ? imp.rms_base : pct(twin.rms_base_after_motion_m, live.rms_base_after_motion_m, false));
+  setRow("freq", live.base_damped_freq_rad_s, twin.base_damped_freq_rad_s, null);
+  setRow("zeta", live.base_zeta_logdec, twin.base_zeta_logdec, pct(twin.base_zeta_logdec, live.base_zeta_logdec, true));
+  setRow("tipdev", mm(live.max_tip_dev_from_circle_m), mm(twin.max_tip_dev_from_circle_m),
+    pct(twin.max_tip_dev_from_circle_m, live.max_tip_dev_from_circle_m, false));
+
+  const h = $("headline");
+  if (status === "diverged") { h.textContent = "Live run diverged — no settling"; h.className = "headline bad"; }
+  else if (ok(st)) {
+    h.textContent = `${Math.abs(st).toFixed(0)} % ${st >= 0 ? "faster" : "slower"} settling than baseline`
+      + ` (${fmt(live.settling_time_s, 3)} s vs ${fmt(twin.settling_time_s, 3)} s)`;
+    h.className = `headline ${st >= 0 ? "good" : "bad"}`;
+  } else if (ok(live.settling_time_s) && !ok(twin.settling_time_s)) {
+    h.textContent = `Settled in ${fmt(live.settling_time_s, 3)} s — baseline still ringing`;
+    h.className = "headline good";
+  } else {
+    h.textContent = status === "running" ? "Running — waiting for the base to settle inside ±5 %…"
+      : status === "not_settled" ? "Not settled within the run" : "Start a run to compare against the damping-off baseline.";
+    h.className = "headline neutral";
+  }
+
+  // band + settling markers on the base chart (settling times are relative to the motion start)
+  charts.base.setBand(ok(live.band_m) ? live.band_m * 1000 : null);
+  let t0 = state.motionStartT;
+  if (t0 === null && ok(m.t_motion_s) && Number.isFinite(state.lastT)) t0 = state.lastT - m.t_motion_s;
+  markers.length = 0;
+  if (t0 !== null) {
+    markerPool[0].t = t0; markers.push(markerPool[0]);
+    if (ok(live.settling_time_s)) {
+      markerPool[1].t = t0 + live.settling_time_s; markerPool[1].label = `live settled ${fmt(live.settling_time_s, 3)} s`;
+      markers.push(markerPool[1]);
+    }
+    if (ok(twin.settling_time_s)) {
+      markerPool[2].t = t0 + twin.settling_time_s; markerPool[2].label = `baseline settled ${fmt(twin.settling_time_s, 3)} s`;
+      markers.push(markerPool[2]);
+    }
+  }
+  charts.base.setMarkers(markers);
+  updateWarnings();
+}
+
+function clearMetrics() {
+  state.metrics = null;
+  for (const key of Object.keys(rows)) setRow(key, null, null, null);
+  const badge = $("metrics-status");
+  badge.textContent = "no run yet"; badge.className = "badge";
+  const h = $("headline");
+  h.textContent = "Start a run to compare against the damping-off baseline."; h.className = "headline neutral";
+  markers.length = 0; charts.base.setMarkers(markers); charts.base.setBand(null);
+  updateWarnings();
+}
+
+let lastWarnings = "";
+function updateWarnings() {
+  const w = [];
+  if (ok(state.sigma) && state.sigma < 0.1) w.push(`near dynamic singularity (σ(H12)=${state.sigma.toFixed(3)} 1/(kg m))`);
+  const m = state.metrics;
+  let clip = m && m.live && ok(m.live.clipped_fraction) ? m.live.clipped_fraction : null;
+  if (clip === null && state.clippedSeen > 0 && state.samplesSeen > 0) clip = state.clippedSeen / state.samplesSeen;
+  if (clip !== null && clip > 0) w.push(`torque limit clipping ${(clip * 100).toFixed(1)} % of samples`);
+  const g = state.gains, cfg = state.config;
+  if (g.damping && g.kbd > STABILITY_LIMIT_KBD && cfg.damping_sign !== "paper") w.push(`Kbd = ${g.kbd} 1/s is past the stability limit ≈ ${STABILITY_LIMIT_KBD}: expect a growing oscillation`);
+  if (cfg.tde === "raw") w.push("tde = raw (paper literal) is active: expect divergence within ~1 s");
+  if (cfg.damping_sign === "paper" && g.damping) w.push("damping_sign = paper is active: active damping removes damping here (unstable past Kbd ≈ 68)");
+  if (!g.damping) w.push("active damping is off: the live run equals the baseline, Kbd is ignored");
+  const key = w.join("\n");
+  if (key === lastWarnings) return;
+  lastWarnings = key;
+  const ul = $("warnings");
+  ul.textContent = "";
+  for (const text of w) { const li = document.createElement("li"); li.textContent = text; ul.appendChild(li); }
+}
+
+// ---------------------------------------------------------------- loop health
+function renderLoop(l) {
+  $("lh-rate").textContent = ok(l.rate_hz) ? l.rate_hz.toFixed(1) : "—";
+  $("lh-simtime").textContent = ok(l.sim_time_s) ? l.sim_time_s.toFixed(1) : "—";
+  const j = l.jitter_us || {};
+  $("lh-jitter").textContent = `${ok(j.p99) ? j.p99.toFixed(1) : "—"} / ${ok(j.max) ? j.max.toFixed(0) : "—"}`;
+  $("lh-overruns").textContent = ok(l.overruns) ? String(l.overruns) : "—";
+  $("lh-dropped").textContent = ok(l.dropped) ? String(l.dropped) : "—";
+}
+
+function renderMissed() { $("lh-missed").textContent = String(state.missed); }
+
+// ---------------------------------------------------------------- stream
+function appendRange(cols, i0, i1) {
+  if (i1 <= i0) return;
+  for (const c of Object.values(charts)) c.appendFrame(cols, i0, i1);
+  arm.appendFrame(cols, i0, i1);
+}
+
+function handleSamples(msg) {
+  const cols = msg.cols || {};
+  const t = cols.t;
+  if (!t) return;
+  const n = Math.min(typeof msg.n === "number" ? msg.n : t.length, t.length);
+  if (n <= 0) return;
+  const seq0 = msg.seq0;
+  let miss = typeof msg.missed === "number" && msg.missed > 0 ? msg.missed : 0;
+  if (typeof seq0 === "number") {
+    if (state.expectedSeq !== null && seq0 > state.expectedSeq) miss = Math.max(miss, seq0 - state.expectedSeq);
+    state.expectedSeq = seq0 + n;
+  }
+  if (miss) { state.missed += miss; renderMissed(); }
+
+  // sim time goes back on reset: start the views afresh at that sample
+  let start = 0;
+  for (let i = 0; i < n; i++) {
+    if (t[i] < state.lastT - 1e-9) {
+      appendRange(cols, start, i);
+      clearViews();
+      start = i;
+    }
+    state.lastT = t[i];
+  }
+  appendRange(cols, start, n);
+  if (cols.sigma_h12) state.sigma = cols.sigma_h12[n - 1];
+  if (cols.clipped) { for (let i = 0; i < n; i++) if (cols.clipped[i]) state.clippedSeen++; }
+  state.samplesSeen += n;
+  if (!sigmaTimer) sigmaTimer = setTimeout(() => { sigmaTimer = 0; updateWarnings(); }, 250);
+}
+let sigmaTimer = 0;
+
+function handleEvent(ev) {
+  switch (ev.kind) {
+    case EVENT.GAINS:
+      if (ev.gains) { state.gains = ev.gains; applyGains(ev.gains); onAccepted(); }
+      break;
+    case EVENT.CONFIG:
+      if (ev.config) { state.config = ev.config; applyConfig(ev.config); onAccepted(); }
+      if (ev.reset) showResetNotice();
+      break;
+    case EVENT.MOTION_START:
+      state.motion = ev.motion || state.motion; state.motionRunning = true;
+      state.motionStartT = ok(ev.t) ? ev.t : null;
+      charts.tip.clear();
+      setPath(state.motion);
+      break;
+    case EVENT.MOTION_END:
+      state.motionRunning = false;
+      break;
+    case EVENT.RESET:
+      state.motionRunning = false; state.motionStartT = null;
+      clearMetrics();
+      setFault(null);
+      break;
+    case EVENT.PAUSED: state.paused = true; break;
+    case EVENT.RESUMED: state.paused = false; break;
+    case EVENT.KICK:
+      $("run-status").textContent = `kick ${fmt(ev.impulse_ns, 3)} N s at t = ${ok(ev.t) ? ev.t.toFixed(2) : "?"} s`;
+      return;
+    case EVENT.FAULT:
+      setFault(ev.fault || { t: ev.t, reason: "fault" });
+      break;
+    default: return;
+  }
+  updateButtons();
+}
+
+function handleHello(h) {
+  if (h.limits) { state.limits = mergeLimits(h.limits); setupGainRanges(); setupConfigRanges(); }
+  if (h.gains) { state.gains = h.gains; applyGains(h.gains); }
+  if (h.config) { state.config = h.config; applyConfig(h.config); }
+  state.paused = !!h.paused;
+  if (h.motion) { state.motion = h.motion; setPath(h.motion); }
+  state.expectedSeq = null;
+  setRerun(h.rerun_url);
+  setFault(h.fault);
+  if (!state.gotHello) { state.gotHello = true; applyHashOnce(); }
+  else onAccepted();
+}
+
+function onMessage(msg) {
+  switch (msg.type) {
+    case MSG.HELLO: handleHello(msg); break;
+    case MSG.SAMPLES: handleSamples(msg); break;
+    case MSG.EVENT: handleEvent(msg); break;
+    case MSG.METRICS: renderMetrics(msg); break;
+    case MSG.LOOP: renderLoop(msg); break;
+    default: break;
+  }
+}
+
+function setRerun(url) {
+  const a = $("rerun-link");
+  if (typeof url === "string" && url) { a.href = url; a.hidden = false; } else a.hidden = true;
+}
+
+async function refetchAll() {
+  const [lim, g, cfg, rr, st] = await Promise.all([api.limits(), api.gains(), api.config(), api.rerun(), request("GET", "/api/state")]);
+  if (lim.ok && lim.data) { state.limits = mergeLimits(lim.data); setupGainRanges(); setupConfigRanges(); }
+  if (g.ok && g.data) { state.gains = g.data; applyGains(g.data); }
+  if (cfg.ok && cfg.data) { state.config = cfg.data; applyConfig(cfg.data); }
+  if (rr.ok && rr.data && rr.data.viewer_url) setRerun(rr.data.viewer_url);
+  if (st.ok && st.data && st.data.fault) setFault(st.data.fault);
+}
+
+function onConnState(s, delay) {
+  state.connected = s === "connected";
+  const pill = $("conn-pill");
+  const text = s === "connected" ? "connected" : s === "connecting" ? "connecting…"
+    : `reconnecting…${delay ? ` (in ${(delay / 1000).toFixed(1)} s)` : ""}`;
+  pill.textContent = text;
+  pill.className = `pill pill-${s}`;
+  $("loop-health").classList.toggle("stale", !state.connected);
+  $("lh-conn").textContent = s === "connected" ? "connected" : s === "connecting" ? "connecting…" : "reconnecting…";
+  if (state.connected) refetchAll();
+  updateButtons();
+}
+
+// ---------------------------------------------------------------- URL hash experiments
+const CFG_NUM_KEYS = ["filter_hz", "filter_order", "base_stiffness", "base_mass", "base_damping", "friction_scale"];
+const CFG_ENUM_KEYS = ["tde", "damping_sign", "h12_arg"];
+
+function parseHash() {
+  const h = location.hash.replace(/^#/, "");
+  if (!h) return null;
+  const p = new URLSearchParams(h);
+  const gains = {}, config = {};
+  const pair = (s) => { const a = s.split(",").map(Number); return a.length === 2 && a.every(Number.isFinite) ? a : null; };
+  const num = (s) => { const v = Number(s); return s !== "" && Number.isFinite(v) ? v : null; };
+  if (p.has("kp") && pair(p.get("kp"))) gains.kp = pair(p.get("kp"));
+  if (p.has("kd") && pair(p.get("kd"))) gains.kd = pair(p.get("kd"));
+  if (p.has("kbd") && num(p.get("kbd")) !== null) gains.kbd = num(p.get("kbd"));
+  if (p.has("damping")) gains.damping = p.get("damping") === "1" || p.get("damping") === "true";
+  for (const k of CFG_ENUM_KEYS) if (p.has(k)) config[k] = p.get(k);
+  for (const k of CFG_NUM_KEYS) if (p.has(k) && num(p.get(k)) !== null) config[k] = num(p.get(k));
+  if (p.has("mhat") && pair(p.get("mhat"))) config.mhat = pair(p.get("mhat"));
+  if (p.has("quantize")) config.quantize = p.get("quantize") === "1" || p.get("quantize") === "true";
+  if (p.has("torque_limit")) { const v = p.get("torque_limit"); config.torque_limit = v === "off" || v === "" ? null : num(v); }
+  const any = Object.keys(gains).length + Object.keys(config).length;
+  return any ? { gains, config } : null;
+}
+
+function buildHash() {
+  const g = state.gains, c = state.config;
+  const parts = [`kp=${g.kp.map(round).join(",")}`, `kd=${g.kd.map(round).join(",")}`, `kbd=${round(g.kbd)}`, `damping=${g.damping ? 1 : 0}`];
+  for (const k of CFG_ENUM_KEYS) if (c[k] !== undefined && c[k] !== DEFAULT_CONFIG[k]) parts.push(`${k}=${encodeURIComponent(c[k])}`);
+  for (const k of CFG_NUM_KEYS) if (ok(c[k]) && c[k] !== DEFAULT_CONFIG[k]) parts.push(`${k}=${round(c[k])}`);
+  if (Array.isArray(c.mhat) && (c.mhat[0] !== DEFAULT_CONFIG.mhat[0] || c.mhat[1] !== DEFAULT_CONFIG.mhat[1])) parts.push(`mhat=${c.mhat.map(round).join(",")}`);
+  if (c.quantize !== undefined && c.quantize !== DEFAULT_CONFIG.quantize) parts.push(`quantize=${c.quantize ? 1 : 0}`);
+  if (c.torque_limit !== undefined && c.torque_limit !== null) parts.push(`torque_limit=${round(c.torque_limit)}`);
+  return parts.join("&");
+}
+
+function onAccepted() {
+  if (!state.hashApplied) return; // never clobber a link's settings before they were applied
+  const h = `#${buildHash()}`;
+  if (location.hash !== h) history.replaceState(null, "", `${location.pathname}${location.search}${h}`);
+}
+
+async function applyHashOnce() {
+  const parsed = parseHash();
+  const status = $("share-status");
+  if (parsed) {
+    const errs = [];
+    if (Object.keys(parsed.gains).length) {
+      const r = await api.patchGains(parsed.gains);
+      if (r.ok && r.data) { state.gains = r.data; applyGains(r.data); } else errs.push(`gains: ${r.error}`);
+    }
+    if (Object.keys(parsed.config).length) {
+      const r = await api.patchConfig(parsed.config);
+      if (r.ok && r.data) { state.config = r.data.config || state.config; applyConfig(state.config); if (r.data.reset) showResetNotice(); }
+      else errs.push(`config: ${r.error}`);
+    }
+    status.textContent = errs.length ? `Link settings not applied — ${errs.join("; ")}` : "Applied the settings from the link.";
+    status.classList.toggle("error", errs.length > 0);
+  }
+  state.hashApplied = true;
+  onAccepted();
+}
+
+$("btn-copy-link").addEventListener("click", async () => {
+  // the token stays out of a shared link
+  const u = new URL(location.href);
+  u.searchParams.delete("token");
+  u.hash = buildHash();
+  const status = $("share-status");
+  status.classList.remove("error");
+  try {
+    await navigator.clipboard.writeText(u.toString());
+    status.textContent = "Link copied (without the token).";
+  } catch (_) {
+    status.textContent = u.toString();
+  }
+});
+
+// ---------------------------------------------------------------- start
+setupGainRanges();
+setupConfigRanges();
+applyGains(state.gains);
+applyConfig(state.config);
+updateButtons();
+connect({ onMessage, onState: onConnState });

@@ -1,0 +1,176 @@
+// arm.js owns the top-view animation of the arm on its spring-mounted base (spec §1 world frame: x right, y = base axis drawn up).
+
+const L1 = 0.285, L2 = 0.285;       // link lengths [m] (spec §2)
+const CIRCLE = { cx: 0.30, cy: 0.0, r: 0.2 }; // circle path [m] (spec §7.2)
+const TRAIL = 3000;                  // 6 s of tip trail at 500 Hz
+const VIEW = { x0: -0.32, x1: 0.66, y0: -0.56, y1: 0.62 }; // world window [m]
+const WALL_Y = -0.50, SPRING_X = -0.15, BLOCK = { x0: -0.25, x1: 0.05, h: 0.05 };
+
+export class ArmView {
+  constructor(canvas) {
+    this.canvas = canvas;
+    this.ctx = canvas.getContext("2d");
+    this.ex = 10;
+    this.path = null; // "cubic" | "circle" | null
+    this.s = { y_b: 0, q1: 0, q2: 0, q1_d: 0, q2_d: 0, has: false };
+    this.tx = new Float64Array(TRAIL); this.ty = new Float64Array(TRAIL); this.tyb = new Float64Array(TRAIL);
+    this.head = 0; this.count = 0;
+    this.w = 0; this.h = 0; this.dpr = 1;
+    this.raf = 0;
+    this.draw = this.draw.bind(this);
+    // the cubic's desired tip path: q1 = q2 = a, a from 0 to 1 (spec §7.1), forward kinematics
+    this.cubicPath = new Float64Array(2 * 61);
+    for (let i = 0; i <= 60; i++) {
+      const a = i / 60;
+      this.cubicPath[2 * i] = L1 * Math.cos(a) + L2 * Math.cos(2 * a);
+      this.cubicPath[2 * i + 1] = L1 * Math.sin(a) + L2 * Math.sin(2 * a);
+    }
+    new ResizeObserver(() => this.resize()).observe(canvas);
+    this.resize();
+  }
+
+  resize() {
+    const dpr = window.devicePixelRatio || 1;
+    const w = this.canvas.clientWidth, h = this.canvas.clientHeight;
+    if (!w || !h) return;
+    if (w !== this.w || h !== this.h || dpr !== this.dpr) {
+      this.w = w; this.h = h; this.dpr = dpr;
+      this.canvas.width = Math.round(w * dpr); this.canvas.height = Math.round(h * dpr);
+      this.invalidate();
+    }
+  }
+
+  invalidate() { if (!this.raf) this.raf = requestAnimationFrame(this.draw); }
+  setExaggeration(x) { this.ex = x; this.invalidate(); }
+  setPath(p) { this.path = p; this.invalidate(); }
+  clear() { this.count = 0; this.head = 0; this.invalidate(); }
+
+  appendFrame(cols, i0, i1) {
+    if (i1 <= i0 || !cols.y_b) return;
+    for (let i = i0; i < i1; i++) {
+      const h = this.head;
+      this.tx[h] = cols.tip_x ? cols.tip_x[i] : NaN;
+      this.ty[h] = cols.tip_y ? cols.tip_y[i] : NaN;
+      this.tyb[h] = cols.y_b[i];
+      this.head = (h + 1) % TRAIL;
+      if (this.count < TRAIL) this.count++;
+    }
+    const j = i1 - 1, s = this.s;
+    s.y_b = cols.y_b[j];
+    s.q1 = cols.q1 ? cols.q1[j] : 0; s.q2 = cols.q2 ? cols.q2[j] : 0;
+    s.q1_d = cols.q1_d ? cols.q1_d[j] : s.q1; s.q2_d = cols.q2_d ? cols.q2_d[j] : s.q2;
+    s.has = true;
+    this.invalidate();
+  }
+
+  draw() {
+    this.raf = 0;
+    if (!this.w) return;
+    const ctx = this.ctx, W = this.w, H = this.h;
+    ctx.setTransform(this.dpr, 0, 0, this.dpr, 0, 0);
+    ctx.clearRect(0, 0, W, H);
+    const pad = 8, top = 26;
+    const sc = Math.min((W - 2 * pad) / (VIEW.x1 - VIEW.x0), (H - top - pad) / (VIEW.y1 - VIEW.y0));
+    const ox = pad + ((W - 2 * pad) - sc * (VIEW.x1 - VIEW.x0)) / 2 - VIEW.x0 * sc;
+    const oy = top + ((H - top - pad) - sc * (VIEW.y1 - VIEW.y0)) / 2 + VIEW.y1 * sc;
+    const X = (x) => ox + x * sc;
+    const Y = (y) => oy - y * sc;
+    const s = this.s, ex = this.ex;
+    const yb = Number.isFinite(s.y_b) ? s.y_b * ex : 0;
+
+    // wall + rail + neutral mark
+    ctx.strokeStyle = "#52606d"; ctx.lineWidth = 2;
+    ctx.beginPath(); ctx.moveTo(X(BLOCK.x0 - 0.02), Y(WALL_Y)); ctx.lineTo(X(BLOCK.x1 + 0.02), Y(WALL_Y)); ctx.stroke();
+    ctx.lineWidth = 1;
+    for (let x = BLOCK.x0 - 0.02; x < BLOCK.x1 + 0.02; x += 0.03) {
+      ctx.beginPath(); ctx.moveTo(X(x), Y(WALL_Y)); ctx.lineTo(X(x - 0.02), Y(WALL_Y - 0.03)); ctx.stroke();
+    }
+    ctx.strokeStyle = "#cbd2d9"; ctx.setLineDash([3, 4]);
+    ctx.beginPath(); ctx.moveTo(X(BLOCK.x0 - 0.015), Y(WALL_Y)); ctx.lineTo(X(BLOCK.x0 - 0.015), Y(0.5));
+    ctx.moveTo(X(BLOCK.x1 + 0.015), Y(WALL_Y)); ctx.lineTo(X(BLOCK.x1 + 0.015), Y(0.5)); ctx.stroke();
+    ctx.setLineDash([]);
+    ctx.strokeStyle = "#7b8794";
+    ctx.beginPath(); ctx.moveTo(X(BLOCK.x0 - 0.04), Y(0)); ctx.lineTo(X(BLOCK.x0 - 0.015), Y(0)); ctx.stroke();
+
+    // zig-zag spring from the wall to the block
+    const y0s = WALL_Y, y1s = yb - BLOCK.h, coils = 12, amp = 0.025;
+    ctx.strokeStyle = "#3e4c59"; ctx.lineWidth = 1.5;
+    ctx.beginPath(); ctx.moveTo(X(SPRING_X), Y(y0s));
+    const lead = 0.03, body = (y1s - y0s) - 2 * lead;
+    ctx.lineTo(X(SPRING_X), Y(y0s + lead));
+    for (let i = 0; i < coils; i++) {
+      const yy = y0s + lead + body * (i + 0.5) / coils;
+      ctx.lineTo(X(SPRING_X + (i % 2 ? -amp : amp)), Y(yy));
+    }
+    ctx.lineTo(X(SPRING_X), Y(y1s - lead)); ctx.lineTo(X(SPRING_X), Y(y1s)); ctx.stroke();
+
+    // base block
+    ctx.fillStyle = "#d9e2ec"; ctx.strokeStyle = "#334e68"; ctx.lineWidth = 1.5;
+    ctx.fillRect(X(BLOCK.x0), Y(yb + BLOCK.h), (BLOCK.x1 - BLOCK.x0) * sc, 2 * BLOCK.h * sc);
+    ctx.strokeRect(X(BLOCK.x0), Y(yb + BLOCK.h), (BLOCK.x1 - BLOCK.x0) * sc, 2 * BLOCK.h * sc);
+
+    // desired tip path (fixed in the world; the base at rest sits at y = 0)
+    ctx.strokeStyle = "#9aa5b1"; ctx.lineWidth = 1.5; ctx.setLineDash([6, 4]);
+    ctx.beginPath();
+    if (this.path === "circle") {
+      ctx.arc(X(CIRCLE.cx), Y(CIRCLE.cy), CIRCLE.r * sc, 0, 2 * Math.PI);
+    } else if (this.path === "cubic") {
+      const p = this.cubicPath;
+      for (let i = 0; i < p.length; i += 2) {
+        if (i === 0) ctx.moveTo(X(p[i]), Y(p[i + 1])); else ctx.lineTo(X(p[i]), Y(p[i + 1]));
+      }
+    }
+    ctx.stroke(); ctx.setLineDash([]);
+
+    // tip trail, drawn with the same base exaggeration as the arm
+    if (this.count > 1) {
+      ctx.strokeStyle = "rgba(214, 69, 65, 0.75)"; ctx.lineWidth = 1.5;
+      ctx.beginPath();
+      let started = false;
+      for (let i = 0; i < this.count; i += 2) {
+        const k = (this.head - this.count + i + TRAIL) % TRAIL;
+        const x = this.tx[k], y = this.ty[k] + this.tyb[k] * (ex - 1);
+        if (!Number.isFinite(x) || !Number.isFinite(y)) continue;
+        if (!started) { ctx.moveTo(X(x), Y(y)); started = true; } else ctx.lineTo(X(x), Y(y));
+      }
+      ctx.stroke();
+    }
+
+    // desired arm (ghost) and the arm
+    this.drawArm(ctx, X, Y, yb, s.q1_d, s.q2_d, "rgba(82, 96, 109, 0.35)", 3, false);
+    this.drawArm(ctx, X, Y, yb, s.q1, s.q2, "#1d4e89", 6, true);
+
+    // read-outs
+    ctx.fillStyle = "#1f2933"; ctx.font = "600 13px system-ui, sans-serif"; ctx.textBaseline = "top"; ctx.textAlign = "left";
+    const mm = Number.isFinite(s.y_b) ? (s.y_b * 1000).toFixed(2) : "—";
+    ctx.fillText(`y_b = ${mm} mm`, 8, 6);
+    ctx.font = "12px system-ui, sans-serif"; ctx.fillStyle = "#52606d"; ctx.textAlign = "right";
+    ctx.fillText(`base drawn ×${ex}`, W - 8, 7);
+    // 0.1 m scale bar
+    const bx = W - 8 - 0.1 * sc, by = H - 14;
+    ctx.strokeStyle = "#1f2933"; ctx.lineWidth = 2;
+    ctx.beginPath(); ctx.moveTo(bx, by); ctx.lineTo(W - 8, by); ctx.stroke();
+    ctx.textBaseline = "bottom"; ctx.fillStyle = "#1f2933"; ctx.fillText("0.1 m", W - 8, by - 3);
+    ctx.textAlign = "left";
+    // axis hint
+    ctx.strokeStyle = "#52606d"; ctx.fillStyle = "#52606d"; ctx.lineWidth = 1.5;
+    const ax = 14, ay = H - 14;
+    ctx.beginPath(); ctx.moveTo(ax, ay); ctx.lineTo(ax + 26, ay); ctx.moveTo(ax, ay); ctx.lineTo(ax, ay - 26); ctx.stroke();
+    ctx.textBaseline = "middle"; ctx.fillText("x", ax + 30, ay); ctx.textBaseline = "bottom"; ctx.fillText("y", ax - 3, ay - 28);
+  }
+
+  drawArm(ctx, X, Y, yb, q1, q2, color, width, joints) {
+    if (!Number.isFinite(q1) || !Number.isFinite(q2)) return;
+    const ex = L1 * Math.cos(q1), ey = yb + L1 * Math.sin(q1);
+    const tx = ex + L2 * Math.cos(q1 + q2), ty = ey + L2 * Math.sin(q1 + q2);
+    ctx.strokeStyle = color; ctx.lineWidth = width; ctx.lineCap = "round";
+    ctx.beginPath(); ctx.moveTo(X(0), Y(yb)); ctx.lineTo(X(ex), Y(ey)); ctx.lineTo(X(tx), Y(ty)); ctx.stroke();
+    ctx.lineCap = "butt";
+    if (!joints) return;
+    ctx.fillStyle = "#ffffff"; ctx.strokeStyle = "#102a43"; ctx.lineWidth = 2;
+    ctx.beginPath(); ctx.arc(X(0), Y(yb), 7, 0, 2 * Math.PI); ctx.fill(); ctx.stroke();
+    ctx.beginPath(); ctx.arc(X(ex), Y(ey), 6, 0, 2 * Math.PI); ctx.fill(); ctx.stroke();
+    ctx.fillStyle = "#d64541";
+    ctx.beginPath(); ctx.arc(X(tx), Y(ty), 4.5, 0, 2 * Math.PI); ctx.fill();
+  }
+}

@@ -1,0 +1,489 @@
+// chart.js owns the canvas charts: fixed-size ring buffers, strip chart (value vs sim time) and XY chart, axes, legend, hover read-out; it knows nothing of the protocol beyond column names.
+
+const FONT = "12px system-ui, -apple-system, 'Segoe UI', Roboto, sans-serif";
+const FONT_SMALL = "11px system-ui, -apple-system, 'Segoe UI', Roboto, sans-serif";
+const AXIS = "#1f2933";
+const GRID = "#e3e7ec";
+const MUTED = "#52606d";
+
+/** A 1-2-5 step near span/target. */
+function niceStep(span, target) {
+  const raw = span / Math.max(1, target);
+  const mag = Math.pow(10, Math.floor(Math.log10(raw)));
+  const f = raw / mag;
+  return (f < 1.5 ? 1 : f < 3.5 ? 2 : f < 7.5 ? 5 : 10) * mag;
+}
+
+function decimalsFor(step) { return Math.max(0, Math.min(6, -Math.floor(Math.log10(step) + 1e-9))); }
+
+/** Format a value with a sensible number of significant digits for read-outs. */
+export function fmt(v, digits = 4) {
+  if (v === null || v === undefined || !Number.isFinite(v)) return "—";
+  const a = Math.abs(v);
+  if (a !== 0 && (a < 1e-3 || a >= 1e5)) return v.toExponential(2);
+  return Number(v.toPrecision(digits)).toString();
+}
+
+/** Shared canvas plumbing: DPR-aware sizing, dirty flag + requestAnimationFrame, pointer tracking, legend. */
+class CanvasChart {
+  constructor(canvas, opts) {
+    this.canvas = canvas;
+    this.ctx = canvas.getContext("2d");
+    this.opts = opts;
+    this.series = opts.series.map((s) => ({ visible: true, width: 1.5, dash: null, scale: 1, ...s }));
+    this.capacity = opts.capacity || 10000;
+    this.t = new Float64Array(this.capacity);
+    this.head = 0;
+    this.count = 0;
+    this.w = 0; this.h = 0; this.dpr = 1;
+    this.hover = null; // {x, y} in CSS px or null
+    this.legendBoxes = [];
+    this.dirty = true;
+    this.raf = 0;
+    this.draw = this.draw.bind(this);
+
+    this.resizeObs = new ResizeObserver(() => this.resize());
+    this.resizeObs.observe(canvas);
+    canvas.addEventListener("pointermove", (e) => {
+      const r = canvas.getBoundingClientRect();
+      this.hover = this.hover || { x: 0, y: 0 };
+      this.hover.x = e.clientX - r.left; this.hover.y = e.clientY - r.top;
+      this.invalidate();
+    });
+    canvas.addEventListener("pointerleave", () => { this.hover = null; this.invalidate(); });
+    canvas.addEventListener("click", (e) => {
+      const r = canvas.getBoundingClientRect();
+      const x = e.clientX - r.left, y = e.clientY - r.top;
+      for (const b of this.legendBoxes) {
+        if (x >= b.x && x <= b.x + b.w && y >= b.y && y <= b.y + b.h) {
+          b.series.visible = !b.series.visible; this.invalidate(); return;
+        }
+      }
+    });
+    this.resize();
+  }
+
+  resize() {
+    const dpr = window.devicePixelRatio || 1;
+    const w = this.canvas.clientWidth, h = this.canvas.clientHeight;
+    if (w === 0 || h === 0) return;
+    if (w !== this.w || h !== this.h || dpr !== this.dpr) {
+      this.w = w; this.h = h; this.dpr = dpr;
+      this.canvas.width = Math.round(w * dpr);
+      this.canvas.height = Math.round(h * dpr);
+      this.invalidate();
+    }
+  }
+
+  invalidate() {
+    this.dirty = true;
+    if (!this.raf) this.raf = requestAnimationFrame(this.draw);
+  }
+
+  /** Physical index of logical sample i (0 = oldest). */
+  idx(i) { return (this.head - this.count + i + this.capacity) % this.capacity; }
+
+  clear() { this.head = 0; this.count = 0; this.invalidate(); }
+
+  lastT() { return this.count ? this.t[this.idx(this.count - 1)] : 0; }
+
+  drawLegend(ctx, x0, y0) {
+    ctx.font = FONT;
+    ctx.textBaseline = "middle";
+    this.legendBoxes.length = 0;
+    let x = x0;
+    for (const s of this.series) {
+      const label = s.name;
+      const tw = ctx.measureText(label).width;
+      if (x + tw + 26 > this.w - 4 && x > x0) break;
+      ctx.globalAlpha = s.visible ? 1 : 0.35;
+      ctx.strokeStyle = s.color; ctx.lineWidth = Math.max(2, s.width);
+      ctx.setLineDash(s.dash || []);
+      ctx.beginPath(); ctx.moveTo(x, y0); ctx.lineTo(x + 18, y0); ctx.stroke();
+      ctx.setLineDash([]);
+      ctx.fillStyle = AXIS; ctx.fillText(label, x + 22, y0);
+      ctx.globalAlpha = 1;
+      this.legendBoxes.push({ x, y: y0 - 8, w: tw + 22, h: 16, series: s });
+      x += tw + 38;
+    }
+  }
+
+  /** Hover read-out box at the cursor, lines[0] is the title; colors[i] a swatch or null. */
+  drawReadout(ctx, px, py, lines, colors, n) {
+    ctx.font = FONT;
+    let tw = 0;
+    for (let i = 0; i < n; i++) tw = Math.max(tw, ctx.measureText(lines[i]).width);
+    const bw = tw + 28, bh = 18 * n + 8;
+    let bx = px + 14, by = py + 10;
+    if (bx + bw > this.w - 2) bx = px - 14 - bw;
+    if (by + bh > this.h - 2) by = this.h - 2 - bh;
+    if (bx < 2) bx = 2;
+    if (by < 2) by = 2;
+    ctx.fillStyle = "rgba(255,255,255,0.95)";
+    ctx.strokeStyle = "#9aa5b1"; ctx.lineWidth = 1;
+    ctx.fillRect(bx, by, bw, bh); ctx.strokeRect(bx + 0.5, by + 0.5, bw - 1, bh - 1);
+    ctx.textBaseline = "middle";
+    for (let i = 0; i < n; i++) {
+      const y = by + 13 + 18 * i;
+      if (colors[i]) { ctx.fillStyle = colors[i]; ctx.fillRect(bx + 8, y - 4, 10, 8); }
+      ctx.fillStyle = AXIS;
+      ctx.fillText(lines[i], bx + 22, y);
+    }
+  }
+
+  begin() {
+    this.raf = 0;
+    if (!this.dirty || this.w === 0) return null;
+    this.dirty = false;
+    const ctx = this.ctx;
+    ctx.setTransform(this.dpr, 0, 0, this.dpr, 0, 0);
+    ctx.clearRect(0, 0, this.w, this.h);
+    return ctx;
+  }
+}
+
+/**
+ * Strip chart: several series sharing one sim-time ring buffer.
+ * opts: {series:[{name,key,color,scale,dash,width}], xLabel, yLabel, unit, window [s], capacity, minSpan}
+ */
+export class StripChart extends CanvasChart {
+  constructor(canvas, opts) {
+    super(canvas, opts);
+    this.window = opts.window || 20;
+    this.vals = this.series.map(() => new Float64Array(this.capacity));
+    this.band = null;      // half-width in display units, drawn as ±band around 0
+    this.markers = [];     // [{t, label, color}]
+    this.colMin = null; this.colMax = null;
+    this.readLines = new Array(this.series.length + 1);
+    this.readColors = new Array(this.series.length + 1);
+  }
+
+  /** Append samples i0..i1-1 of a columnar frame; `cols.t` is the sim time. */
+  appendFrame(cols, i0, i1) {
+    const tcol = cols.t;
+    if (!tcol) return;
+    const cap = this.capacity;
+    for (let i = i0; i < i1; i++) {
+      const h = this.head;
+      this.t[h] = tcol[i];
+      for (let s = 0; s < this.series.length; s++) {
+        const ser = this.series[s];
+        const col = cols[ser.key];
+        const v = col ? col[i] : NaN;
+        this.vals[s][h] = (v === null || v === undefined) ? NaN : v * ser.scale;
+      }
+      this.head = (h + 1) % cap;
+      if (this.count < cap) this.count++;
+    }
+    this.invalidate();
+  }
+
+  setBand(half) { if (half !== this.band) { this.band = half; this.invalidate(); } }
+  setMarkers(list) { this.markers = list; this.invalidate(); }
+
+  /** Logical index of the first sample with t >= t0 (binary search; t is monotonic within a run). */
+  lowerBound(t0) {
+    let lo = 0, hi = this.count;
+    while (lo < hi) {
+      const mid = (lo + hi) >> 1;
+      if (this.t[this.idx(mid)] < t0) lo = mid + 1; else hi = mid;
+    }
+    return lo;
+  }
+
+  draw() {
+    const ctx = this.begin();
+    if (!ctx) return;
+    const W = this.w, H = this.h;
+    const L = 62, R = 14, T = 30, B = 40;
+    const pw = Math.max(10, W - L - R), ph = Math.max(10, H - T - B);
+
+    const tLast = this.lastT();
+    const x1 = Math.max(this.window, tLast), x0 = x1 - this.window;
+    const i0 = this.count ? Math.max(0, this.lowerBound(x0) - 1) : 0;
+
+    // y range over the visible window
+    let ymin = Infinity, ymax = -Infinity;
+    for (let s = 0; s < this.series.length; s++) {
+      if (!this.series[s].visible) continue;
+      const v = this.vals[s];
+      for (let i = i0; i < this.count; i++) {
+        const y = v[this.idx(i)];
+        if (y < ymin) ymin = y;
+        if (y > ymax) ymax = y;
+      }
+    }
+    if (this.band !== null && Number.isFinite(this.band)) {
+      ymin = Math.min(ymin, -this.band); ymax = Math.max(ymax, this.band);
+    }
+    if (!Number.isFinite(ymin) || !Number.isFinite(ymax)) { ymin = -1; ymax = 1; }
+    const minSpan = this.opts.minSpan || 1e-6;
+    if (ymax - ymin < minSpan) { const c = (ymax + ymin) / 2; ymin = c - minSpan / 2; ymax = c + minSpan / 2; }
+    const pad = (ymax - ymin) * 0.08;
+    ymin -= pad; ymax += pad;
+    const ystep = niceStep(ymax - ymin, Math.max(2, Math.floor(ph / 40)));
+    ymin = Math.floor(ymin / ystep) * ystep; ymax = Math.ceil(ymax / ystep) * ystep;
+
+    const sx = pw / (x1 - x0), sy = ph / (ymax - ymin);
+    const X = (t) => L + (t - x0) * sx;
+    const Y = (v) => T + ph - (v - ymin) * sy;
+
+    // grid + ticks
+    ctx.font = FONT_SMALL; ctx.lineWidth = 1;
+    ctx.fillStyle = MUTED; ctx.strokeStyle = GRID;
+    ctx.textAlign = "right"; ctx.textBaseline = "middle";
+    const yd = decimalsFor(ystep);
+    for (let v = ymin; v <= ymax + ystep * 0.5; v += ystep) {
+      const y = Math.round(Y(v)) + 0.5;
+      ctx.beginPath(); ctx.moveTo(L, y); ctx.lineTo(L + pw, y); ctx.stroke();
+      ctx.fillText((Math.abs(v) < ystep * 1e-6 ? 0 : v).toFixed(yd), L - 6, y);
+    }
+    const xstep = niceStep(x1 - x0, Math.max(2, Math.floor(pw / 70)));
+    const xd = decimalsFor(xstep);
+    ctx.textAlign = "center"; ctx.textBaseline = "top";
+    for (let t = Math.ceil(x0 / xstep) * xstep; t <= x1 + 1e-9; t += xstep) {
+      const x = Math.round(X(t)) + 0.5;
+      ctx.beginPath(); ctx.moveTo(x, T); ctx.lineTo(x, T + ph); ctx.stroke();
+      ctx.fillText(t.toFixed(xd), x, T + ph + 5);
+    }
+    // zero line
+    if (ymin < 0 && ymax > 0) {
+      ctx.strokeStyle = "#c1c9d2"; const y = Math.round(Y(0)) + 0.5;
+      ctx.beginPath(); ctx.moveTo(L, y); ctx.lineTo(L + pw, y); ctx.stroke();
+    }
+    // axis titles
+    ctx.fillStyle = AXIS; ctx.font = FONT;
+    ctx.textAlign = "center"; ctx.textBaseline = "bottom";
+    ctx.fillText(this.opts.xLabel || "sim time t [s]", L + pw / 2, H - 3);
+    ctx.save(); ctx.translate(13, T + ph / 2); ctx.rotate(-Math.PI / 2);
+    ctx.textBaseline = "middle"; ctx.fillText(this.opts.yLabel || "", 0, 0); ctx.restore();
+
+    ctx.save();
+    ctx.beginPath(); ctx.rect(L, T, pw, ph); ctx.clip();
+    // settling band
+    if (this.band !== null && Number.isFinite(this.band) && this.band > 0) {
+      ctx.fillStyle = "rgba(46, 160, 67, 0.13)";
+      const yt = Y(this.band), yb = Y(-this.band);
+      ctx.fillRect(L, yt, pw, yb - yt);
+      ctx.strokeStyle = "rgba(46, 160, 67, 0.55)"; ctx.setLineDash([4, 3]);
+      ctx.beginPath(); ctx.moveTo(L, yt); ctx.lineTo(L + pw, yt); ctx.moveTo(L, yb); ctx.lineTo(L + pw, yb); ctx.stroke();
+      ctx.setLineDash([]);
+    }
+    // series, min/max per pixel column
+    for (let s = this.series.length - 1; s >= 0; s--) {
+      const ser = this.series[s];
+      if (!ser.visible) continue;
+      const v = this.vals[s];
+      ctx.strokeStyle = ser.color; ctx.lineWidth = ser.width; ctx.setLineDash(ser.dash || []);
+      ctx.lineJoin = "round";
+      ctx.beginPath();
+      let col = -1e9, cmin = 0, cmax = 0, clast = 0, started = false;
+      for (let i = i0; i < this.count; i++) {
+        const k = this.idx(i);
+        const y = v[k];
+        if (!Number.isFinite(y)) continue;
+        const c = Math.floor(X(this.t[k]));
+        if (c !== col) {
+          if (started) { ctx.lineTo(col, Y(cmin)); ctx.lineTo(col, Y(cmax)); ctx.lineTo(col, Y(clast)); }
+          col = c; cmin = cmax = clast = y;
+          if (!started) { ctx.moveTo(c, Y(y)); started = true; } else ctx.lineTo(c, Y(y));
+        } else {
+          if (y < cmin) cmin = y;
+          if (y > cmax) cmax = y;
+          clast = y;
+        }
+      }
+      if (started) { ctx.lineTo(col, Y(cmin)); ctx.lineTo(col, Y(cmax)); ctx.lineTo(col, Y(clast)); }
+      ctx.stroke();
+      ctx.setLineDash([]);
+    }
+    ctx.restore();
+
+    // vertical markers with labels
+    ctx.font = FONT_SMALL; ctx.textBaseline = "top";
+    let labelRow = 0;
+    for (const m of this.markers) {
+      if (!Number.isFinite(m.t) || m.t < x0 || m.t > x1) continue;
+      const x = Math.round(X(m.t)) + 0.5;
+      ctx.strokeStyle = m.color; ctx.lineWidth = 1.5; ctx.setLineDash([5, 3]);
+      ctx.beginPath(); ctx.moveTo(x, T); ctx.lineTo(x, T + ph); ctx.stroke(); ctx.setLineDash([]);
+      const tw = ctx.measureText(m.label).width;
+      const right = x + 4 + tw < L + pw;
+      const lx = right ? x + 4 : x - 4 - tw, ly = T + 4 + 16 * labelRow++;
+      ctx.fillStyle = "rgba(255,255,255,0.85)"; ctx.fillRect(lx - 2, ly - 1, tw + 4, 15);
+      ctx.fillStyle = m.color; ctx.textAlign = "left"; ctx.fillText(m.label, lx, ly);
+    }
+
+    ctx.strokeStyle = "#9aa5b1"; ctx.lineWidth = 1;
+    ctx.strokeRect(L + 0.5, T + 0.5, pw - 1, ph - 1);
+    ctx.textAlign = "left";
+    this.drawLegend(ctx, L, 14);
+
+    if (this.count === 0) {
+      ctx.fillStyle = MUTED; ctx.font = FONT; ctx.textAlign = "center"; ctx.textBaseline = "middle";
+      ctx.fillText("waiting for samples…", L + pw / 2, T + ph / 2); ctx.textAlign = "left";
+    }
+
+    // hover cursor + read-out
+    const hv = this.hover;
+    if (hv && this.count && hv.x >= L && hv.x <= L + pw && hv.y >= T && hv.y <= T + ph) {
+      const tc = x0 + (hv.x - L) / sx;
+      let i = this.lowerBound(tc);
+      if (i >= this.count) i = this.count - 1;
+      if (i > 0 && Math.abs(this.t[this.idx(i - 1)] - tc) < Math.abs(this.t[this.idx(i)] - tc)) i--;
+      const k = this.idx(i);
+      const x = Math.round(X(this.t[k])) + 0.5;
+      ctx.strokeStyle = "#3e4c59"; ctx.lineWidth = 1;
+      ctx.beginPath(); ctx.moveTo(x, T); ctx.lineTo(x, T + ph); ctx.stroke();
+      const lines = this.readLines, colors = this.readColors;
+      lines[0] = `t = ${this.t[k].toFixed(3)} s`; colors[0] = null;
+      let n = 1;
+      for (let s = 0; s < this.series.length; s++) {
+        const ser = this.series[s];
+        if (!ser.visible) continue;
+        const y = this.vals[s][k];
+        lines[n] = `${ser.name}: ${fmt(y)} ${this.opts.unit || ""}`; colors[n] = ser.color; n++;
+        if (Number.isFinite(y)) {
+          ctx.fillStyle = ser.color; ctx.beginPath(); ctx.arc(x, Y(y), 3, 0, 2 * Math.PI); ctx.fill();
+        }
+      }
+      this.drawReadout(ctx, hv.x, hv.y, lines, colors, n);
+    }
+  }
+}
+
+/**
+ * XY chart with equal aspect ratio: one data trace (x key, y key) plus an optional reference path.
+ * opts: {series:[{name,color}] (0 = data, 1 = reference), xKey, yKey, scale, xLabel, yLabel, unit, capacity}
+ */
+export class XYChart extends CanvasChart {
+  constructor(canvas, opts) {
+    super(canvas, opts);
+    this.xs = new Float64Array(this.capacity);
+    this.ys = new Float64Array(this.capacity);
+    this.ref = null; // Float64Array [x0,y0,x1,y1,...] in display units
+    this.readLines = new Array(4); this.readColors = new Array(4);
+  }
+
+  appendFrame(cols, i0, i1) {
+    const cx = cols[this.opts.xKey], cy = cols[this.opts.yKey], ct = cols.t;
+    if (!cx || !cy || !ct) return;
+    const sc = this.opts.scale || 1;
+    for (let i = i0; i < i1; i++) {
+      const h = this.head;
+      this.t[h] = ct[i]; this.xs[h] = cx[i] * sc; this.ys[h] = cy[i] * sc;
+      this.head = (h + 1) % this.capacity;
+      if (this.count < this.capacity) this.count++;
+    }
+    this.invalidate();
+  }
+
+  setReference(points) { this.ref = points; this.invalidate(); }
+
+  draw() {
+    const ctx = this.begin();
+    if (!ctx) return;
+    const W = this.w, H = this.h;
+    const L = 58, R = 12, T = 30, B = 40;
+    const pw = Math.max(10, W - L - R), ph = Math.max(10, H - T - B);
+    let xmin = Infinity, xmax = -Infinity, ymin = Infinity, ymax = -Infinity;
+    const refOn = this.ref && this.series[1] && this.series[1].visible;
+    if (refOn) {
+      for (let i = 0; i < this.ref.length; i += 2) {
+        const x = this.ref[i], y = this.ref[i + 1];
+        if (x < xmin) xmin = x; if (x > xmax) xmax = x;
+        if (y < ymin) ymin = y; if (y > ymax) ymax = y;
+      }
+    }
+    if (this.series[0].visible) {
+      for (let i = 0; i < this.count; i++) {
+        const k = this.idx(i), x = this.xs[k], y = this.ys[k];
+        if (!Number.isFinite(x) || !Number.isFinite(y)) continue;
+        if (x < xmin) xmin = x; if (x > xmax) xmax = x;
+        if (y < ymin) ymin = y; if (y > ymax) ymax = y;
+      }
+    }
+    if (!Number.isFinite(xmin)) { xmin = 0; xmax = 0.6; ymin = -0.3; ymax = 0.3; }
+    // equal aspect: one scale for both axes, 10 % margin
+    const s = Math.min(pw / Math.max(xmax - xmin, 1e-3), ph / Math.max(ymax - ymin, 1e-3)) / 1.1;
+    const cxm = (xmin + xmax) / 2, cym = (ymin + ymax) / 2;
+    const X = (x) => L + pw / 2 + (x - cxm) * s;
+    const Y = (y) => T + ph / 2 - (y - cym) * s;
+    const vx0 = cxm - pw / 2 / s, vx1 = cxm + pw / 2 / s, vy0 = cym - ph / 2 / s, vy1 = cym + ph / 2 / s;
+
+    const step = niceStep(Math.max(vx1 - vx0, vy1 - vy0), Math.max(3, Math.floor(Math.max(pw, ph) / 60)));
+    const d = decimalsFor(step);
+    ctx.font = FONT_SMALL; ctx.lineWidth = 1; ctx.strokeStyle = GRID; ctx.fillStyle = MUTED;
+    ctx.textAlign = "center"; ctx.textBaseline = "top";
+    for (let x = Math.ceil(vx0 / step) * step; x <= vx1; x += step) {
+      const px = Math.round(X(x)) + 0.5;
+      ctx.beginPath(); ctx.moveTo(px, T); ctx.lineTo(px, T + ph); ctx.stroke();
+      ctx.fillText((Math.abs(x) < step * 1e-6 ? 0 : x).toFixed(d), px, T + ph + 5);
+    }
+    ctx.textAlign = "right"; ctx.textBaseline = "middle";
+    for (let y = Math.ceil(vy0 / step) * step; y <= vy1; y += step) {
+      const py = Math.round(Y(y)) + 0.5;
+      ctx.beginPath(); ctx.moveTo(L, py); ctx.lineTo(L + pw, py); ctx.stroke();
+      ctx.fillText((Math.abs(y) < step * 1e-6 ? 0 : y).toFixed(d), L - 6, py);
+    }
+    ctx.fillStyle = AXIS; ctx.font = FONT; ctx.textAlign = "center"; ctx.textBaseline = "bottom";
+    ctx.fillText(this.opts.xLabel, L + pw / 2, H - 3);
+    ctx.save(); ctx.translate(13, T + ph / 2); ctx.rotate(-Math.PI / 2);
+    ctx.textBaseline = "middle"; ctx.fillText(this.opts.yLabel, 0, 0); ctx.restore();
+
+    ctx.save(); ctx.beginPath(); ctx.rect(L, T, pw, ph); ctx.clip();
+    if (refOn) {
+      const rs = this.series[1];
+      ctx.strokeStyle = rs.color; ctx.lineWidth = rs.width; ctx.setLineDash(rs.dash || []);
+      ctx.beginPath();
+      for (let i = 0; i < this.ref.length; i += 2) {
+        const px = X(this.ref[i]), py = Y(this.ref[i + 1]);
+        if (i === 0) ctx.moveTo(px, py); else ctx.lineTo(px, py);
+      }
+      ctx.stroke(); ctx.setLineDash([]);
+    }
+    if (this.series[0].visible && this.count) {
+      const ds = this.series[0];
+      ctx.strokeStyle = ds.color; ctx.lineWidth = ds.width; ctx.lineJoin = "round";
+      ctx.beginPath();
+      let lx = -1e9, ly = -1e9, started = false;
+      for (let i = 0; i < this.count; i++) {
+        const k = this.idx(i);
+        const px = X(this.xs[k]), py = Y(this.ys[k]);
+        if (!Number.isFinite(px) || !Number.isFinite(py)) continue;
+        if (started && Math.abs(px - lx) < 0.7 && Math.abs(py - ly) < 0.7) continue; // same pixel
+        if (!started) { ctx.moveTo(px, py); started = true; } else ctx.lineTo(px, py);
+        lx = px; ly = py;
+      }
+      ctx.stroke();
+      const k = this.idx(this.count - 1);
+      ctx.fillStyle = ds.color; ctx.beginPath(); ctx.arc(X(this.xs[k]), Y(this.ys[k]), 4, 0, 2 * Math.PI); ctx.fill();
+    }
+    ctx.restore();
+    ctx.strokeStyle = "#9aa5b1"; ctx.strokeRect(L + 0.5, T + 0.5, pw - 1, ph - 1);
+    ctx.textAlign = "left";
+    this.drawLegend(ctx, L, 14);
+
+    const hv = this.hover;
+    if (hv && hv.x >= L && hv.x <= L + pw && hv.y >= T && hv.y <= T + ph) {
+      const lines = this.readLines, colors = this.readColors;
+      const unit = this.opts.unit || "";
+      lines[0] = `cursor (${fmt((hv.x - X(0)) / s, 3)}, ${fmt((Y(0) - hv.y) / s, 3)}) ${unit}`; colors[0] = null;
+      let n = 1;
+      if (this.count) {
+        let best = -1, bd = 400; // nearest sample within 20 px
+        for (let i = 0; i < this.count; i++) {
+          const k = this.idx(i);
+          const dx = X(this.xs[k]) - hv.x, dy = Y(this.ys[k]) - hv.y, dd = dx * dx + dy * dy;
+          if (dd < bd) { bd = dd; best = k; }
+        }
+        if (best >= 0) {
+          lines[n] = `t = ${this.t[best].toFixed(3)} s`; colors[n++] = null;
+          lines[n] = `tip (${fmt(this.xs[best], 4)}, ${fmt(this.ys[best], 4)}) ${unit}`; colors[n++] = this.series[0].color;
+          ctx.strokeStyle = AXIS; ctx.beginPath(); ctx.arc(X(this.xs[best]), Y(this.ys[best]), 5, 0, 2 * Math.PI); ctx.stroke();
+        }
+      }
+      this.drawReadout(ctx, hv.x, hv.y, lines, colors, n);
+    }
+  }
+}

@@ -14,7 +14,11 @@ use crate::sim::PlantParams;
 
 /// Top-level command line.
 #[derive(Debug, Parser)]
-#[command(name = "active-damping", version, about = "Lew & Moon (2001) active damping of a compliant-base 2R arm: live tuning server and headless experiments")]
+#[command(
+    name = "active-damping",
+    version,
+    about = "Lew & Moon (2001) active damping of a compliant-base 2R arm: live tuning server and headless experiments"
+)]
 pub struct Cli {
     /// What to do; without a subcommand the live server starts (`serve`).
     #[command(subcommand)]
@@ -27,8 +31,10 @@ pub enum Command {
     /// Run the live 500 Hz simulation with the dashboard and the HTTP API (default).
     Serve(ServeArgs),
     /// Run one experiment headless, faster than real time; the last stdout line is the metrics JSON.
+    #[command(allow_negative_numbers = true)]
     Simulate(SimulateArgs),
     /// Sweep one parameter over a range in parallel; one metrics JSON line per value, then a summary.
+    #[command(allow_negative_numbers = true)]
     Sweep(SweepArgs),
 }
 
@@ -83,7 +89,10 @@ pub enum OnOff {
 
 fn checked(l: Limit) -> impl Fn(&str) -> Result<f64, String> + Clone {
     move |s: &str| {
-        let v: f64 = s.trim().parse().map_err(|_| format!("not a number; allowed: {}", l.allowed()))?;
+        let v: f64 = s
+            .trim()
+            .parse()
+            .map_err(|_| format!("not a number; allowed: {}", l.allowed()))?;
         l.check(v)
     }
 }
@@ -92,7 +101,10 @@ fn checked_pair(l: Limit) -> impl Fn(&str) -> Result<[f64; 2], String> + Clone {
     move |s: &str| {
         let parts: Vec<&str> = s.split(',').collect();
         if parts.len() != 2 {
-            return Err(format!("expected two comma-separated values A,B with {}", l.allowed()));
+            return Err(format!(
+                "expected two comma-separated values A,B with {}",
+                l.allowed()
+            ));
         }
         let f = checked(l);
         Ok([f(parts[0])?, f(parts[1])?])
@@ -100,7 +112,12 @@ fn checked_pair(l: Limit) -> impl Fn(&str) -> Result<[f64; 2], String> + Clone {
 }
 
 fn checked_order(s: &str) -> Result<usize, String> {
-    let v: usize = s.trim().parse().map_err(|_| format!("not an integer; allowed: {}", limits::FILTER_ORDER.allowed()))?;
+    let v: usize = s.trim().parse().map_err(|_| {
+        format!(
+            "not an integer; allowed: {}",
+            limits::FILTER_ORDER.allowed()
+        )
+    })?;
     limits::FILTER_ORDER.check(v as f64).map(|_| v)
 }
 
@@ -173,7 +190,12 @@ impl ExperimentArgs {
         Experiment {
             trajectory: self.trajectory,
             duration: self.duration,
-            gains: Gains { kp: self.kp, kd: self.kd, kbd: self.kbd, damping: true },
+            gains: Gains {
+                kp: self.kp,
+                kd: self.kd,
+                kbd: self.kbd,
+                damping: true,
+            },
             config: LoopConfig {
                 controller: ControllerConfig {
                     tde: self.tde,
@@ -256,10 +278,10 @@ pub struct SweepArgs {
     #[arg(long, value_enum)]
     pub param: SweepParam,
     /// First value (inside the parameter's range).
-    #[arg(long, allow_negative_numbers = true)]
+    #[arg(long)]
     pub from: f64,
     /// Last value (inside the parameter's range).
-    #[arg(long, allow_negative_numbers = true)]
+    #[arg(long)]
     pub to: f64,
     /// Number of values, 1 ≤ steps ≤ 10000.
     #[arg(long, value_parser = clap::value_parser!(u32).range(1..=10000))]
@@ -284,6 +306,8 @@ impl SweepArgs {
         if n == 1 {
             return vec![self.from];
         }
-        (0..n).map(|i| self.from + (self.to - self.from) * i as f64 / (n - 1) as f64).collect()
+        (0..n)
+            .map(|i| self.from + (self.to - self.from) * i as f64 / (n - 1) as f64)
+            .collect()
     }
 }

@@ -34,7 +34,11 @@ pub struct LoopConfig {
 
 impl Default for LoopConfig {
     fn default() -> Self {
-        Self { controller: ControllerConfig::default(), quantize: true, plant: PlantParams::default() }
+        Self {
+            controller: ControllerConfig::default(),
+            quantize: true,
+            plant: PlantParams::default(),
+        }
     }
 }
 
@@ -161,13 +165,23 @@ impl ClosedLoop {
     /// experiment of the spec). `config` must be validated.
     pub fn new(config: LoopConfig, kind: TrajectoryKind) -> Self {
         let main = Trajectory::of_kind(kind, [config.plant.l1, config.plant.l2]);
-        let motion = Motion { kind: Some(kind), start_tick: 0, transfer: None, main };
+        let motion = Motion {
+            kind: Some(kind),
+            start_tick: 0,
+            transfer: None,
+            main,
+        };
         Self::at_rest(config, motion)
     }
 
     /// A loop at rest holding `q` [rad].
     pub fn holding(config: LoopConfig, q: [f64; 2]) -> Self {
-        let motion = Motion { kind: None, start_tick: 0, transfer: None, main: Trajectory::Hold { q } };
+        let motion = Motion {
+            kind: None,
+            start_tick: 0,
+            transfer: None,
+            main: Trajectory::Hold { q },
+        };
         Self::at_rest(config, motion)
     }
 
@@ -244,13 +258,26 @@ impl ClosedLoop {
             // alternate and each one is the same kind of experiment.
             let back = (hold[0] - 1.0).abs() < 1e-6 && (hold[1] - 1.0).abs() < 1e-6;
             if back {
-                main = Trajectory::Cubic { q0: [1.0, 1.0], qf: [0.0, 0.0], tf: crate::control::CUBIC_DURATION };
+                main = Trajectory::Cubic {
+                    q0: [1.0, 1.0],
+                    qf: [0.0, 0.0],
+                    tf: crate::control::CUBIC_DURATION,
+                };
             }
         }
         let start = main.eval(0.0).q;
         let far = (start[0] - hold[0]).abs().max((start[1] - hold[1]).abs()) > 1e-6;
-        let transfer = far.then_some(Trajectory::Cubic { q0: hold, qf: start, tf: TRANSFER_DURATION });
-        self.motion = Motion { kind: Some(kind), start_tick: self.tick, transfer, main };
+        let transfer = far.then_some(Trajectory::Cubic {
+            q0: hold,
+            qf: start,
+            tf: TRANSFER_DURATION,
+        });
+        self.motion = Motion {
+            kind: Some(kind),
+            start_tick: self.tick,
+            transfer,
+            main,
+        };
         self.motion
     }
 
@@ -327,11 +354,25 @@ mod tests {
 
     #[test]
     fn first_row_is_at_rest_at_q_d0() {
-        let mut cl = ClosedLoop::new(LoopConfig::default(), TrajectoryKind::Circle);
+        let exact = LoopConfig {
+            quantize: false,
+            ..Default::default()
+        };
+        let mut cl = ClosedLoop::new(exact, TrajectoryKind::Circle);
         let s = cl.tick(&Gains::default());
         assert_eq!(s.q, s.q_d);
         assert_eq!(s.y, 0.0);
         assert_eq!(s.tau, [0.0, 0.0]);
+        // Quantised, the first reading is off by up to half a count: a tiny torque, no more.
+        let mut cl = ClosedLoop::new(LoopConfig::default(), TrajectoryKind::Circle);
+        let s = cl.tick(&Gains::default());
+        assert!(
+            s.tau
+                .iter()
+                .all(|t| t.abs() < 30.0 * crate::control::JOINT_QUANTUM),
+            "{:?}",
+            s.tau
+        );
     }
 
     #[test]
@@ -356,11 +397,20 @@ mod tests {
         let mut s = PlantState::at_rest([0.0, 0.0]);
         assert_eq!(check_divergence(&s, [0.0, 0.0]), None);
         assert_eq!(check_divergence(&s, [51.0, 0.0]), Some(Divergence::Torque));
-        assert_eq!(check_divergence(&s, [f64::NAN, 0.0]), Some(Divergence::NonFinite));
+        assert_eq!(
+            check_divergence(&s, [f64::NAN, 0.0]),
+            Some(Divergence::NonFinite)
+        );
         s.x[0] = 0.6;
-        assert_eq!(check_divergence(&s, [0.0, 0.0]), Some(Divergence::BaseExcursion));
+        assert_eq!(
+            check_divergence(&s, [0.0, 0.0]),
+            Some(Divergence::BaseExcursion)
+        );
         s.x[0] = 0.0;
         s.v[2] = -101.0;
-        assert_eq!(check_divergence(&s, [0.0, 0.0]), Some(Divergence::JointRate));
+        assert_eq!(
+            check_divergence(&s, [0.0, 0.0]),
+            Some(Divergence::JointRate)
+        );
     }
 }

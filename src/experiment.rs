@@ -22,7 +22,12 @@ pub struct Experiment {
 
 impl Default for Experiment {
     fn default() -> Self {
-        Self { trajectory: TrajectoryKind::Cubic, duration: 30.0, gains: Gains::default(), config: LoopConfig::default() }
+        Self {
+            trajectory: TrajectoryKind::Cubic,
+            duration: 30.0,
+            gains: Gains::default(),
+            config: LoopConfig::default(),
+        }
     }
 }
 
@@ -78,7 +83,11 @@ impl Experiment {
             duration_s: self.duration,
             kp: self.gains.kp,
             kd: self.gains.kd,
-            kbd: if self.gains.damping { self.gains.kbd } else { 0.0 },
+            kbd: if self.gains.damping {
+                self.gains.kbd
+            } else {
+                0.0
+            },
             quantize: self.config.quantize,
             tde: c.tde,
             damping_sign: c.damping_sign,
@@ -101,7 +110,8 @@ impl Experiment {
     pub fn run(&self, mut on_sample: impl FnMut(&Sample)) -> Report {
         let mut cl = ClosedLoop::new(self.config, self.trajectory);
         let t_m = cl.motion().duration();
-        let mut metrics = MetricsTracker::new(t_m, self.trajectory == TrajectoryKind::Circle, DT);
+        let circle = (self.trajectory == TrajectoryKind::Circle).then_some(0.0);
+        let mut metrics = MetricsTracker::new(t_m, circle, DT);
         for _ in 0..self.rows() {
             let s = cl.tick(&self.gains);
             on_sample(&s);
@@ -111,7 +121,10 @@ impl Experiment {
             }
             metrics.push(&s.metrics_input(0.0));
         }
-        Report { metrics: metrics.report(true), settings: self.echo() }
+        Report {
+            metrics: metrics.report(true),
+            settings: self.echo(),
+        }
     }
 }
 
@@ -124,6 +137,18 @@ pub fn csv_row(s: &Sample, out: &mut String) {
     let _ = write!(
         out,
         "{},{},{},{},{},{},{},{},{},{},{},{},{}",
-        s.t, s.y, s.y_dot, s.q[0], s.q[1], s.q_dot[0], s.q_dot[1], s.tau[0], s.tau[1], s.q_d[0], s.q_d[1], s.tip[0], s.tip[1]
+        s.t,
+        s.y,
+        s.y_dot,
+        s.q[0],
+        s.q[1],
+        s.q_dot[0],
+        s.q_dot[1],
+        s.tau[0],
+        s.tau[1],
+        s.q_d[0],
+        s.q_d[1],
+        s.tip[0],
+        s.tip[1]
     );
 }

@@ -28,7 +28,13 @@ impl Limit {
 
     /// "min ≤ name ≤ max [unit]".
     pub fn allowed(&self) -> String {
-        format!("{} ≤ {} ≤ {} [{}]", fmt_num(self.min), self.name, fmt_num(self.max), self.unit)
+        format!(
+            "{} ≤ {} ≤ {} [{}]",
+            fmt_num(self.min),
+            self.name,
+            fmt_num(self.max),
+            self.unit
+        )
     }
 
     /// Checks `v`; the error message names the field and the range.
@@ -36,7 +42,12 @@ impl Limit {
         if self.contains(v) {
             Ok(v)
         } else {
-            Err(format!("{} must be finite and within {}, got {}", self.name, self.allowed(), v))
+            Err(format!(
+                "{} must be finite and within {}, got {}",
+                self.name,
+                self.allowed(),
+                v
+            ))
         }
     }
 }
@@ -48,8 +59,14 @@ fn fmt_num(v: f64) -> String {
 macro_rules! limit {
     ($id:ident, $name:literal, $min:expr, $max:expr, $unit:literal, $paper:expr, $step:expr) => {
         #[doc = concat!("Range of `", $name, "` [", $unit, "].")]
-        pub const $id: Limit =
-            Limit { name: $name, min: $min, max: $max, unit: $unit, paper: $paper, step: $step };
+        pub const $id: Limit = Limit {
+            name: $name,
+            min: $min,
+            max: $max,
+            unit: $unit,
+            paper: $paper,
+            step: $step,
+        };
     };
 }
 
@@ -60,9 +77,25 @@ limit!(FILTER_HZ, "filter_hz", 0.5, 100.0, "Hz", 4.0, 0.1);
 limit!(FILTER_ORDER, "filter_order", 1.0, 8.0, "-", 3.0, 1.0);
 limit!(MHAT, "mhat", 1e-4, 1.0, "kg m^2", 0.028, 0.0005);
 limit!(TORQUE_LIMIT, "torque_limit", 0.01, 50.0, "N m", 1.0, 0.01);
-limit!(BASE_STIFFNESS, "base_stiffness", 1.0, 10000.0, "N/m", 38.67, 0.1);
+limit!(
+    BASE_STIFFNESS,
+    "base_stiffness",
+    1.0,
+    10000.0,
+    "N/m",
+    38.67,
+    0.1
+);
 limit!(BASE_MASS, "base_mass", 0.1, 100.0, "kg", 4.0, 0.1);
-limit!(BASE_DAMPING, "base_damping", 0.0, 1000.0, "N s/m", 1.35, 0.01);
+limit!(
+    BASE_DAMPING,
+    "base_damping",
+    0.0,
+    1000.0,
+    "N s/m",
+    1.35,
+    0.01
+);
 limit!(FRICTION_SCALE, "friction_scale", 0.0, 10.0, "-", 1.0, 0.05);
 limit!(DURATION, "duration", 0.002, 3600.0, "s", 30.0, 1.0);
 limit!(IMPULSE, "impulse_ns", -5.0, 5.0, "N s", 0.05, 0.01);
@@ -71,8 +104,16 @@ limit!(STEP_TICKS, "ticks", 1.0, 5000.0, "-", 1.0, 1.0);
 /// Every gain limit, for `GET /api/limits`.
 pub const GAINS: [Limit; 3] = [KP, KD, KBD];
 /// Every numeric config limit, for `GET /api/limits`.
-pub const CONFIG: [Limit; 8] =
-    [FILTER_HZ, FILTER_ORDER, MHAT, TORQUE_LIMIT, BASE_STIFFNESS, BASE_MASS, BASE_DAMPING, FRICTION_SCALE];
+pub const CONFIG: [Limit; 8] = [
+    FILTER_HZ,
+    FILTER_ORDER,
+    MHAT,
+    TORQUE_LIMIT,
+    BASE_STIFFNESS,
+    BASE_MASS,
+    BASE_DAMPING,
+    FRICTION_SCALE,
+];
 
 #[cfg(test)]
 mod tests {

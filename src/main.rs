@@ -30,7 +30,8 @@ fn simulate(args: SimulateArgs) -> anyhow::Result<()> {
     let exp = args.experiment.experiment();
     let mut csv = match &args.csv {
         Some(path) => {
-            let f = std::fs::File::create(path).with_context(|| format!("creating {}", path.display()))?;
+            let f = std::fs::File::create(path)
+                .with_context(|| format!("creating {}", path.display()))?;
             let mut w = BufWriter::new(f);
             writeln!(w, "{CSV_HEADER}")?;
             Some(w)
@@ -38,7 +39,9 @@ fn simulate(args: SimulateArgs) -> anyhow::Result<()> {
         None => None,
     };
     let mut rrd = match &args.rrd {
-        Some(path) => Some(active_damping::server::telemetry::RrdWriter::create(path)?),
+        Some(path) => Some(active_damping::server::telemetry::RrdWriter::create(
+            path, &exp,
+        )?),
         None => None,
     };
     let mut line = String::with_capacity(256);
@@ -62,7 +65,7 @@ fn simulate(args: SimulateArgs) -> anyhow::Result<()> {
         w.flush().context("writing the CSV")?;
     }
     if let Some(r) = rrd {
-        r.finish(&exp)?;
+        r.finish()?;
     }
     if let Some(t) = report.metrics.diverged_at_s {
         eprintln!("run diverged at t = {t:.3} s; metrics below cover the run up to then");
@@ -74,7 +77,10 @@ fn simulate(args: SimulateArgs) -> anyhow::Result<()> {
 fn run_sweep(args: SweepArgs) -> anyhow::Result<()> {
     if let Err((flag, msg)) = args.validate() {
         Cli::command()
-            .error(ErrorKind::ValueValidation, format!("invalid value for '{flag}': {msg}"))
+            .error(
+                ErrorKind::ValueValidation,
+                format!("invalid value for '{flag}': {msg}"),
+            )
             .exit();
     }
     let base = args.experiment.experiment();

@@ -72,6 +72,7 @@ pub struct Metrics {
     /// RMS of the same quantity [m] (circle only).
     pub rms_tip_dev_from_circle_m: Option<f64>,
     /// max |τ| over both joints [N m].
+    #[serde(rename = "max_abs_tau_Nm")]
     pub max_abs_tau_nm: f64,
     /// Fraction of samples the torque limit clipped.
     pub clipped_fraction: f64,
@@ -83,7 +84,7 @@ pub struct Metrics {
 #[derive(Debug, Clone)]
 pub struct MetricsTracker {
     t_motion: f64,
-    circle: bool,
+    circle: Option<f64>,
     dt: f64,
     samples: u64,
     peak: f64,
@@ -105,13 +106,14 @@ pub struct MetricsTracker {
 }
 
 impl MetricsTracker {
-    /// A tracker for a motion that ends at `t_motion` [s] (the spec's t_m); `circle` enables
-    /// the tip-deviation metrics over 0 ≤ t ≤ t_m; `dt` [s] is the sample period.
-    pub fn new(t_motion: f64, circle: bool, dt: f64) -> Self {
+    /// A tracker for a motion that ends at `t_motion` [s] (the spec's t_m). `circle_from`
+    /// [s] enables the tip-deviation metrics over circle_from ≤ t ≤ t_m (0 for a circle run
+    /// from rest; later when a transfer precedes it); `dt` [s] is the sample period.
+    pub fn new(t_motion: f64, circle_from: Option<f64>, dt: f64) -> Self {
         let trace_cap = (TRACE_SECONDS / dt).ceil() as usize;
         Self {
             t_motion,
-            circle,
+            circle: circle_from,
             dt,
             samples: 0,
             peak: 0.0,
@@ -159,7 +161,10 @@ impl MetricsTracker {
             self.sum_e2[j] += e * e;
             self.max_e[j] = self.max_e[j].max(e.abs());
         }
-        if self.circle && s.t <= self.t_motion + 1e-9 {
+        if let Some(from) = self.circle
+            && s.t >= from - 1e-9
+            && s.t <= self.t_motion + 1e-9
+        {
             let dx = s.tip[0] - CIRCLE_CENTRE[0];
             let dy = s.tip[1] - CIRCLE_CENTRE[1];
             let dev = ((dx * dx + dy * dy).sqrt() - CIRCLE_RADIUS).abs();
@@ -202,7 +207,11 @@ impl MetricsTracker {
         Metrics {
             status,
             diverged_at_s: self.diverged_at,
-            settling_time_s: if self.diverged_at.is_some() { None } else { settling },
+            settling_time_s: if self.diverged_at.is_some() {
+                None
+            } else {
+                settling
+            },
             peak_base_excursion_m: self.peak,
             band_m: band,
             rms_base_after_motion_m: (self.n_after > 0)
@@ -211,8 +220,9 @@ impl MetricsTracker {
             max_track_err_rad: self.max_e,
             base_damped_freq_rad_s: freq,
             base_zeta_logdec: zeta,
-            max_tip_dev_from_circle_m: (self.circle && self.tip_n > 0).then_some(self.tip_max),
-            rms_tip_dev_from_circle_m: (self.circle && self.tip_n > 0)
+            max_tip_dev_from_circle_m: (self.circle.is_some() && self.tip_n > 0)
+                .then_some(self.tip_max),
+            rms_tip_dev_from_circle_m: (self.circle.is_some() && self.tip_n > 0)
                 .then(|| (self.tip_sum2 / self.tip_n as f64).sqrt()),
             max_abs_tau_nm: self.max_tau,
             clipped_fraction: self.clipped as f64 / n,
@@ -222,7 +232,9 @@ impl MetricsTracker {
 
     /// Damped frequency and ζ over t_m ≤ t ≤ t_s (or the end) with a Schmitt trigger of ±band.
     fn oscillation(&self, settling: Option<f64>, band: f64) -> (Option<f64>, Option<f64>) {
-        let Some(t0) = self.trace_t0 else { return (None, None) };
+        let Some(t0) = self.trace_t0 else {
+            return (None, None);
+        };
         if band <= 0.0 {
             return (None, None);
         }
@@ -278,8 +290,9 @@ impl MetricsTracker {
         {
             add_lobe(a);
         }
-        let freq = (crossings >= 2)
-            .then(|| 2.0 * std::f64::consts::PI * (crossings - 1) as f64 / (last_cross - first_cross));
+        let freq = (crossings >= 2).then(|| {
+            2.0 * std::f64::consts::PI * (crossings - 1) as f64 / (last_cross - first_cross)
+        });
         let zeta = (lobes >= 2).then(|| {
             let delta = (first_lobe / last_lobe).ln() / (lobes - 1) as f64;
             delta / (4.0 * std::f64::consts::PI * std::f64::consts::PI + delta * delta).sqrt()
@@ -308,14 +321,22 @@ mod tests {
         for k in 0..(seconds / dt) as usize {
             let t = k as f64 * dt;
             // Motion phase (t < 1): ramp up; afterwards a damped sine.
-            let y = if t < 1.0 { 0.01 * t } else { 0.01 * (-zeta * omega * (t - 1.0)).exp() * (wd * (t - 1.0)).cos() };
-            tracker.push(&MetricsInput { t, y, ..Default::default() });
+            let y = if t < 1.0 {
+                0.01 * t
+            } else {
+                0.01 * (-zeta * omega * (t - 1.0)).exp() * (wd * (t - 1.0)).cos()
+            };
+            tracker.push(&MetricsInput {
+                t,
+                y,
+                ..Default::default()
+            });
         }
     }
 
     #[test]
     fn recovers_frequency_and_zeta_of_a_damped_sine() {
-        let mut m = MetricsTracker::new(1.0, false, 0.002);
+        let mut m = MetricsTracker::new(1.0, None, 0.002);
         ringdown(2.85, 0.05, &mut m, 30.0);
         let r = m.report(true);
         let wd = 2.85 * (1.0f64 - 0.0025).sqrt();
@@ -331,13 +352,18 @@ mod tests {
 
     #[test]
     fn incremental_settling_equals_batch_definition() {
-        let mut m = MetricsTracker::new(1.0, false, 0.002);
+        let mut m = MetricsTracker::new(1.0, None, 0.002);
         let mut ys = Vec::new();
         for k in 0..5000 {
             let t = k as f64 * 0.002;
-            let y = (t * 3.0).sin() * (-(t - 2.0).powi(2)).exp() + if k == 4000 { 0.3 } else { 0.0 };
+            let y =
+                (t * 3.0).sin() * (-(t - 2.0).powi(2)).exp() + if k == 4000 { 0.3 } else { 0.0 };
             ys.push(y);
-            m.push(&MetricsInput { t, y, ..Default::default() });
+            m.push(&MetricsInput {
+                t,
+                y,
+                ..Default::default()
+            });
         }
         let peak = ys.iter().fold(0.0f64, |a, y| a.max(y.abs()));
         let last = ys.iter().rposition(|y| y.abs() > 0.05 * peak).unwrap();
@@ -346,9 +372,13 @@ mod tests {
 
     #[test]
     fn not_settled_and_diverged_statuses() {
-        let mut m = MetricsTracker::new(1.0, false, 0.002);
+        let mut m = MetricsTracker::new(1.0, None, 0.002);
         for k in 0..100 {
-            m.push(&MetricsInput { t: k as f64 * 0.002, y: 0.01, ..Default::default() });
+            m.push(&MetricsInput {
+                t: k as f64 * 0.002,
+                y: 0.01,
+                ..Default::default()
+            });
         }
         assert_eq!(m.report(false).status, Status::Running);
         let r = m.report(true);

@@ -34,7 +34,12 @@ pub struct SweepSummary {
 
 /// Runs `base` with each of `values` applied by `apply`, in parallel; `progress` is called
 /// once per finished run (from worker threads). Results come back in sweep order.
-pub fn run<F>(base: &Experiment, values: &[f64], apply: F, progress: impl Fn() + Sync) -> Vec<SweepPoint>
+pub fn run<F>(
+    base: &Experiment,
+    values: &[f64],
+    apply: F,
+    progress: impl Fn() + Sync,
+) -> Vec<SweepPoint>
 where
     F: Fn(&Experiment, f64) -> Experiment + Sync,
 {
@@ -57,7 +62,12 @@ pub fn summarize(points: &[SweepPoint]) -> SweepSummary {
         .min_by(|a, b| a.1.total_cmp(&b.1));
     let limit = points
         .iter()
-        .find(|p| matches!(p.report.metrics.status, Status::Diverged | Status::NotSettled))
+        .find(|p| {
+            matches!(
+                p.report.metrics.status,
+                Status::Diverged | Status::NotSettled
+            )
+        })
         .map(|p| p.value);
     SweepSummary {
         summary: true,

@@ -40,7 +40,12 @@ pub struct Gains {
 
 impl Default for Gains {
     fn default() -> Self {
-        Self { kp: [30.0, 30.0], kd: [0.8, 0.6], kbd: 40.0, damping: true }
+        Self {
+            kp: [30.0, 30.0],
+            kd: [0.8, 0.6],
+            kbd: 40.0,
+            damping: true,
+        }
     }
 }
 
@@ -120,7 +125,11 @@ pub struct ControllerModel {
 
 impl Default for ControllerModel {
     fn default() -> Self {
-        Self { m_yy: 4.756, a1: 0.60 * 0.11375 + 0.156 * 0.285, a2: 0.156 * 0.1425 }
+        Self {
+            m_yy: 4.756,
+            a1: 0.60 * 0.11375 + 0.156 * 0.285,
+            a2: 0.156 * 0.1425,
+        }
     }
 }
 
@@ -166,7 +175,11 @@ impl ControllerConfig {
         if let Some(t) = self.torque_limit
             && !(t.is_finite() && t > 0.0)
         {
-            return Err(ConfigError { field: "torque_limit", value: t, allowed: "finite and > 0 [N m]" });
+            return Err(ConfigError {
+                field: "torque_limit",
+                value: t,
+                allowed: "finite and > 0 [N m]",
+            });
         }
         Ok(())
     }
@@ -226,7 +239,10 @@ impl Controller {
         let my1 = self.model.a1 * c1 + self.model.a2 * c12;
         let my2 = self.model.a2 * c12;
         let h11 = 1.0 / self.model.m_yy;
-        [-h11 * my1 / self.config.mhat[0], -h11 * my2 / self.config.mhat[1]]
+        [
+            -h11 * my1 / self.config.mhat[0],
+            -h11 * my2 / self.config.mhat[1],
+        ]
     }
 
     /// One sample: measurement `m`, reference `r`, `gains`. The sample period is the one the
@@ -249,14 +265,19 @@ impl Controller {
         let kbd = if gains.damping { gains.kbd } else { 0.0 };
         let scale = sigma * kbd * ydot_f / norm2.max(H12_EPSILON * H12_EPSILON);
 
-        let mut out = Output { sigma_h12: norm2.sqrt(), ..Default::default() };
+        let mut out = Output {
+            sigma_h12: norm2.sqrt(),
+            ..Default::default()
+        };
         for j in 0..2 {
             let e = r.q[j] - m.q[j];
             let ed = r.qd[j] - m.qdot[j];
             let u_fast = gains.kp[j] * e + gains.kd[j] * ed + mhat[j] * r.qdd[j];
             let u_slow = h12[j] * scale;
             let n_hat = match c.tde {
-                Tde::Filtered => self.tde_filter[j].filter(self.tau_prev[j] - mhat[j] * m.qddot_raw[j]),
+                Tde::Filtered => {
+                    self.tde_filter[j].filter(self.tau_prev[j] - mhat[j] * m.qddot_raw[j])
+                }
                 Tde::Raw => self.tau_prev[j] - mhat[j] * self.tde_filter[j].filter(m.qddot_raw[j]),
             };
             let mut tau = n_hat + u_fast + u_slow;
@@ -281,7 +302,11 @@ mod tests {
 
     #[test]
     fn h12_at_zero_matches_spec() {
-        let c = Controller::new(ControllerConfig::default(), ControllerModel::default(), 0.002);
+        let c = Controller::new(
+            ControllerConfig::default(),
+            ControllerModel::default(),
+            0.002,
+        );
         let h = c.h12([0.0, 0.0]);
         let norm = (h[0] * h[0] + h[1] * h[1]).sqrt();
         // ε ≈ 4 % of the q = 0 value.
@@ -292,24 +317,50 @@ mod tests {
     #[test]
     fn pseudo_inverse_gives_unit_loop_gain() {
         // H12 · H12⁺ = 1 away from the singularity: u_slow projected by H12 equals σ Kbd ẏ_f.
-        let mut c = Controller::new(ControllerConfig::default(), ControllerModel::default(), 0.002);
+        let mut c = Controller::new(
+            ControllerConfig::default(),
+            ControllerModel::default(),
+            0.002,
+        );
         let q = [0.4, 0.9];
         let h = c.h12(q);
-        let gains = Gains { kp: [0.0; 2], kd: [0.0; 2], kbd: 10.0, damping: true };
-        let m = Measurement { q, ydot_raw: 1.0, ..Default::default() };
-        let r = Reference { q, ..Default::default() };
+        let gains = Gains {
+            kp: [0.0; 2],
+            kd: [0.0; 2],
+            kbd: 10.0,
+            damping: true,
+        };
+        let m = Measurement {
+            q,
+            ydot_raw: 1.0,
+            ..Default::default()
+        };
+        let r = Reference {
+            q,
+            ..Default::default()
+        };
         // Filtered tde with zero history: N̂ = F[0] = 0, so τ = u_slow.
         let out = c.step(&m, &r, &gains);
         let ydot_f = Butterworth::lowpass(3, 4.0, 500.0).b[0];
-        assert_abs_diff_eq!(h[0] * out.tau[0] + h[1] * out.tau[1], 10.0 * ydot_f, epsilon = 1e-12);
+        assert_abs_diff_eq!(
+            h[0] * out.tau[0] + h[1] * out.tau[1],
+            10.0 * ydot_f,
+            epsilon = 1e-12
+        );
     }
 
     #[test]
     fn torque_limit_clips_and_is_remembered() {
-        let cfg = ControllerConfig { torque_limit: Some(0.1), ..Default::default() };
+        let cfg = ControllerConfig {
+            torque_limit: Some(0.1),
+            ..Default::default()
+        };
         let mut c = Controller::new(cfg, ControllerModel::default(), 0.002);
         let m = Measurement::default();
-        let r = Reference { q: [1.0, -1.0], ..Default::default() };
+        let r = Reference {
+            q: [1.0, -1.0],
+            ..Default::default()
+        };
         let out = c.step(&m, &r, &Gains::default());
         assert!(out.clipped);
         assert_eq!(out.tau, [0.1, -0.1]);
@@ -318,13 +369,25 @@ mod tests {
 
     #[test]
     fn validate_rejects_bad_options() {
-        let bad = ControllerConfig { filter_hz: f64::NAN, ..Default::default() };
+        let bad = ControllerConfig {
+            filter_hz: f64::NAN,
+            ..Default::default()
+        };
         assert_eq!(bad.validate(500.0).unwrap_err().field, "filter_hz");
-        let bad = ControllerConfig { filter_order: 0, ..Default::default() };
+        let bad = ControllerConfig {
+            filter_order: 0,
+            ..Default::default()
+        };
         assert_eq!(bad.validate(500.0).unwrap_err().field, "filter_order");
-        let bad = ControllerConfig { mhat: [0.028, -1.0], ..Default::default() };
+        let bad = ControllerConfig {
+            mhat: [0.028, -1.0],
+            ..Default::default()
+        };
         assert_eq!(bad.validate(500.0).unwrap_err().field, "mhat[1]");
-        let bad = ControllerConfig { torque_limit: Some(f64::INFINITY), ..Default::default() };
+        let bad = ControllerConfig {
+            torque_limit: Some(f64::INFINITY),
+            ..Default::default()
+        };
         assert_eq!(bad.validate(500.0).unwrap_err().field, "torque_limit");
         ControllerConfig::default().validate(500.0).unwrap();
     }

@@ -36,7 +36,11 @@ fn quantise(x: f64, quantum: f64) -> f64 {
 impl Sensors {
     /// Sensors at rest: the history is filled with the first reading of `q` [rad], `y` [m].
     pub fn new(quantize: bool, q: [f64; 2], y: f64) -> Self {
-        let mut s = Self { quantize, q_prev: [[0.0; 2]; 2], y_prev: 0.0 };
+        let mut s = Self {
+            quantize,
+            q_prev: [[0.0; 2]; 2],
+            y_prev: 0.0,
+        };
         let (qm, ym) = s.encode(q, y);
         s.q_prev = [qm, qm];
         s.y_prev = ym;
@@ -63,7 +67,12 @@ impl Sensors {
     pub fn read(&mut self, q: [f64; 2], y: f64, dt: f64) -> Measurement {
         let (qm, ym) = self.encode(q, y);
         let [q1, q2] = self.q_prev; // q1 = q_{k−1}, q2 = q_{k−2}
-        let mut m = Measurement { q: qm, y: ym, ydot_raw: (ym - self.y_prev) / dt, ..Default::default() };
+        let mut m = Measurement {
+            q: qm,
+            y: ym,
+            ydot_raw: (ym - self.y_prev) / dt,
+            ..Default::default()
+        };
         for j in 0..2 {
             m.qdot[j] = (qm[j] - q1[j]) / dt;
             m.qddot_raw[j] = (qm[j] - 2.0 * q1[j] + q2[j]) / (dt * dt);

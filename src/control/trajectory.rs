@@ -62,13 +62,21 @@ pub enum Trajectory {
 fn blend(s: f64) -> (f64, f64, f64) {
     // 3s² − 2s³ and its first two derivatives with respect to s.
     let s = s.clamp(0.0, 1.0);
-    (3.0 * s * s - 2.0 * s * s * s, 6.0 * s - 6.0 * s * s, 6.0 - 12.0 * s)
+    (
+        3.0 * s * s - 2.0 * s * s * s,
+        6.0 * s - 6.0 * s * s,
+        6.0 - 12.0 * s,
+    )
 }
 
 impl Trajectory {
     /// The paper's cubic, (0,0) → (1,1) rad in 1 s.
     pub fn paper_cubic() -> Self {
-        Self::Cubic { q0: [0.0, 0.0], qf: [1.0, 1.0], tf: CUBIC_DURATION }
+        Self::Cubic {
+            q0: [0.0, 0.0],
+            qf: [1.0, 1.0],
+            tf: CUBIC_DURATION,
+        }
     }
 
     /// The spec's trajectory of `kind` for links (l1, l2) [m].
@@ -91,7 +99,10 @@ impl Trajectory {
     /// The reference at time `t` [s] from the start.
     pub fn eval(&self, t: f64) -> Reference {
         match *self {
-            Self::Hold { q } => Reference { q, ..Default::default() },
+            Self::Hold { q } => Reference {
+                q,
+                ..Default::default()
+            },
             Self::Cubic { q0, qf, tf } => {
                 let moving = t > 0.0 && t < tf;
                 let (p, v, a) = blend(t / tf);
@@ -118,18 +129,26 @@ pub fn circle_tip(t: f64) -> ([f64; 2], [f64; 2], [f64; 2]) {
     let (p, v, a) = blend(t / tf);
     let two_pi = 2.0 * std::f64::consts::PI;
     let th = -two_pi * p;
-    let (thd, thdd) = if moving { (-two_pi * v / tf, -two_pi * a / (tf * tf)) } else { (0.0, 0.0) };
+    let (thd, thdd) = if moving {
+        (-two_pi * v / tf, -two_pi * a / (tf * tf))
+    } else {
+        (0.0, 0.0)
+    };
     let (s, c) = th.sin_cos();
     let r = CIRCLE_RADIUS;
     let pos = [CIRCLE_CENTRE[0] + r * c, CIRCLE_CENTRE[1] + r * s];
     let vel = [-r * thd * s, r * thd * c];
-    let acc = [-r * thdd * s - r * thd * thd * c, r * thdd * c - r * thd * thd * s];
+    let acc = [
+        -r * thdd * s - r * thd * thd * c,
+        r * thdd * c - r * thd * thd * s,
+    ];
     (pos, vel, acc)
 }
 
 /// Elbow-positive inverse kinematics of the 2R arm: tip `p` [m] → q [rad].
 pub fn inverse_kinematics(p: [f64; 2], l: [f64; 2]) -> [f64; 2] {
-    let c2 = ((p[0] * p[0] + p[1] * p[1] - l[0] * l[0] - l[1] * l[1]) / (2.0 * l[0] * l[1])).clamp(-1.0, 1.0);
+    let c2 = ((p[0] * p[0] + p[1] * p[1] - l[0] * l[0] - l[1] * l[1]) / (2.0 * l[0] * l[1]))
+        .clamp(-1.0, 1.0);
     let q2 = c2.acos();
     let q1 = p[1].atan2(p[0]) - (l[1] * q2.sin()).atan2(l[0] + l[1] * q2.cos());
     [q1, q2]
@@ -149,10 +168,16 @@ fn circle(t: f64, l: [f64; 2]) -> Reference {
     let (s1, c1) = q[0].sin_cos();
     let (s12, c12) = (q[0] + q[1]).sin_cos();
     // J = [[−l1 s1 − l2 s12, −l2 s12], [l1 c1 + l2 c12, l2 c12]], det J = l1 l2 sin q2.
-    let j = [[-l[0] * s1 - l[1] * s12, -l[1] * s12], [l[0] * c1 + l[1] * c12, l[1] * c12]];
+    let j = [
+        [-l[0] * s1 - l[1] * s12, -l[1] * s12],
+        [l[0] * c1 + l[1] * c12, l[1] * c12],
+    ];
     let det = j[0][0] * j[1][1] - j[0][1] * j[1][0];
     let solve = |b: [f64; 2]| {
-        [(j[1][1] * b[0] - j[0][1] * b[1]) / det, (-j[1][0] * b[0] + j[0][0] * b[1]) / det]
+        [
+            (j[1][1] * b[0] - j[0][1] * b[1]) / det,
+            (-j[1][0] * b[0] + j[0][0] * b[1]) / det,
+        ]
     };
     let qd = solve(pd);
     let w1 = qd[0];

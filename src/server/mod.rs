@@ -1,8 +1,231 @@
-//! The live server (placeholder until the server lands).
+//! The live server: owns the threads, channels and I/O around the pure closed loop.
+//!
+//! | channel | from → to | kind | when full |
+//! |---|---|---|---|
+//! | settings (`watch<Settings>`) | HTTP handlers → loop thread | last value wins | n/a: slider spam collapses |
+//! | commands (`mpsc`, 64) | HTTP handlers → loop thread | bounded, `try_recv` in the loop | handler answers 503 |
+//! | command replies (`oneshot`) | loop thread → handler | one value | n/a |
+//! | samples (`rtrb`, 8192 ≈ 16 s) | loop thread → hub task | lock-free SPSC ring | sample dropped and counted |
+//! | events (`rtrb`, 1024) | loop thread → hub task | lock-free SPSC ring | event dropped and counted |
+//! | frames (`broadcast`, 512) | hub task → WebSocket clients | serialised once, fan-out | a lagging client skips ahead and is told how many samples it missed |
+//! | batches (`sync_channel`, 64) | hub task → Rerun thread | bounded, `try_send` | batch dropped and counted |
+//! | shutdown (`watch<bool>`) | main → hub, clients | flag | n/a |
+//!
+//! The loop thread touches only its own receivers/producers and the atomics in
+//! [`rt::Shared`]; the hub's mutex is shared by async tasks only, and is never held across I/O.
 
+pub mod api;
+pub mod hub;
+pub mod protocol;
+pub mod rt;
 pub mod telemetry;
 
-/// Runs the live server.
-pub fn main(_args: crate::cli::ServeArgs) -> anyhow::Result<()> {
-    anyhow::bail!("the live server is not built yet")
+use std::future::Future;
+use std::net::{IpAddr, SocketAddr};
+use std::sync::Arc;
+use std::sync::atomic::Ordering;
+use std::time::Duration;
+
+use anyhow::Context;
+use tokio::net::TcpListener;
+use tokio::sync::{mpsc, watch};
+
+use crate::cli::ServeArgs;
+use api::{AppState, RerunInfo};
+use protocol::Settings;
+
+/// Server options beyond the listener.
+#[derive(Debug, Clone, Default)]
+pub struct ServerOptions {
+    /// Bearer token for mutating requests.
+    pub token: Option<String>,
+    /// Rerun configuration.
+    pub rerun: telemetry::RerunOptions,
+    /// Initial settings.
+    pub settings: Settings,
+}
+
+/// Runs the server on `listener` until `shutdown` resolves: stop accepting, close the streams,
+/// stop and join the loop thread, flush the Rerun sink, return.
+pub async fn run(
+    listener: TcpListener,
+    opts: ServerOptions,
+    shutdown: impl Future<Output = ()> + Send + 'static,
+) -> anyhow::Result<()> {
+    let (settings_tx, settings_rx) = watch::channel(opts.settings);
+    let (cmd_tx, cmd_rx) = mpsc::channel(rt::COMMAND_QUEUE);
+    let (sample_tx, sample_rx) = rtrb::RingBuffer::new(rt::SAMPLE_RING);
+    let (event_tx, event_rx) = rtrb::RingBuffer::new(rt::EVENT_RING);
+    let (stop_tx, stop_rx) = watch::channel(false);
+    let shared = Arc::new(rt::Shared::default());
+    let hub = hub::Hub::new();
+
+    let sink = telemetry::start(&opts.rerun).context("starting the Rerun sink")?;
+    let rerun_info = sink.as_ref().map_or_else(
+        || RerunInfo {
+            mode: "off".into(),
+            ..Default::default()
+        },
+        |s| s.info.clone(),
+    );
+
+    let loop_thread = rt::spawn(rt::Parts {
+        settings: settings_rx,
+        commands: cmd_rx,
+        samples: sample_tx,
+        events: event_tx,
+        shared: shared.clone(),
+    })
+    .context("starting the loop thread")?;
+    let hub_task = tokio::spawn(hub::run(
+        hub.clone(),
+        shared.clone(),
+        sample_rx,
+        event_rx,
+        sink.as_ref().map(|s| s.batches.clone()),
+        stop_rx.clone(),
+    ));
+
+    let state = AppState {
+        settings: settings_tx,
+        commands: cmd_tx,
+        hub,
+        shared: shared.clone(),
+        token: opts.token.map(Into::into),
+        shutdown: stop_rx,
+        rerun: Arc::new(rerun_info),
+    };
+    let app = api::app(state);
+    let stop_for_server = stop_tx.clone();
+    let served = axum::serve(
+        listener,
+        app.into_make_service_with_connect_info::<SocketAddr>(),
+    )
+    .with_graceful_shutdown(async move {
+        shutdown.await;
+        let _ = stop_for_server.send(true);
+    })
+    .await;
+    let _ = stop_tx.send(true);
+    shared.stop.store(true, Ordering::Relaxed);
+    let _ = tokio::task::spawn_blocking(move || loop_thread.join()).await;
+    let _ = hub_task.await;
+    if let Some(s) = sink {
+        tokio::task::spawn_blocking(move || s.finish())
+            .await
+            .context("joining the Rerun sink")?;
+    }
+    served.context("serving HTTP")
+}
+
+fn random_token() -> String {
+    use std::hash::{BuildHasher, Hasher};
+    // RandomState is seeded from the OS; two of them give 128 unpredictable bits.
+    let mut out = String::new();
+    for _ in 0..2 {
+        let mut h = std::collections::hash_map::RandomState::new().build_hasher();
+        h.write_u128(
+            std::time::SystemTime::now()
+                .duration_since(std::time::UNIX_EPOCH)
+                .map_or(0, |d| d.as_nanos()),
+        );
+        out.push_str(&format!("{:016x}", h.finish()));
+    }
+    out
+}
+
+async fn shutdown_signal() {
+    let ctrl_c = async {
+        let _ = tokio::signal::ctrl_c().await;
+    };
+    #[cfg(unix)]
+    let term = async {
+        match tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate()) {
+            Ok(mut s) => {
+                s.recv().await;
+            }
+            Err(_) => std::future::pending::<()>().await,
+        }
+    };
+    #[cfg(not(unix))]
+    let term = std::future::pending::<()>();
+    tokio::select! {
+        _ = ctrl_c => {},
+        _ = term => {},
+    }
+    tracing::info!("shutting down");
+}
+
+/// `active-damping serve`: bind, print the URLs, serve until Ctrl-C or SIGTERM.
+pub fn main(args: ServeArgs) -> anyhow::Result<()> {
+    tracing_subscriber::fmt()
+        .with_env_filter(
+            tracing_subscriber::EnvFilter::try_from_default_env()
+                .unwrap_or_else(|_| "info,tower_http=warn".into()),
+        )
+        .with_writer(std::io::stderr)
+        .init();
+    let rerun = telemetry::RerunOptions::parse(&args).map_err(|e| anyhow::anyhow!(e))?;
+    let token = match (&args.token, args.bind.is_loopback()) {
+        (Some(t), _) => Some(t.clone()),
+        (None, true) => None,
+        (None, false) => {
+            let t = random_token();
+            println!(
+                "Binding to {} (not loopback): mutating requests need 'Authorization: Bearer {t}'",
+                args.bind
+            );
+            Some(t)
+        }
+    };
+    let runtime = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .enable_all()
+        .build()
+        .context("starting the async runtime")?;
+    runtime.block_on(async move {
+        let listener = TcpListener::bind(SocketAddr::new(args.bind, args.port))
+            .await
+            .with_context(|| format!("binding {}:{}", args.bind, args.port))?;
+        let addr = listener.local_addr()?;
+        let shown: IpAddr = if addr.ip().is_unspecified() {
+            IpAddr::from([127, 0, 0, 1])
+        } else {
+            addr.ip()
+        };
+        let query = token
+            .as_ref()
+            .map_or(String::new(), |t| format!("?token={t}"));
+        println!(
+            "Dashboard: http://{}/{query}",
+            SocketAddr::new(shown, addr.port())
+        );
+        let opts = ServerOptions {
+            token,
+            rerun,
+            settings: Settings::default(),
+        };
+        let (done_tx, done_rx) = tokio::sync::oneshot::channel::<()>();
+        let shutdown = async move {
+            shutdown_signal().await;
+            let _ = done_tx.send(());
+        };
+        let mut server = tokio::spawn(run(listener, opts, shutdown));
+        tokio::select! {
+            // The server stopped on its own: an error at start-up or while serving.
+            r = &mut server => return r?,
+            _ = done_rx => {}
+        }
+        // After the signal, give the orderly shutdown 1.5 s, then exit regardless.
+        match tokio::time::timeout(Duration::from_millis(1500), server).await {
+            Ok(Ok(r)) => r,
+            Ok(Err(e)) => Err(e.into()),
+            Err(_) => {
+                tracing::warn!("shutdown took longer than 1.5 s; exiting anyway");
+                Ok(())
+            }
+        }
+    })?;
+    runtime.shutdown_timeout(Duration::from_millis(200));
+    Ok(())
 }

@@ -39,7 +39,10 @@ pub struct PlantState {
 impl PlantState {
     /// At rest with the base at the spring's neutral position and the arm at `q` [rad].
     pub fn at_rest(q: [f64; 2]) -> Self {
-        Self { x: Vector3::new(0.0, q[0], q[1]), v: Vector3::zeros() }
+        Self {
+            x: Vector3::new(0.0, q[0], q[1]),
+            v: Vector3::zeros(),
+        }
     }
 
     /// Base displacement y [m].
@@ -87,7 +90,11 @@ impl Plant {
             a1: p.m1 * p.lc1 + p.m2 * p.l1,
             a2: p.m2 * p.lc2,
             beta: p.m2 * p.l1 * p.lc2,
-            a11: p.i1 + p.m1 * p.lc1 * p.lc1 + p.i2 + p.m2 * (p.l1 * p.l1 + p.lc2 * p.lc2) + armature,
+            a11: p.i1
+                + p.m1 * p.lc1 * p.lc1
+                + p.i2
+                + p.m2 * (p.l1 * p.l1 + p.lc2 * p.lc2)
+                + armature,
             a12: p.i2 + p.m2 * p.lc2 * p.lc2,
             a22: p.i2 + p.m2 * p.lc2 * p.lc2 + armature,
         }
@@ -226,8 +233,10 @@ mod tests {
         let n = 25;
         for i in 0..n {
             for j in 0..n {
-                let q1 = -std::f64::consts::PI + 2.0 * std::f64::consts::PI * i as f64 / (n - 1) as f64;
-                let q2 = -std::f64::consts::PI + 2.0 * std::f64::consts::PI * j as f64 / (n - 1) as f64;
+                let q1 =
+                    -std::f64::consts::PI + 2.0 * std::f64::consts::PI * i as f64 / (n - 1) as f64;
+                let q2 =
+                    -std::f64::consts::PI + 2.0 * std::f64::consts::PI * j as f64 / (n - 1) as f64;
                 let m = p.mass_matrix([q1, q2]);
                 assert_eq!(m, m.transpose());
                 let eig = m.symmetric_eigenvalues();
@@ -257,7 +266,10 @@ mod tests {
         // A stiff joint servo holds q ≈ const, so the spring carries the whole moving mass M_yy.
         let params = PlantParams::default().frictionless();
         let p = Plant::new(params);
-        let mut s = PlantState { x: Vector3::new(0.01, 0.0, 0.0), v: Vector3::zeros() };
+        let mut s = PlantState {
+            x: Vector3::new(0.01, 0.0, 0.0),
+            v: Vector3::zeros(),
+        };
         let dt = 0.002;
         let mut crossings = Vec::new();
         let mut t = 0.0;

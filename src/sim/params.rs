@@ -113,7 +113,11 @@ impl PlantParams {
         ];
         for (name, value) in positive {
             if !(value.is_finite() && value > 0.0) {
-                return Err(ParamError { name, value, allowed: "finite and > 0" });
+                return Err(ParamError {
+                    name,
+                    value,
+                    allowed: "finite and > 0",
+                });
             }
         }
         let non_negative = [
@@ -128,7 +132,11 @@ impl PlantParams {
         ];
         for (name, value) in non_negative {
             if !(value.is_finite() && value >= 0.0) {
-                return Err(ParamError { name, value, allowed: "finite and >= 0" });
+                return Err(ParamError {
+                    name,
+                    value,
+                    allowed: "finite and >= 0",
+                });
             }
         }
         Ok(())
@@ -148,9 +156,15 @@ mod tests {
 
     #[test]
     fn rejects_nan_and_negative() {
-        let p = PlantParams { base_stiffness: f64::NAN, ..Default::default() };
+        let p = PlantParams {
+            base_stiffness: f64::NAN,
+            ..Default::default()
+        };
         assert_eq!(p.validate().unwrap_err().name, "base_stiffness");
-        let p = PlantParams { base_damping: -1.0, ..Default::default() };
+        let p = PlantParams {
+            base_damping: -1.0,
+            ..Default::default()
+        };
         assert_eq!(p.validate().unwrap_err().name, "base_damping");
     }
 }

@@ -33,6 +33,8 @@ const state = {
   metrics: null,
   gotHello: false,
   hashApplied: false,
+  gainsVer: 0,   // bumped on every gains update, so a slow GET can't overwrite a newer value
+  configVer: 0,
 };
 
 // ---------------------------------------------------------------- charts + arm
@@ -68,6 +70,7 @@ const charts = {
     ],
   }),
 };
+const chartList = Object.values(charts);
 const arm = new ArmView($("arm-canvas"));
 
 const circleRef = new Float64Array(2 * 129);
@@ -93,7 +96,7 @@ const markerPool = [
 ];
 
 function clearViews() {
-  for (const c of Object.values(charts)) c.clear();
+  for (const c of chartList) c.clear();
   arm.clear();
   state.clippedSeen = 0; state.samplesSeen = 0;
 }
@@ -137,12 +140,14 @@ function setupGainRanges() {
       m.textContent = text;
       wrap.appendChild(m);
     };
-    const paper = paperValue(lim, c.j ?? 0);
+    const paper = c.field === "kbd" ? state.limits.paper.kbd_paper_literal : paperValue(lim, c.j ?? 0);
     const unit = lim.unit || "";
-    c.slider.title = `${lim.min}…${lim.max} ${unit}${paper !== null ? `, paper ${paper}` : ""}`;
+    c.slider.title = `${lim.min}…${lim.max} ${unit}${typeof paper === "number" ? `, paper ${paper}` : ""}`;
     if (c.field === "kbd") {
-      const def = DEFAULT_GAINS.kbd;
-      const stab = typeof lim.stability_limit === "number" ? lim.stability_limit : STABILITY_LIMIT_KBD;
+      // limits.gains.kbd.paper is the default (≈ the paper's 40 % result); the paper's own 300 comes from the paper block
+      const def = typeof lim.paper === "number" ? lim.paper : DEFAULT_GAINS.kbd;
+      const literal = state.limits.paper.kbd_paper_literal;
+      const stab = stabilityLimit();
       const zone = document.createElement("span");
       zone.className = "unstable-zone";
       zone.style.left = `${((stab - lim.min) / span) * 100}%`;
@@ -151,7 +156,7 @@ function setupGainRanges() {
       wrap.appendChild(zone);
       addMark(def, `default ${def}`, "mark-default");
       addMark(stab, "", "mark-limit");
-      if (paper !== null && paper !== def) addMark(paper, `paper ${paper}`, "mark-paper");
+      if (typeof literal === "number" && literal !== def) addMark(literal, `paper ${literal}`, "mark-paper");
     } else if (paper !== null) {
       addMark(paper, `paper ${paper}`, "mark-paper");
     }
@@ -159,9 +164,21 @@ function setupGainRanges() {
     let dl = document.getElementById(`${c.id}-ticks`);
     if (!dl) { dl = document.createElement("datalist"); dl.id = `${c.id}-ticks`; document.body.appendChild(dl); }
     dl.textContent = "";
-    if (paper !== null) { const o = document.createElement("option"); o.value = paper; o.label = "paper"; dl.appendChild(o); }
+    if (typeof paper === "number") { const o = document.createElement("option"); o.value = paper; o.label = "paper"; dl.appendChild(o); }
     c.slider.setAttribute("list", dl.id);
   }
+}
+
+function stabilityLimit() {
+  const v = state.limits.paper.kbd_stability_limit_approx;
+  return typeof v === "number" ? v : STABILITY_LIMIT_KBD;
+}
+
+function setupRunRanges() {
+  const imp = state.limits.impulse_ns, st = state.limits.step_ticks;
+  const k = $("kick-impulse"), n = $("step-ticks");
+  k.min = imp.min; k.max = imp.max; k.step = imp.step || 0.01;
+  n.min = st.min; n.max = st.max; n.step = st.step || 1;
 }
 
 function applyGains(g) {
@@ -219,7 +236,7 @@ async function flushGains() {
   if (r.ok && r.data) {
     for (const c of ctrls) { c.invalid = false; showError(c.err, c.num, ""); }
     if (hadDamping) showError($("damping-error"), null, "");
-    state.gains = r.data;
+    state.gains = r.data; state.gainsVer++;
     applyGains(state.gains);
     onAccepted();
   } else {
@@ -343,7 +360,7 @@ async function sendConfig(c) {
   const r = await api.patchConfig(body);
   if (r.ok && r.data) {
     c.invalid = false; showError(c.err, c.el, "");
-    state.config = r.data.config || state.config;
+    state.config = r.data.config || state.config; state.configVer++;
     applyConfig(state.config);
     if (r.data.reset) showResetNotice();
     onAccepted();
@@ -532,7 +549,8 @@ function updateWarnings() {
   if (clip === null && state.clippedSeen > 0 && state.samplesSeen > 0) clip = state.clippedSeen / state.samplesSeen;
   if (clip !== null && clip > 0) w.push(`torque limit clipping ${(clip * 100).toFixed(1)} % of samples`);
   const g = state.gains, cfg = state.config;
-  if (g.damping && g.kbd > STABILITY_LIMIT_KBD && cfg.damping_sign !== "paper") w.push(`Kbd = ${g.kbd} 1/s is past the stability limit ≈ ${STABILITY_LIMIT_KBD}: expect a growing oscillation`);
+  const stab = stabilityLimit();
+  if (g.damping && g.kbd > stab && cfg.damping_sign !== "paper") w.push(`Kbd = ${g.kbd} 1/s is past the stability limit ≈ ${stab}: expect a growing oscillation`);
   if (cfg.tde === "raw") w.push("tde = raw (paper literal) is active: expect divergence within ~1 s");
   if (cfg.damping_sign === "paper" && g.damping) w.push("damping_sign = paper is active: active damping removes damping here (unstable past Kbd ≈ 68)");
   if (!g.damping) w.push("active damping is off: the live run equals the baseline, Kbd is ignored");
@@ -559,7 +577,7 @@ function renderMissed() { $("lh-missed").textContent = String(state.missed); }
 // ---------------------------------------------------------------- stream
 function appendRange(cols, i0, i1) {
   if (i1 <= i0) return;
-  for (const c of Object.values(charts)) c.appendFrame(cols, i0, i1);
+  for (const c of chartList) c.appendFrame(cols, i0, i1);
   arm.appendFrame(cols, i0, i1);
 }
 
@@ -598,10 +616,10 @@ let sigmaTimer = 0;
 function handleEvent(ev) {
   switch (ev.kind) {
     case EVENT.GAINS:
-      if (ev.gains) { state.gains = ev.gains; applyGains(ev.gains); onAccepted(); }
+      if (ev.gains) { state.gains = ev.gains; state.gainsVer++; applyGains(ev.gains); onAccepted(); }
       break;
     case EVENT.CONFIG:
-      if (ev.config) { state.config = ev.config; applyConfig(ev.config); onAccepted(); }
+      if (ev.config) { state.config = ev.config; state.configVer++; applyConfig(ev.config); onAccepted(); }
       if (ev.reset) showResetNotice();
       break;
     case EVENT.MOTION_START:
@@ -632,9 +650,9 @@ function handleEvent(ev) {
 }
 
 function handleHello(h) {
-  if (h.limits) { state.limits = mergeLimits(h.limits); setupGainRanges(); setupConfigRanges(); }
-  if (h.gains) { state.gains = h.gains; applyGains(h.gains); }
-  if (h.config) { state.config = h.config; applyConfig(h.config); }
+  if (h.limits) { state.limits = mergeLimits(h.limits); setupGainRanges(); setupConfigRanges(); setupRunRanges(); }
+  if (h.gains) { state.gains = h.gains; state.gainsVer++; applyGains(h.gains); }
+  if (h.config) { state.config = h.config; state.configVer++; applyConfig(h.config); }
   state.paused = !!h.paused;
   if (h.motion) { state.motion = h.motion; setPath(h.motion); }
   state.expectedSeq = null;
@@ -661,10 +679,12 @@ function setRerun(url) {
 }
 
 async function refetchAll() {
+  const gv = state.gainsVer, cv = state.configVer;
   const [lim, g, cfg, rr, st] = await Promise.all([api.limits(), api.gains(), api.config(), api.rerun(), request("GET", "/api/state")]);
-  if (lim.ok && lim.data) { state.limits = mergeLimits(lim.data); setupGainRanges(); setupConfigRanges(); }
-  if (g.ok && g.data) { state.gains = g.data; applyGains(g.data); }
-  if (cfg.ok && cfg.data) { state.config = cfg.data; applyConfig(cfg.data); }
+  if (lim.ok && lim.data) { state.limits = mergeLimits(lim.data); setupGainRanges(); setupConfigRanges(); setupRunRanges(); }
+  // hello or an event may have brought something newer while these were in flight
+  if (g.ok && g.data && state.gainsVer === gv) { state.gains = g.data; state.gainsVer++; applyGains(g.data); }
+  if (cfg.ok && cfg.data && state.configVer === cv) { state.config = cfg.data; state.configVer++; applyConfig(cfg.data); }
   if (rr.ok && rr.data && rr.data.viewer_url) setRerun(rr.data.viewer_url);
   if (st.ok && st.data && st.data.fault) setFault(st.data.fault);
 }
@@ -730,11 +750,11 @@ async function applyHashOnce() {
     const errs = [];
     if (Object.keys(parsed.gains).length) {
       const r = await api.patchGains(parsed.gains);
-      if (r.ok && r.data) { state.gains = r.data; applyGains(r.data); } else errs.push(`gains: ${r.error}`);
+      if (r.ok && r.data) { state.gains = r.data; state.gainsVer++; applyGains(r.data); } else errs.push(`gains: ${r.error}`);
     }
     if (Object.keys(parsed.config).length) {
       const r = await api.patchConfig(parsed.config);
-      if (r.ok && r.data) { state.config = r.data.config || state.config; applyConfig(state.config); if (r.data.reset) showResetNotice(); }
+      if (r.ok && r.data) { state.config = r.data.config || state.config; state.configVer++; applyConfig(state.config); if (r.data.reset) showResetNotice(); }
       else errs.push(`config: ${r.error}`);
     }
     status.textContent = errs.length ? `Link settings not applied — ${errs.join("; ")}` : "Applied the settings from the link.";
@@ -762,6 +782,7 @@ $("btn-copy-link").addEventListener("click", async () => {
 // ---------------------------------------------------------------- start
 setupGainRanges();
 setupConfigRanges();
+setupRunRanges();
 applyGains(state.gains);
 applyConfig(state.config);
 updateButtons();

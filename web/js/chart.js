@@ -277,23 +277,31 @@ export class StripChart extends CanvasChart {
       ctx.strokeStyle = ser.color; ctx.lineWidth = ser.width; ctx.setLineDash(ser.dash || []);
       ctx.lineJoin = "round";
       ctx.beginPath();
-      let col = -1e9, cmin = 0, cmax = 0, clast = 0, started = false;
+      // one column per device pixel: first, min and max in time order, last
+      const dpr = this.dpr;
+      let col = -1e9, cmin = 0, cmax = 0, clast = 0, minFirst = true, started = false;
       for (let i = i0; i < this.count; i++) {
         const k = this.idx(i);
         const y = v[k];
         if (!Number.isFinite(y)) continue;
-        const c = Math.floor(X(this.t[k]));
+        const c = Math.floor(X(this.t[k]) * dpr) / dpr;
         if (c !== col) {
-          if (started) { ctx.lineTo(col, Y(cmin)); ctx.lineTo(col, Y(cmax)); ctx.lineTo(col, Y(clast)); }
-          col = c; cmin = cmax = clast = y;
+          if (started) {
+            if (minFirst) { ctx.lineTo(col, Y(cmin)); ctx.lineTo(col, Y(cmax)); } else { ctx.lineTo(col, Y(cmax)); ctx.lineTo(col, Y(cmin)); }
+            ctx.lineTo(col, Y(clast));
+          }
+          col = c; cmin = cmax = clast = y; minFirst = true;
           if (!started) { ctx.moveTo(c, Y(y)); started = true; } else ctx.lineTo(c, Y(y));
         } else {
-          if (y < cmin) cmin = y;
-          if (y > cmax) cmax = y;
+          if (y < cmin) { cmin = y; minFirst = false; }
+          if (y > cmax) { cmax = y; minFirst = true; }
           clast = y;
         }
       }
-      if (started) { ctx.lineTo(col, Y(cmin)); ctx.lineTo(col, Y(cmax)); ctx.lineTo(col, Y(clast)); }
+      if (started) {
+        if (minFirst) { ctx.lineTo(col, Y(cmin)); ctx.lineTo(col, Y(cmax)); } else { ctx.lineTo(col, Y(cmax)); ctx.lineTo(col, Y(cmin)); }
+        ctx.lineTo(col, Y(clast));
+      }
       ctx.stroke();
       ctx.setLineDash([]);
     }

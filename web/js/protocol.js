@@ -37,13 +37,14 @@ export const DEFAULT_CONFIG = Object.freeze({
 
 /**
  * Fallback for `GET /api/limits` when the server sends none (same shape).
- * `paper` is the value the paper uses; for kbd that is 300, past this plant's limit ≈ 115.
+ * `paper` is the paper's value, or the spec default where the paper's is unusable: kbd 40
+ * (the paper's 300 is past this plant's limit ≈ 115; it lives in FALLBACK_PAPER.kbd_paper_literal).
  */
 export const FALLBACK_LIMITS = Object.freeze({
   gains: {
     kp: { min: 0, max: 500, paper: 30, unit: "N m/rad" },
     kd: { min: 0, max: 20, paper: [0.8, 0.6], unit: "N m s/rad" },
-    kbd: { min: 0, max: 1000, paper: 300, unit: "1/s" },
+    kbd: { min: 0, max: 1000, paper: 40, unit: "1/s" },
   },
   config: {
     filter_hz: { min: 0.5, max: 100, paper: 4, unit: "Hz" },
@@ -57,9 +58,27 @@ export const FALLBACK_LIMITS = Object.freeze({
   },
 });
 
-/** Merge server limits over the fallback so a missing entry never breaks a control. */
+/** Extra facts the server may send next to the ranges (`paper` block of `GET /api/limits`). */
+export const FALLBACK_PAPER = Object.freeze({
+  kp: [30, 30], kd: [0.8, 0.6], mhat: [0.028, 0.005],
+  kbd_paper_literal: 300, kbd_stability_limit_approx: 115,
+});
+export const FALLBACK_IMPULSE = Object.freeze({ min: -5, max: 5, step: 0.01, unit: "N s" });
+export const FALLBACK_STEP_TICKS = Object.freeze({ min: 1, max: 5000, step: 1, unit: "-" });
+
+/**
+ * Merge server limits over the fallback so a missing entry never breaks a control.
+ * Result: {gains:{kp,kd,kbd}, config:{…}, paper:{kp:[2],kd:[2],mhat:[2],kbd_paper_literal,kbd_stability_limit_approx},
+ * impulse_ns, step_ticks}; a per-joint `paper` pair from the `paper` block overrides a scalar one.
+ */
 export function mergeLimits(server) {
-  const out = { gains: {}, config: {} };
+  const sv0 = server && typeof server === "object" ? server : {};
+  const out = {
+    gains: {}, config: {},
+    paper: { ...FALLBACK_PAPER, ...(sv0.paper && typeof sv0.paper === "object" ? sv0.paper : {}) },
+    impulse_ns: { ...FALLBACK_IMPULSE, ...(sv0.impulse_ns || {}) },
+    step_ticks: { ...FALLBACK_STEP_TICKS, ...(sv0.step_ticks || {}) },
+  };
   for (const group of ["gains", "config"]) {
     const fb = FALLBACK_LIMITS[group];
     const sv = (server && typeof server === "object" && server[group]) || {};
@@ -67,6 +86,9 @@ export function mergeLimits(server) {
       const s = sv[key] && typeof sv[key] === "object" ? sv[key] : {};
       out[group][key] = { ...fb[key], ...s };
     }
+  }
+  for (const [group, key] of [["gains", "kp"], ["gains", "kd"], ["config", "mhat"]]) {
+    if (Array.isArray(out.paper[key])) out[group][key].paper = out.paper[key];
   }
   return out;
 }

@@ -1,0 +1,509 @@
+//! The 500 Hz loop thread: runs the live closed loop and its damping-off twin in lockstep on
+//! absolute deadlines, applies settings and commands, and publishes samples and events.
+//!
+//! It never blocks on I/O or on a lock an I/O task holds: settings come through a `watch`
+//! (copied out at once), commands through a bounded queue drained with `try_recv`, and
+//! everything it publishes goes into lock-free single-producer rings; a full ring drops (and
+//! counts) instead of waiting.
+
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::thread::JoinHandle;
+use std::time::{Duration, Instant};
+
+use hdrhistogram::Histogram;
+use tokio::sync::{mpsc, oneshot, watch};
+
+use crate::closed_loop::{ClosedLoop, DT, Sample};
+use crate::control::{Gains, TrajectoryKind};
+use crate::metrics::{MetricsTracker, improvement_pct};
+use crate::server::protocol::{
+    ConfigDto, Fault, Improvement, Jitter, LoopHealth, MetricsReport, Settings, WireSample,
+};
+
+/// Loop period (500 Hz).
+pub const PERIOD: Duration = Duration::from_millis(2);
+/// Sample ring capacity: 16 s of samples.
+pub const SAMPLE_RING: usize = 8192;
+/// Event ring capacity.
+pub const EVENT_RING: usize = 1024;
+/// Command queue capacity.
+pub const COMMAND_QUEUE: usize = 64;
+/// Ticks between metrics reports (4 Hz).
+const METRICS_EVERY: u64 = 125;
+/// Ticks between loop-health reports (1 Hz).
+const HEALTH_EVERY: u64 = 500;
+/// How far behind the loop may fall before it gives up catching up and skips ahead.
+const MAX_CATCH_UP: Duration = Duration::from_millis(200);
+/// The hold position after a reset: the start of the paper's cubic.
+const HOME: [f64; 2] = [0.0, 0.0];
+
+/// A one-shot command to the loop; replies travel back on the oneshot.
+#[derive(Debug)]
+pub enum Command {
+    /// Start a motion from the current hold.
+    Motion(TrajectoryKind, oneshot::Sender<Result<u64, &'static str>>),
+    /// Back to rest at the home position; clears a fault.
+    Reset(oneshot::Sender<()>),
+    /// Stop advancing simulation time.
+    Pause(oneshot::Sender<()>),
+    /// Advance again.
+    Resume(oneshot::Sender<()>),
+    /// Advance `n` ticks while paused.
+    Step(u32, oneshot::Sender<Result<(), &'static str>>),
+    /// Add a velocity step of impulse / M_yy to the base [N s].
+    Kick(f64, oneshot::Sender<()>),
+}
+
+/// Something the loop reports besides samples.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Event {
+    /// New gains took effect at sample `seq`.
+    Gains { gains: Gains, seq: u64, t: f64 },
+    /// New config took effect at `seq`; `reset` if the run was reset for it.
+    Config {
+        config: ConfigDto,
+        reset: bool,
+        seq: u64,
+        t: f64,
+    },
+    /// A motion started.
+    MotionStart {
+        motion: TrajectoryKind,
+        seq: u64,
+        t: f64,
+        duration: f64,
+    },
+    /// The moving part of the motion ended.
+    MotionEnd { motion: TrajectoryKind, t: f64 },
+    /// The run was reset.
+    Reset { seq: u64 },
+    /// Paused / resumed.
+    Paused { paused: bool, t: f64 },
+    /// The base was kicked.
+    Kick { impulse_ns: f64, t: f64 },
+    /// The live run diverged; the plant was put back to rest.
+    Fault(Fault),
+    /// Running metrics.
+    Metrics(MetricsReport),
+    /// Loop health.
+    Health(LoopHealth),
+}
+
+/// State the loop shares with the async side through atomics only.
+#[derive(Debug, Default)]
+pub struct Shared {
+    /// Next sample sequence number.
+    pub seq: AtomicU64,
+    /// Samples or events dropped because a ring was full.
+    pub dropped: AtomicU64,
+    /// Set to stop the loop.
+    pub stop: AtomicBool,
+}
+
+/// Everything the loop thread owns.
+pub struct Parts {
+    /// Settings in.
+    pub settings: watch::Receiver<Settings>,
+    /// Commands in.
+    pub commands: mpsc::Receiver<Command>,
+    /// Samples out.
+    pub samples: rtrb::Producer<WireSample>,
+    /// Events out.
+    pub events: rtrb::Producer<Event>,
+    /// Shared atomics.
+    pub shared: Arc<Shared>,
+}
+
+/// Starts the loop thread.
+pub fn spawn(parts: Parts) -> std::io::Result<JoinHandle<()>> {
+    std::thread::Builder::new()
+        .name("rt-loop".into())
+        .spawn(move || {
+            realtime_hints();
+            Loop::new(parts).run();
+        })
+}
+
+/// Best effort: SCHED_FIFO and 1 µs timer slack for this thread (works as root; harmless
+/// otherwise — the loop then relies on sleep + spin alone).
+fn realtime_hints() {
+    #[cfg(target_os = "linux")]
+    // SAFETY: plain syscalls on the calling thread with valid arguments.
+    unsafe {
+        libc::prctl(libc::PR_SET_TIMERSLACK, 1u64, 0u64, 0u64, 0u64);
+        let param = libc::sched_param { sched_priority: 10 };
+        if libc::sched_setscheduler(0, libc::SCHED_FIFO, &param) != 0 {
+            tracing::info!("loop thread runs without SCHED_FIFO (not permitted here)");
+        }
+    }
+}
+
+/// Sleeps until shortly before `deadline`, then spins to it.
+fn wait_until(deadline: Instant) {
+    const SPIN: Duration = Duration::from_micros(120);
+    loop {
+        let now = Instant::now();
+        if now >= deadline {
+            return;
+        }
+        let left = deadline - now;
+        if left > SPIN {
+            std::thread::sleep(left - SPIN);
+        } else {
+            std::hint::spin_loop();
+        }
+    }
+}
+
+struct Run {
+    live: ClosedLoop,
+    twin: ClosedLoop,
+    live_metrics: MetricsTracker,
+    twin_metrics: MetricsTracker,
+    motion: Option<TrajectoryKind>,
+    motion_start_t: f64,
+    motion_duration: f64,
+    motion_ended: bool,
+}
+
+impl Run {
+    fn at_rest(config: &ConfigDto) -> Self {
+        let live = ClosedLoop::holding(config.loop_config(), HOME);
+        Self {
+            live,
+            twin: live,
+            live_metrics: MetricsTracker::new(0.0, None, DT),
+            twin_metrics: MetricsTracker::new(0.0, None, DT),
+            motion: None,
+            motion_start_t: 0.0,
+            motion_duration: 0.0,
+            motion_ended: true,
+        }
+    }
+}
+
+struct Loop {
+    p: Parts,
+    settings: Settings,
+    twin_gains: Gains,
+    run: Run,
+    paused: bool,
+    step_budget: u64,
+    fault: Option<Fault>,
+    jitter: Histogram<u64>,
+    overruns: u64,
+    ticks: u64,
+    window_start: Instant,
+    window_ticks: u64,
+    window_sim_ticks: u64,
+    health: LoopHealth,
+}
+
+fn twin_gains(g: &Gains) -> Gains {
+    Gains {
+        damping: false,
+        ..*g
+    }
+}
+
+impl Loop {
+    fn new(mut p: Parts) -> Self {
+        let settings = *p.settings.borrow_and_update();
+        Self {
+            run: Run::at_rest(&settings.config),
+            twin_gains: twin_gains(&settings.gains),
+            settings,
+            p,
+            paused: false,
+            step_budget: 0,
+            fault: None,
+            // 1 ns … 60 s, 3 significant digits: fixed size, no allocation when recording.
+            jitter: Histogram::new_with_bounds(1, 60_000_000_000, 3)
+                .expect("valid histogram bounds"),
+            overruns: 0,
+            ticks: 0,
+            window_start: Instant::now(),
+            window_ticks: 0,
+            window_sim_ticks: 0,
+            health: LoopHealth::default(),
+        }
+    }
+
+    fn run(mut self) {
+        let mut deadline = Instant::now();
+        self.window_start = deadline;
+        while !self.p.shared.stop.load(Ordering::Relaxed) {
+            wait_until(deadline);
+            let now = Instant::now();
+            let late = now.saturating_duration_since(deadline);
+            let _ = self.jitter.record((late.as_nanos() as u64).max(1));
+            if late > PERIOD {
+                self.overruns += 1;
+            }
+            self.commands();
+            self.settings_changes();
+            let advance = !self.paused || self.step_budget > 0;
+            if advance {
+                self.step_budget = self.step_budget.saturating_sub(1);
+                self.tick(late);
+            }
+            self.ticks += 1;
+            self.window_ticks += 1;
+            if self.ticks % METRICS_EVERY == 0 {
+                self.publish_metrics();
+            }
+            if self.ticks % HEALTH_EVERY == 0 {
+                self.publish_health();
+            }
+            deadline += PERIOD;
+            // After a long stall (debugger, suspend) catching up would run seconds of ticks
+            // back to back; skip ahead instead (the stall still shows as overruns and jitter).
+            if now.saturating_duration_since(deadline) > MAX_CATCH_UP {
+                deadline = now + PERIOD;
+            }
+        }
+    }
+
+    fn emit(&mut self, e: Event) {
+        if self.p.events.push(e).is_err() {
+            self.p.shared.dropped.fetch_add(1, Ordering::Relaxed);
+        }
+    }
+
+    fn seq(&self) -> u64 {
+        self.p.shared.seq.load(Ordering::Relaxed)
+    }
+
+    fn commands(&mut self) {
+        while let Ok(cmd) = self.p.commands.try_recv() {
+            match cmd {
+                Command::Motion(kind, reply) => {
+                    if self.fault.is_some() {
+                        let _ = reply.send(Err("the run diverged; POST /api/reset first"));
+                        continue;
+                    }
+                    let r = &mut self.run;
+                    // The twin starts from exactly the live loop's state, so the comparison is
+                    // under identical conditions whatever happened before.
+                    r.twin = r.live;
+                    let m = r.live.start_motion(kind);
+                    r.twin.start_motion(kind);
+                    let t = r.live.time();
+                    let circle_from = (kind == TrajectoryKind::Circle).then_some(m.main_offset());
+                    r.live_metrics = MetricsTracker::new(m.duration(), circle_from, DT);
+                    r.twin_metrics = MetricsTracker::new(m.duration(), circle_from, DT);
+                    r.motion = Some(kind);
+                    r.motion_start_t = t;
+                    r.motion_duration = m.duration();
+                    r.motion_ended = false;
+                    let seq = self.seq();
+                    let _ = reply.send(Ok(seq));
+                    self.emit(Event::MotionStart {
+                        motion: kind,
+                        seq,
+                        t,
+                        duration: m.duration(),
+                    });
+                }
+                Command::Reset(reply) => {
+                    self.reset();
+                    let _ = reply.send(());
+                    let seq = self.seq();
+                    self.emit(Event::Reset { seq });
+                }
+                Command::Pause(reply) => {
+                    self.paused = true;
+                    self.step_budget = 0;
+                    let _ = reply.send(());
+                    let t = self.run.live.time();
+                    self.emit(Event::Paused { paused: true, t });
+                }
+                Command::Resume(reply) => {
+                    self.paused = false;
+                    let _ = reply.send(());
+                    let t = self.run.live.time();
+                    self.emit(Event::Paused { paused: false, t });
+                }
+                Command::Step(n, reply) => {
+                    if self.paused {
+                        self.step_budget += n as u64;
+                        let _ = reply.send(Ok(()));
+                    } else {
+                        let _ = reply.send(Err("step only works while paused"));
+                    }
+                }
+                Command::Kick(impulse, reply) => {
+                    let dv = impulse / self.run.live.config().plant.m_yy();
+                    self.run.live.kick(dv);
+                    self.run.twin.kick(dv);
+                    let _ = reply.send(());
+                    let t = self.run.live.time();
+                    self.emit(Event::Kick {
+                        impulse_ns: impulse,
+                        t,
+                    });
+                }
+            }
+        }
+    }
+
+    fn reset(&mut self) {
+        self.run = Run::at_rest(&self.settings.config);
+        self.fault = None;
+    }
+
+    fn settings_changes(&mut self) {
+        if !self.p.settings.has_changed().unwrap_or(false) {
+            return;
+        }
+        // Copy out at once: a held borrow would block the sender.
+        let new = *self.p.settings.borrow_and_update();
+        let old = self.settings;
+        self.settings = new;
+        let seq = self.seq();
+        let t = self.run.live.time();
+        if new.gains != old.gains {
+            self.twin_gains = twin_gains(&new.gains);
+            self.emit(Event::Gains {
+                gains: new.gains,
+                seq,
+                t,
+            });
+        }
+        if new.config != old.config {
+            let reset = old.config.needs_reset(&new.config);
+            if reset {
+                self.reset();
+            } else {
+                let cfg = new.config.loop_config();
+                self.run.live.set_live_config(cfg);
+                self.run.twin.set_live_config(cfg);
+            }
+            self.emit(Event::Config {
+                config: new.config,
+                reset,
+                seq,
+                t,
+            });
+        }
+    }
+
+    fn tick(&mut self, late: Duration) {
+        let live = self.run.live.tick(&self.settings.gains);
+        let twin = self.run.twin.tick(&self.twin_gains);
+        self.window_sim_ticks += 1;
+        let t0 = self.run.motion_start_t;
+        if let Some(why) = live.diverged {
+            self.run.live_metrics.diverged(live.t - t0);
+            let fault = Fault {
+                t: live.t,
+                reason: why.describe(),
+                gains: self.settings.gains.into(),
+                config: self.settings.config,
+            };
+            self.publish_metrics();
+            self.emit(Event::Fault(fault));
+            tracing::warn!(
+                t = live.t,
+                reason = why.describe(),
+                "run diverged; plant reset to rest"
+            );
+            self.run = Run::at_rest(&self.settings.config);
+            self.fault = Some(fault);
+            return;
+        }
+        self.run.live_metrics.push(&live.metrics_input(t0));
+        match twin.diverged {
+            Some(_) => self.run.twin_metrics.diverged(twin.t - t0),
+            None => self.run.twin_metrics.push(&twin.metrics_input(t0)),
+        }
+        if let Some(kind) = self.run.motion
+            && !self.run.motion_ended
+            && live.t - t0 >= self.run.motion_duration
+        {
+            self.run.motion_ended = true;
+            self.emit(Event::MotionEnd {
+                motion: kind,
+                t: live.t,
+            });
+        }
+        self.publish_sample(&live, &twin, late);
+    }
+
+    fn publish_sample(&mut self, live: &Sample, twin: &Sample, late: Duration) {
+        let seq = self.p.shared.seq.fetch_add(1, Ordering::Relaxed);
+        let w = WireSample {
+            seq,
+            t: live.t,
+            y_b: live.y,
+            y_b_dot: live.y_dot,
+            q: live.q,
+            q_dot: live.q_dot,
+            q_d: live.q_d,
+            tau: live.tau,
+            tip: live.tip,
+            y_b_twin: twin.y,
+            sigma_h12: live.sigma_h12,
+            clipped: live.clipped,
+            jitter_us: late.as_secs_f32() * 1e6,
+        };
+        if self.p.samples.push(w).is_err() {
+            self.p.shared.dropped.fetch_add(1, Ordering::Relaxed);
+        }
+    }
+
+    fn publish_metrics(&mut self) {
+        let r = &self.run;
+        let live = r.live_metrics.report(false);
+        let twin = r.twin_metrics.report(false);
+        let report = MetricsReport {
+            motion: r.motion,
+            motion_start_t: r.motion.map(|_| r.motion_start_t),
+            t_motion_s: r.live.time() - r.motion_start_t,
+            live,
+            twin,
+            improvement_pct: Improvement {
+                settling_time: improvement_pct(live.settling_time_s, twin.settling_time_s),
+                rms_base: improvement_pct(
+                    live.rms_base_after_motion_m,
+                    twin.rms_base_after_motion_m,
+                ),
+                peak: improvement_pct(
+                    Some(live.peak_base_excursion_m),
+                    Some(twin.peak_base_excursion_m),
+                ),
+            },
+        };
+        self.emit(Event::Metrics(report));
+    }
+
+    fn publish_health(&mut self) {
+        let now = Instant::now();
+        let wall = now
+            .duration_since(self.window_start)
+            .as_secs_f64()
+            .max(1e-9);
+        let q = |p: f64| self.jitter.value_at_quantile(p) as f64 / 1e3;
+        self.health = LoopHealth {
+            rate_hz: self.window_ticks as f64 / wall,
+            ticks: self.ticks,
+            overruns: self.overruns,
+            sim_time_s: self.run.live.time(),
+            realtime_factor: self.window_sim_ticks as f64 * DT / wall,
+            jitter_us: Jitter {
+                p50: q(0.5),
+                p99: q(0.99),
+                max: self.jitter.max() as f64 / 1e3,
+            },
+            dropped: self.p.shared.dropped.load(Ordering::Relaxed),
+            clients: 0,
+            paused: self.paused,
+        };
+        self.window_start = now;
+        self.window_ticks = 0;
+        self.window_sim_ticks = 0;
+        let h = self.health;
+        self.emit(Event::Health(h));
+    }
+}

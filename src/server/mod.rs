@@ -45,13 +45,20 @@ pub struct ServerOptions {
     pub settings: Settings,
 }
 
-/// Runs the server on `listener` until `shutdown` resolves: stop accepting, close the streams,
-/// stop and join the loop thread, flush the Rerun sink, return.
-pub async fn run(
-    listener: TcpListener,
-    opts: ServerOptions,
-    shutdown: impl Future<Output = ()> + Send + 'static,
-) -> anyhow::Result<()> {
+/// A started server core: the loop thread, the hub task and the Rerun sink behind a router.
+/// Tests drive `app` with `tower::ServiceExt::oneshot`; [`run`] serves it on a socket.
+pub struct Running {
+    /// The router with all middleware.
+    pub app: axum::Router,
+    stop: watch::Sender<bool>,
+    shared: Arc<rt::Shared>,
+    loop_thread: std::thread::JoinHandle<()>,
+    hub_task: tokio::task::JoinHandle<()>,
+    sink: Option<telemetry::Sink>,
+}
+
+/// Starts the loop thread, the hub and the Rerun sink (inside a tokio runtime).
+pub fn start(opts: ServerOptions) -> anyhow::Result<Running> {
     let (settings_tx, settings_rx) = watch::channel(opts.settings);
     let (cmd_tx, cmd_rx) = mpsc::channel(rt::COMMAND_QUEUE);
     let (sample_tx, sample_rx) = rtrb::RingBuffer::new(rt::SAMPLE_RING);
@@ -68,7 +75,6 @@ pub async fn run(
         },
         |s| s.info.clone(),
     );
-
     let loop_thread = rt::spawn(rt::Parts {
         settings: settings_rx,
         commands: cmd_rx,
@@ -85,7 +91,6 @@ pub async fn run(
         sink.as_ref().map(|s| s.batches.clone()),
         stop_rx.clone(),
     ));
-
     let state = AppState {
         settings: settings_tx,
         commands: cmd_tx,
@@ -95,26 +100,55 @@ pub async fn run(
         shutdown: stop_rx,
         rerun: Arc::new(rerun_info),
     };
-    let app = api::app(state);
-    let stop_for_server = stop_tx.clone();
+    Ok(Running {
+        app: api::app(state),
+        stop: stop_tx,
+        shared,
+        loop_thread,
+        hub_task,
+        sink,
+    })
+}
+
+impl Running {
+    /// Orderly stop: close the streams, stop and join the loop, drain the hub, flush Rerun.
+    pub async fn stop(self) -> anyhow::Result<()> {
+        let _ = self.stop.send(true);
+        self.shared.stop.store(true, Ordering::Relaxed);
+        let _ = tokio::task::spawn_blocking(move || self.loop_thread.join()).await;
+        let _ = self.hub_task.await;
+        if let Some(s) = self.sink {
+            tokio::task::spawn_blocking(move || s.finish())
+                .await
+                .context("joining the Rerun sink")?;
+        }
+        Ok(())
+    }
+}
+
+/// Runs the server on `listener` until `shutdown` resolves: stop accepting, close the streams,
+/// stop and join the loop thread, flush the Rerun sink, return.
+pub async fn run(
+    listener: TcpListener,
+    opts: ServerOptions,
+    shutdown: impl Future<Output = ()> + Send + 'static,
+) -> anyhow::Result<()> {
+    let running = start(opts)?;
+    let stop = running.stop.clone();
     let served = axum::serve(
         listener,
-        app.into_make_service_with_connect_info::<SocketAddr>(),
+        running
+            .app
+            .clone()
+            .into_make_service_with_connect_info::<SocketAddr>(),
     )
     .with_graceful_shutdown(async move {
         shutdown.await;
-        let _ = stop_for_server.send(true);
+        // Close the WebSocket streams too, or graceful shutdown would wait for them.
+        let _ = stop.send(true);
     })
     .await;
-    let _ = stop_tx.send(true);
-    shared.stop.store(true, Ordering::Relaxed);
-    let _ = tokio::task::spawn_blocking(move || loop_thread.join()).await;
-    let _ = hub_task.await;
-    if let Some(s) = sink {
-        tokio::task::spawn_blocking(move || s.finish())
-            .await
-            .context("joining the Rerun sink")?;
-    }
+    running.stop().await?;
     served.context("serving HTTP")
 }
 

@@ -241,8 +241,9 @@ impl Loop {
             if late > PERIOD {
                 self.overruns += 1;
             }
-            self.commands();
+            // Settings first: a PATCH answered before a command was queued must apply before it.
             self.settings_changes();
+            self.commands();
             let advance = !self.paused || self.step_budget > 0;
             if advance {
                 self.step_budget = self.step_budget.saturating_sub(1);

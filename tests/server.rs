@@ -1,0 +1,330 @@
+//! Real-socket tests: the WebSocket stream (contiguous sequence numbers, a gain change seen
+//! within 2 ticks, faults reported while the server keeps serving), and the binary itself
+//! (token auth on a non-loopback bind, clean exit on SIGTERM).
+
+mod common;
+
+use std::io::{BufRead, BufReader, Read, Write};
+use std::net::TcpStream;
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+use axum::http::StatusCode;
+use common::{call, start};
+use futures_util::StreamExt;
+use serde_json::Value;
+use tokio_tungstenite::tungstenite::Message;
+
+type Ws =
+    tokio_tungstenite::WebSocketStream<tokio_tungstenite::MaybeTlsStream<tokio::net::TcpStream>>;
+
+async fn serve(srv: &active_damping::server::Running) -> std::net::SocketAddr {
+    let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
+    let addr = listener.local_addr().unwrap();
+    let app = srv.app.clone();
+    tokio::spawn(async move { axum::serve(listener, app).await });
+    addr
+}
+
+async fn connect(addr: std::net::SocketAddr) -> Ws {
+    let (ws, _) = tokio_tungstenite::connect_async(format!("ws://{addr}/api/stream"))
+        .await
+        .expect("ws connects");
+    ws
+}
+
+async fn next_json(ws: &mut Ws) -> Value {
+    loop {
+        let msg = tokio::time::timeout(Duration::from_secs(5), ws.next())
+            .await
+            .expect("a frame within 5 s");
+        if let Some(Ok(Message::Text(t))) = msg {
+            return serde_json::from_str(&t).expect("frames are JSON");
+        }
+    }
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn stream_is_contiguous_and_shows_gain_changes_within_two_ticks() {
+    let srv = start();
+    let addr = serve(&srv).await;
+    let mut ws = connect(addr).await;
+    let hello = next_json(&mut ws).await;
+    assert_eq!(hello["type"], "hello");
+    assert_eq!(hello["gains"]["kbd"], 40.0);
+
+    let mut expected: Option<u64> = None;
+    let mut samples = 0u64;
+    let mut patched: Option<u64> = None;
+    let mut applied: Option<u64> = None;
+    let started = Instant::now();
+    while started.elapsed() < Duration::from_secs(2) || applied.is_none() {
+        assert!(
+            started.elapsed() < Duration::from_secs(6),
+            "no gains event after the PATCH"
+        );
+        let v = next_json(&mut ws).await;
+        match v["type"].as_str() {
+            Some("samples") => {
+                let seq0 = v["seq0"].as_u64().unwrap();
+                let n = v["n"].as_u64().unwrap();
+                assert_eq!(v["missed"], 0, "a reading client misses nothing");
+                if let Some(e) = expected {
+                    assert_eq!(seq0, e, "sequence numbers are contiguous");
+                }
+                let cols = &v["cols"];
+                for k in [
+                    "t",
+                    "y_b",
+                    "y_b_twin",
+                    "q1",
+                    "q2",
+                    "q1_d",
+                    "q2_d",
+                    "tau1",
+                    "tau2",
+                    "tip_x",
+                    "tip_y",
+                    "sigma_h12",
+                ] {
+                    assert_eq!(
+                        cols[k].as_array().map(|a| a.len() as u64),
+                        Some(n),
+                        "column {k}"
+                    );
+                }
+                expected = Some(seq0 + n);
+                samples += n;
+                if patched.is_none() && samples > 200 {
+                    let (s, g, _) =
+                        call(&srv.app, "PATCH", "/api/gains", Some(r#"{"kbd": 77}"#)).await;
+                    assert_eq!(s, StatusCode::OK);
+                    patched = g["seq"].as_u64();
+                }
+            }
+            Some("event") if v["kind"] == "gains" => {
+                assert_eq!(v["gains"]["kbd"], 77.0);
+                applied = v["seq"].as_u64();
+            }
+            _ => {}
+        }
+    }
+    let (p, a) = (patched.unwrap(), applied.unwrap());
+    assert!(
+        a >= p && a - p <= 2,
+        "gain change handed over at sample {p}, applied at {a}"
+    );
+    assert!(samples > 700, "about 500 samples/s: got {samples} in ≥2 s");
+    srv.stop().await.unwrap();
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn divergence_is_a_fault_and_the_server_keeps_serving() {
+    let srv = start();
+    let addr = serve(&srv).await;
+    let mut ws = connect(addr).await;
+    let _hello = next_json(&mut ws).await;
+    let app = &srv.app;
+    let (s, _, _) = call(app, "PATCH", "/api/config", Some(r#"{"tde": "raw"}"#)).await;
+    assert_eq!(s, StatusCode::OK);
+    let (s, _, _) = call(
+        app,
+        "POST",
+        "/api/motion",
+        Some(r#"{"trajectory": "cubic"}"#),
+    )
+    .await;
+    assert_eq!(s, StatusCode::OK);
+    let fault = loop {
+        let v = next_json(&mut ws).await;
+        if v["type"] == "event" && v["kind"] == "fault" {
+            break v["fault"].clone();
+        }
+    };
+    let t = fault["t"].as_f64().unwrap();
+    assert!(t > 0.0 && t < 1.5, "diverged at {t}");
+    assert_eq!(fault["config"]["tde"], "raw");
+    assert!(
+        fault["reason"].as_str().unwrap().contains('|')
+            || fault["reason"].as_str().unwrap().contains("finite")
+    );
+
+    // Still serving: the stream goes on, the API answers, and motion waits for a reset.
+    let v = next_json(&mut ws).await;
+    assert!(v["type"].is_string());
+    let (s, _, _) = call(app, "GET", "/api/health", None).await;
+    assert_eq!(s, StatusCode::OK);
+    let state = common::eventually(2.0, || async {
+        let (_, v, _) = call(app, "GET", "/api/state", None).await;
+        (!v["fault"].is_null()).then_some(v)
+    })
+    .await
+    .expect("state reports the fault");
+    assert!(
+        state["y_b"].as_f64().unwrap().abs() < 1e-9,
+        "plant held at rest after the fault"
+    );
+    let (s, _, _) = call(
+        app,
+        "POST",
+        "/api/motion",
+        Some(r#"{"trajectory": "cubic"}"#),
+    )
+    .await;
+    assert_eq!(s, StatusCode::CONFLICT);
+    call(app, "PATCH", "/api/config", Some(r#"{"tde": "filtered"}"#)).await;
+    let (s, _, _) = call(app, "POST", "/api/reset", None).await;
+    assert_eq!(s, StatusCode::OK);
+    let cleared = common::eventually(2.0, || async {
+        let (_, v, _) = call(app, "GET", "/api/state", None).await;
+        v["fault"].is_null().then_some(())
+    })
+    .await;
+    assert!(cleared.is_some(), "reset clears the fault");
+    let (s, _, _) = call(
+        app,
+        "POST",
+        "/api/motion",
+        Some(r#"{"trajectory": "circle"}"#),
+    )
+    .await;
+    assert_eq!(s, StatusCode::OK);
+    srv.stop().await.unwrap();
+}
+
+/// The server binary as a child process, killed on drop.
+struct Server {
+    child: Child,
+    port: u16,
+    first_line: String,
+}
+
+impl Drop for Server {
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
+fn spawn_server(args: &[&str]) -> Server {
+    let mut child = Command::new(env!("CARGO_BIN_EXE_active-damping"))
+        .args(["serve", "--port", "0", "--rerun", "off"])
+        .args(args)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::null())
+        .spawn()
+        .expect("server binary starts");
+    let mut out = BufReader::new(child.stdout.take().unwrap());
+    let mut text = String::new();
+    let mut first_line = String::new();
+    while !text.contains("Dashboard: ") {
+        let mut line = String::new();
+        assert!(
+            out.read_line(&mut line).unwrap() > 0,
+            "server exited early; printed {text:?}"
+        );
+        text.push_str(&line);
+        if line.starts_with("Dashboard: ") {
+            first_line = line.trim().to_string();
+        }
+    }
+    // Keep draining stdout so the child never blocks on a full pipe.
+    std::thread::spawn(move || {
+        let mut sink = Vec::new();
+        let _ = out.read_to_end(&mut sink);
+    });
+    let port = first_line
+        .split("127.0.0.1:")
+        .nth(1)
+        .and_then(|r| r.split('/').next())
+        .and_then(|p| p.parse().ok())
+        .unwrap_or_else(|| panic!("no port in {first_line:?}"));
+    Server {
+        child,
+        port,
+        first_line,
+    }
+}
+
+/// A minimal HTTP/1.1 request over a fresh connection; returns the status code.
+fn http(port: u16, method: &str, path: &str, auth: Option<&str>) -> u16 {
+    let mut s = TcpStream::connect(("127.0.0.1", port)).unwrap();
+    s.set_read_timeout(Some(Duration::from_secs(5))).unwrap();
+    let auth = auth.map_or(String::new(), |t| format!("Authorization: Bearer {t}\r\n"));
+    write!(s, "{method} {path} HTTP/1.1\r\nHost: 127.0.0.1:{port}\r\n{auth}Content-Length: 0\r\nConnection: close\r\n\r\n").unwrap();
+    let mut resp = String::new();
+    let _ = s.read_to_string(&mut resp);
+    resp.split_whitespace()
+        .nth(1)
+        .and_then(|c| c.parse().ok())
+        .unwrap_or(0)
+}
+
+#[test]
+fn non_loopback_bind_requires_the_token_on_mutations() {
+    let srv = spawn_server(&["--bind", "0.0.0.0", "--token", "s3cret"]);
+    assert!(
+        srv.first_line.contains("?token=s3cret"),
+        "{}",
+        srv.first_line
+    );
+    assert_eq!(
+        http(srv.port, "GET", "/api/gains", None),
+        200,
+        "reads need no token"
+    );
+    assert_eq!(http(srv.port, "POST", "/api/reset", None), 401);
+    assert_eq!(http(srv.port, "POST", "/api/reset", Some("wrong")), 401);
+    assert_eq!(http(srv.port, "POST", "/api/reset", Some("s3cret")), 200);
+}
+
+#[test]
+fn non_loopback_bind_without_token_generates_one() {
+    let srv = spawn_server(&["--bind", "0.0.0.0"]);
+    let token = srv
+        .first_line
+        .split("?token=")
+        .nth(1)
+        .expect("a generated token in the URL")
+        .to_string();
+    assert!(token.len() >= 16);
+    assert_eq!(http(srv.port, "POST", "/api/pause", None), 401);
+    assert_eq!(http(srv.port, "POST", "/api/pause", Some(&token)), 200);
+}
+
+#[test]
+fn loopback_default_needs_no_token() {
+    let srv = spawn_server(&[]);
+    assert!(!srv.first_line.contains("token"));
+    assert_eq!(http(srv.port, "POST", "/api/reset", None), 200);
+}
+
+#[cfg(unix)]
+#[test]
+fn sigterm_exits_zero_within_two_seconds() {
+    let mut srv = spawn_server(&[]);
+    // A stream client is connected: shutdown must not wait for it.
+    let mut ws = TcpStream::connect(("127.0.0.1", srv.port)).unwrap();
+    write!(
+        ws,
+        "GET /api/stream HTTP/1.1\r\nHost: 127.0.0.1\r\nUpgrade: websocket\r\nConnection: Upgrade\r\nSec-WebSocket-Key: dGhlIHNhbXBsZSBub25jZQ==\r\nSec-WebSocket-Version: 13\r\n\r\n"
+    )
+    .unwrap();
+    std::thread::sleep(Duration::from_millis(300));
+    // SAFETY: sending a signal to our own child process.
+    unsafe {
+        libc::kill(srv.child.id() as i32, libc::SIGTERM);
+    }
+    let start = Instant::now();
+    let status = loop {
+        if let Some(s) = srv.child.try_wait().unwrap() {
+            break s;
+        }
+        assert!(
+            start.elapsed() < Duration::from_secs(2),
+            "still running 2 s after SIGTERM"
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    };
+    assert!(status.success(), "exit status {status:?}");
+}

@@ -75,7 +75,7 @@ impl Butterworth {
         a_c[0] = Complex::new(1.0, 0.0);
         for (k, p) in poles.iter().take(n).enumerate() {
             for i in (1..=k + 1).rev() {
-                a_c[i] = a_c[i] - *p * a_c[i - 1];
+                a_c[i] -= *p * a_c[i - 1];
             }
         }
         let mut a = [0.0; MAX_ORDER + 1];
@@ -85,8 +85,7 @@ impl Butterworth {
         // Sections: pole k pairs with its conjugate n−1−k; zeros at z = −1; unit DC gain each.
         let mut sections = [Section::default(); MAX_SECTIONS];
         let mut n_sections = 0;
-        for k in 0..n / 2 {
-            let p = poles[k];
+        for p in poles.iter().take(n / 2) {
             let a1 = -2.0 * p.re;
             let a2 = p.norm_sqr();
             let g = (1.0 + a1 + a2) / 4.0;
@@ -181,6 +180,8 @@ mod tests {
     use approx::assert_abs_diff_eq;
 
     #[test]
+    // The spec's coefficients, as scipy prints them.
+    #[allow(clippy::excessive_precision)]
     fn matches_scipy_at_4hz_to_1e12() {
         let f = Butterworth::lowpass(3, 4.0, 500.0);
         let b = [
@@ -258,13 +259,8 @@ mod tests {
         for k in 0..400 {
             let x = if k == 0 { 1.0 } else { 0.0 };
             x_hist = [x, x_hist[0], x_hist[1], x_hist[2]];
-            let mut y = 0.0;
-            for i in 0..4 {
-                y += f.b[i] * x_hist[i];
-            }
-            for i in 1..4 {
-                y -= f.a[i] * y_hist[i - 1];
-            }
+            let mut y: f64 = f.b[..4].iter().zip(&x_hist).map(|(b, x)| b * x).sum();
+            y -= f.a[1..4].iter().zip(&y_hist).map(|(a, y)| a * y).sum::<f64>();
             y_hist = [y, y_hist[0], y_hist[1], y_hist[2]];
             assert_abs_diff_eq!(iir.filter(x), y, epsilon = 1e-13);
         }

@@ -56,6 +56,9 @@ pub enum Command {
 }
 
 /// Something the loop reports besides samples.
+// Metrics make this ~700 bytes; boxing them would allocate on the loop thread, and the ring is
+// only 1024 entries.
+#[allow(clippy::large_enum_variant)]
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Event {
     /// New gains took effect at sample `seq`.
@@ -251,10 +254,10 @@ impl Loop {
             }
             self.ticks += 1;
             self.window_ticks += 1;
-            if self.ticks % METRICS_EVERY == 0 {
+            if self.ticks.is_multiple_of(METRICS_EVERY) {
                 self.publish_metrics();
             }
-            if self.ticks % HEALTH_EVERY == 0 {
+            if self.ticks.is_multiple_of(HEALTH_EVERY) {
                 self.publish_health();
             }
             deadline += PERIOD;

@@ -242,11 +242,16 @@ async function flushGains() {
   } else {
     const field = r.field ? String(r.field).replace(/\[.*$/, "") : null;
     let shown = false;
+    const reject = (c) => {
+      c.invalid = true; showError(c.err, c.num, r.error);
+      // the number field keeps the rejected text to fix; the slider goes back to what the server runs
+      if (!c.dragging && c.lastServer !== undefined) c.slider.value = String(c.lastServer);
+    };
     for (const c of ctrls) {
       if (field && field !== c.field && field !== c.id) continue;
-      c.invalid = true; showError(c.err, c.num, r.error); shown = true;
+      reject(c); shown = true;
     }
-    if (!shown && ctrls.length) { for (const c of ctrls) { c.invalid = true; showError(c.err, c.num, r.error); } }
+    if (!shown && ctrls.length) { for (const c of ctrls) reject(c); }
     if (hadDamping) { showError($("damping-error"), null, r.error); $("damping").checked = !!state.gains.damping; }
   }
   scheduleFlush();
@@ -283,7 +288,10 @@ for (const c of GAIN_CTRLS) {
   c.num.addEventListener("blur", () => commitNumber(c));
   c.num.addEventListener("keydown", (e) => {
     if (e.key === "Enter") { c.dirty = true; commitNumber(c); }
-    else if (e.key === "Escape") { c.dirty = false; c.num.value = String(c.lastServer ?? ""); c.invalid = false; showError(c.err, c.num, ""); }
+    else if (e.key === "Escape") {
+      c.dirty = false; c.invalid = false; showError(c.err, c.num, "");
+      if (c.lastServer !== undefined) { c.num.value = String(c.lastServer); c.slider.value = String(c.lastServer); }
+    }
   });
 }
 

@@ -1,0 +1,262 @@
+// dashboard.mjs owns the headless-Chromium checks of the dashboard (web/) against a running server.
+//
+// usage: node tests/browser/dashboard.mjs BASE_URL OUT_DIR
+//   BASE_URL  e.g. http://127.0.0.1:41234/ (what `active-damping serve` prints after "Dashboard: ")
+//   OUT_DIR   where the screenshots go (dashboard-1400.png, dashboard-420.png, failure-*.png)
+//
+// One line per check; exits 1 at the first failure with the reason. Needs /usr/bin/chromium
+// (or $CHROMIUM) and `npm ci` in tests/browser. Selectors: see web/index.html.
+
+import { chromium } from "playwright-core";
+import { mkdtempSync, mkdirSync, rmSync } from "node:fs";
+import { tmpdir } from "node:os";
+import { join } from "node:path";
+
+const BASE = (process.argv[2] || "").replace(/\/?$/, "/");
+const OUT = process.argv[3];
+if (!/^https?:\/\//.test(BASE) || !OUT) {
+  console.error("usage: node dashboard.mjs BASE_URL OUT_DIR");
+  process.exit(2);
+}
+mkdirSync(OUT, { recursive: true });
+const CHROMIUM = process.env.CHROMIUM || "/usr/bin/chromium";
+const TOTAL_BUDGET_MS = 90_000;
+const started = Date.now();
+
+// ------------------------------------------------------------------ helpers
+const sleep = (ms) => new Promise((r) => setTimeout(r, ms));
+
+async function api(method, path, body) {
+  const r = await fetch(BASE + path.replace(/^\//, ""), {
+    method,
+    headers: body === undefined ? {} : { "content-type": "application/json" },
+    body: body === undefined ? undefined : JSON.stringify(body),
+  });
+  const text = await r.text();
+  let data = null;
+  try { data = JSON.parse(text); } catch { data = text; }
+  if (!r.ok) throw new Error(`${method} ${path} → ${r.status} ${text}`);
+  return data;
+}
+const getGains = () => api("GET", "/api/gains");
+
+/** Polls `fn` (async, returns truthy when done) every 100 ms until `ms` elapse; returns the last value. */
+async function until(fn, ms, what) {
+  const end = Date.now() + ms;
+  let last;
+  for (;;) {
+    last = await fn();
+    if (last) return last;
+    if (Date.now() > end) throw new Error(`timed out after ${ms} ms waiting for ${what}`);
+    await sleep(100);
+  }
+}
+
+const consoleErrors = [];
+let allow4xx = false; // set while a check provokes a 4xx on purpose
+
+function watch(page, tag) {
+  page.on("pageerror", (e) => consoleErrors.push(`[${tag}] page error: ${e.message}`));
+  page.on("console", (m) => {
+    if (m.type() !== "error") return;
+    const text = m.text();
+    if (allow4xx && /Failed to load resource: the server responded with a status of 4\d\d/.test(text)) return;
+    consoleErrors.push(`[${tag}] console error: ${text}`);
+  });
+}
+
+function assertNoConsoleErrors() {
+  if (consoleErrors.length) throw new Error(`console errors:\n  ${consoleErrors.join("\n  ")}`);
+}
+
+let browser = null; // the persistent BrowserContext
+let userDataDir = null;
+const pages = [];
+let n = 0;
+
+async function finish(code) {
+  try { if (browser) await browser.close(); } catch { /* already gone */ }
+  if (userDataDir) rmSync(userDataDir, { recursive: true, force: true });
+  process.exit(code);
+}
+
+async function check(name, fn) {
+  n++;
+  const t0 = Date.now();
+  try {
+    await fn();
+    assertNoConsoleErrors();
+    console.log(`ok   ${n} - ${name} (${Date.now() - t0} ms)`);
+  } catch (e) {
+    console.log(`FAIL ${n} - ${name}: ${e && e.message ? e.message : e}`);
+    for (const [i, p] of pages.entries()) {
+      try { await p.screenshot({ path: join(OUT, `failure-${n}-tab${i}.png`), fullPage: true }); } catch { /* closed */ }
+    }
+    if (pages.length) console.log(`     screenshots of the open tabs: ${join(OUT, `failure-${n}-tab*.png`)}`);
+    await finish(1);
+  }
+}
+
+const watchdog = setTimeout(() => {
+  console.log(`FAIL - the whole run exceeded ${TOTAL_BUDGET_MS / 1000} s`);
+  finish(1);
+}, TOTAL_BUDGET_MS);
+
+async function openTab(url, { width = 1400, height = 900, tag = `tab${pages.length}` } = {}) {
+  const page = await browser.newPage();
+  await page.setViewportSize({ width, height });
+  watch(page, tag);
+  pages.push(page);
+  await page.goto(url);
+  await page.waitForFunction(() => document.getElementById("conn-pill")?.textContent === "connected", null, { timeout: 10_000 });
+  // the first hello has been applied when the server read-outs are filled in
+  await page.waitForFunction(() => document.getElementById("kbd-server")?.textContent !== "—", null, { timeout: 5_000 });
+  return page;
+}
+
+const cellText = (page, metric, col) =>
+  page.textContent(`#metrics tr[data-metric="${metric}"] > :nth-child(${col})`).then((s) => (s || "").trim());
+
+/** Cheap fingerprint of a canvas: [pixels that differ from the background, checksum]. */
+const canvasStats = (page, sel) => page.evaluate((s) => {
+  const c = document.querySelector(s);
+  const d = c.getContext("2d").getImageData(0, 0, c.width, c.height).data;
+  let ink = 0, blue = 0, sum = 0;
+  for (let i = 0; i < d.length; i += 4) {
+    if (d[i + 3] > 0) ink++;
+    // the live y_b series colour #1d4e89 (±24 per channel)
+    if (d[i + 3] > 200 && Math.abs(d[i] - 29) < 24 && Math.abs(d[i + 1] - 78) < 24 && Math.abs(d[i + 2] - 137) < 24) blue++;
+    sum = (sum * 31 + d[i] + 7 * d[i + 1] + 13 * d[i + 2] + d[i + 3]) >>> 0;
+  }
+  return { ink, blue, sum };
+}, sel);
+
+// ------------------------------------------------------------------ run
+(async () => {
+  console.log(`dashboard checks against ${BASE}`);
+  userDataDir = mkdtempSync(join(tmpdir(), "ad-chromium-"));
+  // Playwright passes the fresh profile as --user-data-dir=<userDataDir>; all tabs share this one context.
+  browser = await chromium.launchPersistentContext(userDataDir, {
+    executablePath: CHROMIUM,
+    headless: true,
+    viewport: { width: 1400, height: 900 },
+    args: [
+      "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
+      "--disable-background-networking", "--disable-component-update", "--disable-sync",
+    ],
+  });
+  for (const p of browser.pages()) await p.close(); // the persistent context opens with one blank tab
+
+  // a known starting point (the server may have been used before)
+  const DEFAULT_GAINS = { kp: [30, 30], kd: [0.8, 0.6], kbd: 40, damping: true };
+  await api("PATCH", "/api/config", { tde: "filtered" });
+  await api("PATCH", "/api/gains", DEFAULT_GAINS);
+  await api("POST", "/api/reset");
+
+  let a;
+  await check("page loads, stream connected, no console errors", async () => {
+    a = await openTab(BASE, { tag: "A" });
+    await sleep(1500); // let some frames of samples/metrics/loop arrive and render
+    const pill = await a.textContent("#conn-pill");
+    if (pill !== "connected") throw new Error(`connection pill says "${pill}"`);
+    const rate = await a.textContent("#lh-rate");
+    if (rate === "—") throw new Error("loop health never filled in (no `loop` message rendered)");
+  });
+
+  await check("invalid Kbd (5000) shows the server's error and changes nothing", async () => {
+    const before = await getGains();
+    allow4xx = true;
+    await a.fill("#kbd", "5000");
+    await a.press("#kbd", "Enter");
+    await a.waitForSelector("#kbd-error:not([hidden])", { timeout: 3000 });
+    const msg = (await a.textContent("#kbd-error")).trim();
+    if (!/out of range|must be/.test(msg) || !/1000/.test(msg)) throw new Error(`error text "${msg}" does not carry the server's message and range`);
+    if ((await a.getAttribute("#kbd", "aria-invalid")) !== "true") throw new Error("#kbd is not marked aria-invalid");
+    await sleep(300);
+    const after = await getGains();
+    if (JSON.stringify(after) !== JSON.stringify(before)) throw new Error(`gains changed: ${JSON.stringify(before)} → ${JSON.stringify(after)}`);
+    allow4xx = false;
+    // Escape restores the server value and clears the error
+    await a.press("#kbd", "Escape");
+    if (!(await a.isHidden("#kbd-error"))) throw new Error("Escape did not clear the error");
+    console.log(`     server said: ${msg}`);
+  });
+
+  await check("Kbd slider (keyboard) sets GET /api/gains to the slider value", async () => {
+    await a.focus("#kbd-slider");
+    for (let i = 0; i < 7; i++) await a.keyboard.press("ArrowRight");
+    const want = Number(await a.inputValue("#kbd-slider"));
+    if (!(want > 40)) throw new Error(`slider value ${want} did not move up from 40`);
+    const g = await until(async () => { const x = await getGains(); return x.kbd === want ? x : null; }, 3000,
+      `GET /api/gains kbd == ${want}`).catch(async (e) => { throw new Error(`${e.message}; server has ${JSON.stringify(await getGains())}`); });
+    const shown = Number(await a.inputValue("#kbd"));
+    if (shown !== want) throw new Error(`number field shows ${shown}, slider ${want}`);
+    console.log(`     server kbd = ${g.kbd}`);
+  });
+
+  let b;
+  await check("two tabs stay in sync (Kbd typed in A shows in B within 2 s)", async () => {
+    b = await openTab(BASE, { tag: "B" });
+    await a.fill("#kbd", "57");
+    await a.press("#kbd", "Enter");
+    await b.waitForFunction(() => document.getElementById("kbd").value === "57", null, { timeout: 2000 })
+      .catch(async () => { throw new Error(`tab B shows kbd ${await b.inputValue("#kbd")}, server ${JSON.stringify(await getGains())}`); });
+    await b.close();
+    pages.splice(pages.indexOf(b), 1);
+  });
+
+  await check("URL hash round-trips the settings", async () => {
+    const c = await openTab(`${BASE}#kp=31,32&kd=0.8,0.6&kbd=55&damping=1`, { tag: "hash" });
+    const g = await until(async () => { const x = await getGains(); return x.kbd === 55 && x.kp[0] === 31 && x.kp[1] === 32 ? x : null; },
+      3000, "the link's kp=31,32 kbd=55 on the server").catch(async (e) => { throw new Error(`${e.message}; server has ${JSON.stringify(await getGains())}`); });
+    if ((await c.inputValue("#kp2")) !== "32") throw new Error(`#kp2 shows ${await c.inputValue("#kp2")}`);
+    await c.fill("#kbd", "61");
+    await c.press("#kbd", "Enter");
+    await c.waitForFunction(() => /(^|[#&])kbd=61(&|$)/.test(location.hash), null, { timeout: 2000 })
+      .catch(async () => { throw new Error(`hash is "${await c.evaluate(() => location.hash)}"`); });
+    const hash = await c.evaluate(() => location.hash);
+    if (!/kp=31,32/.test(hash)) throw new Error(`hash lost kp: "${hash}"`);
+    // tab A followed through the gains event, too
+    await a.waitForFunction(() => document.getElementById("kbd").value === "61", null, { timeout: 2000 });
+    console.log(`     hash now ${hash}  (server ${JSON.stringify(g)})`);
+    await c.close();
+    pages.splice(pages.indexOf(c), 1);
+    await api("PATCH", "/api/gains", DEFAULT_GAINS);
+    await a.waitForFunction(() => document.getElementById("kbd").value === "40", null, { timeout: 2000 });
+  });
+
+  await check("cubic: base chart draws and the metrics panel fills in; screenshot at 1400×900", async () => {
+    await a.click("#btn-cubic");
+    if (!(await a.isHidden("#run-error"))) throw new Error(`run error: ${await a.textContent("#run-error")}`);
+    const s0 = await canvasStats(a, "#chart-base");
+    await sleep(1000);
+    const s1 = await canvasStats(a, "#chart-base");
+    if (s1.sum === s0.sum) throw new Error("the base chart did not change in 1 s of motion");
+    await until(async () => (await cellText(a, "peak", 2)) !== "—" && (await cellText(a, "peak", 3)) !== "—", 4000, "the peak cells (live and baseline)");
+    const peakLive = Number(await cellText(a, "peak", 2));
+    if (!(peakLive > 1 && peakLive < 100)) throw new Error(`live peak ${peakLive} mm is implausible`);
+    await sleep(2000); // ≈ 3 s after pressing
+    const s2 = await canvasStats(a, "#chart-base");
+    if (!(s2.blue > s1.blue && s2.blue > 300)) throw new Error(`live y_b trace did not grow (blue pixels ${s0.blue} → ${s1.blue} → ${s2.blue})`);
+    const status = await a.textContent("#metrics-status");
+    if (!/cubic/.test(status)) throw new Error(`metrics badge says "${status}"`);
+    await a.screenshot({ path: join(OUT, "dashboard-1400.png") });
+    console.log(`     peak live ${peakLive} mm, baseline ${await cellText(a, "peak", 3)} mm; badge "${status}"; → ${join(OUT, "dashboard-1400.png")}`);
+  });
+
+  await check("420 px wide full-page screenshot, no horizontal overflow", async () => {
+    const p = await openTab(BASE, { width: 420, height: 900, tag: "narrow" });
+    await sleep(1500);
+    const overflow = await p.evaluate(() => document.documentElement.scrollWidth - window.innerWidth);
+    await p.screenshot({ path: join(OUT, "dashboard-420.png"), fullPage: true });
+    if (overflow > 1) throw new Error(`page is ${overflow} px wider than the 420 px viewport`);
+    console.log(`     → ${join(OUT, "dashboard-420.png")}`);
+  });
+
+  clearTimeout(watchdog);
+  console.log(`all ${n} checks passed in ${((Date.now() - started) / 1000).toFixed(1)} s`);
+  await finish(0);
+})().catch(async (e) => {
+  console.log(`FAIL - unexpected: ${e && e.stack ? e.stack : e}`);
+  await finish(1);
+});

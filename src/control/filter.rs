@@ -260,7 +260,11 @@ mod tests {
             let x = if k == 0 { 1.0 } else { 0.0 };
             x_hist = [x, x_hist[0], x_hist[1], x_hist[2]];
             let mut y: f64 = f.b[..4].iter().zip(&x_hist).map(|(b, x)| b * x).sum();
-            y -= f.a[1..4].iter().zip(&y_hist).map(|(a, y)| a * y).sum::<f64>();
+            y -= f.a[1..4]
+                .iter()
+                .zip(&y_hist)
+                .map(|(a, y)| a * y)
+                .sum::<f64>();
             y_hist = [y, y_hist[0], y_hist[1], y_hist[2]];
             assert_abs_diff_eq!(iir.filter(x), y, epsilon = 1e-13);
         }

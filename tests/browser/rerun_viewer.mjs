@@ -1,0 +1,98 @@
+// rerun_viewer.mjs owns the headless-Chromium check that the Rerun web viewer served by
+// `active-damping serve --rerun web` loads: a <canvas> appears and the page shows no error.
+//
+// usage: node tests/browser/rerun_viewer.mjs VIEWER_URL OUT_DIR
+//   VIEWER_URL e.g. http://127.0.0.1:9090/?url=rerun%2Bhttp://127.0.0.1:9876/proxy
+//   OUT_DIR    where rerun-viewer.png (and failure-rerun.png) go
+// Exits 1 with the reason when the viewer did not come up within 40 s.
+
+import { chromium } from "playwright-core";
+import { mkdtempSync, mkdirSync, rmSync } from "node:fs";
+import { tmpdir } from "node:os";
+import { join } from "node:path";
+
+const URL_ = process.argv[2];
+const OUT = process.argv[3];
+if (!/^https?:\/\//.test(URL_ || "") || !OUT) {
+  console.error("usage: node rerun_viewer.mjs VIEWER_URL OUT_DIR");
+  process.exit(2);
+}
+mkdirSync(OUT, { recursive: true });
+const CHROMIUM = process.env.CHROMIUM || "/usr/bin/chromium";
+const WAIT_MS = 40_000;
+const sleep = (ms) => new Promise((r) => setTimeout(r, ms));
+
+// What the viewer's loading screen / egui says when it cannot start or connect.
+const ERROR_TEXT = /(error|failed|panicked|unsupported|not supported|could not|couldn't)/i;
+
+const userDataDir = mkdtempSync(join(tmpdir(), "ad-chromium-rerun-"));
+let ctx = null;
+async function finish(code) {
+  try { if (ctx) await ctx.close(); } catch { /* gone */ }
+  rmSync(userDataDir, { recursive: true, force: true });
+  process.exit(code);
+}
+const watchdog = setTimeout(() => { console.log("FAIL - rerun viewer check exceeded 70 s"); finish(1); }, 70_000);
+
+(async () => {
+  ctx = await chromium.launchPersistentContext(userDataDir, {
+    executablePath: CHROMIUM,
+    headless: true,
+    viewport: { width: 1400, height: 900 },
+    args: [
+      "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
+      "--disable-background-networking", "--disable-component-update", "--disable-sync",
+      // the viewer needs WebGL (or WebGPU); without a GPU that is SwiftShader
+      "--use-angle=swiftshader", "--enable-unsafe-swiftshader",
+    ],
+  });
+  const page = ctx.pages()[0] || (await ctx.newPage());
+  const problems = [];
+  page.on("pageerror", (e) => problems.push(`page error: ${e.message}`));
+  page.on("console", (m) => { if (m.type() === "error") problems.push(`console error: ${m.text()}`); });
+  page.on("crash", () => problems.push("the page crashed"));
+
+  console.log(`opening ${URL_}`);
+  const t0 = Date.now();
+  const resp = await page.goto(URL_, { waitUntil: "domcontentloaded", timeout: WAIT_MS });
+  if (!resp || !resp.ok()) throw new Error(`GET ${URL_} → ${resp ? resp.status() : "no response"}`);
+
+  // Real seconds: the wasm viewer downloads, compiles and starts its event loop.
+  let state = null;
+  while (Date.now() - t0 < WAIT_MS) {
+    state = await page.evaluate(() => {
+      const cs = [...document.querySelectorAll("canvas")];
+      const big = cs.find((c) => c.width > 100 && c.height > 100 && c.getBoundingClientRect().width > 100);
+      // visible text outside the canvas (the loading / error screens are plain HTML)
+      const text = (document.body ? document.body.innerText : "").trim();
+      return { canvases: cs.length, big: !!big, text: text.slice(0, 400) };
+    }).catch((e) => ({ canvases: 0, big: false, text: `evaluate failed: ${e.message}` }));
+    const fatal = problems.find((p) => /panicked|RuntimeError|unreachable|crashed/i.test(p));
+    if (fatal) throw new Error(`the viewer failed: ${fatal}`);
+    if (state.big && !ERROR_TEXT.test(state.text)) {
+      await sleep(3000); // let it connect and paint a few frames
+      const again = await page.evaluate(() => (document.body ? document.body.innerText : "").trim().slice(0, 400));
+      if (ERROR_TEXT.test(again)) throw new Error(`the viewer shows an error: "${again}"`);
+      break;
+    }
+    await sleep(500);
+  }
+  if (!state || !state.big) {
+    throw new Error(`no <canvas> after ${WAIT_MS / 1000} s (canvases: ${state ? state.canvases : 0}; page text: "${state ? state.text : ""}")`);
+  }
+  if (ERROR_TEXT.test(state.text)) throw new Error(`the viewer shows an error: "${state.text}"`);
+  const shot = join(OUT, "rerun-viewer.png");
+  await page.screenshot({ path: shot });
+  const serious = problems.filter((p) => !/Failed to load resource|favicon|WebGPU|webgpu|GPU/i.test(p));
+  if (serious.length) console.log(`note: the viewer logged:\n  ${serious.slice(0, 10).join("\n  ")}`);
+  console.log(`ok - rerun web viewer shows its canvas after ${((Date.now() - t0) / 1000).toFixed(1)} s → ${shot}`);
+  clearTimeout(watchdog);
+  await finish(0);
+})().catch(async (e) => {
+  console.log(`FAIL - rerun web viewer: ${e && e.message ? e.message : e}`);
+  try {
+    const p = ctx && ctx.pages()[0];
+    if (p) { await p.screenshot({ path: join(OUT, "failure-rerun.png") }); console.log(`     screenshot: ${join(OUT, "failure-rerun.png")}`); }
+  } catch { /* closed */ }
+  await finish(1);
+});

@@ -7,7 +7,7 @@
 // Exits 1 with the reason when the viewer did not come up within 40 s.
 
 import { chromium } from "playwright-core";
-import { mkdtempSync, mkdirSync, rmSync } from "node:fs";
+import { mkdtempSync, mkdirSync, rmSync, writeFileSync } from "node:fs";
 import { tmpdir } from "node:os";
 import { join } from "node:path";
 
@@ -24,6 +24,18 @@ const sleep = (ms) => new Promise((r) => setTimeout(r, ms));
 
 // What the viewer's loading screen / egui says when it cannot start or connect.
 const ERROR_TEXT = /(error|failed|panicked|unsupported|not supported|could not|couldn't)/i;
+
+/**
+ * Screenshot through CDP: Playwright's page.screenshot waits for document.fonts.ready, which the
+ * busy wasm viewer (software WebGL on a small CI machine) can hold off past any sane timeout.
+ */
+async function screenshot(page, path) {
+  const cdp = await page.context().newCDPSession(page);
+  const shot = cdp.send("Page.captureScreenshot", { format: "png" });
+  const timeout = new Promise((_, rej) => setTimeout(() => rej(new Error("screenshot timed out after 20 s")), 20_000));
+  const { data } = await Promise.race([shot, timeout]);
+  writeFileSync(path, Buffer.from(data, "base64"));
+}
 
 const userDataDir = mkdtempSync(join(tmpdir(), "ad-chromium-rerun-"));
 let ctx = null;
@@ -70,6 +82,7 @@ const watchdog = setTimeout(() => { console.log("FAIL - rerun viewer check excee
     const fatal = problems.find((p) => /panicked|RuntimeError|unreachable|crashed/i.test(p));
     if (fatal) throw new Error(`the viewer failed: ${fatal}`);
     if (state.big && !ERROR_TEXT.test(state.text)) {
+      console.log(`     canvas after ${((Date.now() - t0) / 1000).toFixed(1)} s`);
       await sleep(3000); // let it connect and paint a few frames
       const again = await page.evaluate(() => (document.body ? document.body.innerText : "").trim().slice(0, 400));
       if (ERROR_TEXT.test(again)) throw new Error(`the viewer shows an error: "${again}"`);
@@ -82,7 +95,7 @@ const watchdog = setTimeout(() => { console.log("FAIL - rerun viewer check excee
   }
   if (ERROR_TEXT.test(state.text)) throw new Error(`the viewer shows an error: "${state.text}"`);
   const shot = join(OUT, "rerun-viewer.png");
-  await page.screenshot({ path: shot });
+  await screenshot(page, shot);
   const serious = problems.filter((p) => !/Failed to load resource|favicon|WebGPU|webgpu|GPU/i.test(p));
   if (serious.length) console.log(`note: the viewer logged:\n  ${serious.slice(0, 10).join("\n  ")}`);
   console.log(`ok - rerun web viewer shows its canvas after ${((Date.now() - t0) / 1000).toFixed(1)} s → ${shot}`);
@@ -92,7 +105,7 @@ const watchdog = setTimeout(() => { console.log("FAIL - rerun viewer check excee
   console.log(`FAIL - rerun web viewer: ${e && e.message ? e.message : e}`);
   try {
     const p = ctx && ctx.pages()[0];
-    if (p) { await p.screenshot({ path: join(OUT, "failure-rerun.png") }); console.log(`     screenshot: ${join(OUT, "failure-rerun.png")}`); }
+    if (p) { await screenshot(p, join(OUT, "failure-rerun.png")); console.log(`     screenshot: ${join(OUT, "failure-rerun.png")}`); }
   } catch { /* closed */ }
   await finish(1);
 });

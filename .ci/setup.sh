@@ -1,0 +1,20 @@
+#!/usr/bin/env bash
+# Installs what the full test suite needs beyond cargo: Debian's Chromium (browser tests),
+# playwright-core (drives it; no browser download), and the Rerun reader (rerun-sdk 0.36.3).
+# Idempotent: skips what is already there.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+
+if ! command -v chromium >/dev/null 2>&1; then
+  apt-get update -qq
+  DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium >/dev/null
+fi
+
+if [ ! -d tests/browser/node_modules/playwright-core ]; then
+  (cd tests/browser && npm ci --no-audit --no-fund --loglevel=error)
+fi
+
+if ! python3 -c "import rerun, datafusion, pandas" >/dev/null 2>&1 || ! command -v rerun >/dev/null 2>&1; then
+  python3 -m pip install --quiet --disable-pip-version-check "rerun-sdk[datafusion]==0.36.3"
+fi
+rerun analytics disable >/dev/null 2>&1 || true

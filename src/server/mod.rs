@@ -133,7 +133,22 @@ pub async fn run(
     opts: ServerOptions,
     shutdown: impl Future<Output = ()> + Send + 'static,
 ) -> anyhow::Result<()> {
+    let addr = listener.local_addr()?;
+    let shown: IpAddr = if addr.ip().is_unspecified() {
+        IpAddr::from([127, 0, 0, 1])
+    } else {
+        addr.ip()
+    };
+    let query = opts
+        .token
+        .as_ref()
+        .map_or(String::new(), |t| format!("?token={t}"));
     let running = start(opts)?;
+    // Last start-up line, after any Rerun lines: the one URL a user needs.
+    println!(
+        "Dashboard: http://{}/{query}",
+        SocketAddr::new(shown, addr.port())
+    );
     let stop = running.stop.clone();
     let served = axum::serve(
         listener,
@@ -221,19 +236,6 @@ pub fn main(args: ServeArgs) -> anyhow::Result<()> {
         let listener = TcpListener::bind(SocketAddr::new(args.bind, args.port))
             .await
             .with_context(|| format!("binding {}:{}", args.bind, args.port))?;
-        let addr = listener.local_addr()?;
-        let shown: IpAddr = if addr.ip().is_unspecified() {
-            IpAddr::from([127, 0, 0, 1])
-        } else {
-            addr.ip()
-        };
-        let query = token
-            .as_ref()
-            .map_or(String::new(), |t| format!("?token={t}"));
-        println!(
-            "Dashboard: http://{}/{query}",
-            SocketAddr::new(shown, addr.port())
-        );
         let opts = ServerOptions {
             token,
             rerun,

@@ -4,7 +4,7 @@
 // usage: node tests/browser/rerun_viewer.mjs VIEWER_URL OUT_DIR
 //   VIEWER_URL e.g. http://127.0.0.1:9090/?url=rerun%2Bhttp://127.0.0.1:9876/proxy
 //   OUT_DIR    where rerun-viewer.png (and failure-rerun.png) go
-// Exits 1 with the reason when the viewer did not come up within 40 s.
+// Exits 1 with the reason when the viewer did not come up (canvas + recording stream open) within 40 s.
 
 import { chromium } from "playwright-core";
 import { mkdtempSync, mkdirSync, rmSync, writeFileSync } from "node:fs";
@@ -31,8 +31,8 @@ const ERROR_TEXT = /(error|failed|panicked|unsupported|not supported|could not|c
  */
 async function screenshot(page, path) {
   const cdp = await page.context().newCDPSession(page);
-  const shot = cdp.send("Page.captureScreenshot", { format: "png" });
-  const timeout = new Promise((_, rej) => setTimeout(() => rej(new Error("screenshot timed out after 20 s")), 20_000));
+  const shot = cdp.send("Page.captureScreenshot", { format: "png", optimizeForSpeed: true });
+  const timeout = new Promise((_, rej) => setTimeout(() => rej(new Error("screenshot timed out after 30 s")), 30_000));
   const { data } = await Promise.race([shot, timeout]);
   writeFileSync(path, Buffer.from(data, "base64"));
 }
@@ -44,7 +44,7 @@ async function finish(code) {
   rmSync(userDataDir, { recursive: true, force: true });
   process.exit(code);
 }
-const watchdog = setTimeout(() => { console.log("FAIL - rerun viewer check exceeded 70 s"); finish(1); }, 70_000);
+const watchdog = setTimeout(() => { console.log("FAIL - rerun viewer check exceeded 110 s"); finish(1); }, 110_000);
 
 (async () => {
   ctx = await chromium.launchPersistentContext(userDataDir, {
@@ -64,6 +64,14 @@ const watchdog = setTimeout(() => { console.log("FAIL - rerun viewer check excee
   page.on("console", (m) => { if (m.type() === "error") problems.push(`console error: ${m.text()}`); });
   page.on("crash", () => problems.push("the page crashed"));
 
+  // The viewer connects to the recording given by ?url=… with a gRPC-web POST …/ReadMessages.
+  const grpcUrl = new URL(URL_).searchParams.get("url") || "";
+  const grpcHost = (grpcUrl.match(/^rerun(?:\+https?)?:\/\/([^/]+)/) || [])[1] || null;
+  let grpcStatus = null;
+  page.on("response", (r) => {
+    if (/MessageProxyService\/ReadMessages/.test(r.url()) && (!grpcHost || r.url().includes(grpcHost))) grpcStatus = r.status();
+  });
+
   console.log(`opening ${URL_}`);
   const t0 = Date.now();
   const resp = await page.goto(URL_, { waitUntil: "domcontentloaded", timeout: WAIT_MS });
@@ -81,9 +89,9 @@ const watchdog = setTimeout(() => { console.log("FAIL - rerun viewer check excee
     }).catch((e) => ({ canvases: 0, big: false, text: `evaluate failed: ${e.message}` }));
     const fatal = problems.find((p) => /panicked|RuntimeError|unreachable|crashed/i.test(p));
     if (fatal) throw new Error(`the viewer failed: ${fatal}`);
-    if (state.big && !ERROR_TEXT.test(state.text)) {
-      console.log(`     canvas after ${((Date.now() - t0) / 1000).toFixed(1)} s`);
-      await sleep(3000); // let it connect and paint a few frames
+    if (state.big && !ERROR_TEXT.test(state.text) && (grpcStatus === 200 || !grpcHost)) {
+      console.log(`     canvas and gRPC stream (HTTP ${grpcStatus}) after ${((Date.now() - t0) / 1000).toFixed(1)} s`);
+      await sleep(5000); // software WebGL: let it receive data and paint the panels
       const again = await page.evaluate(() => (document.body ? document.body.innerText : "").trim().slice(0, 400));
       if (ERROR_TEXT.test(again)) throw new Error(`the viewer shows an error: "${again}"`);
       break;
@@ -93,11 +101,15 @@ const watchdog = setTimeout(() => { console.log("FAIL - rerun viewer check excee
   if (!state || !state.big) {
     throw new Error(`no <canvas> after ${WAIT_MS / 1000} s (canvases: ${state ? state.canvases : 0}; page text: "${state ? state.text : ""}")`);
   }
+  if (grpcHost && grpcStatus !== 200) {
+    throw new Error(`the viewer did not open the recording stream at ${grpcUrl} within ${WAIT_MS / 1000} s (ReadMessages status: ${grpcStatus})`);
+  }
   if (ERROR_TEXT.test(state.text)) throw new Error(`the viewer shows an error: "${state.text}"`);
   const shot = join(OUT, "rerun-viewer.png");
   await screenshot(page, shot);
-  const serious = problems.filter((p) => !/Failed to load resource|favicon|WebGPU|webgpu|GPU/i.test(p));
-  if (serious.length) console.log(`note: the viewer logged:\n  ${serious.slice(0, 10).join("\n  ")}`);
+  // Offline CI: examples manifest, web fonts and telemetry (app.rerun.io, fonts.googleapis.com, tel.rerun.io) fail to fetch.
+  const serious = problems.filter((p) => !/Failed to load resource|Failed to fetch|favicon|WebGPU|webgpu|GPU/i.test(p));
+  if (serious.length) console.log(`note: the viewer logged:\n  ${serious.slice(0, 10).map((x) => x.split("\n")[0]).join("\n  ")}`);
   console.log(`ok - rerun web viewer shows its canvas after ${((Date.now() - t0) / 1000).toFixed(1)} s → ${shot}`);
   clearTimeout(watchdog);
   await finish(0);

@@ -22,7 +22,8 @@ const state = {
   paused: false,
   motion: null,         // last started trajectory
   motionRunning: false,
-  motionStartT: null,   // sim time of motion_start [s]
+  motionStartT: null,   // sim time of motion_start [s] (event `t`, metrics/hello `motion_start_t`)
+  motionDuration: null, // motion_start `duration` [s] (includes a circle's transfer cubic)
   fault: null,
   expectedSeq: null,
   missed: 0,
@@ -483,16 +484,47 @@ function setRow(key, live, twin, imp, digits = 3) {
   } else c.textContent = "—";
 }
 
+/**
+ * The server's settling time is "so far": while a run goes on it is the time the base last
+ * entered the ±5 % band, and null whenever the base is outside it, so it flickers on every
+ * zero crossing of a ringing base. A run counts as settled here once it has stayed inside the
+ * band for one full damped period (at least SETTLE_HOLD_MIN_S) after the motion ended.
+ */
+const SETTLE_HOLD_MIN_S = 2.0;
+function settled(r, m) {
+  const ts = r.settling_time_s;
+  if (r.status === "settled") return ok(ts);
+  if (r.status !== "running" || !ok(ts) || !ok(m.t_motion_s)) return false;
+  if (ok(state.motionDuration) && m.t_motion_s < state.motionDuration) return false;
+  const period = ok(r.base_damped_freq_rad_s) && r.base_damped_freq_rad_s > 0 ? (2 * Math.PI) / r.base_damped_freq_rad_s : 0;
+  return m.t_motion_s - ts >= Math.max(SETTLE_HOLD_MIN_S, period);
+}
+
+function settleCell(r, isSettled) {
+  if (isSettled) return fmt(r.settling_time_s, 3);
+  if (r.status === "diverged") return "diverged";
+  return ok(r.settling_time_s) ? `in band since ${fmt(r.settling_time_s, 3)}…` : "ringing";
+}
+
 function renderMetrics(m) {
-  state.metrics = m;
   const live = m.live || {}, twin = m.twin || {}, imp = m.improvement_pct || {};
-  if (!m.motion && !live.status) { clearMetrics(); return; }
+  // before any motion (and after a reset) the server reports an empty "running" run
+  if (!m.motion) { clearMetrics(); return; }
+  state.metrics = m;
+  if (ok(m.motion_start_t)) state.motionStartT = m.motion_start_t;
   const status = live.status || "—";
+  const liveOk = settled(live, m), twinOk = settled(twin, m);
+  const word = (r, isOk) => (r.status === "running" ? (isOk ? "settled" : "ringing") : r.status || "—");
   const badge = $("metrics-status");
-  badge.textContent = `${m.motion ? m.motion + ": " : ""}${status}${twin.status ? ` · baseline ${twin.status}` : ""}`;
-  badge.className = `badge badge-${status}`;
-  const st = ok(imp.settling_time) ? imp.settling_time : pct(twin.settling_time_s, live.settling_time_s, false);
-  setRow("settling", live.settling_time_s, twin.settling_time_s, st);
+  const since = ok(m.t_motion_s) ? ` · ${m.t_motion_s.toFixed(1)} s since start` : "";
+  badge.textContent = `${m.motion}: live ${word(live, liveOk)} · baseline ${word(twin, twinOk)}${since}`;
+  badge.className = `badge badge-${status === "diverged" ? "diverged" : liveOk ? "settled" : "running"}`;
+
+  const st = liveOk && twinOk ? (ok(imp.settling_time) ? imp.settling_time : pct(twin.settling_time_s, live.settling_time_s, false)) : null;
+  setRow("settling", null, null, st);
+  const sc = rows.settling;
+  sc[1].textContent = settleCell(live, liveOk); sc[2].textContent = settleCell(twin, twinOk);
+  sc[1].classList.toggle("pending", !liveOk); sc[2].classList.toggle("pending", !twinOk);
   setRow("peak", mm(live.peak_base_excursion_m), mm(twin.peak_base_excursion_m),
     ok(imp.peak) ? imp.peak : pct(twin.peak_base_excursion_m, live.peak_base_excursion_m, false));
   setRow("rms", mm(live.rms_base_after_motion_m), mm(twin.rms_base_after_motion_m),
@@ -503,33 +535,42 @@ function renderMetrics(m) {
     pct(twin.max_tip_dev_from_circle_m, live.max_tip_dev_from_circle_m, false));
 
   const h = $("headline");
-  if (status === "diverged") { h.textContent = "Live run diverged — no settling"; h.className = "headline bad"; }
-  else if (ok(st)) {
+  const tm = ok(m.t_motion_s) ? m.t_motion_s : null;
+  if (status === "diverged") {
+    h.textContent = `Live run diverged${ok(live.diverged_at_s) ? ` ${fmt(live.diverged_at_s, 3)} s after the start` : ""} — no settling`;
+    h.className = "headline bad";
+  } else if (ok(st)) {
     h.textContent = `${Math.abs(st).toFixed(0)} % ${st >= 0 ? "faster" : "slower"} settling than baseline`
       + ` (${fmt(live.settling_time_s, 3)} s vs ${fmt(twin.settling_time_s, 3)} s)`;
     h.className = `headline ${st >= 0 ? "good" : "bad"}`;
-  } else if (ok(live.settling_time_s) && !ok(twin.settling_time_s)) {
-    h.textContent = `Settled in ${fmt(live.settling_time_s, 3)} s — baseline still ringing`;
+  } else if (liveOk && !twinOk && tm !== null) {
+    // the baseline needs at least until now (if it is in the band, since then): a lower bound
+    const twinAtLeast = ok(twin.settling_time_s) ? twin.settling_time_s : tm;
+    const lb = twinAtLeast > 0 ? (100 * (twinAtLeast - live.settling_time_s)) / twinAtLeast : null;
+    h.textContent = `Settled in ${fmt(live.settling_time_s, 3)} s — baseline still ringing`
+      + (ok(lb) && lb > 0 ? ` (≥ ${lb.toFixed(0)} % faster so far)` : "");
     h.className = "headline good";
+  } else if (twinOk && !liveOk) {
+    h.textContent = `Baseline settled in ${fmt(twin.settling_time_s, 3)} s — live still ringing`;
+    h.className = "headline bad";
   } else {
-    h.textContent = status === "running" ? "Running — waiting for the base to settle inside ±5 %…"
-      : status === "not_settled" ? "Not settled within the run" : "Start a run to compare against the damping-off baseline.";
+    h.textContent = "Running — waiting for both runs to settle inside ±5 % of their peak…";
     h.className = "headline neutral";
   }
 
   // band + settling markers on the base chart (settling times are relative to the motion start)
-  charts.base.setBand(ok(live.band_m) ? live.band_m * 1000 : null);
+  charts.base.setBand(ok(live.band_m) && live.band_m > 0 ? live.band_m * 1000 : null);
   let t0 = state.motionStartT;
-  if (t0 === null && ok(m.t_motion_s) && Number.isFinite(state.lastT)) t0 = state.lastT - m.t_motion_s;
+  if (t0 === null && tm !== null && Number.isFinite(state.lastT)) t0 = state.lastT - tm;
   markers.length = 0;
   if (t0 !== null) {
     markerPool[0].t = t0; markers.push(markerPool[0]);
-    if (ok(live.settling_time_s)) {
-      markerPool[1].t = t0 + live.settling_time_s; markerPool[1].label = `live settled ${fmt(live.settling_time_s, 3)} s`;
+    if (liveOk) {
+      markerPool[1].t = t0 + live.settling_time_s; markerPool[1].label = `live settled +${fmt(live.settling_time_s, 3)} s`;
       markers.push(markerPool[1]);
     }
-    if (ok(twin.settling_time_s)) {
-      markerPool[2].t = t0 + twin.settling_time_s; markerPool[2].label = `baseline settled ${fmt(twin.settling_time_s, 3)} s`;
+    if (twinOk) {
+      markerPool[2].t = t0 + twin.settling_time_s; markerPool[2].label = `baseline settled +${fmt(twin.settling_time_s, 3)} s`;
       markers.push(markerPool[2]);
     }
   }
@@ -633,6 +674,7 @@ function handleEvent(ev) {
     case EVENT.MOTION_START:
       state.motion = ev.motion || state.motion; state.motionRunning = true;
       state.motionStartT = ok(ev.t) ? ev.t : null;
+      state.motionDuration = ok(ev.duration) ? ev.duration : null;
       charts.tip.clear();
       setPath(state.motion);
       break;
@@ -640,7 +682,7 @@ function handleEvent(ev) {
       state.motionRunning = false;
       break;
     case EVENT.RESET:
-      state.motionRunning = false; state.motionStartT = null;
+      state.motionRunning = false; state.motionStartT = null; state.motionDuration = null;
       clearMetrics();
       setFault(null);
       break;
@@ -663,6 +705,7 @@ function handleHello(h) {
   if (h.config) { state.config = h.config; state.configVer++; applyConfig(h.config); }
   state.paused = !!h.paused;
   if (h.motion) { state.motion = h.motion; setPath(h.motion); }
+  if (ok(h.motion_start_t)) state.motionStartT = h.motion_start_t;
   state.expectedSeq = null;
   setRerun(h.rerun_url);
   setFault(h.fault);

@@ -58,7 +58,9 @@ const watchdog = setTimeout(() => { console.log("FAIL - rerun viewer check excee
       "--use-angle=swiftshader", "--enable-unsafe-swiftshader",
     ],
   });
-  const page = ctx.pages()[0] || (await ctx.newPage());
+  // a fresh tab: the persistent context's initial about:blank tab may never get a frame to capture
+  const page = await ctx.newPage();
+  for (const p of ctx.pages()) if (p !== page) await p.close();
   const problems = [];
   page.on("pageerror", (e) => problems.push(`page error: ${e.message}`));
   page.on("console", (m) => { if (m.type() === "error") problems.push(`console error: ${m.text()}`); });

@@ -33,6 +33,8 @@ const state = {
   samplesSeen: 0,
   metrics: null,
   gotHello: false,
+  held: null,     // {cols, from, n}: samples of a new run waiting for the event that explains it
+  frozen: false,  // charts keep the diverged run after a fault, until a reset
   hashApplied: false,
   gainsVer: 0,   // bumped on every gains update, so a slow GET can't overwrite a newer value
   configVer: 0,
@@ -42,9 +44,10 @@ const state = {
 const charts = {
   base: new StripChart($("chart-base"), {
     yLabel: "y_b [mm]", unit: "mm", window: 20, minSpan: 0.5,
+    bandLabel: (half) => `±5 % of live peak (±${fmt(half, 2)} mm)`,
     series: [
       { name: "y_b live", key: "y_b", scale: 1000, color: "#1d4e89", width: 2 },
-      { name: "y_b twin (damping off)", key: "y_b_twin", scale: 1000, color: "#8d99a6", width: 1.5 },
+      { name: "y_b baseline (twin, damping off)", key: "y_b_twin", scale: 1000, color: "#8d99a6", width: 1.5 },
     ],
   }),
   joints: new StripChart($("chart-joints"), {
@@ -454,8 +457,18 @@ function setFault(f) {
   state.fault = f || null;
   const b = $("fault-banner");
   if (state.fault) {
-    const t = Number.isFinite(state.fault.t) ? state.fault.t.toFixed(3) : "?";
-    $("fault-text").textContent = `Run diverged at t = ${t} s: ${state.fault.reason || "unknown reason"}`;
+    const f = state.fault;
+    const t = Number.isFinite(f.t) ? f.t.toFixed(3) : "?";
+    const into = Number.isFinite(f.t) && state.motionStartT !== null && f.t >= state.motionStartT
+      ? ` (${(f.t - state.motionStartT).toFixed(3)} s into the ${state.motion || "motion"})` : "";
+    const cfg = f.config || {}, g = f.gains || {};
+    const culprits = [];
+    if (cfg.tde === "raw") culprits.push("tde = raw");
+    if (cfg.damping_sign === "paper") culprits.push("damping_sign = paper");
+    if (g.damping && ok(g.kbd) && g.kbd > stabilityLimit()) culprits.push(`Kbd = ${g.kbd} 1/s > ≈${stabilityLimit()}`);
+    showFaultMetrics();
+    $("fault-text").textContent = `Run diverged at t = ${t} s${into}: ${f.reason || "unknown reason"}`
+      + `${culprits.length ? ` [${culprits.join(", ")}]` : ""}. The plant was put back to rest and the charts keep the diverged run; Reset to run again.`;
     b.hidden = false;
   } else b.hidden = true;
   updateButtons();
@@ -508,6 +521,8 @@ function settleCell(r, isSettled) {
 
 function renderMetrics(m) {
   const live = m.live || {}, twin = m.twin || {}, imp = m.improvement_pct || {};
+  // After a fault the server restarts an empty run at rest: keep the diverged run on screen.
+  if (state.fault && live.status !== "diverged") { showFaultMetrics(); return; }
   // before any motion (and after a reset) the server reports an empty "running" run
   if (!m.motion) { clearMetrics(); return; }
   state.metrics = m;
@@ -578,9 +593,22 @@ function renderMetrics(m) {
   updateWarnings();
 }
 
+function showFaultMetrics() {
+  const f = state.fault;
+  const into = f && Number.isFinite(f.t) && state.motionStartT !== null && f.t >= state.motionStartT
+    ? ` ${(f.t - state.motionStartT).toFixed(3)} s into the ${state.motion || "motion"}` : "";
+  const h = $("headline");
+  h.textContent = `Live run diverged${into} — no settling${f && f.reason ? ` (${f.reason})` : ""}`;
+  h.className = "headline bad";
+  const badge = $("metrics-status");
+  badge.textContent = `${state.motion ? state.motion + ": " : ""}live diverged · Reset to run again`;
+  badge.className = "badge badge-diverged";
+}
+
 function clearMetrics() {
   state.metrics = null;
   for (const key of Object.keys(rows)) setRow(key, null, null, null);
+  rows.settling[1].classList.remove("pending"); rows.settling[2].classList.remove("pending");
   const badge = $("metrics-status");
   badge.textContent = "no run yet"; badge.className = "badge";
   const h = $("headline");
@@ -626,8 +654,23 @@ function renderMissed() { $("lh-missed").textContent = String(state.missed); }
 // ---------------------------------------------------------------- stream
 function appendRange(cols, i0, i1) {
   if (i1 <= i0) return;
-  for (const c of chartList) c.appendFrame(cols, i0, i1);
+  // after a fault the charts keep the diverged run until a reset; the arm keeps showing the plant
+  if (!state.frozen) for (const c of chartList) c.appendFrame(cols, i0, i1);
   arm.appendFrame(cols, i0, i1);
+}
+
+/**
+ * Sim time going back means a new run: a reset, a config change that resets, or a fault (the
+ * server puts the plant back to rest and restarts t). The event that says which arrives right
+ * after the samples frame, so the samples from the jump on are held until the next message.
+ */
+function resolveHeld(cause) {
+  const h = state.held;
+  state.held = null;
+  // a new run while a fault is latched is the plant put back to rest: stay frozen
+  if (cause === "fault" || (cause === "new run" && state.fault)) { state.frozen = true; if (h) arm.clear(); }
+  else { state.frozen = false; clearViews(); }
+  if (h) appendRange(h.cols, h.from, h.n);
 }
 
 function handleSamples(msg) {
@@ -644,17 +687,15 @@ function handleSamples(msg) {
   }
   if (miss) { state.missed += miss; renderMissed(); }
 
-  // sim time goes back on reset: start the views afresh at that sample
-  let start = 0;
+  // sim time goes back on a new run: hold the new run's samples until we know why (resolveHeld)
+  if (state.held) resolveHeld("new run");
+  let jump = -1;
   for (let i = 0; i < n; i++) {
-    if (t[i] < state.lastT - 1e-9) {
-      appendRange(cols, start, i);
-      clearViews();
-      start = i;
-    }
+    if (jump < 0 && t[i] < state.lastT - 1e-9) jump = i;
     state.lastT = t[i];
   }
-  appendRange(cols, start, n);
+  if (jump < 0) appendRange(cols, 0, n);
+  else { appendRange(cols, 0, jump); state.held = { cols, from: jump, n }; }
   if (cols.sigma_h12) state.sigma = cols.sigma_h12[n - 1];
   if (cols.clipped) { for (let i = 0; i < n; i++) if (cols.clipped[i]) state.clippedSeen++; }
   state.samplesSeen += n;
@@ -669,7 +710,7 @@ function handleEvent(ev) {
       break;
     case EVENT.CONFIG:
       if (ev.config) { state.config = ev.config; state.configVer++; applyConfig(ev.config); onAccepted(); }
-      if (ev.reset) showResetNotice();
+      if (ev.reset) { showResetNotice(); resolveHeld("reset"); }
       break;
     case EVENT.MOTION_START:
       state.motion = ev.motion || state.motion; state.motionRunning = true;
@@ -682,6 +723,7 @@ function handleEvent(ev) {
       state.motionRunning = false;
       break;
     case EVENT.RESET:
+      resolveHeld("reset");
       state.motionRunning = false; state.motionStartT = null; state.motionDuration = null;
       clearMetrics();
       setFault(null);
@@ -692,6 +734,8 @@ function handleEvent(ev) {
       $("run-status").textContent = `kick ${fmt(ev.impulse_ns, 3)} N s at t = ${ok(ev.t) ? ev.t.toFixed(2) : "?"} s`;
       return;
     case EVENT.FAULT:
+      resolveHeld("fault");
+      state.motionRunning = false;
       setFault(ev.fault || { t: ev.t, reason: "fault" });
       break;
     default: return;

@@ -268,6 +268,11 @@ export class StripChart extends CanvasChart {
       ctx.strokeStyle = "rgba(46, 160, 67, 0.55)"; ctx.setLineDash([4, 3]);
       ctx.beginPath(); ctx.moveTo(L, yt); ctx.lineTo(L + pw, yt); ctx.moveTo(L, yb); ctx.lineTo(L + pw, yb); ctx.stroke();
       ctx.setLineDash([]);
+      if (this.opts.bandLabel) {
+        ctx.font = FONT_SMALL; ctx.textAlign = "right"; ctx.textBaseline = "bottom";
+        ctx.fillStyle = "#1e6b2f";
+        ctx.fillText(this.opts.bandLabel(this.band), L + pw - 4, yt - 2);
+      }
     }
     // series, min/max per pixel column
     for (let s = this.series.length - 1; s >= 0; s--) {

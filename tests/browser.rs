@@ -18,6 +18,10 @@ const NODE_TIMEOUT: Duration = Duration::from_secs(150);
 /// Longest the server may take to print its `Dashboard:` line.
 const STARTUP_TIMEOUT: Duration = Duration::from_secs(30);
 
+/// The browser tests take turns: two Chromiums (one compiling the Rerun viewer's wasm) on a
+/// 2-core machine starve each other into timeouts.
+static ONE_AT_A_TIME: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
 fn manifest_dir() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
 }
@@ -216,6 +220,7 @@ fn shots_dir() -> PathBuf {
 
 #[test]
 fn dashboard_in_headless_chromium() {
+    let _turn = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
     if !prerequisites_or_skip("dashboard_in_headless_chromium") {
         return;
     }
@@ -239,19 +244,78 @@ fn dashboard_in_headless_chromium() {
     drop(server);
 }
 
-/// The Rerun web viewer served by `serve --rerun web` opens and shows its canvas.
-///
-/// Left for the lead to wire: start the server with
-/// `ServerGuard::start(&["--rerun", "web", "--rerun-grpc-port", P, "--rerun-web-port", Q])`,
-/// take the viewer URL from the `Rerun web viewer: …` line in `server.lines` (or
-/// `GET /api/rerun` → `viewer_url`), then
-/// `run_node("tests/browser/rerun_viewer.mjs", &[&viewer_url, &out_dir])` and assert like
-/// `dashboard_in_headless_chromium` does (the script writes `rerun-viewer.png`).
+/// A free loopback port (bound, then released for the server to take).
+fn free_port() -> u16 {
+    std::net::TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port()
+}
+
+/// The Rerun web viewer served by `serve --rerun web` opens, connects to our gRPC server and
+/// draws (software rendering), while a cubic runs.
 #[test]
-#[ignore = "not wired yet: needs the --rerun web flags (see the doc comment)"]
 fn rerun_web_viewer_page_loads() {
+    let _turn = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
     if !prerequisites_or_skip("rerun_web_viewer_page_loads") {
         return;
     }
-    eprintln!("rerun_web_viewer_page_loads: not wired yet (see its doc comment)");
+    let (grpc, web) = (free_port().to_string(), free_port().to_string());
+    let server = ServerGuard::start(&[
+        "--rerun",
+        "web",
+        "--rerun-grpc-port",
+        &grpc,
+        "--rerun-web-port",
+        &web,
+    ]);
+    let viewer_url = server
+        .lines
+        .iter()
+        .find_map(|l| l.strip_prefix("Rerun web viewer: "))
+        .unwrap_or_else(|| panic!("no `Rerun web viewer:` line in {:?}", server.lines))
+        .trim()
+        .to_string();
+    assert!(
+        viewer_url.contains(&format!("127.0.0.1:{grpc}/proxy")),
+        "{viewer_url}"
+    );
+    let port: u16 = server
+        .url
+        .trim_end_matches('/')
+        .rsplit(':')
+        .next()
+        .unwrap()
+        .parse()
+        .unwrap();
+    post_motion(port);
+    let out_dir = shots_dir();
+    std::fs::create_dir_all(&out_dir).expect("create target/browser-shots");
+    let out_dir = out_dir.to_string_lossy().into_owned();
+    let run = run_node("tests/browser/rerun_viewer.mjs", &[&viewer_url, &out_dir]);
+    println!("{}", run.stdout);
+    assert!(
+        run.success,
+        "tests/browser/rerun_viewer.mjs failed ({}, after {:.1} s) against {viewer_url}\n--- node stdout ---\n{}\n--- node stderr ---\n{}",
+        run.status,
+        run.elapsed.as_secs_f64(),
+        run.stdout,
+        run.stderr
+    );
+}
+
+fn post_motion(port: u16) {
+    use std::io::Write;
+    let body = r#"{"trajectory":"cubic"}"#;
+    let mut s = std::net::TcpStream::connect(("127.0.0.1", port)).unwrap();
+    write!(
+        s,
+        "POST /api/motion HTTP/1.1\r\nHost: 127.0.0.1\r\nContent-Type: application/json\r\nContent-Length: {}\r\nConnection: close\r\n\r\n{body}",
+        body.len()
+    )
+    .unwrap();
+    let mut resp = String::new();
+    let _ = s.read_to_string(&mut resp);
+    assert!(resp.starts_with("HTTP/1.1 200"), "{resp}");
 }

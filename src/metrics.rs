@@ -76,6 +76,8 @@ pub struct Metrics {
     pub max_abs_tau_nm: f64,
     /// Fraction of samples the torque limit clipped.
     pub clipped_fraction: f64,
+    /// How long the base has been inside the band since the settling time [s] (live runs).
+    pub in_band_for_s: Option<f64>,
     /// Number of samples in the run.
     pub samples: u64,
 }
@@ -100,6 +102,7 @@ pub struct MetricsTracker {
     max_tau: f64,
     clipped: u64,
     diverged_at: Option<f64>,
+    last_t: f64,
     trace_t0: Option<f64>,
     trace: Vec<f64>,
     trace_cap: usize,
@@ -129,6 +132,7 @@ impl MetricsTracker {
             max_tau: 0.0,
             clipped: 0,
             diverged_at: None,
+            last_t: 0.0,
             trace_t0: None,
             trace: Vec::with_capacity(trace_cap),
             trace_cap,
@@ -138,6 +142,7 @@ impl MetricsTracker {
     /// Adds one sample.
     pub fn push(&mut self, s: &MetricsInput) {
         self.samples += 1;
+        self.last_t = s.t;
         let ay = s.y.abs();
         self.peak = self.peak.max(ay);
         // When the peak grows the new peak sample itself is outside the band, so tracking the
@@ -192,6 +197,19 @@ impl MetricsTracker {
         }
     }
 
+    /// The metrics of a run that goes on: `settled` once the motion has ended and the base
+    /// has stayed inside the band for `hold` [s] (a damped period or two), else `running`.
+    pub fn report_running(&self, hold: f64) -> Metrics {
+        let mut m = self.report(false);
+        if m.status == Status::Running
+            && self.last_t >= self.t_motion
+            && m.in_band_for_s.is_some_and(|d| d >= hold)
+        {
+            m.status = Status::Settled;
+        }
+        m
+    }
+
     /// The metrics now. `finished` says whether the run is over (final status) or running.
     pub fn report(&self, finished: bool) -> Metrics {
         let settling = self.settling_time();
@@ -226,6 +244,7 @@ impl MetricsTracker {
                 .then(|| (self.tip_sum2 / self.tip_n as f64).sqrt()),
             max_abs_tau_nm: self.max_tau,
             clipped_fraction: self.clipped as f64 / n,
+            in_band_for_s: settling.map(|ts| (self.last_t + self.dt - ts).max(0.0)),
             samples: self.samples,
         }
     }
@@ -389,6 +408,22 @@ mod tests {
         assert_eq!(r.status, Status::Diverged);
         assert_eq!(r.diverged_at_s, Some(4.0));
         assert_eq!(r.settling_time_s, None);
+    }
+
+    #[test]
+    fn running_report_settles_after_the_hold() {
+        let mut m = MetricsTracker::new(1.0, None, 0.002);
+        ringdown(2.85, 0.05, &mut m, 24.0);
+        let ts = m.settling_time().unwrap();
+        let r = m.report_running(1.0);
+        assert_eq!(
+            r.status,
+            Status::Settled,
+            "in band for {:?}",
+            r.in_band_for_s
+        );
+        assert!((r.in_band_for_s.unwrap() - (24.0 - ts)).abs() < 0.01);
+        assert_eq!(m.report_running(100.0).status, Status::Running);
     }
 
     #[test]

@@ -585,9 +585,18 @@ pub fn limits_json() -> Value {
             })
             .collect()
     };
+    let mut gains = to_map(&limits::GAINS);
+    let mut config = to_map(&limits::CONFIG);
+    // Per-joint defaults, and "off" for the torque limit, rather than the scalar `paper`.
+    let d = Gains::default();
+    let c = ControllerConfig::default();
+    gains["kp"]["paper"] = serde_json::json!(d.kp);
+    gains["kd"]["paper"] = serde_json::json!(d.kd);
+    config["mhat"]["paper"] = serde_json::json!(c.mhat);
+    config["torque_limit"]["paper"] = Value::Null;
     serde_json::json!({
-        "gains": to_map(&limits::GAINS),
-        "config": to_map(&limits::CONFIG),
+        "gains": gains,
+        "config": config,
         "impulse_ns": limits::IMPULSE,
         "step_ticks": limits::STEP_TICKS,
         "enums": {

@@ -35,6 +35,9 @@ const METRICS_EVERY: u64 = 125;
 const HEALTH_EVERY: u64 = 500;
 /// How far behind the loop may fall before it gives up catching up and skips ahead.
 const MAX_CATCH_UP: Duration = Duration::from_millis(200);
+/// How long a live run must stay inside its band after the motion to count as settled [s]
+/// (≈ 1.4 periods of the 2.85 rad/s base mode).
+const SETTLED_HOLD: f64 = 3.0;
 /// The hold position after a reset: the start of the paper's cubic.
 const HOME: [f64; 2] = [0.0, 0.0];
 
@@ -413,8 +416,17 @@ impl Loop {
                 reason = why.describe(),
                 "run diverged; plant reset to rest"
             );
-            self.run = Run::at_rest(&self.settings.config);
+            // The plant goes back to rest; the diverged run's metrics stay (frozen) until a
+            // reset, so every client can still see what happened.
+            let rest = Run::at_rest(&self.settings.config);
+            self.run.live = rest.live;
+            self.run.twin = rest.twin;
+            self.run.motion_ended = true;
             self.fault = Some(fault);
+            return;
+        }
+        if self.fault.is_some() {
+            self.publish_sample(&live, &twin, late);
             return;
         }
         self.run.live_metrics.push(&live.metrics_input(t0));
@@ -459,12 +471,15 @@ impl Loop {
 
     fn publish_metrics(&mut self) {
         let r = &self.run;
-        let live = r.live_metrics.report(false);
-        let twin = r.twin_metrics.report(false);
+        let live = r.live_metrics.report_running(SETTLED_HOLD);
+        let twin = r.twin_metrics.report_running(SETTLED_HOLD);
         let report = MetricsReport {
             motion: r.motion,
             motion_start_t: r.motion.map(|_| r.motion_start_t),
-            t_motion_s: r.live.time() - r.motion_start_t,
+            t_motion_s: match self.fault {
+                Some(f) => f.t - r.motion_start_t,
+                None => r.live.time() - r.motion_start_t,
+            },
             live,
             twin,
             improvement_pct: Improvement {

@@ -6,11 +6,10 @@ use std::path::PathBuf;
 
 use clap::{Args, Parser, Subcommand, ValueEnum};
 
-use crate::closed_loop::LoopConfig;
-use crate::control::{ControllerConfig, DampingSign, Gains, H12Arg, Tde, TrajectoryKind};
+use crate::control::{DampingSign, Gains, H12Arg, Tde, TrajectoryKind};
 use crate::experiment::Experiment;
 use crate::limits::{self, Limit};
-use crate::sim::PlantParams;
+use crate::server::protocol::ConfigDto;
 
 /// Top-level command line.
 #[derive(Debug, Parser)]
@@ -180,13 +179,21 @@ pub struct ExperimentArgs {
 impl ExperimentArgs {
     /// The experiment these flags describe.
     pub fn experiment(&self) -> Experiment {
-        let plant = PlantParams {
+        // The same flat settings the HTTP API uses, so both build the loop the same way.
+        let config = ConfigDto {
+            tde: self.tde,
+            damping_sign: self.damping_sign,
+            h12_arg: self.h12_arg,
+            filter_hz: self.filter_hz,
+            filter_order: self.filter_order,
+            mhat: self.mhat,
+            torque_limit: self.torque_limit,
+            quantize: self.quantize == OnOff::On,
             base_stiffness: self.base_stiffness,
             base_mass: self.base_mass,
             base_damping: self.base_damping,
-            ..PlantParams::default()
-        }
-        .with_friction_scale(self.friction_scale);
+            friction_scale: self.friction_scale,
+        };
         Experiment {
             trajectory: self.trajectory,
             duration: self.duration,
@@ -196,19 +203,7 @@ impl ExperimentArgs {
                 kbd: self.kbd,
                 damping: true,
             },
-            config: LoopConfig {
-                controller: ControllerConfig {
-                    tde: self.tde,
-                    damping_sign: self.damping_sign,
-                    h12_arg: self.h12_arg,
-                    filter_hz: self.filter_hz,
-                    filter_order: self.filter_order,
-                    mhat: self.mhat,
-                    torque_limit: self.torque_limit,
-                },
-                quantize: self.quantize == OnOff::On,
-                plant,
-            },
+            config: config.loop_config(),
         }
     }
 }

@@ -219,18 +219,21 @@ mod imp {
             ("gains/kbd", "Kbd [1/s]", LIVE, 2.0),
         ];
         for (path, name, color, width) in series {
-            rec.log_static(
-                path,
-                &SeriesLines::new()
-                    .with_names([name])
-                    .with_colors([color])
-                    .with_widths([width]),
-            )?;
+            let mut style = SeriesLines::new()
+                .with_names([name])
+                .with_colors([color])
+                .with_widths([width]);
+            if path.starts_with("gains/") {
+                // A gain holds until it is changed: draw it as steps.
+                style =
+                    style.with_interpolation_mode(rerun::components::InterpolationMode::StepAfter);
+            }
+            rec.log_static(path, &style)?;
         }
         // The spring's wall and the reference circle do not move.
         rec.log_static(
             "scene/wall",
-            &rerun::LineStrips2D::new([[[-0.12_f32, -0.30], [0.12, -0.30]]])
+            &rerun::LineStrips2D::new([[[-0.12_f32, 0.30], [0.12, 0.30]]])
                 .with_colors([[90u8, 90, 90]])
                 .with_radii([0.006_f32]),
         )?;
@@ -239,7 +242,7 @@ mod imp {
                 let a = i as f64 / 128.0 * std::f64::consts::TAU;
                 [
                     (CIRCLE_CENTRE[0] + CIRCLE_RADIUS * a.cos()) as f32,
-                    (CIRCLE_CENTRE[1] + CIRCLE_RADIUS * a.sin()) as f32,
+                    -(CIRCLE_CENTRE[1] + CIRCLE_RADIUS * a.sin()) as f32,
                 ]
             })
             .collect();
@@ -264,7 +267,7 @@ mod imp {
             Vertical::new([
                 Horizontal::new([
                     base.into(),
-                    Spatial2DView::new("Arm on its moving base (top view, m)")
+                    Spatial2DView::new("Arm on its moving base (top view, m, y up)")
                         .with_origin("/scene")
                         .into(),
                 ])
@@ -313,6 +316,7 @@ mod imp {
         logged: u64,
         log_time: Duration,
         batches: u64,
+        gains: Gains,
     }
 
     const SERIES: [&str; 12] = [
@@ -349,6 +353,7 @@ mod imp {
                 logged: 0,
                 log_time: Duration::ZERO,
                 batches: 0,
+                gains: Gains::default(),
             }
         }
 
@@ -394,7 +399,10 @@ mod imp {
             let now_t = seq_now as f64 * DT;
             for e in &batch.events {
                 match *e {
-                    Event::Gains { gains, seq, .. } => self.gains(seq as f64 * DT, &gains)?,
+                    Event::Gains { gains, seq, .. } => {
+                        self.gains = gains;
+                        self.gains(seq as f64 * DT, &gains)?
+                    }
                     Event::MotionStart {
                         motion,
                         seq,
@@ -498,6 +506,13 @@ mod imp {
                     Scalars::new(self.cols[i].iter().copied()).columns_of_unit_batches()?,
                 )?;
             }
+            // Gains change rarely: repeat them once a second so the step series reach "now".
+            if self.batches.is_multiple_of(50)
+                && let Some(t) = self.times.last()
+            {
+                let g = self.gains;
+                self.gains(*t, &g)?;
+            }
             self.logged += batch.samples.len() as u64;
             self.scene(batch)?;
             Ok(())
@@ -513,7 +528,8 @@ mod imp {
                 let l = 0.285;
                 let elbow = [l * q1.cos(), y + l * q1.sin()];
                 let tip = [s.tip[0], s.tip[1]];
-                let f = |p: [f64; 2]| [p[0] as f32, p[1] as f32];
+                // Rerun's 2D views put +y down; the scene is drawn with y up (negated), like the dashboard.
+                let f = |p: [f64; 2]| [p[0] as f32, -p[1] as f32];
                 let qd12 = s.q_d[0] + s.q_d[1];
                 let desired_tip = [
                     l * s.q_d[0].cos() + l * qd12.cos(),
@@ -531,7 +547,7 @@ mod imp {
                 self.rec.log(
                     "scene/base",
                     &rerun::Boxes2D::from_centers_and_half_sizes(
-                        [[0.0_f32, y as f32]],
+                        [[0.0_f32, -y as f32]],
                         [[0.06_f32, 0.035]],
                     )
                     .with_colors([[70u8, 70, 70]])
@@ -548,7 +564,7 @@ mod imp {
                         } else {
                             -0.03
                         };
-                        [xx as f32, yy as f32]
+                        [xx as f32, -yy as f32]
                     })
                     .collect();
                 self.rec.log(
@@ -751,7 +767,8 @@ mod imp {
         /// Creates the file for the run `e`.
         pub fn create(path: &std::path::Path, e: &Experiment) -> anyhow::Result<Self> {
             let rec = rec_builder().save(path)?;
-            let logger = Logger::new(rec, false);
+            let mut logger = Logger::new(rec, false);
+            logger.gains = e.gains;
             logger.gains(0.0, &e.gains)?;
             let l = [e.config.plant.l1, e.config.plant.l2];
             let duration = crate::control::Trajectory::of_kind(e.trajectory, l).duration();

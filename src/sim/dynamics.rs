@@ -18,7 +18,8 @@
 //! h_2 =  β sin q2 q̇1²             + b_v2 q̇2 + τ_c2 tanh(q̇2/v_s)
 //! ```
 //! Rotors are armature (n²Jr on the diagonal only). Energy E = ½ ẊᵀMẊ + ½ k_b y² is conserved
-//! when c_b = b_v = τ_c = 0 and τ = 0. The 3×3 system is solved by a stack-only Cholesky.
+//! when c_b = b_v = τ_c = 0 and τ = 0. The 3×3 system is solved with nalgebra's closed-form
+//! (stack-only) inverse.
 
 use nalgebra::{Matrix3, Vector2, Vector3};
 
@@ -26,6 +27,32 @@ use super::params::PlantParams;
 
 /// RK4 substeps per controller sample (spec §4: 10, i.e. h = 0.2 ms at 500 Hz).
 pub const SUBSTEPS: usize = 10;
+
+/// The sines and cosines of q1, q2 and q1 + q2 that M(q) and h share.
+struct Trig {
+    s1: f64,
+    c1: f64,
+    s2: f64,
+    c2: f64,
+    s12: f64,
+    c12: f64,
+}
+
+impl Trig {
+    fn new(q: [f64; 2]) -> Self {
+        let (s1, c1) = q[0].sin_cos();
+        let (s2, c2) = q[1].sin_cos();
+        let (s12, c12) = (q[0] + q[1]).sin_cos();
+        Self {
+            s1,
+            c1,
+            s2,
+            c2,
+            s12,
+            c12,
+        }
+    }
+}
 
 /// Continuous state of the plant.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
@@ -107,39 +134,43 @@ impl Plant {
 
     /// The coupling row M_br(q) = [M_y1, M_y2] [kg m].
     pub fn coupling_row(&self, q: [f64; 2]) -> Vector2<f64> {
-        let c1 = q[0].cos();
-        let c12 = (q[0] + q[1]).cos();
-        Vector2::new(self.a1 * c1 + self.a2 * c12, self.a2 * c12)
+        let t = Trig::new(q);
+        Vector2::new(self.a1 * t.c1 + self.a2 * t.c12, self.a2 * t.c12)
     }
 
     /// Mass matrix M(q) (symmetric positive definite).
     pub fn mass_matrix(&self, q: [f64; 2]) -> Matrix3<f64> {
-        let br = self.coupling_row(q);
-        let c2 = q[1].cos();
-        let m11 = self.a11 + 2.0 * self.beta * c2;
-        let m12 = self.a12 + self.beta * c2;
+        self.mass_matrix_at(&Trig::new(q))
+    }
+
+    fn mass_matrix_at(&self, t: &Trig) -> Matrix3<f64> {
+        let my1 = self.a1 * t.c1 + self.a2 * t.c12;
+        let my2 = self.a2 * t.c12;
+        let m11 = self.a11 + 2.0 * self.beta * t.c2;
+        let m12 = self.a12 + self.beta * t.c2;
         Matrix3::new(
-            self.m_yy, br[0], br[1], //
-            br[0], m11, m12, //
-            br[1], m12, self.a22,
+            self.m_yy, my1, my2, //
+            my1, m11, m12, //
+            my2, m12, self.a22,
         )
     }
 
     /// Bias vector h(q, Ẋ, y, ẏ): Coriolis/centrifugal, spring, damper and friction.
     pub fn bias(&self, s: &PlantState) -> Vector3<f64> {
+        self.bias_at(s, &Trig::new(s.q()))
+    }
+
+    fn bias_at(&self, s: &PlantState, t: &Trig) -> Vector3<f64> {
         let p = &self.params;
-        let (y, q1, q2) = (s.x[0], s.x[1], s.x[2]);
-        let (yd, q1d, q2d) = (s.v[0], s.v[1], s.v[2]);
-        let s1 = q1.sin();
-        let s12 = (q1 + q2).sin();
-        let s2 = q2.sin();
-        let hy = -self.a1 * s1 * q1d * q1d - self.a2 * s12 * (q1d + q2d) * (q1d + q2d)
+        let (y, yd, q1d, q2d) = (s.x[0], s.v[0], s.v[1], s.v[2]);
+        let w12 = q1d + q2d;
+        let hy = -self.a1 * t.s1 * q1d * q1d - self.a2 * t.s12 * w12 * w12
             + p.base_stiffness * y
             + p.base_damping * yd;
-        let h1 = -self.beta * s2 * (2.0 * q1d * q2d + q2d * q2d)
+        let h1 = -self.beta * t.s2 * (2.0 * q1d * q2d + q2d * q2d)
             + p.viscous_friction[0] * q1d
             + p.coulomb_friction[0] * (q1d / p.coulomb_smoothing).tanh();
-        let h2 = self.beta * s2 * q1d * q1d
+        let h2 = self.beta * t.s2 * q1d * q1d
             + p.viscous_friction[1] * q2d
             + p.coulomb_friction[1] * (q2d / p.coulomb_smoothing).tanh();
         Vector3::new(hy, h1, h2)
@@ -147,9 +178,13 @@ impl Plant {
 
     /// Generalised accelerations Ẍ = M⁻¹([0, τ] − h).
     pub fn acceleration(&self, s: &PlantState, tau: [f64; 2]) -> Vector3<f64> {
-        let rhs = Vector3::new(0.0, tau[0], tau[1]) - self.bias(s);
-        match self.mass_matrix(s.q()).cholesky() {
-            Some(chol) => chol.solve(&rhs),
+        // One set of sines and cosines serves both M(q) and h.
+        let t = Trig::new(s.q());
+        let rhs = Vector3::new(0.0, tau[0], tau[1]) - self.bias_at(s, &t);
+        // nalgebra inverts a 3×3 in closed form (cofactors, i.e. Cramer's rule): half the cost
+        // of its generic Cholesky here, and M is well conditioned (SPD, κ < 100 on the workspace).
+        match self.mass_matrix_at(&t).try_inverse() {
+            Some(inv) => inv * rhs,
             // M is SPD for every finite q; a non-finite q makes the state non-finite, which the
             // closed loop reports as divergence.
             None => Vector3::repeat(f64::NAN),

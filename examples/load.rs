@@ -44,6 +44,10 @@ async fn get(addr: std::net::SocketAddr, path: &str, body: Option<&str>) -> Stri
 
 #[tokio::main(flavor = "multi_thread", worker_threads = 2)]
 async fn main() -> anyhow::Result<()> {
+    tracing_subscriber::fmt()
+        .with_env_filter("warn,active_damping=info")
+        .with_writer(std::io::stderr)
+        .init();
     let args: Vec<String> = std::env::args().skip(1).collect();
     let clients: usize = args.first().and_then(|a| a.parse().ok()).unwrap_or(20);
     let seconds: u64 = args.get(1).and_then(|a| a.parse().ok()).unwrap_or(60);

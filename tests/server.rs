@@ -22,6 +22,7 @@ async fn serve(srv: &active_damping::server::Running) -> std::net::SocketAddr {
     let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
     let addr = listener.local_addr().unwrap();
     let app = srv.app.clone();
+    let listener = axum::serve::ListenerExt::tap_io(listener, active_damping::server::tune_socket);
     tokio::spawn(async move { axum::serve(listener, app).await });
     addr
 }
@@ -33,7 +34,10 @@ async fn connect(addr: std::net::SocketAddr) -> Ws {
     ws
 }
 
-async fn next_json(ws: &mut Ws) -> Value {
+async fn next_json<S>(ws: &mut tokio_tungstenite::WebSocketStream<S>) -> Value
+where
+    S: tokio::io::AsyncRead + tokio::io::AsyncWrite + Unpin,
+{
     loop {
         let msg = tokio::time::timeout(Duration::from_secs(5), ws.next())
             .await
@@ -327,4 +331,61 @@ fn sigterm_exits_zero_within_two_seconds() {
         std::thread::sleep(Duration::from_millis(20));
     };
     assert!(status.success(), "exit status {status:?}");
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_client_that_stops_reading_is_skipped_ahead_and_told_what_it_missed() {
+    let srv = start();
+    let addr = serve(&srv).await;
+    // A tiny receive buffer so the backlog lands in the server's broadcast queue quickly (it
+    // lags after ~10 s of not reading: 256 frames plus the kernel buffers); 20 s is a margin.
+    let sock = tokio::net::TcpSocket::new_v4().unwrap();
+    sock.set_recv_buffer_size(4096).unwrap();
+    let tcp = sock.connect(addr).await.unwrap();
+    let (mut ws, _) = tokio_tungstenite::client_async(format!("ws://{addr}/api/stream"), tcp)
+        .await
+        .unwrap();
+    let _hello = next_json(&mut ws).await;
+    // Meanwhile a well-behaved client keeps up.
+    let mut good = connect(addr).await;
+    let _ = next_json(&mut good).await;
+    let t0 = Instant::now();
+    let mut good_expected = None;
+    while t0.elapsed() < Duration::from_secs(20) {
+        let v = next_json(&mut good).await;
+        if v["type"] == "samples" {
+            let seq0 = v["seq0"].as_u64().unwrap();
+            if let Some(e) = good_expected {
+                assert_eq!(
+                    seq0, e,
+                    "the reading client is not disturbed by the stalled one"
+                );
+            }
+            good_expected = Some(seq0 + v["n"].as_u64().unwrap());
+        }
+    }
+    let (_, health, _) = call(&srv.app, "GET", "/api/loop", None).await;
+    assert_eq!(
+        health["dropped"], 0,
+        "the loop never waits for or drops because of a client"
+    );
+    let deadline = Instant::now() + Duration::from_secs(20);
+    let (mut frames, mut last_seq, mut first_seq) = (0, None, None);
+    let missed = loop {
+        assert!(
+            Instant::now() < deadline,
+            "the stalled client was never told it missed samples ({frames} frames read, seq {first_seq:?}..{last_seq:?})"
+        );
+        let v = next_json(&mut ws).await;
+        frames += 1;
+        if v["type"] == "samples" {
+            last_seq = v["seq0"].as_u64();
+            first_seq = first_seq.or(last_seq);
+        }
+        if v["type"] == "samples" && v["missed"].as_u64().unwrap_or(0) > 0 {
+            break v["missed"].as_u64().unwrap();
+        }
+    };
+    assert!(missed > 100, "missed {missed}");
+    srv.stop().await.unwrap();
 }

@@ -21,8 +21,9 @@ use crate::server::rt::{Event, Shared};
 pub const FRAME_PERIOD: Duration = Duration::from_millis(20);
 /// History kept for `GET /api/history` [s].
 pub const HISTORY_SECONDS: usize = 90;
-/// Frames the broadcast buffers per client before it lags (≈ 10 s).
-const BROADCAST_FRAMES: usize = 512;
+/// Frames the broadcast buffers before a client that does not read lags (≈ 4–5 s at ~55 frames/s;
+/// the 256 KiB kernel send buffer adds ~1.5 s).
+const BROADCAST_FRAMES: usize = 256;
 
 /// One frame for the WebSocket clients, serialised once.
 #[derive(Debug, Clone)]

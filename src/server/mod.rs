@@ -7,7 +7,7 @@
 //! | command replies (`oneshot`) | loop thread → handler | one value | n/a |
 //! | samples (`rtrb`, 8192 ≈ 16 s) | loop thread → hub task | lock-free SPSC ring | sample dropped and counted |
 //! | events (`rtrb`, 1024) | loop thread → hub task | lock-free SPSC ring | event dropped and counted |
-//! | frames (`broadcast`, 512) | hub task → WebSocket clients | serialised once, fan-out | a lagging client skips ahead and is told how many samples it missed |
+//! | frames (`broadcast`, 256 ≈ 4.6 s) | hub task → WebSocket clients | serialised once, fan-out | a lagging client skips ahead and is told how many samples it missed |
 //! | batches (`sync_channel`, 64) | hub task → Rerun thread | bounded, `try_send` | batch dropped and counted |
 //! | shutdown (`watch<bool>`) | main → hub, clients | flag | n/a |
 //!
@@ -150,6 +150,7 @@ pub async fn run(
         SocketAddr::new(shown, addr.port())
     );
     let stop = running.stop.clone();
+    let listener = axum::serve::ListenerExt::tap_io(listener, tune_socket);
     let served = axum::serve(
         listener,
         running
@@ -165,6 +166,18 @@ pub async fn run(
     .await;
     running.stop().await?;
     served.context("serving HTTP")
+}
+
+/// Kernel send buffer per connection [bytes]: ~1.5 s of stream. A client that stops reading
+/// fills it quickly, so the broadcast queue (not the kernel) absorbs the backlog and the
+/// client is skipped ahead and told; it also bounds the memory a stalled client pins.
+pub const SEND_BUFFER: usize = 256 * 1024;
+
+/// Per-connection socket options: no Nagle delay (frames are already batched at 50 Hz), and a
+/// bounded send buffer.
+pub fn tune_socket(tcp: &mut tokio::net::TcpStream) {
+    let _ = tcp.set_nodelay(true);
+    let _ = socket2::SockRef::from(&*tcp).set_send_buffer_size(SEND_BUFFER);
 }
 
 fn random_token() -> String {

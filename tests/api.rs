@@ -127,6 +127,13 @@ async fn happy_paths() {
     assert!(!rows.is_empty() && rows.len() <= 500, "{} rows", rows.len());
     assert!(rows.iter().all(|r| r.split(',').count() == 14));
 
+    let (s, v, _) = call(app, "GET", "/api/history?seconds=1&format=json", None).await;
+    assert_eq!(s, StatusCode::OK);
+    let n = v["n"].as_u64().unwrap();
+    assert!(n > 0 && n <= 500);
+    assert_eq!(v["cols"]["y_b"].as_array().unwrap().len() as u64, n);
+    assert!(v["seq0"].is_u64());
+
     let (s, v, _) = call(app, "GET", "/api/rerun", None).await;
     assert_eq!(s, StatusCode::OK);
     assert_eq!(v["mode"], "off");

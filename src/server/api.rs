@@ -518,10 +518,11 @@ async fn get_loop(State(app): State<AppState>) -> Json<LoopHealth> {
 #[serde(deny_unknown_fields)]
 struct HistoryQuery {
     seconds: Option<f64>,
+    format: Option<String>,
 }
 
-/// The last `seconds` (≤ 90) of samples as CSV (spec §9 columns + y_b_twin).
-#[utoipa::path(get, path = "/api/history", params(("seconds" = Option<f64>, Query, description = "0 < seconds ≤ 90, default 60")), responses((status = 200, description = "text/csv")))]
+/// The last `seconds` (≤ 90) of samples as CSV (spec §9 columns + y_b_twin), or as columnar JSON.
+#[utoipa::path(get, path = "/api/history", params(("seconds" = Option<f64>, Query, description = "0 < seconds ≤ 90, default 60"), ("format" = Option<String>, Query, description = "csv (default) or json (the stream's columnar samples shape)")), responses((status = 200, description = "text/csv")))]
 async fn history(
     State(app): State<AppState>,
     q: Result<Query<HistoryQuery>, axum::extract::rejection::QueryRejection>,
@@ -544,6 +545,24 @@ async fn history(
         let skip = s.history.len().saturating_sub(n);
         s.history.iter().skip(skip).copied().collect()
     };
+    match q.format.as_deref() {
+        None | Some("csv") => {}
+        // The stream's columnar shape, so a client that connects mid-run can fill its charts.
+        Some("json") => {
+            let mut cols = String::with_capacity(rows.len() * 300 + 64);
+            protocol::samples_columns(&rows, &mut cols);
+            let seq0 = rows.first().map_or(Value::Null, |r| json!(r.seq));
+            let body = format!("{{\"seq0\":{seq0},\"n\":{},\"cols\":{cols}}}", rows.len());
+            return Ok(([(header::CONTENT_TYPE, "application/json")], body).into_response());
+        }
+        Some(other) => {
+            return Err(ApiError::BadRequest(FieldError::new(
+                "format",
+                format!("format = {other:?} is not one of the options"),
+                "csv | json",
+            )));
+        }
+    }
     let mut out = String::with_capacity(rows.len() * 200 + 128);
     out.push_str(HISTORY_HEADER);
     out.push('\n');

@@ -275,6 +275,8 @@ pub fn main(args: ServeArgs) -> anyhow::Result<()> {
             }
         }
     })?;
+    tracing::debug!("server stopped; shutting the runtime down");
     runtime.shutdown_timeout(Duration::from_millis(200));
+    tracing::debug!("runtime down");
     Ok(())
 }

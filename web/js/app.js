@@ -680,26 +680,112 @@ function handleSamples(msg) {
   const n = Math.min(typeof msg.n === "number" ? msg.n : t.length, t.length);
   if (n <= 0) return;
   const seq0 = msg.seq0;
-  let miss = typeof msg.missed === "number" && msg.missed > 0 ? msg.missed : 0;
-  if (typeof seq0 === "number") {
-    if (state.expectedSeq !== null && seq0 > state.expectedSeq) miss = Math.max(miss, seq0 - state.expectedSeq);
-    state.expectedSeq = seq0 + n;
-  }
+  let miss = 0, i0 = 0;
+  if (typeof seq0 === "number" && state.expectedSeq !== null) {
+    // samples the backfill already drew are skipped; a gap after what was drawn is missed
+    if (seq0 < state.expectedSeq) i0 = state.expectedSeq - seq0;
+    else miss = seq0 - state.expectedSeq;
+    if (i0 >= n) return;
+  } else if (typeof msg.missed === "number" && msg.missed > 0) miss = msg.missed;
+  if (typeof seq0 === "number") state.expectedSeq = seq0 + n;
   if (miss) { state.missed += miss; renderMissed(); }
 
   // sim time goes back on a new run: hold the new run's samples until we know why (resolveHeld)
   if (state.held) resolveHeld("new run");
   let jump = -1;
-  for (let i = 0; i < n; i++) {
+  for (let i = i0; i < n; i++) {
     if (jump < 0 && t[i] < state.lastT - 1e-9) jump = i;
     state.lastT = t[i];
   }
-  if (jump < 0) appendRange(cols, 0, n);
-  else { appendRange(cols, 0, jump); state.held = { cols, from: jump, n }; }
+  if (jump < 0) appendRange(cols, i0, n);
+  else { appendRange(cols, i0, jump); state.held = { cols, from: jump, n }; }
   if (cols.sigma_h12) state.sigma = cols.sigma_h12[n - 1];
-  if (cols.clipped) { for (let i = 0; i < n; i++) if (cols.clipped[i]) state.clippedSeen++; }
-  state.samplesSeen += n;
+  if (cols.clipped) { for (let i = i0; i < n; i++) if (cols.clipped[i]) state.clippedSeen++; }
+  state.samplesSeen += n - i0;
   if (!sigmaTimer) sigmaTimer = setTimeout(() => { sigmaTimer = 0; updateWarnings(); }, 250);
+}
+
+/**
+ * Backfill: after every hello the last BACKFILL_S of samples come from GET /api/history so a tab
+ * opened (or reconnected) mid-run starts with full charts. While that request is in flight the
+ * stream's samples and events are queued (in order, so the new-run logic still sees each event
+ * right after its samples) and replayed after it; live samples the backfill already holds are
+ * skipped by seq (handleSamples), so nothing is drawn twice and nothing counts as missed.
+ */
+const BACKFILL_S = 20;          // = the strip charts' window
+const BACKFILL_TIMEOUT_MS = 5000;
+const backfill = { gen: 0, active: false, queue: [] };
+
+async function startBackfill() {
+  const gen = ++backfill.gen;
+  backfill.active = true;
+  backfill.queue = [];
+  const r = await Promise.race([
+    api.historyJson(BACKFILL_S),
+    new Promise((res) => setTimeout(() => res(null), BACKFILL_TIMEOUT_MS)),
+  ]);
+  if (gen !== backfill.gen) return; // a newer hello (reconnect) took over
+  backfill.active = false;
+  const queued = backfill.queue;
+  backfill.queue = [];
+  const d = r && r.ok ? r.data : null;
+  if (d && d.cols && Array.isArray(d.cols.t) && typeof d.seq0 === "number" && d.n > 0) {
+    try { applyBackfill(d); } catch (e) { console.warn("backfill failed", e); }
+  }
+  for (const m of queued) onMessage(m);
+}
+
+function applyBackfill(d) {
+  const cols = d.cols, t = cols.t;
+  const n = Math.min(d.n, t.length);
+  if (n <= 0) return;
+  // t goes back at every new run (reset, resetting config change, fault restart): draw the last run
+  let prev = 0, from = 0;
+  for (let i = 1; i < n; i++) if (t[i] < t[i - 1] - 1e-9) { prev = from; from = i; }
+  state.held = null;
+  const strips = [charts.base, charts.joints, charts.torque];
+  if (state.fault && state.frozen) {
+    // reconnected while the fault is still latched: the charts keep the diverged run
+    arm.clear(); arm.appendFrame(cols, from, n);
+  } else if (state.fault && from > 0) {
+    // the run before the restart at rest is the one that diverged: show it frozen, like a live tab
+    clearViews();
+    for (const c of strips) c.appendFrame(cols, prev, from);
+    charts.tip.appendFrame(cols, prev, from);
+    arm.appendFrame(cols, from, n);
+    state.frozen = true;
+  } else {
+    state.frozen = false;
+    clearViews();
+    for (const c of strips) c.appendFrame(cols, from, n);
+    // the tip chart starts at the motion start (a live tab clears it on motion_start)
+    let tipFrom = from;
+    if (state.motionStartT !== null) while (tipFrom < n && t[tipFrom] < state.motionStartT - 1e-9) tipFrom++;
+    charts.tip.appendFrame(cols, tipFrom, n);
+    arm.appendFrame(cols, from, n);
+    inferMotionEnd(cols, from, n);
+  }
+  state.lastT = t[n - 1];
+  state.expectedSeq = d.seq0 + n;
+  if (cols.sigma_h12) state.sigma = cols.sigma_h12[n - 1];
+  if (cols.clipped) { for (let i = from; i < n; i++) if (cols.clipped[i]) state.clippedSeen++; }
+  state.samplesSeen += n - from;
+  updateWarnings();
+  updateStatus();
+}
+
+/** A joiner misses motion_start and its `duration`: read whether the motion still moves off q_d. */
+function inferMotionEnd(cols, from, n) {
+  const t0 = state.motionStartT;
+  if (t0 === null || state.motionDuration !== null || !cols.q1_d || !cols.q2_d) return;
+  const t = cols.t, a = cols.q1_d, b = cols.q2_d;
+  let last = -1; // last sample where q_d changed
+  for (let i = n - 1; i > from; i--) {
+    if (a[i] !== a[i - 1] || b[i] !== b[i - 1]) { last = i; break; }
+  }
+  if (last < 0 || t[last] < t0) return;
+  if (t[n - 1] - t[last] > 0.1) { state.motionDuration = t[last] - t0; state.motionRunning = false; }
+  else state.motionRunning = true;
 }
 let sigmaTimer = 0;
 
@@ -721,6 +807,8 @@ function handleEvent(ev) {
       break;
     case EVENT.MOTION_END:
       state.motionRunning = false;
+      // a tab that joined mid-motion never saw motion_start's duration
+      if (state.motionDuration === null && state.motionStartT !== null && ok(ev.t)) state.motionDuration = ev.t - state.motionStartT;
       break;
     case EVENT.RESET:
       resolveHeld("reset");
@@ -748,16 +836,21 @@ function handleHello(h) {
   if (h.gains) { state.gains = h.gains; state.gainsVer++; applyGains(h.gains); }
   if (h.config) { state.config = h.config; state.configVer++; applyConfig(h.config); }
   state.paused = !!h.paused;
-  if (h.motion) { state.motion = h.motion; setPath(h.motion); }
-  if (ok(h.motion_start_t)) state.motionStartT = h.motion_start_t;
+  // hello describes the run as it is now (a reconnect may have missed a reset or a new motion)
+  const startT = ok(h.motion_start_t) ? h.motion_start_t : null;
+  if ((h.motion || null) !== state.motion || startT !== state.motionStartT) { state.motionDuration = null; state.motionRunning = false; }
+  state.motion = h.motion || null; setPath(state.motion);
+  state.motionStartT = startT;
   state.expectedSeq = null;
   setRerun(h.rerun_url);
   setFault(h.fault);
+  startBackfill();
   if (!state.gotHello) { state.gotHello = true; applyHashOnce(); }
   else onAccepted();
 }
 
 function onMessage(msg) {
+  if (backfill.active && (msg.type === MSG.SAMPLES || msg.type === MSG.EVENT)) { backfill.queue.push(msg); return; }
   switch (msg.type) {
     case MSG.HELLO: handleHello(msg); break;
     case MSG.SAMPLES: handleSamples(msg); break;

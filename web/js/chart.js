@@ -83,7 +83,15 @@ class CanvasChart {
   /** Physical index of logical sample i (0 = oldest). */
   idx(i) { return (this.head - this.count + i + this.capacity) % this.capacity; }
 
-  clear() { this.head = 0; this.count = 0; this.invalidate(); }
+  clear() { this.head = 0; this.count = 0; this.canvas.dataset.points = "0"; this.invalidate(); }
+
+  /** Invalidate after new samples; the count and time span are on the canvas as data-points/-t-first/-t-last (for tests). */
+  appended() {
+    const ds = this.canvas.dataset;
+    ds.points = String(this.count);
+    if (this.count) { ds.tFirst = String(this.t[this.idx(0)]); ds.tLast = String(this.t[this.idx(this.count - 1)]); }
+    this.invalidate();
+  }
 
   lastT() { return this.count ? this.t[this.idx(this.count - 1)] : 0; }
 
@@ -175,7 +183,7 @@ export class StripChart extends CanvasChart {
       this.head = (h + 1) % cap;
       if (this.count < cap) this.count++;
     }
-    this.invalidate();
+    this.appended();
   }
 
   setBand(half) { if (half !== this.band) { this.band = half; this.invalidate(); } }
@@ -388,7 +396,7 @@ export class XYChart extends CanvasChart {
       this.head = (h + 1) % this.capacity;
       if (this.count < this.capacity) this.count++;
     }
-    this.invalidate();
+    this.appended();
   }
 
   setReference(points) { this.ref = points; this.invalidate(); }

@@ -6,7 +6,7 @@ export const DT = 0.002;
 /** Every column of a `samples` frame (Sample keys except `seq`). */
 export const SAMPLE_KEYS = Object.freeze([
   "t", "y_b", "y_b_dot", "q1", "q2", "q1_dot", "q2_dot", "q1_d", "q2_d",
-  "tau1", "tau2", "tip_x", "tip_y", "y_b_twin", "sigma_h12", "clipped",
+  "tau1", "tau2", "tip_x", "tip_y", "y_b_twin", "sigma_h12", "clipped", "jitter_us",
 ]);
 
 /** Stream frame types. */
@@ -139,6 +139,8 @@ export const api = {
   step: (ticks) => request("POST", "/api/step", { ticks }),
   kick: (impulse_ns) => request("POST", "/api/kick", { impulse_ns }),
   rerun: () => request("GET", "/api/rerun"),
+  /** The last `seconds` of samples as `{seq0, n, cols}` (the samples-frame shape; seq0 null when empty). */
+  historyJson: (seconds) => request("GET", `/api/history?seconds=${seconds}&format=json`),
 };
 
 /** CSV of the last `seconds` of history (a plain GET, so a link works). */

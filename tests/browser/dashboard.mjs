@@ -225,8 +225,10 @@ const canvasStats = (page, sel) => page.evaluate((s) => {
     await a.waitForFunction(() => document.getElementById("kbd").value === "40", null, { timeout: 2000 });
   });
 
+  let cubicPressed = 0;
   await check("cubic: base chart draws and the metrics panel fills in; screenshot at 1400×900", async () => {
     await a.click("#btn-cubic");
+    cubicPressed = Date.now();
     if (!(await a.isHidden("#run-error"))) throw new Error(`run error: ${await a.textContent("#run-error")}`);
     const s0 = await canvasStats(a, "#chart-base");
     await sleep(1000);
@@ -242,6 +244,37 @@ const canvasStats = (page, sel) => page.evaluate((s) => {
     if (!/cubic/.test(status)) throw new Error(`metrics badge says "${status}"`);
     await a.screenshot({ path: join(OUT, "dashboard-1400.png") });
     console.log(`     peak live ${peakLive} mm, baseline ${await cellText(a, "peak", 3)} mm; badge "${status}"; → ${join(OUT, "dashboard-1400.png")}`);
+  });
+
+  await check("a tab opened mid-run is backfilled (≥ 1000 base-chart points within 1 s; no gap, no duplicate)", async () => {
+    const wait = cubicPressed + 3000 - Date.now();
+    if (wait > 0) await sleep(wait);
+    const l = await openTab(BASE, { tag: "late" }); // returns once connected and hello applied
+    const since = ((Date.now() - cubicPressed) / 1000).toFixed(1);
+    // the chart exposes its ring buffer as data-points / data-t-first / data-t-last (web/js/chart.js)
+    const base = () => l.evaluate(() => {
+      const d = document.getElementById("chart-base").dataset, tip = document.getElementById("chart-tip").dataset;
+      return { points: Number(d.points || 0), t0: Number(d.tFirst), t1: Number(d.tLast), tip: Number(tip.points || 0),
+        missed: Number(document.getElementById("lh-missed").textContent), status: document.getElementById("run-status").textContent };
+    });
+    const t0 = Date.now();
+    await l.waitForFunction(() => Number(document.getElementById("chart-base").dataset.points || 0) >= 1000, null, { timeout: 1000, polling: 20 })
+      .catch(async () => { throw new Error(`${since} s into the cubic, 1 s after connecting the late tab's base chart has ${(await base()).points} points (not backfilled)`); });
+    const filledMs = Date.now() - t0;
+    await sleep(700); // live frames append after the backfill
+    const s = await base();
+    const m = await api("GET", "/api/metrics");
+    if (typeof m.motion_start_t === "number" && !(s.t0 <= m.motion_start_t)) throw new Error(`base chart starts at t = ${s.t0} s, after the motion start ${m.motion_start_t} s`);
+    // 2 ms per sample: every sample in [t0, t1] is drawn once, or counted as missed
+    const span = Math.round((s.t1 - s.t0) / 0.002) + 1;
+    if (Math.abs(s.points + s.missed - span) > 1) throw new Error(`base chart holds ${s.points} points (+${s.missed} missed) over t ${s.t0}…${s.t1} s = ${span} samples: duplicates or a gap`);
+    if (!(s.tip > 0)) throw new Error("tip chart empty after the backfill");
+    if (!/started at t = /.test(s.status)) throw new Error(`run status "${s.status}" lacks the motion start`);
+    const want = (await a.textContent("#run-status")).match(/started at t = [\d.]+/);
+    if (want && !s.status.includes(want[0])) throw new Error(`late tab says "${s.status}", tab A "${want[0]}"`);
+    console.log(`     opened ${since} s into the cubic: ${s.points} points (t ${s.t0}…${s.t1} s, ${s.missed} missed) ≥ 1000 after ${filledMs} ms; "${s.status}"`);
+    await l.close();
+    pages.splice(pages.indexOf(l), 1);
   });
 
   await check("420 px wide full-page screenshot, no horizontal overflow", async () => {

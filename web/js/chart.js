@@ -276,11 +276,6 @@ export class StripChart extends CanvasChart {
       ctx.strokeStyle = "rgba(46, 160, 67, 0.55)"; ctx.setLineDash([4, 3]);
       ctx.beginPath(); ctx.moveTo(L, yt); ctx.lineTo(L + pw, yt); ctx.moveTo(L, yb); ctx.lineTo(L + pw, yb); ctx.stroke();
       ctx.setLineDash([]);
-      if (this.opts.bandLabel) {
-        ctx.font = FONT_SMALL; ctx.textAlign = "right"; ctx.textBaseline = "bottom";
-        ctx.fillStyle = "#1e6b2f";
-        ctx.fillText(this.opts.bandLabel(this.band), L + pw - 4, yt - 2);
-      }
     }
     // series, min/max per pixel column
     for (let s = this.series.length - 1; s >= 0; s--) {
@@ -317,6 +312,14 @@ export class StripChart extends CanvasChart {
       }
       ctx.stroke();
       ctx.setLineDash([]);
+    }
+    // band label over the traces, on a light backing so it stays readable
+    if (this.band !== null && Number.isFinite(this.band) && this.band > 0 && this.opts.bandLabel) {
+      ctx.font = FONT_SMALL; ctx.textAlign = "right"; ctx.textBaseline = "bottom";
+      const label = this.opts.bandLabel(this.band), lw = ctx.measureText(label).width, yt = Y(this.band);
+      ctx.fillStyle = "rgba(255,255,255,0.85)"; ctx.fillRect(L + pw - 6 - lw, yt - 15, lw + 4, 13);
+      ctx.fillStyle = "#1e6b2f";
+      ctx.fillText(label, L + pw - 4, yt - 2);
     }
     ctx.restore();
 

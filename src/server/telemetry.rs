@@ -319,6 +319,9 @@ mod imp {
         gains: Gains,
     }
 
+    /// Samples per `send_columns` chunk (200 ms): fewer, larger chunks keep a viewer fed.
+    const COLUMN_SAMPLES: usize = 100;
+
     const SERIES: [&str; 12] = [
         "base/y_b",
         "base/y_b_twin",
@@ -397,6 +400,15 @@ mod imp {
 
         fn log_inner(&mut self, batch: &Batch, seq_now: u64) -> rerun::RecordingStreamResult<()> {
             let now_t = seq_now as f64 * DT;
+            // Samples before a motion start or reset belong to the old motion (tip deviation
+            // is only logged during a circle): send them first.
+            if batch
+                .events
+                .iter()
+                .any(|e| matches!(e, Event::MotionStart { .. } | Event::Reset { .. }))
+            {
+                self.flush_columns()?;
+            }
             for e in &batch.events {
                 match *e {
                     Event::Gains { gains, seq, .. } => {
@@ -457,22 +469,14 @@ mod imp {
                     Event::Metrics(_) | Event::Health(_) => {}
                 }
             }
-            if batch.samples.is_empty() {
+            let Some(last) = batch.samples.last() else {
                 return Ok(());
-            }
-            self.times.clear();
-            for c in &mut self.cols {
-                c.clear();
-            }
+            };
             for s in &batch.samples {
                 self.times.push(s.seq as f64 * DT);
                 let dx = s.tip[0] - CIRCLE_CENTRE[0];
                 let dy = s.tip[1] - CIRCLE_CENTRE[1];
-                let dev = if self.circle {
-                    ((dx * dx + dy * dy).sqrt() - CIRCLE_RADIUS).abs()
-                } else {
-                    f64::NAN
-                };
+                let dev = ((dx * dx + dy * dy).sqrt() - CIRCLE_RADIUS).abs();
                 let row = [
                     s.y_b,
                     s.y_b_twin,
@@ -491,6 +495,23 @@ mod imp {
                     c.push(v);
                 }
             }
+            if self.times.len() >= COLUMN_SAMPLES {
+                self.flush_columns()?;
+            }
+            // Gains change rarely: repeat them once a second so the step series reach "now".
+            if self.batches.is_multiple_of(50) {
+                let g = self.gains;
+                self.gains(last.seq as f64 * DT, &g)?;
+            }
+            self.scene(batch)?;
+            Ok(())
+        }
+
+        /// Sends the accumulated samples: one `send_columns` per entity.
+        fn flush_columns(&mut self) -> rerun::RecordingStreamResult<()> {
+            if self.times.is_empty() {
+                return Ok(());
+            }
             for (i, path) in SERIES.iter().enumerate() {
                 let skip =
                     (i == 1 && !self.twin) || (i == 9 && !self.circle) || (i == 11 && !self.twin);
@@ -506,22 +527,18 @@ mod imp {
                     Scalars::new(self.cols[i].iter().copied()).columns_of_unit_batches()?,
                 )?;
             }
-            // Gains change rarely: repeat them once a second so the step series reach "now".
-            if self.batches.is_multiple_of(50)
-                && let Some(t) = self.times.last()
-            {
-                let g = self.gains;
-                self.gains(*t, &g)?;
+            self.logged += self.times.len() as u64;
+            self.times.clear();
+            for c in &mut self.cols {
+                c.clear();
             }
-            self.logged += batch.samples.len() as u64;
-            self.scene(batch)?;
             Ok(())
         }
 
-        /// Geometry at ≤ 50 Hz: one frame per batch (every 10th sample at most).
+        /// Geometry at 25 Hz (every 20th sample).
         fn scene(&mut self, batch: &Batch) -> rerun::RecordingStreamResult<()> {
             for s in &batch.samples {
-                if s.seq % 10 != 0 {
+                if s.seq % 20 != 0 {
                     continue;
                 }
                 let (y, q1, q12) = (s.y_b, s.q[0], s.q[0] + s.q[1]);
@@ -604,7 +621,10 @@ mod imp {
             Ok(())
         }
 
-        fn close(self, what: &str) {
+        fn close(mut self, what: &str) {
+            if let Err(e) = self.flush_columns() {
+                tracing::warn!("Rerun logging failed: {e}");
+            }
             let per_batch = if self.batches > 0 {
                 self.log_time.as_secs_f64() * 1e6 / self.batches as f64
             } else {

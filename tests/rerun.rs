@@ -3,10 +3,10 @@
 //! writes a complete, verifiable file when stopped with SIGTERM. Needs `pip install
 //! "rerun-sdk[datafusion]==0.36.3"`; fails without it under CI, skips loudly elsewhere.
 
-use std::io::{BufRead, BufReader, Read, Write};
-use std::net::TcpStream;
+mod common;
+
 use std::path::{Path, PathBuf};
-use std::process::{Command, Stdio};
+use std::process::Command;
 use std::time::{Duration, Instant};
 
 fn reader_available() -> bool {
@@ -99,55 +99,27 @@ fn server_save_mode_writes_a_complete_file_on_sigterm() {
     }
     let dir = scratch("save");
     let rrd = dir.join("live.rrd");
-    let mut child = Command::new(env!("CARGO_BIN_EXE_active-damping"))
-        .args(["serve", "--port", "0", "--rerun"])
-        .arg(format!("save={}", rrd.display()))
-        .stdout(Stdio::piped())
-        .stderr(Stdio::null())
-        .spawn()
-        .unwrap();
-    let mut out = BufReader::new(child.stdout.take().unwrap());
-    let mut port = None;
-    let mut seen = String::new();
-    while port.is_none() {
-        let mut line = String::new();
-        assert!(
-            out.read_line(&mut line).unwrap() > 0,
-            "server exited: {seen}"
-        );
-        seen.push_str(&line);
-        port = line
-            .strip_prefix("Dashboard: http://127.0.0.1:")
-            .and_then(|r| r.trim().trim_end_matches('/').parse::<u16>().ok());
-    }
-    std::thread::spawn(move || {
-        let mut sink = Vec::new();
-        let _ = out.read_to_end(&mut sink);
-    });
-    let port = port.unwrap();
-    let body = r#"{"trajectory":"cubic"}"#;
-    let mut s = TcpStream::connect(("127.0.0.1", port)).unwrap();
-    write!(
-        s,
-        "POST /api/motion HTTP/1.1\r\nHost: 127.0.0.1\r\nContent-Type: application/json\r\nContent-Length: {}\r\nConnection: close\r\n\r\n{body}",
-        body.len()
-    )
-    .unwrap();
-    let mut resp = String::new();
-    s.read_to_string(&mut resp).unwrap();
-    assert!(resp.starts_with("HTTP/1.1 200"), "{resp}");
+    let mut srv = common::spawn_server(&["--rerun", &format!("save={}", rrd.display())]);
+    let status = common::http_body(
+        srv.port,
+        "POST",
+        "/api/motion",
+        None,
+        r#"{"trajectory":"cubic"}"#,
+    );
+    assert_eq!(status, 200);
     std::thread::sleep(Duration::from_millis(2500));
     // SAFETY: signalling our own child.
     unsafe {
-        libc::kill(child.id() as i32, libc::SIGTERM);
+        libc::kill(srv.child.id() as i32, libc::SIGTERM);
     }
     let start = Instant::now();
     let status = loop {
-        if let Some(st) = child.try_wait().unwrap() {
+        if let Some(st) = srv.child.try_wait().unwrap() {
             break st;
         }
         if start.elapsed() > Duration::from_secs(5) {
-            let _ = child.kill();
+            let _ = srv.child.kill();
             panic!("server still running 5 s after SIGTERM");
         }
         std::thread::sleep(Duration::from_millis(20));

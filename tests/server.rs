@@ -4,13 +4,12 @@
 
 mod common;
 
-use std::io::{BufRead, BufReader, Read, Write};
+use std::io::Write;
 use std::net::TcpStream;
-use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
 use axum::http::StatusCode;
-use common::{call, start};
+use common::{call, http, spawn_server, start};
 use futures_util::StreamExt;
 use serde_json::Value;
 use tokio_tungstenite::tungstenite::Message;
@@ -194,74 +193,6 @@ async fn divergence_is_a_fault_and_the_server_keeps_serving() {
     .await;
     assert_eq!(s, StatusCode::OK);
     srv.stop().await.unwrap();
-}
-
-/// The server binary as a child process, killed on drop.
-struct Server {
-    child: Child,
-    port: u16,
-    first_line: String,
-}
-
-impl Drop for Server {
-    fn drop(&mut self) {
-        let _ = self.child.kill();
-        let _ = self.child.wait();
-    }
-}
-
-fn spawn_server(args: &[&str]) -> Server {
-    let mut child = Command::new(env!("CARGO_BIN_EXE_active-damping"))
-        .args(["serve", "--port", "0", "--rerun", "off"])
-        .args(args)
-        .stdout(Stdio::piped())
-        .stderr(Stdio::null())
-        .spawn()
-        .expect("server binary starts");
-    let mut out = BufReader::new(child.stdout.take().unwrap());
-    let mut text = String::new();
-    let mut first_line = String::new();
-    while !text.contains("Dashboard: ") {
-        let mut line = String::new();
-        assert!(
-            out.read_line(&mut line).unwrap() > 0,
-            "server exited early; printed {text:?}"
-        );
-        text.push_str(&line);
-        if line.starts_with("Dashboard: ") {
-            first_line = line.trim().to_string();
-        }
-    }
-    // Keep draining stdout so the child never blocks on a full pipe.
-    std::thread::spawn(move || {
-        let mut sink = Vec::new();
-        let _ = out.read_to_end(&mut sink);
-    });
-    let port = first_line
-        .split("127.0.0.1:")
-        .nth(1)
-        .and_then(|r| r.split('/').next())
-        .and_then(|p| p.parse().ok())
-        .unwrap_or_else(|| panic!("no port in {first_line:?}"));
-    Server {
-        child,
-        port,
-        first_line,
-    }
-}
-
-/// A minimal HTTP/1.1 request over a fresh connection; returns the status code.
-fn http(port: u16, method: &str, path: &str, auth: Option<&str>) -> u16 {
-    let mut s = TcpStream::connect(("127.0.0.1", port)).unwrap();
-    s.set_read_timeout(Some(Duration::from_secs(5))).unwrap();
-    let auth = auth.map_or(String::new(), |t| format!("Authorization: Bearer {t}\r\n"));
-    write!(s, "{method} {path} HTTP/1.1\r\nHost: 127.0.0.1:{port}\r\n{auth}Content-Length: 0\r\nConnection: close\r\n\r\n").unwrap();
-    let mut resp = String::new();
-    let _ = s.read_to_string(&mut resp);
-    resp.split_whitespace()
-        .nth(1)
-        .and_then(|c| c.parse().ok())
-        .unwrap_or(0)
 }
 
 #[test]

@@ -1,7 +1,10 @@
 //! Helpers shared by the server tests: a started server core, one-shot requests through the
-//! router, and a WebSocket reader.
+//! router, the server binary as a child process, and raw HTTP/1.1 requests to it.
 #![allow(dead_code)]
 
+use std::io::{BufRead, BufReader, Read, Write};
+use std::net::TcpStream;
+use std::process::{Child, Command, Stdio};
 use std::time::Duration;
 
 use active_damping::server::{self, Running, ServerOptions};
@@ -59,4 +62,87 @@ where
         tokio::time::sleep(Duration::from_millis(20)).await;
     }
     None
+}
+
+/// The server binary as a child process, killed on drop.
+pub struct Server {
+    /// The child process.
+    pub child: Child,
+    /// Its HTTP port.
+    pub port: u16,
+    /// The `Dashboard: …` line it printed.
+    pub first_line: String,
+}
+
+impl Drop for Server {
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
+/// Starts `active-damping serve --port 0 --rerun off ARGS` (a later `--rerun` wins) and waits
+/// for its `Dashboard:` line.
+pub fn spawn_server(args: &[&str]) -> Server {
+    let mut child = Command::new(env!("CARGO_BIN_EXE_active-damping"))
+        .args(["serve", "--port", "0"])
+        .args(if args.contains(&"--rerun") {
+            &[][..]
+        } else {
+            &["--rerun", "off"][..]
+        })
+        .args(args)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::null())
+        .spawn()
+        .expect("server binary starts");
+    let mut out = BufReader::new(child.stdout.take().unwrap());
+    let mut text = String::new();
+    let mut first_line = String::new();
+    while !text.contains("Dashboard: ") {
+        let mut line = String::new();
+        assert!(
+            out.read_line(&mut line).unwrap() > 0,
+            "server exited early; printed {text:?}"
+        );
+        text.push_str(&line);
+        if line.starts_with("Dashboard: ") {
+            first_line = line.trim().to_string();
+        }
+    }
+    // Keep draining stdout so the child never blocks on a full pipe.
+    std::thread::spawn(move || {
+        let mut sink = Vec::new();
+        let _ = out.read_to_end(&mut sink);
+    });
+    let port = first_line
+        .split("127.0.0.1:")
+        .nth(1)
+        .and_then(|r| r.split('/').next())
+        .and_then(|p| p.parse().ok())
+        .unwrap_or_else(|| panic!("no port in {first_line:?}"));
+    Server {
+        child,
+        port,
+        first_line,
+    }
+}
+
+/// A minimal HTTP/1.1 request over a fresh connection; returns the status code.
+pub fn http(port: u16, method: &str, path: &str, auth: Option<&str>) -> u16 {
+    http_body(port, method, path, auth, "")
+}
+
+/// The same with a JSON body.
+pub fn http_body(port: u16, method: &str, path: &str, auth: Option<&str>, body: &str) -> u16 {
+    let mut s = TcpStream::connect(("127.0.0.1", port)).unwrap();
+    s.set_read_timeout(Some(Duration::from_secs(5))).unwrap();
+    let auth = auth.map_or(String::new(), |t| format!("Authorization: Bearer {t}\r\n"));
+    write!(s, "{method} {path} HTTP/1.1\r\nHost: 127.0.0.1:{port}\r\n{auth}Content-Type: application/json\r\nContent-Length: {}\r\nConnection: close\r\n\r\n{body}", body.len()).unwrap();
+    let mut resp = String::new();
+    let _ = s.read_to_string(&mut resp);
+    resp.split_whitespace()
+        .nth(1)
+        .and_then(|c| c.parse().ok())
+        .unwrap_or(0)
 }

@@ -541,7 +541,7 @@ mod imp {
                 if s.seq % 20 != 0 {
                     continue;
                 }
-                let (y, q1, q12) = (s.y_b, s.q[0], s.q[0] + s.q[1]);
+                let (y, q1) = (s.y_b, s.q[0]);
                 let l = 0.285;
                 let elbow = [l * q1.cos(), y + l * q1.sin()];
                 let tip = [s.tip[0], s.tip[1]];
@@ -560,7 +560,6 @@ mod imp {
                     self.desired.push(f(desired_tip));
                 }
                 self.rec.set_duration_secs(TIMELINE, s.seq as f64 * DT);
-                let _ = q12;
                 self.rec.log(
                     "scene/base",
                     &rerun::Boxes2D::from_centers_and_half_sizes(

@@ -6,7 +6,7 @@ use std::time::Instant;
 
 use active_damping::closed_loop::{ClosedLoop, DT, LoopConfig};
 use active_damping::control::{
-    Controller, ControllerConfig, ControllerModel, Gains, Measurement, Reference, TrajectoryKind,
+    Controller, ControllerConfig, Gains, Measurement, Reference, TrajectoryKind,
 };
 use active_damping::experiment::Experiment;
 use active_damping::sim::{Plant, PlantParams, PlantState, SUBSTEPS};
@@ -42,7 +42,11 @@ fn plant_substep(b: divan::Bencher) {
 
 #[divan::bench]
 fn controller_tick(b: divan::Bencher) {
-    let mut c = Controller::new(ControllerConfig::default(), ControllerModel::default(), DT);
+    let mut c = Controller::new(
+        ControllerConfig::default(),
+        active_damping::closed_loop::nominal_model(),
+        DT,
+    );
     let m = Measurement {
         q: [0.4, 0.9],
         qdot: [0.1, 0.2],

@@ -7,7 +7,8 @@
 
 use std::time::{Duration, Instant};
 
-use active_damping::server::{self, ServerOptions, telemetry::RerunOptions};
+use active_damping::server::{self, ServerOptions};
+use active_damping::telemetry::{RerunMode, RerunOptions};
 use futures_util::StreamExt;
 use tokio::io::{AsyncReadExt, AsyncWriteExt};
 
@@ -60,7 +61,7 @@ async fn main() -> anyhow::Result<()> {
     let rerun_web = args.iter().any(|a| a == "web");
     let mut rerun = RerunOptions::default();
     if rerun_web {
-        rerun.mode = server::telemetry::RerunMode::Web {
+        rerun.mode = RerunMode::Web {
             grpc_port: 19876,
             web_port: 19090,
         };

@@ -1,15 +1,19 @@
 //! Command-line interface (clap): `serve` (the default), `simulate` and `sweep`. Parsing and
-//! range checks only; the work lives in `experiment`, `sweep` and `server`.
+//! range checks only; the work lives in `experiment`, `sweep`, `telemetry` and `server`.
+//! The settings flags are generated from [`crate::settings::FIELDS`], one per setting, so a
+//! new setting gets its flag, range check and default without touching this file.
 
 use std::net::IpAddr;
 use std::path::PathBuf;
 
-use clap::{Args, Parser, Subcommand, ValueEnum};
+use clap::{Arg, ArgMatches, Args, Parser, Subcommand, ValueEnum};
+use serde_json::Value;
 
-use crate::control::{DampingSign, Gains, H12Arg, Tde, TrajectoryKind};
+use crate::control::TrajectoryKind;
 use crate::experiment::Experiment;
-use crate::limits::{self, Limit};
-use crate::server::protocol::ConfigDto;
+use crate::limits;
+use crate::settings::{Domain, FIELDS, Field, Settings, SettingsError, SettingsPatch};
+use crate::telemetry::{RerunMode, RerunOptions};
 
 /// Top-level command line.
 #[derive(Debug, Parser)]
@@ -28,11 +32,12 @@ pub struct Cli {
 #[derive(Debug, Subcommand)]
 pub enum Command {
     /// Run the live 500 Hz simulation with the dashboard and the HTTP API (default).
+    #[command(allow_negative_numbers = true)]
     Serve(ServeArgs),
     /// Run one experiment headless, faster than real time; the last stdout line is the metrics JSON.
     #[command(allow_negative_numbers = true)]
     Simulate(SimulateArgs),
-    /// Sweep one parameter over a range in parallel; one metrics JSON line per value, then a summary.
+    /// Sweep one setting over a range in parallel; one metrics JSON line per value, then a summary.
     #[command(allow_negative_numbers = true)]
     Sweep(SweepArgs),
 }
@@ -61,63 +66,224 @@ pub struct ServeArgs {
     /// Memory limit of the Rerun gRPC server buffer [MB]; older data is dropped beyond it.
     #[arg(long, default_value_t = 256)]
     pub rerun_memory_mb: u64,
+    /// Sample rate of the live Rerun stream [Hz], 1 ≤ rate ≤ 500 (500 = every sample). Only
+    /// the live stream is decimated; `--rerun save=…` and `simulate --rrd` stay at 500 Hz.
+    #[arg(long, default_value_t = crate::telemetry::DEFAULT_LIVE_RATE_HZ)]
+    pub rerun_rate: u32,
+    /// Initial settings.
+    #[command(flatten)]
+    pub settings: SettingsArgs,
 }
 
 impl Default for ServeArgs {
     fn default() -> Self {
-        Self {
-            bind: IpAddr::from([127, 0, 0, 1]),
-            port: 8080,
-            token: None,
-            rerun: "web".into(),
-            rerun_grpc_port: 9876,
-            rerun_web_port: 9090,
-            rerun_memory_mb: 256,
+        // Exactly what `serve` with no flags parses to.
+        let cli = Cli::parse_from(["active-damping", "serve"]);
+        match cli.command {
+            Some(Command::Serve(a)) => a,
+            _ => unreachable!("`serve` parses to Command::Serve"),
         }
     }
 }
 
-/// on | off.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
-pub enum OnOff {
-    /// Enabled.
-    On,
-    /// Disabled.
-    Off,
-}
-
-fn checked(l: Limit) -> impl Fn(&str) -> Result<f64, String> + Clone {
-    move |s: &str| {
-        let v: f64 = s
-            .trim()
-            .parse()
-            .map_err(|_| format!("not a number; allowed: {}", l.allowed()))?;
-        l.check(v)
-    }
-}
-
-fn checked_pair(l: Limit) -> impl Fn(&str) -> Result<[f64; 2], String> + Clone {
-    move |s: &str| {
-        let parts: Vec<&str> = s.split(',').collect();
-        if parts.len() != 2 {
+impl ServeArgs {
+    /// The Rerun options these flags describe.
+    pub fn rerun_options(&self) -> Result<RerunOptions, String> {
+        let m = self.rerun.trim();
+        let mode = match m {
+            "off" => RerunMode::Off,
+            "web" => RerunMode::Web {
+                grpc_port: self.rerun_grpc_port,
+                web_port: self.rerun_web_port,
+            },
+            "spawn" => RerunMode::Spawn,
+            "connect" => RerunMode::Connect(format!(
+                "rerun+http://127.0.0.1:{}/proxy",
+                self.rerun_grpc_port
+            )),
+            _ if m.starts_with("connect=") => RerunMode::Connect(m["connect=".len()..].to_string()),
+            _ if m.starts_with("save=") && m.len() > 5 => RerunMode::Save(PathBuf::from(&m[5..])),
+            _ => {
+                return Err(format!(
+                    "invalid value '{m}' for '--rerun': allowed: web | connect[=URL] | spawn | save=PATH.rrd | off"
+                ));
+            }
+        };
+        if self.rerun_memory_mb == 0 || self.rerun_memory_mb > 1 << 20 {
+            return Err("invalid value for '--rerun-memory-mb': allowed: 1 ≤ MB ≤ 1048576".into());
+        }
+        let max_rate = crate::closed_loop::TICKS_PER_SECOND as u32;
+        if !(1..=max_rate).contains(&self.rerun_rate) {
             return Err(format!(
-                "expected two comma-separated values A,B with {}",
-                l.allowed()
+                "invalid value '{}' for '--rerun-rate': allowed: 1 ≤ rate ≤ {max_rate} [Hz]",
+                self.rerun_rate
             ));
         }
-        let f = checked(l);
-        Ok([f(parts[0])?, f(parts[1])?])
+        Ok(RerunOptions {
+            mode,
+            bind: self.bind,
+            memory_limit: self.rerun_memory_mb << 20,
+            live_rate_hz: self.rerun_rate,
+        })
     }
 }
 
-fn checked_order(s: &str) -> Result<usize, String> {
-    let v: usize = s.trim().parse().map_err(|_| {
-        format!(
-            "not an integer; allowed: {}",
-            limits::FILTER_ORDER.allowed()
-        )
-    })?;
-    limits::FILTER_ORDER.check(v as f64).map(|_| v)
+/// The settings flags: one `--kebab-name` per field of [`Settings`]; each overrides
+/// `Settings::default()`.
+#[derive(Debug, Clone, Default)]
+pub struct SettingsArgs {
+    /// The fields given on the command line (already range-checked by the parser).
+    pub patch: SettingsPatch,
+}
+
+impl SettingsArgs {
+    /// `Settings::default()` with the flags applied.
+    pub fn settings(&self) -> Result<Settings, SettingsError> {
+        Settings::default().patched(&self.patch)
+    }
+}
+
+fn leak(s: String) -> &'static str {
+    // Flag names are built once per process, at parse time.
+    Box::leak(s.into_boxed_str())
+}
+
+/// How a setting's value reads on the command line (pairs as `A,B`, booleans as on/off).
+fn cli_value(v: &Value) -> String {
+    match v {
+        Value::Array(a) => a.iter().map(cli_value).collect::<Vec<_>>().join(","),
+        Value::Bool(b) => if *b { "on" } else { "off" }.into(),
+        Value::Null => "off".into(),
+        Value::String(s) => s.clone(),
+        other => other.to_string(),
+    }
+}
+
+fn number(s: &str, f: &Field) -> Result<f64, String> {
+    let l = f.domain.limit().expect("numeric field");
+    let x: f64 = s
+        .trim()
+        .parse()
+        .map_err(|_| format!("not a number; allowed: {}", f.domain.allowed()))?;
+    l.check(x)
+}
+
+/// Parses one flag's text into the JSON value of its field, checking its range.
+fn parse_value(s: &str, f: &'static Field) -> Result<Value, String> {
+    match f.domain {
+        Domain::Number(_) => number(s, f).map(Value::from),
+        Domain::Integer(_) => {
+            let x = number(s, f)?;
+            if x.fract() != 0.0 {
+                return Err(format!("not an integer; allowed: {}", f.domain.allowed()));
+            }
+            Ok(Value::from(x as u64))
+        }
+        Domain::Pair(_) => {
+            let parts: Vec<&str> = s.split(',').collect();
+            if parts.len() != 2 {
+                return Err(format!(
+                    "expected two comma-separated values A,B; allowed: {}",
+                    f.domain.allowed()
+                ));
+            }
+            Ok(Value::from(vec![
+                number(parts[0], f)?,
+                number(parts[1], f)?,
+            ]))
+        }
+        Domain::OptionalNumber(_) => match s.trim() {
+            "off" | "none" => Ok(Value::Null),
+            t => number(t, f).map(Value::from),
+        },
+        Domain::Bool => match s.trim() {
+            "on" | "true" => Ok(Value::Bool(true)),
+            "off" | "false" => Ok(Value::Bool(false)),
+            _ => Err("allowed: on | off".into()),
+        },
+        Domain::Choice(options) => options
+            .iter()
+            .find(|o| **o == s.trim())
+            .map(|o| Value::from(*o))
+            .ok_or_else(|| format!("allowed: {}", options.join(" | "))),
+    }
+}
+
+impl Args for SettingsArgs {
+    fn augment_args(cmd: clap::Command) -> clap::Command {
+        let defaults = Settings::default().to_json();
+        FIELDS.iter().fold(cmd, |cmd, f| {
+            let value_name = match f.domain {
+                Domain::Pair(_) => "A,B",
+                Domain::Bool => "on|off",
+                Domain::Choice(_) => "CHOICE",
+                _ => "X",
+            };
+            let allowed = match f.domain {
+                Domain::Bool => "on | off".into(),
+                Domain::OptionalNumber(l) => format!("off or {}", l.allowed()),
+                _ => f.domain.allowed(),
+            };
+            cmd.arg(
+                Arg::new(f.name)
+                    .long(leak(f.name.replace('_', "-")))
+                    .value_name(value_name)
+                    .help(format!(
+                        "{}; {allowed} (default: {})",
+                        f.help,
+                        cli_value(&defaults[f.name])
+                    ))
+                    .value_parser(move |s: &str| parse_value(s, f)),
+            )
+        })
+    }
+
+    fn augment_args_for_update(cmd: clap::Command) -> clap::Command {
+        Self::augment_args(cmd)
+    }
+}
+
+impl clap::FromArgMatches for SettingsArgs {
+    fn from_arg_matches(m: &ArgMatches) -> Result<Self, clap::Error> {
+        let mut patch = SettingsPatch::default();
+        for f in &FIELDS {
+            if let Some(v) = m.get_one::<Value>(f.name) {
+                patch.set(f.name, v.clone());
+            }
+        }
+        Ok(Self { patch })
+    }
+
+    fn update_from_arg_matches(&mut self, m: &ArgMatches) -> Result<(), clap::Error> {
+        *self = Self::from_arg_matches(m)?;
+        Ok(())
+    }
+}
+
+/// Reference motions, as the CLI spells them.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum TrajectoryArg {
+    /// The paper's joint-space cubic (0,0) → (1,1) in 2 s.
+    Cubic,
+    /// The paper's Cartesian circle.
+    Circle,
+}
+
+impl From<TrajectoryArg> for TrajectoryKind {
+    fn from(t: TrajectoryArg) -> Self {
+        match t {
+            TrajectoryArg::Cubic => Self::Cubic,
+            TrajectoryArg::Circle => Self::Circle,
+        }
+    }
+}
+
+fn duration(s: &str) -> Result<f64, String> {
+    let x: f64 = s
+        .trim()
+        .parse()
+        .map_err(|_| format!("not a number; allowed: {}", limits::DURATION.allowed()))?;
+    limits::DURATION.check(x)
 }
 
 /// Experiment flags shared by `simulate` and `sweep`; defaults are the spec's.
@@ -125,86 +291,23 @@ fn checked_order(s: &str) -> Result<usize, String> {
 pub struct ExperimentArgs {
     /// Reference motion.
     #[arg(long, value_enum, default_value = "cubic")]
-    pub trajectory: TrajectoryKind,
+    pub trajectory: TrajectoryArg,
     /// Run length [s], 0.002 ≤ duration ≤ 3600.
-    #[arg(long, default_value = "30", value_parser = checked(limits::DURATION))]
+    #[arg(long, default_value = "30", value_parser = duration)]
     pub duration: f64,
-    /// Kp1,Kp2 [N m/rad], each 0 ≤ kp ≤ 500.
-    #[arg(long, default_value = "30,30", value_parser = checked_pair(limits::KP))]
-    pub kp: [f64; 2],
-    /// Kd1,Kd2 [N m s/rad], each 0 ≤ kd ≤ 20.
-    #[arg(long, default_value = "0.8,0.6", value_parser = checked_pair(limits::KD))]
-    pub kd: [f64; 2],
-    /// Base damping rate Kbd [1/s], 0 ≤ kbd ≤ 1000 (0 = PD + acceleration feedback only).
-    #[arg(long, default_value = "40", value_parser = checked(limits::KBD))]
-    pub kbd: f64,
-    /// Encoder quantisation.
-    #[arg(long, value_enum, default_value = "on")]
-    pub quantize: OnOff,
-    /// Time-delay estimate: filtered (default) or raw (paper literal, diverges).
-    #[arg(long, value_enum, default_value = "filtered")]
-    pub tde: Tde,
-    /// Damping sign: flipped (default, damps) or paper (σ = −1, anti-damping).
-    #[arg(long, value_enum, default_value = "flipped")]
-    pub damping_sign: DampingSign,
-    /// Argument of H12: qd (default) or q.
-    #[arg(long, value_enum, default_value = "qd")]
-    pub h12_arg: H12Arg,
-    /// Butterworth cutoff [Hz], 0.5 ≤ f ≤ 100.
-    #[arg(long, default_value = "4", value_parser = checked(limits::FILTER_HZ))]
-    pub filter_hz: f64,
-    /// Butterworth order, 1 ≤ n ≤ 8.
-    #[arg(long, default_value = "3", value_parser = checked_order)]
-    pub filter_order: usize,
-    /// M̂11,M̂22 [kg m²], each 1e-4 ≤ m ≤ 1.
-    #[arg(long, default_value = "0.028,0.005", value_parser = checked_pair(limits::MHAT))]
-    pub mhat: [f64; 2],
-    /// Base stiffness k_b [N/m], 1 ≤ k ≤ 10000.
-    #[arg(long, default_value = "38.67", value_parser = checked(limits::BASE_STIFFNESS))]
-    pub base_stiffness: f64,
-    /// Base carriage mass m_b [kg], 0.1 ≤ m ≤ 100.
-    #[arg(long, default_value = "4.0", value_parser = checked(limits::BASE_MASS))]
-    pub base_mass: f64,
-    /// Base damping c_b [N s/m], 0 ≤ c ≤ 1000.
-    #[arg(long, default_value = "1.35", value_parser = checked(limits::BASE_DAMPING))]
-    pub base_damping: f64,
-    /// Multiplier of the joint friction the controller does not know, 0 ≤ s ≤ 10.
-    #[arg(long, default_value = "1", value_parser = checked(limits::FRICTION_SCALE))]
-    pub friction_scale: f64,
-    /// Symmetric joint torque limit [N m], 0.01 ≤ τ ≤ 50 (default: none).
-    #[arg(long, value_parser = checked(limits::TORQUE_LIMIT))]
-    pub torque_limit: Option<f64>,
+    /// The settings.
+    #[command(flatten)]
+    pub settings: SettingsArgs,
 }
 
 impl ExperimentArgs {
     /// The experiment these flags describe.
-    pub fn experiment(&self) -> Experiment {
-        // The same flat settings the HTTP API uses, so both build the loop the same way.
-        let config = ConfigDto {
-            tde: self.tde,
-            damping_sign: self.damping_sign,
-            h12_arg: self.h12_arg,
-            filter_hz: self.filter_hz,
-            filter_order: self.filter_order,
-            mhat: self.mhat,
-            torque_limit: self.torque_limit,
-            quantize: self.quantize == OnOff::On,
-            base_stiffness: self.base_stiffness,
-            base_mass: self.base_mass,
-            base_damping: self.base_damping,
-            friction_scale: self.friction_scale,
-        };
-        Experiment {
-            trajectory: self.trajectory,
+    pub fn experiment(&self) -> Result<Experiment, SettingsError> {
+        Ok(Experiment {
+            trajectory: self.trajectory.into(),
             duration: self.duration,
-            gains: Gains {
-                kp: self.kp,
-                kd: self.kd,
-                kbd: self.kbd,
-                damping: true,
-            },
-            config: config.loop_config(),
-        }
+            settings: self.settings.settings()?,
+        })
     }
 }
 
@@ -222,60 +325,17 @@ pub struct SimulateArgs {
     pub rrd: Option<PathBuf>,
 }
 
-/// Which parameter a sweep varies.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum, serde::Serialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum SweepParam {
-    /// Kbd [1/s].
-    Kbd,
-    /// Kp1 [N m/rad].
-    Kp1,
-    /// Kp2 [N m/rad].
-    Kp2,
-    /// Kd1 [N m s/rad].
-    Kd1,
-    /// Kd2 [N m s/rad].
-    Kd2,
-    /// Filter cutoff [Hz].
-    FilterHz,
-}
-
-impl SweepParam {
-    /// The range the parameter may take.
-    pub fn limit(self) -> Limit {
-        match self {
-            Self::Kbd => limits::KBD,
-            Self::Kp1 | Self::Kp2 => limits::KP,
-            Self::Kd1 | Self::Kd2 => limits::KD,
-            Self::FilterHz => limits::FILTER_HZ,
-        }
-    }
-
-    /// `base` with the parameter set to `v`.
-    pub fn apply(self, base: &Experiment, v: f64) -> Experiment {
-        let mut e = *base;
-        match self {
-            Self::Kbd => e.gains.kbd = v,
-            Self::Kp1 => e.gains.kp[0] = v,
-            Self::Kp2 => e.gains.kp[1] = v,
-            Self::Kd1 => e.gains.kd[0] = v,
-            Self::Kd2 => e.gains.kd[1] = v,
-            Self::FilterHz => e.config.controller.filter_hz = v,
-        }
-        e
-    }
-}
-
 /// `sweep` flags.
 #[derive(Debug, Clone, Args)]
 pub struct SweepArgs {
-    /// Parameter to vary.
-    #[arg(long, value_enum)]
-    pub param: SweepParam,
-    /// First value (inside the parameter's range).
+    /// Setting to vary: any numeric setting (kbd, filter_hz, base_stiffness, …) or one joint of
+    /// a pair (kp1, kp2, kd1, kd2, mhat1, mhat2); kebab-case works too.
+    #[arg(long)]
+    pub param: String,
+    /// First value (inside the setting's range).
     #[arg(long)]
     pub from: f64,
-    /// Last value (inside the parameter's range).
+    /// Last value (inside the setting's range).
     #[arg(long)]
     pub to: f64,
     /// Number of values, 1 ≤ steps ≤ 10000.
@@ -287,11 +347,28 @@ pub struct SweepArgs {
 }
 
 impl SweepArgs {
-    /// Checks `--from`/`--to` against the swept parameter's range: `Err((flag, message))`.
-    pub fn validate(&self) -> Result<(), (&'static str, String)> {
-        let l = self.param.limit();
-        l.check(self.from).map_err(|m| ("--from", m))?;
-        l.check(self.to).map_err(|m| ("--to", m))?;
+    /// The canonical name of the swept setting (`kbd`, `kp1`, `filter_hz`, …).
+    pub fn param_name(&self) -> String {
+        self.param.replace('-', "_")
+    }
+
+    /// Checks `--param`, `--from` and `--to`: `Err((flag, message))`.
+    pub fn validate(&self, base: &Settings) -> Result<(), (&'static str, String)> {
+        crate::settings::numeric_target(&self.param)
+            .map_err(|e| ("--param", format!("{}; allowed: {}", e.message, e.allowed)))?;
+        for (flag, v) in [("--from", self.from), ("--to", self.to)] {
+            base.with_number(&self.param, v)
+                .map_err(|e| (flag, format!("{}; allowed: {}", e.message, e.allowed)))?;
+        }
+        // Every value in between too (an integer setting needs whole steps).
+        for v in self.values() {
+            base.with_number(&self.param, v).map_err(|e| {
+                (
+                    "--steps",
+                    format!("value {v}: {}; allowed: {}", e.message, e.allowed),
+                )
+            })?;
+        }
         Ok(())
     }
 
@@ -304,5 +381,72 @@ impl SweepArgs {
         (0..n)
             .map(|i| self.from + (self.to - self.from) * i as f64 / (n - 1) as f64)
             .collect()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn parse(args: &[&str]) -> Result<Cli, clap::Error> {
+        Cli::try_parse_from(std::iter::once("active-damping").chain(args.iter().copied()))
+    }
+
+    #[test]
+    fn every_setting_has_a_flag_and_flags_override_defaults() {
+        let mut argv = vec!["simulate"];
+        let mut owned = Vec::new();
+        let d = Settings::default().to_json();
+        for f in &FIELDS {
+            owned.push(format!("--{}", f.name.replace('_', "-")));
+            owned.push(cli_value(&d[f.name]));
+        }
+        argv.extend(owned.iter().map(|s| s.as_str()));
+        let Some(Command::Simulate(a)) = parse(&argv).unwrap().command else {
+            panic!("simulate")
+        };
+        assert_eq!(a.experiment.settings.patch.0.len(), FIELDS.len());
+        assert_eq!(
+            a.experiment.experiment().unwrap().settings,
+            Settings::default()
+        );
+
+        let Some(Command::Simulate(a)) =
+            parse(&["simulate", "--base-mass", "5", "--damping", "off"])
+                .unwrap()
+                .command
+        else {
+            panic!("simulate")
+        };
+        let s = a.experiment.experiment().unwrap().settings;
+        assert_eq!(s.base_mass, 5.0);
+        assert!(!s.damping);
+        assert_eq!(s.kbd, Settings::default().kbd);
+    }
+
+    #[test]
+    fn bad_values_name_the_flag() {
+        for (args, flag) in [
+            (&["simulate", "--kbd", "-1"][..], "--kbd"),
+            (&["simulate", "--kp", "1"][..], "--kp"),
+            (&["simulate", "--filter-order", "2.5"][..], "--filter-order"),
+            (&["simulate", "--tde", "magic"][..], "--tde"),
+            (&["serve", "--quantize", "maybe"][..], "--quantize"),
+        ] {
+            let e = parse(args).unwrap_err().to_string();
+            assert!(e.contains(flag), "{args:?}: {e}");
+        }
+    }
+
+    #[test]
+    fn serve_default_is_loopback_web() {
+        let a = ServeArgs::default();
+        assert!(a.bind.is_loopback());
+        assert_eq!(a.port, 8080);
+        assert!(a.settings.patch.is_empty());
+        assert!(matches!(
+            a.rerun_options().unwrap().mode,
+            RerunMode::Web { .. }
+        ));
     }
 }

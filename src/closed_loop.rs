@@ -9,10 +9,15 @@ use crate::control::{
 use crate::metrics::MetricsInput;
 use crate::sim::{Plant, PlantParams, PlantState};
 
-/// Controller sample period [s] (500 Hz).
+/// Controller sample period [s] (500 Hz). Every rate and interval in the program derives
+/// from this one constant.
 pub const DT: f64 = 0.002;
 /// Sample rate [Hz].
-pub const SAMPLE_HZ: f64 = 500.0;
+pub const SAMPLE_HZ: f64 = 1.0 / DT;
+/// Ticks per simulated second.
+pub const TICKS_PER_SECOND: u64 = (SAMPLE_HZ + 0.5) as u64;
+/// The sample period as a `Duration`, for the live loop's deadlines.
+pub const PERIOD: std::time::Duration = std::time::Duration::from_nanos((DT * 1e9 + 0.5) as u64);
 
 /// Divergence limits (spec §10).
 pub const MAX_BASE_EXCURSION: f64 = 0.5;
@@ -188,7 +193,7 @@ impl ClosedLoop {
     fn at_rest(config: LoopConfig, motion: Motion) -> Self {
         let q0 = motion.eval(0.0).q;
         let state = PlantState::at_rest(q0);
-        let model = ControllerModel::default();
+        let model = nominal_model();
         Self {
             config,
             plant: Plant::new(config.plant),
@@ -323,6 +328,17 @@ impl ClosedLoop {
     }
 }
 
+/// The model the controller knows: the nominal plant of `PlantParams::default()`, whatever
+/// the what-ifs make the true plant (spec §6.4).
+pub fn nominal_model() -> ControllerModel {
+    let p = PlantParams::default();
+    ControllerModel {
+        m_yy: p.m_yy(),
+        a1: p.m1 * p.lc1 + p.m2 * p.l1,
+        a2: p.m2 * p.lc2,
+    }
+}
+
 fn check_divergence(s: &PlantState, tau: [f64; 2]) -> Option<Divergence> {
     if !s.is_finite() || !tau.iter().all(|t| t.is_finite()) {
         Some(Divergence::NonFinite)
@@ -340,6 +356,16 @@ fn check_divergence(s: &PlantState, tau: [f64; 2]) -> Option<Divergence> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn rates_derive_from_dt() {
+        assert_eq!(TICKS_PER_SECOND, 500);
+        assert_eq!(PERIOD, std::time::Duration::from_millis(2));
+        let m = nominal_model();
+        approx::assert_abs_diff_eq!(m.m_yy, 4.756, epsilon = 1e-12);
+        approx::assert_abs_diff_eq!(m.a1, 0.11271, epsilon = 1e-5);
+        approx::assert_abs_diff_eq!(m.a2, 0.02223, epsilon = 1e-5);
+    }
 
     #[test]
     fn sim_time_is_tick_times_dt() {

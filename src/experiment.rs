@@ -3,9 +3,10 @@
 
 use serde::Serialize;
 
-use crate::closed_loop::{ClosedLoop, DT, LoopConfig, Sample};
-use crate::control::{DampingSign, Gains, H12Arg, Tde, TrajectoryKind};
+use crate::closed_loop::{ClosedLoop, DT, Sample};
+use crate::control::TrajectoryKind;
 use crate::metrics::{Metrics, MetricsTracker};
+use crate::settings::Settings;
 
 /// One headless run.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -14,10 +15,8 @@ pub struct Experiment {
     pub trajectory: TrajectoryKind,
     /// Run length [s] (default: 30).
     pub duration: f64,
-    /// Gains (default: the spec's, Kbd = 40 1/s).
-    pub gains: Gains,
-    /// Controller, sensor and plant configuration.
-    pub config: LoopConfig,
+    /// Every gain, controller option and plant what-if (default: the spec's).
+    pub settings: Settings,
 }
 
 impl Default for Experiment {
@@ -25,43 +24,22 @@ impl Default for Experiment {
         Self {
             trajectory: TrajectoryKind::Cubic,
             duration: 30.0,
-            gains: Gains::default(),
-            config: LoopConfig::default(),
+            settings: Settings::default(),
         }
     }
 }
 
-/// The settings echoed with the metrics, so a report says what produced it.
+/// The settings echoed with the metrics, so a report says what produced it: the run's own
+/// two fields and every field of [`Settings`].
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct SettingsEcho {
     /// Trajectory name.
     pub trajectory: TrajectoryKind,
     /// Run length [s].
     pub duration_s: f64,
-    /// Kp [N m/rad].
-    pub kp: [f64; 2],
-    /// Kd [N m s/rad].
-    pub kd: [f64; 2],
-    /// Kbd [1/s] (0 when damping is off).
-    pub kbd: f64,
-    /// Encoders quantised.
-    pub quantize: bool,
-    /// tde variant.
-    pub tde: Tde,
-    /// Damping sign.
-    pub damping_sign: DampingSign,
-    /// H12 argument.
-    pub h12_arg: H12Arg,
-    /// Filter cutoff [Hz].
-    pub filter_hz: f64,
-    /// Filter order.
-    pub filter_order: usize,
-    /// M̂ [kg m²].
-    pub mhat: [f64; 2],
-    /// Torque limit [N m], if any.
-    pub torque_limit: Option<f64>,
-    /// Base stiffness [N/m].
-    pub base_stiffness: f64,
+    /// Every setting.
+    #[serde(flatten)]
+    pub settings: Settings,
 }
 
 /// Metrics plus the settings echo: the JSON line `simulate` prints (spec §9).
@@ -77,26 +55,10 @@ pub struct Report {
 impl Experiment {
     /// The settings echo of this experiment.
     pub fn echo(&self) -> SettingsEcho {
-        let c = &self.config.controller;
         SettingsEcho {
             trajectory: self.trajectory,
             duration_s: self.duration,
-            kp: self.gains.kp,
-            kd: self.gains.kd,
-            kbd: if self.gains.damping {
-                self.gains.kbd
-            } else {
-                0.0
-            },
-            quantize: self.config.quantize,
-            tde: c.tde,
-            damping_sign: c.damping_sign,
-            h12_arg: c.h12_arg,
-            filter_hz: c.filter_hz,
-            filter_order: c.filter_order,
-            mhat: c.mhat,
-            torque_limit: c.torque_limit,
-            base_stiffness: self.config.plant.base_stiffness,
+            settings: self.settings,
         }
     }
 
@@ -108,12 +70,13 @@ impl Experiment {
     /// Runs the experiment, calling `on_sample` for every recorded row, and returns the report.
     /// A divergence stops the run at that sample (the row is passed with `diverged` set).
     pub fn run(&self, mut on_sample: impl FnMut(&Sample)) -> Report {
-        let mut cl = ClosedLoop::new(self.config, self.trajectory);
+        let mut cl = ClosedLoop::new(self.settings.loop_config(), self.trajectory);
+        let gains = self.settings.gains();
         let t_m = cl.motion().duration();
         let circle = (self.trajectory == TrajectoryKind::Circle).then_some(0.0);
         let mut metrics = MetricsTracker::new(t_m, circle, DT);
         for _ in 0..self.rows() {
-            let s = cl.tick(&self.gains);
+            let s = cl.tick(&gains);
             on_sample(&s);
             if s.diverged.is_some() {
                 metrics.diverged(s.t);

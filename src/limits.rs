@@ -1,9 +1,10 @@
 //! The allowed range of every user-settable number, shared by the CLI, the HTTP API and the
-//! dashboard (`GET /api/limits`), so the three can never disagree.
+//! dashboard (`GET /api/limits`), so the three can never disagree. Defaults are not here: they
+//! are `Settings::default()`, built from the pure layers' own defaults.
 
 use serde::Serialize;
 
-/// A closed numeric range with its unit and the paper's (or spec's default) value.
+/// A closed numeric range with its unit and the dashboard's slider step.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct Limit {
     /// Field name as the API spells it.
@@ -14,8 +15,6 @@ pub struct Limit {
     pub max: f64,
     /// Unit, SI.
     pub unit: &'static str,
-    /// The paper's / the spec's default value.
-    pub paper: f64,
     /// Slider step the dashboard uses.
     pub step: f64,
 }
@@ -57,63 +56,38 @@ fn fmt_num(v: f64) -> String {
 }
 
 macro_rules! limit {
-    ($id:ident, $name:literal, $min:expr, $max:expr, $unit:literal, $paper:expr, $step:expr) => {
+    ($id:ident, $name:literal, $min:expr, $max:expr, $unit:literal, $step:expr) => {
         #[doc = concat!("Range of `", $name, "` [", $unit, "].")]
         pub const $id: Limit = Limit {
             name: $name,
             min: $min,
             max: $max,
             unit: $unit,
-            paper: $paper,
             step: $step,
         };
     };
 }
 
-limit!(KP, "kp", 0.0, 500.0, "N m/rad", 30.0, 0.5);
-limit!(KD, "kd", 0.0, 20.0, "N m s/rad", 0.8, 0.01);
-limit!(KBD, "kbd", 0.0, 1000.0, "1/s", 40.0, 1.0);
-limit!(FILTER_HZ, "filter_hz", 0.5, 100.0, "Hz", 4.0, 0.1);
-limit!(FILTER_ORDER, "filter_order", 1.0, 8.0, "-", 3.0, 1.0);
-limit!(MHAT, "mhat", 1e-4, 1.0, "kg m^2", 0.028, 0.0005);
-limit!(TORQUE_LIMIT, "torque_limit", 0.01, 50.0, "N m", 1.0, 0.01);
-limit!(
-    BASE_STIFFNESS,
-    "base_stiffness",
-    1.0,
-    10000.0,
-    "N/m",
-    38.67,
-    0.1
-);
-limit!(BASE_MASS, "base_mass", 0.1, 100.0, "kg", 4.0, 0.1);
-limit!(
-    BASE_DAMPING,
-    "base_damping",
-    0.0,
-    1000.0,
-    "N s/m",
-    1.35,
-    0.01
-);
-limit!(FRICTION_SCALE, "friction_scale", 0.0, 10.0, "-", 1.0, 0.05);
-limit!(DURATION, "duration", 0.002, 3600.0, "s", 30.0, 1.0);
-limit!(IMPULSE, "impulse_ns", -5.0, 5.0, "N s", 0.05, 0.01);
-limit!(STEP_TICKS, "ticks", 1.0, 5000.0, "-", 1.0, 1.0);
+limit!(KP, "kp", 0.0, 500.0, "N m/rad", 0.5);
+limit!(KD, "kd", 0.0, 20.0, "N m s/rad", 0.01);
+limit!(KBD, "kbd", 0.0, 1000.0, "1/s", 1.0);
+limit!(FILTER_HZ, "filter_hz", 0.5, 100.0, "Hz", 0.1);
+limit!(FILTER_ORDER, "filter_order", 1.0, 8.0, "-", 1.0);
+limit!(MHAT, "mhat", 1e-4, 1.0, "kg m^2", 0.0005);
+limit!(TORQUE_LIMIT, "torque_limit", 0.01, 50.0, "N m", 0.01);
+limit!(BASE_STIFFNESS, "base_stiffness", 1.0, 10000.0, "N/m", 0.1);
+limit!(BASE_MASS, "base_mass", 0.1, 100.0, "kg", 0.1);
+limit!(BASE_DAMPING, "base_damping", 0.0, 1000.0, "N s/m", 0.01);
+limit!(FRICTION_SCALE, "friction_scale", 0.0, 10.0, "-", 0.05);
+limit!(DURATION, "duration", 0.002, 3600.0, "s", 1.0);
+limit!(IMPULSE, "impulse_ns", -5.0, 5.0, "N s", 0.01);
+limit!(STEP_TICKS, "ticks", 1.0, 5000.0, "-", 1.0);
 
-/// Every gain limit, for `GET /api/limits`.
-pub const GAINS: [Limit; 3] = [KP, KD, KBD];
-/// Every numeric config limit, for `GET /api/limits`.
-pub const CONFIG: [Limit; 8] = [
-    FILTER_HZ,
-    FILTER_ORDER,
-    MHAT,
-    TORQUE_LIMIT,
-    BASE_STIFFNESS,
-    BASE_MASS,
-    BASE_DAMPING,
-    FRICTION_SCALE,
-];
+/// The paper's Kbd [1/s]: past this plant's stability limit (spec §10), kept as a reference.
+pub const KBD_PAPER_LITERAL: f64 = 300.0;
+/// Approximate Kbd stability limit of the nominal sampled loop at the end of the outbound
+/// cubic [1/s] (spec §10; measured by `sweep`, it moves with posture, M̂, filter and plant).
+pub const KBD_STABILITY_LIMIT_APPROX: f64 = 115.0;
 
 #[cfg(test)]
 mod tests {
@@ -127,12 +101,5 @@ mod tests {
         assert!(KBD.check(-1.0).is_err());
         let msg = KBD.check(1e9).unwrap_err();
         assert!(msg.contains("kbd") && msg.contains("1000"), "{msg}");
-    }
-
-    #[test]
-    fn paper_values_are_inside_their_ranges() {
-        for l in GAINS.iter().chain(CONFIG.iter()) {
-            assert!(l.contains(l.paper), "{}", l.name);
-        }
     }
 }

@@ -1,19 +1,28 @@
-//! The `active-damping` binary: parse the command line and call into the library.
+//! The `active-damping` binary: parse the command line, set up tracing, the runtime and the
+//! token, and call into the library (`server::run`, `Experiment::run`, `sweep::run`).
 
 use std::io::{BufWriter, IsTerminal, Write};
+use std::net::{IpAddr, SocketAddr};
 use std::process::ExitCode;
+use std::time::Duration;
 
 use anyhow::Context;
 use clap::{CommandFactory, Parser, error::ErrorKind};
+use tokio::net::TcpListener;
 
 use active_damping::cli::{Cli, Command, ServeArgs, SimulateArgs, SweepArgs};
-use active_damping::experiment::{CSV_HEADER, csv_row};
+use active_damping::experiment::{CSV_HEADER, Experiment, csv_row};
+use active_damping::server::{self, ServerOptions};
 use active_damping::sweep;
+use active_damping::telemetry::RrdWriter;
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
-    let result = match cli.command.unwrap_or(Command::Serve(ServeArgs::default())) {
-        Command::Serve(args) => active_damping::server::main(args),
+    let result = match cli
+        .command
+        .unwrap_or_else(|| Command::Serve(ServeArgs::default()))
+    {
+        Command::Serve(args) => serve(args),
         Command::Simulate(args) => simulate(args),
         Command::Sweep(args) => run_sweep(args),
     };
@@ -26,8 +35,131 @@ fn main() -> ExitCode {
     }
 }
 
+/// Exits with clap's usage error (exit code 2) for `flag`.
+fn usage_error(flag: &str, msg: &str) -> ! {
+    Cli::command()
+        .error(
+            ErrorKind::ValueValidation,
+            format!("invalid value for '{flag}': {msg}"),
+        )
+        .exit()
+}
+
+fn experiment(args: &active_damping::cli::ExperimentArgs) -> Experiment {
+    // The flags were range-checked while parsing; this only fails on a bug.
+    args.experiment().unwrap_or_else(|e| {
+        usage_error(&format!("--{}", e.field.replace('_', "-")), &e.to_string())
+    })
+}
+
+fn random_token() -> String {
+    use std::hash::{BuildHasher, Hasher};
+    // RandomState is seeded from the OS; two of them give 128 unpredictable bits.
+    let mut out = String::new();
+    for _ in 0..2 {
+        let mut h = std::collections::hash_map::RandomState::new().build_hasher();
+        h.write_u128(
+            std::time::SystemTime::now()
+                .duration_since(std::time::UNIX_EPOCH)
+                .map_or(0, |d| d.as_nanos()),
+        );
+        out.push_str(&format!("{:016x}", h.finish()));
+    }
+    out
+}
+
+async fn shutdown_signal() {
+    let ctrl_c = async {
+        let _ = tokio::signal::ctrl_c().await;
+    };
+    #[cfg(unix)]
+    let term = async {
+        match tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate()) {
+            Ok(mut s) => {
+                s.recv().await;
+            }
+            Err(_) => std::future::pending::<()>().await,
+        }
+    };
+    #[cfg(not(unix))]
+    let term = std::future::pending::<()>();
+    tokio::select! {
+        _ = ctrl_c => {},
+        _ = term => {},
+    }
+    tracing::info!("shutting down");
+}
+
+/// `active-damping serve`: bind, print the URLs, serve until Ctrl-C or SIGTERM.
+fn serve(args: ServeArgs) -> anyhow::Result<()> {
+    tracing_subscriber::fmt()
+        .with_env_filter(
+            tracing_subscriber::EnvFilter::try_from_default_env()
+                .unwrap_or_else(|_| "info,tower_http=warn".into()),
+        )
+        .with_writer(std::io::stderr)
+        .init();
+    let rerun = args.rerun_options().map_err(|e| anyhow::anyhow!(e))?;
+    let settings = args.settings.settings().unwrap_or_else(|e| {
+        usage_error(&format!("--{}", e.field.replace('_', "-")), &e.to_string())
+    });
+    let token = match (&args.token, args.bind.is_loopback()) {
+        (Some(t), _) => Some(t.clone()),
+        (None, true) => None,
+        (None, false) => {
+            let t = random_token();
+            println!(
+                "Binding to {} (not loopback): mutating requests need 'Authorization: Bearer {t}'",
+                args.bind
+            );
+            Some(t)
+        }
+    };
+    let bind: IpAddr = args.bind;
+    let port = args.port;
+    let runtime = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .enable_all()
+        .build()
+        .context("starting the async runtime")?;
+    runtime.block_on(async move {
+        let listener = TcpListener::bind(SocketAddr::new(bind, port))
+            .await
+            .with_context(|| format!("binding {bind}:{port}"))?;
+        let opts = ServerOptions {
+            token,
+            rerun,
+            settings,
+        };
+        let (done_tx, done_rx) = tokio::sync::oneshot::channel::<()>();
+        let shutdown = async move {
+            shutdown_signal().await;
+            let _ = done_tx.send(());
+        };
+        let mut server = tokio::spawn(server::run(listener, opts, shutdown));
+        tokio::select! {
+            // The server stopped on its own: an error at start-up or while serving.
+            r = &mut server => return r?,
+            _ = done_rx => {}
+        }
+        // After the signal, give the orderly shutdown 1.5 s, then exit regardless.
+        match tokio::time::timeout(Duration::from_millis(1500), server).await {
+            Ok(Ok(r)) => r,
+            Ok(Err(e)) => Err(e.into()),
+            Err(_) => {
+                tracing::warn!("shutdown took longer than 1.5 s; exiting anyway");
+                Ok(())
+            }
+        }
+    })?;
+    tracing::debug!("server stopped; shutting the runtime down");
+    runtime.shutdown_timeout(Duration::from_millis(200));
+    tracing::debug!("runtime down");
+    Ok(())
+}
+
 fn simulate(args: SimulateArgs) -> anyhow::Result<()> {
-    let exp = args.experiment.experiment();
+    let exp = experiment(&args.experiment);
     let mut csv = match &args.csv {
         Some(path) => {
             let f = std::fs::File::create(path)
@@ -39,9 +171,7 @@ fn simulate(args: SimulateArgs) -> anyhow::Result<()> {
         None => None,
     };
     let mut rrd = match &args.rrd {
-        Some(path) => Some(active_damping::server::telemetry::RrdWriter::create(
-            path, &exp,
-        )?),
+        Some(path) => Some(RrdWriter::create(path, &exp)?),
         None => None,
     };
     let mut line = String::with_capacity(256);
@@ -75,32 +205,43 @@ fn simulate(args: SimulateArgs) -> anyhow::Result<()> {
 }
 
 fn run_sweep(args: SweepArgs) -> anyhow::Result<()> {
-    if let Err((flag, msg)) = args.validate() {
-        Cli::command()
-            .error(
-                ErrorKind::ValueValidation,
-                format!("invalid value for '{flag}': {msg}"),
-            )
-            .exit();
+    let base = experiment(&args.experiment);
+    if let Err((flag, msg)) = args.validate(&base.settings) {
+        usage_error(flag, &msg);
     }
-    let base = args.experiment.experiment();
     let values = args.values();
     let bar = if std::io::stderr().is_terminal() {
         indicatif::ProgressBar::new(values.len() as u64)
     } else {
         indicatif::ProgressBar::hidden()
     };
-    let param = args.param;
-    let points = sweep::run(&base, &values, |e, v| param.apply(e, v), || bar.inc(1));
+    let param = args.param_name();
+    let points = sweep::run(
+        &base,
+        &values,
+        |e, v| Experiment {
+            settings: e
+                .settings
+                .with_number(&param, v)
+                .expect("every swept value was checked by validate"),
+            ..*e
+        },
+        || bar.inc(1),
+    );
     bar.finish_and_clear();
     let mut out = std::io::stdout().lock();
     for p in &points {
-        let mut v = serde_json::to_value(p)?;
-        v["param"] = serde_json::to_value(param)?;
-        writeln!(out, "{v}")?;
+        writeln!(
+            out,
+            "{}",
+            serde_json::to_string(&sweep::Line::point(&param, p))?
+        )?;
     }
-    let mut summary = serde_json::to_value(sweep::summarize(&points))?;
-    summary["param"] = serde_json::to_value(param)?;
-    writeln!(out, "{summary}")?;
+    let summary = sweep::summarize(&points);
+    writeln!(
+        out,
+        "{}",
+        serde_json::to_string(&sweep::Line::summary(&param, &summary))?
+    )?;
     Ok(())
 }

@@ -25,6 +25,11 @@ pub enum Status {
     Diverged,
 }
 
+/// How long a running run must stay inside its band after the motion ends before it counts
+/// as settled [s] (≈ 1.4 periods of the 2.85 rad/s base mode). The one definition of
+/// "settled" while a run goes on: the server reports it, the dashboard shows it.
+pub const SETTLED_HOLD_S: f64 = 3.0;
+
 /// One row the metrics need (true state, time relative to the motion start).
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct MetricsInput {

@@ -53,6 +53,30 @@ where
         .collect()
 }
 
+/// One JSON line of `sweep`'s output: a point or the summary, with the swept setting's name.
+#[derive(Debug, Clone, Copy, Serialize)]
+pub struct Line<'a, T: Serialize> {
+    /// The swept setting (`kbd`, `kp1`, `filter_hz`, …).
+    pub param: &'a str,
+    /// The point or the summary.
+    #[serde(flatten)]
+    pub body: &'a T,
+}
+
+impl<'a> Line<'a, SweepPoint> {
+    /// The line of one point.
+    pub fn point(param: &'a str, body: &'a SweepPoint) -> Self {
+        Self { param, body }
+    }
+}
+
+impl<'a> Line<'a, SweepSummary> {
+    /// The summary line.
+    pub fn summary(param: &'a str, body: &'a SweepSummary) -> Self {
+        Self { param, body }
+    }
+}
+
 /// Best value and stability limit of a finished sweep.
 pub fn summarize(points: &[SweepPoint]) -> SweepSummary {
     let best = points

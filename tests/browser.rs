@@ -6,17 +6,16 @@
 //! (`CI` set and non-empty), where a missing prerequisite fails the test.
 //! Screenshots go to `target/browser-shots/`.
 
-use std::io::{BufRead, BufReader, Read};
+use std::io::Read;
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Stdio};
-use std::thread::JoinHandle;
+use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
+
+mod common;
 
 const CHROMIUM: &str = "/usr/bin/chromium";
 /// Longest a node script may run before it is killed (the scripts have their own ~90 s budget).
 const NODE_TIMEOUT: Duration = Duration::from_secs(150);
-/// Longest the server may take to print its `Dashboard:` line.
-const STARTUP_TIMEOUT: Duration = Duration::from_secs(30);
 
 /// The browser tests take turns: two Chromiums (one compiling the Rerun viewer's wasm) on a
 /// 2-core machine starve each other into timeouts.
@@ -73,86 +72,6 @@ fn prerequisites_or_skip(test: &str) -> bool {
             eprintln!();
             false
         }
-    }
-}
-
-/// The server binary as a child process; killed and reaped on drop, also when a test panics.
-struct ServerGuard {
-    child: Child,
-    /// `http://127.0.0.1:PORT/` (with `?token=…` if the server printed one).
-    url: String,
-    /// Every stdout line up to and including the `Dashboard:` line (e.g. `Rerun web viewer: …`).
-    lines: Vec<String>,
-    drain: Option<JoinHandle<()>>,
-}
-
-impl Drop for ServerGuard {
-    fn drop(&mut self) {
-        let _ = self.child.kill();
-        let _ = self.child.wait();
-        if let Some(h) = self.drain.take() {
-            let _ = h.join();
-        }
-    }
-}
-
-impl ServerGuard {
-    /// Starts `active-damping serve --port 0 <extra>` and waits for its `Dashboard: URL` line.
-    fn start(extra: &[&str]) -> Self {
-        let mut child = Command::new(env!("CARGO_BIN_EXE_active-damping"))
-            .args(["serve", "--port", "0"])
-            .args(extra)
-            .stdin(Stdio::null())
-            .stdout(Stdio::piped())
-            .stderr(Stdio::null())
-            .spawn()
-            .expect("the server binary starts");
-        let stdout = child.stdout.take().expect("piped stdout");
-        // Read lines on a thread so a server that prints nothing cannot hang the test.
-        let (tx, rx) = std::sync::mpsc::channel::<String>();
-        let drain = std::thread::spawn(move || {
-            let mut out = BufReader::new(stdout);
-            loop {
-                let mut line = String::new();
-                match out.read_line(&mut line) {
-                    Ok(0) | Err(_) => break,
-                    // Keep draining after the receiver is gone so the child never blocks on a full pipe.
-                    Ok(_) => {
-                        let _ = tx.send(line);
-                    }
-                }
-            }
-        });
-        let mut guard = ServerGuard {
-            child,
-            url: String::new(),
-            lines: Vec::new(),
-            drain: Some(drain),
-        };
-        let deadline = Instant::now() + STARTUP_TIMEOUT;
-        loop {
-            let left = deadline.saturating_duration_since(Instant::now());
-            let line = match rx.recv_timeout(left) {
-                Ok(l) => l,
-                Err(_) => panic!(
-                    "the server printed no `Dashboard:` line within {STARTUP_TIMEOUT:?} (exited: {:?}); stdout so far: {:?}",
-                    guard.child.try_wait().ok().flatten(),
-                    guard.lines
-                ),
-            };
-            let line = line.trim().to_string();
-            guard.lines.push(line.clone());
-            if let Some(url) = line.strip_prefix("Dashboard: ") {
-                guard.url = url.trim().to_string();
-                break;
-            }
-        }
-        assert!(
-            guard.url.starts_with("http://"),
-            "unexpected dashboard URL {:?}",
-            guard.url
-        );
-        guard
     }
 }
 
@@ -224,7 +143,7 @@ fn dashboard_in_headless_chromium() {
     if !prerequisites_or_skip("dashboard_in_headless_chromium") {
         return;
     }
-    let server = ServerGuard::start(&["--rerun", "off"]);
+    let server = common::spawn_server(&["--rerun", "off"]);
     let out_dir = shots_dir();
     std::fs::create_dir_all(&out_dir).expect("create target/browser-shots");
     let out_dir = out_dir.to_string_lossy().into_owned();
@@ -262,7 +181,7 @@ fn rerun_web_viewer_page_loads() {
         return;
     }
     let (grpc, web) = (free_port().to_string(), free_port().to_string());
-    let server = ServerGuard::start(&[
+    let server = common::spawn_server(&[
         "--rerun",
         "web",
         "--rerun-grpc-port",
@@ -306,16 +225,12 @@ fn rerun_web_viewer_page_loads() {
 }
 
 fn post_motion(port: u16) {
-    use std::io::Write;
-    let body = r#"{"trajectory":"cubic"}"#;
-    let mut s = std::net::TcpStream::connect(("127.0.0.1", port)).unwrap();
-    write!(
-        s,
-        "POST /api/motion HTTP/1.1\r\nHost: 127.0.0.1\r\nContent-Type: application/json\r\nContent-Length: {}\r\nConnection: close\r\n\r\n{body}",
-        body.len()
-    )
-    .unwrap();
-    let mut resp = String::new();
-    let _ = s.read_to_string(&mut resp);
-    assert!(resp.starts_with("HTTP/1.1 200"), "{resp}");
+    let status = common::http_body(
+        port,
+        "POST",
+        "/api/motion",
+        None,
+        r#"{"trajectory":"cubic"}"#,
+    );
+    assert_eq!(status, 200, "POST /api/motion");
 }

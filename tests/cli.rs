@@ -168,3 +168,126 @@ fn invalid_input_exits_2_naming_the_flag() {
         assert!(out.stdout.is_empty(), "{args:?} printed to stdout");
     }
 }
+
+/// The echo's value of every setting: all of `settings::FIELDS`, each equal to `want`'s.
+fn assert_echoes_every_setting(echo: &serde_json::Value, want: &serde_json::Value) {
+    for f in &active_damping::settings::FIELDS {
+        assert!(
+            echo.get(f.name).is_some(),
+            "the echo misses setting {}: {echo}",
+            f.name
+        );
+        assert_eq!(echo[f.name], want[f.name], "setting {}", f.name);
+    }
+}
+
+#[test]
+fn simulate_echoes_every_setting_including_what_ifs() {
+    let out = run(&[
+        "simulate",
+        "--duration",
+        "1",
+        "--base-mass",
+        "5",
+        "--friction-scale",
+        "0.5",
+        "--base-damping",
+        "2",
+        "--damping",
+        "off",
+        "--torque-limit",
+        "3",
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let m = last_json(&out);
+    let want = active_damping::settings::Settings {
+        base_mass: 5.0,
+        friction_scale: 0.5,
+        base_damping: 2.0,
+        damping: false,
+        torque_limit: Some(3.0),
+        ..Default::default()
+    }
+    .to_json();
+    assert_echoes_every_setting(&m["settings"], &want);
+    assert_eq!(m["settings"]["duration_s"], 1.0);
+}
+
+#[test]
+fn sweep_varies_any_numeric_setting_and_echoes_all() {
+    let out = run(&[
+        "sweep",
+        "--param",
+        "base-stiffness",
+        "--from",
+        "30",
+        "--to",
+        "50",
+        "--steps",
+        "2",
+        "--duration",
+        "1",
+        "--kbd",
+        "20",
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    let lines: Vec<serde_json::Value> = stdout
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    assert_eq!(lines.len(), 3);
+    for (line, k) in lines[..2].iter().zip([30.0, 50.0]) {
+        assert_eq!(line["param"], "base_stiffness");
+        let want = active_damping::settings::Settings {
+            base_stiffness: k,
+            kbd: 20.0,
+            ..Default::default()
+        }
+        .to_json();
+        assert_echoes_every_setting(&line["settings"], &want);
+    }
+    // A pair element, and an integer setting that needs whole steps.
+    let out = run(&[
+        "sweep",
+        "--param",
+        "kp2",
+        "--from",
+        "20",
+        "--to",
+        "30",
+        "--steps",
+        "2",
+        "--duration",
+        "0.5",
+    ]);
+    assert!(out.status.success());
+    let first: serde_json::Value =
+        serde_json::from_str(String::from_utf8_lossy(&out.stdout).lines().next().unwrap()).unwrap();
+    assert_eq!(first["settings"]["kp"], serde_json::json!([30.0, 20.0]));
+    let out = run(&[
+        "sweep",
+        "--param",
+        "filter-order",
+        "--from",
+        "1",
+        "--to",
+        "2",
+        "--steps",
+        "3",
+    ]);
+    assert_eq!(out.status.code(), Some(2));
+    let out = run(&[
+        "sweep", "--param", "tde", "--from", "1", "--to", "2", "--steps", "2",
+    ]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--param"));
+}

@@ -146,7 +146,15 @@ async fn divergence_is_a_fault_and_the_server_keeps_serving() {
     };
     let t = fault["t"].as_f64().unwrap();
     assert!(t > 0.0 && t < 1.5, "diverged at {t}");
-    assert_eq!(fault["config"]["tde"], "raw");
+    assert_eq!(fault["settings"]["tde"], "raw");
+    // The fault carries every setting, so it says exactly what diverged.
+    for f in &active_damping::settings::FIELDS {
+        assert!(
+            fault["settings"].get(f.name).is_some(),
+            "the fault misses setting {}: {fault}",
+            f.name
+        );
+    }
     assert!(
         fault["reason"].as_str().unwrap().contains('|')
             || fault["reason"].as_str().unwrap().contains("finite")

@@ -50,7 +50,7 @@ impl Default for Gains {
 }
 
 /// How the time-delay estimate uses its filter (spec §6.2).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Tde {
     /// N̂ = F[τ_prev − M̂ q̈_raw] (default, a disturbance-observer form; stable).
@@ -60,7 +60,7 @@ pub enum Tde {
 }
 
 /// Sign σ of the base damping term (spec §6.2).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum DampingSign {
     /// σ = +1 (default): adds damping to the base.
@@ -70,7 +70,7 @@ pub enum DampingSign {
 }
 
 /// Which joint angles H12 is evaluated at (spec §6.3).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum H12Arg {
     /// Desired angles q_d (default: noise-free, checkable offline).
@@ -113,24 +113,16 @@ impl Default for ControllerConfig {
 }
 
 /// The nominal model the controller knows (spec §6.4): M_yy and the coupling coefficients.
+/// The closed-loop layer builds it from the nominal plant, never from a what-if plant: the
+/// controller must not learn the true base mass.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ControllerModel {
-    /// Nominal moving mass along y, M_yy [kg] (default: 4.756).
+    /// Nominal moving mass along y, M_yy = m_b + m1 + m2 [kg] (nominal: 4.756).
     pub m_yy: f64,
-    /// a1 = m1 lc1 + m2 l1 [kg m] (default: 0.11271).
+    /// a1 = m1 lc1 + m2 l1 [kg m] (nominal: 0.11271).
     pub a1: f64,
-    /// a2 = m2 lc2 [kg m] (default: 0.02223).
+    /// a2 = m2 lc2 [kg m] (nominal: 0.02223).
     pub a2: f64,
-}
-
-impl Default for ControllerModel {
-    fn default() -> Self {
-        Self {
-            m_yy: 4.756,
-            a1: 0.60 * 0.11375 + 0.156 * 0.285,
-            a2: 0.156 * 0.1425,
-        }
-    }
 }
 
 /// A controller option outside its allowed range.
@@ -300,13 +292,18 @@ mod tests {
     use approx::assert_abs_diff_eq;
     use proptest::prelude::*;
 
+    /// The nominal model of spec §2 (the closed loop derives the same from `PlantParams`).
+    fn model() -> ControllerModel {
+        ControllerModel {
+            m_yy: 4.756,
+            a1: 0.60 * 0.11375 + 0.156 * 0.285,
+            a2: 0.156 * 0.1425,
+        }
+    }
+
     #[test]
     fn h12_at_zero_matches_spec() {
-        let c = Controller::new(
-            ControllerConfig::default(),
-            ControllerModel::default(),
-            0.002,
-        );
+        let c = Controller::new(ControllerConfig::default(), model(), 0.002);
         let h = c.h12([0.0, 0.0]);
         let norm = (h[0] * h[0] + h[1] * h[1]).sqrt();
         // ε ≈ 4 % of the q = 0 value.
@@ -317,11 +314,7 @@ mod tests {
     #[test]
     fn pseudo_inverse_gives_unit_loop_gain() {
         // H12 · H12⁺ = 1 away from the singularity: u_slow projected by H12 equals σ Kbd ẏ_f.
-        let mut c = Controller::new(
-            ControllerConfig::default(),
-            ControllerModel::default(),
-            0.002,
-        );
+        let mut c = Controller::new(ControllerConfig::default(), model(), 0.002);
         let q = [0.4, 0.9];
         let h = c.h12(q);
         let gains = Gains {
@@ -355,7 +348,7 @@ mod tests {
             torque_limit: Some(0.1),
             ..Default::default()
         };
-        let mut c = Controller::new(cfg, ControllerModel::default(), 0.002);
+        let mut c = Controller::new(cfg, model(), 0.002);
         let m = Measurement::default();
         let r = Reference {
             q: [1.0, -1.0],
@@ -399,7 +392,7 @@ mod tests {
             qd1 in -100.0..100.0f64, qdd1 in -1e4..1e4f64, ydot in -10.0..10.0f64,
             kbd in 0.0..1000.0f64,
         ) {
-            let mut c = Controller::new(ControllerConfig::default(), ControllerModel::default(), 0.002);
+            let mut c = Controller::new(ControllerConfig::default(), model(), 0.002);
             let m = Measurement { q: [q1, q2], qdot: [qd1, -qd1], qddot_raw: [qdd1, qdd1], y: 0.0, ydot_raw: ydot };
             let r = Reference { q: [q2, q1], ..Default::default() };
             let gains = Gains { kbd, ..Default::default() };

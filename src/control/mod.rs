@@ -1,6 +1,7 @@
 //! The controller side: sensors (§5), Butterworth filters (§6.1), the Lew & Moon control law
-//! (§6.2–6.4) and the reference trajectories (§7). Pure: no threads, clocks or I/O; every
-//! step takes `dt`.
+//! (§6.2–6.4) and the reference trajectories (§7). Pure: no threads, clocks or I/O. The
+//! sensors' `read` takes `dt`; the controller is built for one sample period (its filters are
+//! designed for it in `Controller::new`) and its `step` runs one sample of that period.
 
 mod controller;
 mod filter;

@@ -1,21 +1,20 @@
-//! HTTP routes (`/api/*`), the WebSocket stream, the embedded dashboard, and the middleware:
-//! body limit, timeouts, request tracing, same-origin and bearer-token checks.
+//! The HTTP API: the router with its middleware (body limit, timeouts, request tracing,
+//! same-origin and bearer-token checks), the OpenAPI document and the `/api/*` handlers.
+//! Wire types live in `protocol`, errors in `error`, the stream in `ws`, files in `assets`.
 
 use std::sync::Arc;
 use std::sync::atomic::Ordering;
 use std::time::Duration;
 
-use axum::body::{Body, Bytes};
+use axum::body::Bytes;
 use axum::extract::rejection::BytesRejection;
-use axum::extract::ws::{Message, WebSocket, WebSocketUpgrade};
 use axum::extract::{DefaultBodyLimit, Query, Request, State};
 use axum::http::{HeaderMap, Method, StatusCode, Uri, header};
 use axum::middleware::{self, Next};
 use axum::response::{IntoResponse, Response};
 use axum::routing::{get, post};
 use axum::{Json, Router};
-use include_dir::{Dir, include_dir};
-use serde::Deserialize;
+use serde::{Deserialize, Serialize};
 use serde_json::{Value, json};
 use tokio::sync::{mpsc, oneshot, watch};
 use tower_http::limit::RequestBodyLimitLayer;
@@ -23,20 +22,23 @@ use tower_http::timeout::TimeoutLayer;
 use tower_http::trace::TraceLayer;
 use utoipa::OpenApi;
 
-use crate::control::Gains;
+use crate::closed_loop::SAMPLE_HZ;
 use crate::limits;
-use crate::server::hub::{Frame, HISTORY_SECONDS, Hub};
+use crate::live::{Fault, LoopHealth};
+use crate::server::assets::static_file;
+use crate::server::error::{ApiError, BODY_LIMIT};
+use crate::server::hub::{HISTORY_SECONDS, Hub};
 use crate::server::protocol::{
-    self, ConfigDto, FieldError, GainsDto, HISTORY_HEADER, LoopHealth, Settings,
+    self, ConfigChanged, FieldError, HISTORY_HEADER, Limits, MetricsBody, SampleColumns,
+    State as StateBody,
 };
 use crate::server::rt::{Command, Shared};
+use crate::server::ws;
+use crate::settings::{Group, Settings, SettingsPatch};
+use crate::telemetry::RerunInfo;
 
-/// Largest request body accepted [bytes].
-pub const BODY_LIMIT: usize = 16 * 1024;
 /// Per-request timeout (the WebSocket upgrade answers at once and is not affected).
 pub const REQUEST_TIMEOUT: Duration = Duration::from_secs(10);
-
-static WEB: Dir<'static> = include_dir!("$CARGO_MANIFEST_DIR/web");
 
 /// What the handlers share.
 #[derive(Clone)]
@@ -57,69 +59,7 @@ pub struct AppState {
     pub rerun: Arc<RerunInfo>,
 }
 
-/// How the server streams to Rerun.
-#[derive(Debug, Clone, Default, serde::Serialize)]
-pub struct RerunInfo {
-    /// The `--rerun` mode.
-    pub mode: String,
-    /// URL of the served web viewer, in `web` mode.
-    pub viewer_url: Option<String>,
-    /// Where the data goes (gRPC URL or file).
-    pub target: Option<String>,
-}
-
-/// A failed request.
-#[derive(Debug)]
-pub enum ApiError {
-    /// Malformed request (bad JSON, bad query).
-    BadRequest(FieldError),
-    /// Well-formed but invalid (type, range, unknown field).
-    Unprocessable(FieldError),
-    /// Not allowed in the current state.
-    Conflict(FieldError),
-    /// Body too large.
-    TooLarge,
-    /// Missing or wrong token.
-    Unauthorized,
-    /// Cross-origin mutating request.
-    Forbidden,
-    /// The loop did not answer (queue full or stopped).
-    Unavailable(&'static str),
-}
-
-impl IntoResponse for ApiError {
-    fn into_response(self) -> Response {
-        let (status, body) = match self {
-            Self::BadRequest(e) => (StatusCode::BAD_REQUEST, e),
-            Self::Unprocessable(e) => (StatusCode::UNPROCESSABLE_ENTITY, e),
-            Self::Conflict(e) => (StatusCode::CONFLICT, e),
-            Self::TooLarge => (
-                StatusCode::PAYLOAD_TOO_LARGE,
-                FieldError {
-                    error: format!("request body exceeds {BODY_LIMIT} bytes"),
-                    field: None,
-                    allowed: None,
-                },
-            ),
-            Self::Unauthorized => (
-                StatusCode::UNAUTHORIZED,
-                FieldError::new(
-                    "Authorization",
-                    "a valid bearer token is required",
-                    "Authorization: Bearer <token>",
-                ),
-            ),
-            Self::Forbidden => (
-                StatusCode::FORBIDDEN,
-                FieldError::general("cross-origin requests are not allowed"),
-            ),
-            Self::Unavailable(why) => (StatusCode::SERVICE_UNAVAILABLE, FieldError::general(why)),
-        };
-        (status, Json(body)).into_response()
-    }
-}
-
-type ApiResult = Result<Json<Value>, ApiError>;
+type ApiResult<T> = Result<Json<T>, ApiError>;
 
 /// Parses an optional JSON body (empty = `{}`).
 fn json_body(body: Result<Bytes, BytesRejection>) -> Result<Value, ApiError> {
@@ -170,7 +110,7 @@ pub fn app(state: AppState) -> Router {
         .route("/history", get(history))
         .route("/rerun", get(get_rerun))
         .route("/openapi.json", get(openapi))
-        .route("/stream", get(stream))
+        .route("/stream", get(ws::stream))
         .fallback(api_not_found);
     Router::new()
         .nest("/api", api)
@@ -272,13 +212,15 @@ fn same_origin(h: &HeaderMap) -> bool {
         get_loop,
         history,
         get_rerun,
-        stream
+        ws::stream
     ),
     components(schemas(
-        GainsDto,
-        ConfigDto,
+        protocol::GainsView,
+        Settings,
         FieldError,
         LoopHealth,
+        Fault,
+        RerunInfo,
         protocol::MotionBody,
         protocol::StepBody,
         protocol::KickBody
@@ -299,117 +241,129 @@ async fn api_not_found(uri: Uri) -> ApiError {
 
 /// Server status.
 #[utoipa::path(get, path = "/api/health", responses((status = 200, description = "ok")))]
-async fn health(State(app): State<AppState>) -> Json<Value> {
-    Json(
-        json!({"status": "ok", "version": env!("CARGO_PKG_VERSION"), "seq": app.shared.seq.load(Ordering::Relaxed)}),
-    )
+async fn health(State(app): State<AppState>) -> Json<protocol::Health> {
+    Json(protocol::Health {
+        status: "ok",
+        version: env!("CARGO_PKG_VERSION"),
+        seq: app.shared.seq.load(Ordering::Relaxed),
+    })
 }
 
-fn gains_json(g: &Gains, seq: Option<u64>) -> Value {
-    let mut v = serde_json::to_value(GainsDto::from(*g)).unwrap_or(Value::Null);
-    if let Some(seq) = seq {
-        v["seq"] = json!(seq);
+/// The gains view with the sample number the change was handed to the loop at.
+#[derive(Debug, Serialize)]
+struct GainsAccepted {
+    #[serde(flatten)]
+    gains: Value,
+    seq: u64,
+}
+
+/// Applies `patch` to the loop's settings; returns (before, after). Validation runs on a copy,
+/// outside the channel's lock; the lock is held only to compare and store (retrying if another
+/// request changed the settings in between), so the loop never waits on a handler's checks.
+fn change(app: &AppState, patch: &SettingsPatch) -> Result<(Settings, Settings), ApiError> {
+    loop {
+        let base = *app.settings.borrow();
+        let next = base.patched(patch)?;
+        let mut stored = false;
+        app.settings.send_if_modified(|s| {
+            if *s != base {
+                return false;
+            }
+            stored = true;
+            let changed = next != *s;
+            *s = next;
+            changed
+        });
+        if stored {
+            return Ok((base, next));
+        }
     }
-    v
+}
+
+fn change_gains(
+    app: &AppState,
+    body: &Value,
+    whole: bool,
+) -> Result<Json<GainsAccepted>, ApiError> {
+    let patch = SettingsPatch::from_json(body, Some(Group::Gains))?;
+    if whole {
+        patch.require_all(Group::Gains)?;
+    }
+    let seq = app.shared.seq.load(Ordering::Relaxed);
+    let (_, next) = change(app, &patch)?;
+    Ok(Json(GainsAccepted {
+        gains: next.view(Group::Gains),
+        seq,
+    }))
 }
 
 /// Current gains.
-#[utoipa::path(get, path = "/api/gains", responses((status = 200, body = GainsDto)))]
+#[utoipa::path(get, path = "/api/gains", responses((status = 200, body = protocol::GainsView)))]
 async fn get_gains(State(app): State<AppState>) -> Json<Value> {
-    let g = app.settings.borrow().gains;
-    Json(gains_json(&g, None))
-}
-
-fn change_gains(app: &AppState, body: &Value, whole: bool) -> ApiResult {
-    let mut err = None;
-    let mut accepted = Gains::default();
-    let seq = app.shared.seq.load(Ordering::Relaxed);
-    app.settings.send_if_modified(|s| {
-        let mut g = s.gains;
-        match protocol::apply_gains(&mut g, body, whole) {
-            Ok(()) => {
-                accepted = g;
-                let changed = g != s.gains;
-                s.gains = g;
-                changed
-            }
-            Err(e) => {
-                err = Some(e);
-                false
-            }
-        }
-    });
-    match err {
-        Some(e) => Err(ApiError::Unprocessable(e)),
-        None => Ok(Json(gains_json(&accepted, Some(seq)))),
-    }
+    let s = *app.settings.borrow();
+    Json(s.view(Group::Gains))
 }
 
 /// Replace all gains. `seq` in the answer is the sample number when the change was handed to the loop.
-#[utoipa::path(put, path = "/api/gains", request_body = GainsDto, responses((status = 200, body = GainsDto), (status = 422, body = FieldError), (status = 400, body = FieldError)))]
-async fn put_gains(State(app): State<AppState>, body: Result<Bytes, BytesRejection>) -> ApiResult {
+#[utoipa::path(put, path = "/api/gains", request_body = protocol::GainsView, responses((status = 200, body = protocol::GainsView), (status = 422, body = FieldError), (status = 400, body = FieldError)))]
+async fn put_gains(
+    State(app): State<AppState>,
+    body: Result<Bytes, BytesRejection>,
+) -> Result<Json<GainsAccepted>, ApiError> {
     let v = json_body(body)?;
     change_gains(&app, &v, true)
 }
 
 /// Change some gains.
-#[utoipa::path(patch, path = "/api/gains", request_body = GainsDto, responses((status = 200, body = GainsDto), (status = 422, body = FieldError), (status = 400, body = FieldError)))]
+#[utoipa::path(patch, path = "/api/gains", request_body = protocol::GainsView, responses((status = 200, body = protocol::GainsView), (status = 422, body = FieldError), (status = 400, body = FieldError)))]
 async fn patch_gains(
     State(app): State<AppState>,
     body: Result<Bytes, BytesRejection>,
-) -> ApiResult {
+) -> Result<Json<GainsAccepted>, ApiError> {
     let v = json_body(body)?;
     change_gains(&app, &v, false)
 }
 
-/// Current configuration.
-#[utoipa::path(get, path = "/api/config", responses((status = 200, body = ConfigDto)))]
-async fn get_config(State(app): State<AppState>) -> Json<ConfigDto> {
-    Json(app.settings.borrow().config)
+/// Current configuration (every setting but the gains).
+#[utoipa::path(get, path = "/api/config", responses((status = 200, description = "the configuration fields of Settings")))]
+async fn get_config(State(app): State<AppState>) -> Json<Value> {
+    let s = *app.settings.borrow();
+    Json(s.view(Group::Config))
 }
 
 /// Change some configuration fields; `reset` says whether the run was reset for it.
-#[utoipa::path(patch, path = "/api/config", request_body = ConfigDto, responses((status = 200, description = "{config, reset}"), (status = 422, body = FieldError)))]
+#[utoipa::path(patch, path = "/api/config", request_body = Settings, responses((status = 200, description = "{config, reset}"), (status = 422, body = FieldError)))]
 async fn patch_config(
     State(app): State<AppState>,
     body: Result<Bytes, BytesRejection>,
-) -> ApiResult {
+) -> Result<Json<ConfigChanged>, ApiError> {
     let v = json_body(body)?;
-    let mut err = None;
-    let mut out = (ConfigDto::default(), false);
-    app.settings.send_if_modified(|s| {
-        let mut c = s.config;
-        match protocol::apply_config(&mut c, &v) {
-            Ok(()) => {
-                out = (c, s.config.needs_reset(&c));
-                let changed = c != s.config;
-                s.config = c;
-                changed
-            }
-            Err(e) => {
-                err = Some(e);
-                false
-            }
-        }
-    });
-    match err {
-        Some(e) => Err(ApiError::Unprocessable(e)),
-        None => Ok(Json(json!({"config": out.0, "reset": out.1}))),
-    }
+    let patch = SettingsPatch::from_json(&v, Some(Group::Config))?;
+    let (before, after) = change(&app, &patch)?;
+    Ok(Json(ConfigChanged {
+        config: after.view(Group::Config),
+        reset: after.needs_reset(&before),
+    }))
 }
 
 /// Allowed range of every field.
 #[utoipa::path(get, path = "/api/limits", responses((status = 200, description = "ranges")))]
-async fn get_limits() -> Json<Value> {
-    Json(protocol::limits_json())
+async fn get_limits() -> Json<Limits> {
+    Json(Limits::new())
 }
 
 /// Start a motion (`cubic` or `circle`) from the current hold.
 #[utoipa::path(post, path = "/api/motion", request_body = protocol::MotionBody, responses((status = 200, description = "{motion, start_seq}"), (status = 409, body = FieldError), (status = 422, body = FieldError)))]
-async fn motion(State(app): State<AppState>, body: Result<Bytes, BytesRejection>) -> ApiResult {
+async fn motion(
+    State(app): State<AppState>,
+    body: Result<Bytes, BytesRejection>,
+) -> ApiResult<protocol::MotionStarted> {
     let kind = protocol::parse_motion(&json_body(body)?).map_err(ApiError::Unprocessable)?;
     match ask(&app, |tx| Command::Motion(kind, tx)).await? {
-        Ok(seq) => Ok(Json(json!({"motion": kind, "start_seq": seq}))),
+        Ok(seq) => Ok(Json(protocol::MotionStarted {
+            motion: kind,
+            start_seq: seq,
+        })),
         Err(why) => Err(ApiError::Conflict(FieldError::general(why))),
     }
 }
@@ -432,31 +386,46 @@ fn no_body(body: Result<Bytes, BytesRejection>) -> Result<(), ApiError> {
 
 /// Back to rest at the home position; clears a fault.
 #[utoipa::path(post, path = "/api/reset", responses((status = 200, description = "ok")))]
-async fn reset(State(app): State<AppState>, body: Result<Bytes, BytesRejection>) -> ApiResult {
+async fn reset(
+    State(app): State<AppState>,
+    body: Result<Bytes, BytesRejection>,
+) -> ApiResult<protocol::Done> {
     no_body(body)?;
     ask(&app, Command::Reset).await?;
-    Ok(Json(json!({"ok": true})))
+    Ok(Json(protocol::Done {
+        ok: true,
+        impulse_ns: None,
+    }))
 }
 
 /// Pause the simulation clock.
 #[utoipa::path(post, path = "/api/pause", responses((status = 200, description = "{paused}")))]
-async fn pause(State(app): State<AppState>, body: Result<Bytes, BytesRejection>) -> ApiResult {
+async fn pause(
+    State(app): State<AppState>,
+    body: Result<Bytes, BytesRejection>,
+) -> ApiResult<protocol::Paused> {
     no_body(body)?;
     ask(&app, Command::Pause).await?;
-    Ok(Json(json!({"paused": true})))
+    Ok(Json(protocol::Paused { paused: true }))
 }
 
 /// Resume.
 #[utoipa::path(post, path = "/api/resume", responses((status = 200, description = "{paused}")))]
-async fn resume(State(app): State<AppState>, body: Result<Bytes, BytesRejection>) -> ApiResult {
+async fn resume(
+    State(app): State<AppState>,
+    body: Result<Bytes, BytesRejection>,
+) -> ApiResult<protocol::Paused> {
     no_body(body)?;
     ask(&app, Command::Resume).await?;
-    Ok(Json(json!({"paused": false})))
+    Ok(Json(protocol::Paused { paused: false }))
 }
 
 /// Advance `ticks` samples while paused (1 ≤ ticks ≤ 5000).
 #[utoipa::path(post, path = "/api/step", request_body = protocol::StepBody, responses((status = 200, description = "{ticks}"), (status = 409, body = FieldError)))]
-async fn step(State(app): State<AppState>, body: Result<Bytes, BytesRejection>) -> ApiResult {
+async fn step(
+    State(app): State<AppState>,
+    body: Result<Bytes, BytesRejection>,
+) -> ApiResult<protocol::Stepped> {
     let n = protocol::parse_single(&json_body(body)?, limits::STEP_TICKS)
         .map_err(ApiError::Unprocessable)?;
     if n.fract() != 0.0 {
@@ -467,45 +436,38 @@ async fn step(State(app): State<AppState>, body: Result<Bytes, BytesRejection>) 
         )));
     }
     match ask(&app, |tx| Command::Step(n as u32, tx)).await? {
-        Ok(()) => Ok(Json(json!({"ticks": n as u32}))),
+        Ok(()) => Ok(Json(protocol::Stepped { ticks: n as u32 })),
         Err(why) => Err(ApiError::Conflict(FieldError::general(why))),
     }
 }
 
 /// Give the base a velocity step of impulse / M_yy (−5 ≤ impulse_ns ≤ 5 N s).
 #[utoipa::path(post, path = "/api/kick", request_body = protocol::KickBody, responses((status = 200, description = "ok"), (status = 422, body = FieldError)))]
-async fn kick(State(app): State<AppState>, body: Result<Bytes, BytesRejection>) -> ApiResult {
+async fn kick(
+    State(app): State<AppState>,
+    body: Result<Bytes, BytesRejection>,
+) -> ApiResult<protocol::Done> {
     let x = protocol::parse_single(&json_body(body)?, limits::IMPULSE)
         .map_err(ApiError::Unprocessable)?;
     ask(&app, |tx| Command::Kick(x, tx)).await?;
-    Ok(Json(json!({"ok": true, "impulse_ns": x})))
+    Ok(Json(protocol::Done {
+        ok: true,
+        impulse_ns: Some(x),
+    }))
 }
 
 /// The latest sample and the fault, if any.
 #[utoipa::path(get, path = "/api/state", responses((status = 200, description = "latest sample")))]
-async fn get_state(State(app): State<AppState>) -> Json<Value> {
-    let (latest, fault, paused) = {
-        let s = app.hub.lock();
-        (s.latest, s.fault, s.paused)
-    };
-    let mut v = match latest {
-        Some(s) => json!({
-            "seq": s.seq, "tick": s.seq, "t": s.t, "y_b": s.y_b, "y_b_dot": s.y_b_dot,
-            "q": s.q, "q_dot": s.q_dot, "q_d": s.q_d, "tau": s.tau, "tip": s.tip,
-            "y_b_twin": s.y_b_twin, "sigma_h12": s.sigma_h12, "clipped": s.clipped,
-        }),
-        None => json!({"seq": null}),
-    };
-    v["fault"] = serde_json::to_value(fault).unwrap_or(Value::Null);
-    v["paused"] = json!(paused);
-    Json(v)
+async fn get_state(State(app): State<AppState>) -> Json<StateBody> {
+    let s = app.hub.lock();
+    Json(StateBody::new(s.latest, s.fault, s.paused))
 }
 
 /// Running metrics of the live loop and the damping-off twin, with the improvement.
 #[utoipa::path(get, path = "/api/metrics", responses((status = 200, description = "metrics report")))]
-async fn get_metrics(State(app): State<AppState>) -> Json<Value> {
+async fn get_metrics(State(app): State<AppState>) -> Json<MetricsBody> {
     let m = app.hub.lock().metrics;
-    Json(serde_json::to_value(m).unwrap_or(Value::Null))
+    Json(m)
 }
 
 /// Loop health: rate, ticks, overruns, jitter, drops.
@@ -539,7 +501,7 @@ async fn history(
             allowed,
         )));
     }
-    let n = (secs * 500.0).round() as usize;
+    let n = (secs * SAMPLE_HZ).round() as usize;
     let rows: Vec<_> = {
         let s = app.hub.lock();
         let skip = s.history.len().saturating_sub(n);
@@ -548,13 +510,7 @@ async fn history(
     match q.format.as_deref() {
         None | Some("csv") => {}
         // The stream's columnar shape, so a client that connects mid-run can fill its charts.
-        Some("json") => {
-            let mut cols = String::with_capacity(rows.len() * 300 + 64);
-            protocol::samples_columns(&rows, &mut cols);
-            let seq0 = rows.first().map_or(Value::Null, |r| json!(r.seq));
-            let body = format!("{{\"seq0\":{seq0},\"n\":{},\"cols\":{cols}}}", rows.len());
-            return Ok(([(header::CONTENT_TYPE, "application/json")], body).into_response());
-        }
+        Some("json") => return Ok(Json(SampleColumns::of(&rows)).into_response()),
         Some(other) => {
             return Err(ApiError::BadRequest(FieldError::new(
                 "format",
@@ -586,100 +542,4 @@ async fn history(
 #[utoipa::path(get, path = "/api/rerun", responses((status = 200, description = "{mode, viewer_url}")))]
 async fn get_rerun(State(app): State<AppState>) -> Json<RerunInfo> {
     Json((*app.rerun).clone())
-}
-
-/// WebSocket stream of samples (~50 frames/s), events, metrics and loop health.
-#[utoipa::path(get, path = "/api/stream", responses((status = 101, description = "WebSocket upgrade")))]
-async fn stream(State(app): State<AppState>, ws: WebSocketUpgrade) -> Response {
-    ws.max_message_size(64 * 1024)
-        .on_upgrade(move |socket| client(app, socket))
-}
-
-async fn client(app: AppState, mut socket: WebSocket) {
-    let mut rx = app.hub.frames.subscribe();
-    app.hub.clients.fetch_add(1, Ordering::Relaxed);
-    let hello = {
-        let s = app.hub.lock();
-        let settings = *app.settings.borrow();
-        json!({
-            "type": "hello",
-            "gains": GainsDto::from(settings.gains),
-            "config": settings.config,
-            "limits": protocol::limits_json(),
-            "paused": s.paused,
-            "motion": s.metrics.and_then(|m| m.motion),
-            "motion_start_t": s.metrics.and_then(|m| m.motion_start_t),
-            "fault": s.fault,
-            "rerun_url": app.rerun.viewer_url,
-            "seq": s.latest.map(|l| l.seq),
-        })
-    };
-    let mut shutdown = app.shutdown.clone();
-    let mut expected: Option<u64> = None;
-    if socket
-        .send(Message::Text(hello.to_string().into()))
-        .await
-        .is_ok()
-    {
-        loop {
-            tokio::select! {
-                frame = rx.recv() => {
-                    let text = match frame {
-                        Ok(Frame::Samples { seq0, n, tail }) => {
-                            let missed = expected.map_or(0, |e| seq0.saturating_sub(e));
-                            expected = Some(seq0 + n);
-                            format!("{{\"type\":\"samples\",\"missed\":{missed},{tail}")
-                        }
-                        Ok(Frame::Text(t)) => t.to_string(),
-                        // Fell behind: skip ahead; the next samples frame reports the gap.
-                        Err(tokio::sync::broadcast::error::RecvError::Lagged(_)) => continue,
-                        Err(tokio::sync::broadcast::error::RecvError::Closed) => break,
-                    };
-                    if socket.send(Message::Text(text.into())).await.is_err() {
-                        break;
-                    }
-                }
-                msg = socket.recv() => match msg {
-                    Some(Ok(Message::Close(_))) | None | Some(Err(_)) => break,
-                    Some(Ok(_)) => {}
-                },
-                _ = shutdown.changed() => {
-                    let _ = socket.send(Message::Close(None)).await;
-                    break;
-                }
-            }
-        }
-    }
-    app.hub.clients.fetch_sub(1, Ordering::Relaxed);
-}
-
-async fn static_file(method: Method, uri: Uri) -> Response {
-    if method != Method::GET && method != Method::HEAD {
-        return StatusCode::METHOD_NOT_ALLOWED.into_response();
-    }
-    let path = uri.path().trim_start_matches('/');
-    let path = if path.is_empty() { "index.html" } else { path };
-    // Only files embedded from web/ exist here; there is no file system access at all.
-    match WEB.get_file(path) {
-        Some(f) => {
-            let mime = match path.rsplit('.').next() {
-                Some("html") => "text/html; charset=utf-8",
-                Some("js") => "text/javascript; charset=utf-8",
-                Some("css") => "text/css; charset=utf-8",
-                Some("svg") => "image/svg+xml",
-                Some("png") => "image/png",
-                Some("json") => "application/json",
-                _ => "application/octet-stream",
-            };
-            (
-                [
-                    (header::CONTENT_TYPE, mime),
-                    (header::CACHE_CONTROL, "no-cache"),
-                ],
-                Body::from(f.contents()),
-            )
-                .into_response()
-        }
-        None => (StatusCode::NOT_FOUND, "not found").into_response(),
-    }
 }

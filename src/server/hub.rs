@@ -9,18 +9,19 @@ use std::sync::mpsc::{SyncSender, TrySendError};
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
-use serde_json::{Value, json};
 use tokio::sync::broadcast;
 
-use crate::server::protocol::{
-    Fault, GainsDto, LoopHealth, MetricsReport, WireSample, samples_columns,
-};
-use crate::server::rt::{Event, Shared};
+use crate::closed_loop::TICKS_PER_SECOND;
+use crate::live::{Batch, Event, Fault, LiveSample, LoopHealth, MetricsReport};
+use crate::server::protocol::{SampleColumns, StreamMsg};
+use crate::server::rt::Shared;
 
 /// Drain period of the rings (≈ 50 frames/s).
 pub const FRAME_PERIOD: Duration = Duration::from_millis(20);
 /// History kept for `GET /api/history` [s].
 pub const HISTORY_SECONDS: usize = 90;
+/// History capacity [samples].
+pub const HISTORY_SAMPLES: usize = HISTORY_SECONDS * TICKS_PER_SECOND as usize;
 /// Frames the broadcast buffers before a client that does not read lags (≈ 4–5 s at ~55 frames/s;
 /// the 256 KiB kernel send buffer adds ~1.5 s).
 const BROADCAST_FRAMES: usize = 256;
@@ -28,33 +29,25 @@ const BROADCAST_FRAMES: usize = 256;
 /// One frame for the WebSocket clients, serialised once.
 #[derive(Debug, Clone)]
 pub enum Frame {
-    /// A samples batch: the client prefixes `{"type":"samples","missed":M,` to `tail`.
+    /// A samples batch: each client splices its `missed` count into `columns` with
+    /// [`crate::server::protocol::samples_frame`].
     Samples {
         /// Sequence number of the first sample.
         seq0: u64,
         /// Number of samples.
         n: u64,
-        /// `"seq0":…,"n":…,"cols":{…}}`.
-        tail: Arc<str>,
+        /// The JSON of the batch's `SampleColumns`.
+        columns: Arc<str>,
     },
     /// Any other complete JSON message.
     Text(Arc<str>),
-}
-
-/// What the telemetry sink (Rerun) receives per frame.
-#[derive(Debug, Clone, Default)]
-pub struct Batch {
-    /// Samples in order.
-    pub samples: Vec<WireSample>,
-    /// Events in order.
-    pub events: Vec<Event>,
 }
 
 /// The latest of everything, for the HTTP handlers and new WebSocket clients.
 #[derive(Debug, Default)]
 pub struct Snapshot {
     /// Latest sample.
-    pub latest: Option<WireSample>,
+    pub latest: Option<LiveSample>,
     /// Latest metrics.
     pub metrics: Option<MetricsReport>,
     /// Latest loop health.
@@ -64,7 +57,7 @@ pub struct Snapshot {
     /// Paused.
     pub paused: bool,
     /// Bounded history.
-    pub history: VecDeque<WireSample>,
+    pub history: VecDeque<LiveSample>,
 }
 
 /// Shared between the hub task and the handlers. The loop thread never touches it.
@@ -85,7 +78,7 @@ impl Hub {
         let (frames, _) = broadcast::channel(BROADCAST_FRAMES);
         Arc::new(Self {
             snapshot: Mutex::new(Snapshot {
-                history: VecDeque::with_capacity(HISTORY_SECONDS * 500),
+                history: VecDeque::with_capacity(HISTORY_SAMPLES),
                 ..Default::default()
             }),
             frames,
@@ -109,64 +102,17 @@ impl Hub {
     }
 }
 
-/// The JSON message of a loop event.
-pub fn event_json(e: &Event) -> Value {
-    match e {
-        Event::Gains { gains, seq, t } => {
-            json!({"type": "event", "kind": "gains", "gains": GainsDto::from(*gains), "seq": seq, "t": t})
-        }
-        Event::Config {
-            config,
-            reset,
-            seq,
-            t,
-        } => {
-            json!({"type": "event", "kind": "config", "config": config, "reset": reset, "seq": seq, "t": t})
-        }
-        Event::MotionStart {
-            motion,
-            seq,
-            t,
-            duration,
-        } => {
-            json!({"type": "event", "kind": "motion_start", "motion": motion, "seq": seq, "t": t, "duration": duration})
-        }
-        Event::MotionEnd { motion, t } => {
-            json!({"type": "event", "kind": "motion_end", "motion": motion, "t": t})
-        }
-        Event::Reset { seq } => json!({"type": "event", "kind": "reset", "seq": seq, "t": 0.0}),
-        Event::Paused { paused, t } => {
-            json!({"type": "event", "kind": if *paused { "paused" } else { "resumed" }, "t": t})
-        }
-        Event::Kick { impulse_ns, t } => {
-            json!({"type": "event", "kind": "kick", "impulse_ns": impulse_ns, "t": t})
-        }
-        Event::Fault(f) => json!({"type": "event", "kind": "fault", "fault": f}),
-        Event::Metrics(m) => {
-            let mut v = serde_json::to_value(m).unwrap_or(Value::Null);
-            v["type"] = json!("metrics");
-            v
-        }
-        Event::Health(h) => {
-            let mut v = serde_json::to_value(h).unwrap_or(Value::Null);
-            v["type"] = json!("loop");
-            v
-        }
-    }
-}
-
 /// Drains the rings until `stop` resolves, then drains once more.
 pub async fn run(
     hub: Arc<Hub>,
     shared: Arc<Shared>,
-    mut samples: rtrb::Consumer<WireSample>,
+    mut samples: rtrb::Consumer<LiveSample>,
     mut events: rtrb::Consumer<Event>,
     sink: Option<SyncSender<Batch>>,
     mut stop: tokio::sync::watch::Receiver<bool>,
 ) {
     let mut interval = tokio::time::interval(FRAME_PERIOD);
     interval.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
-    let mut cols = String::with_capacity(64 * 1024);
     loop {
         let stopping = tokio::select! {
             _ = interval.tick() => false,
@@ -179,7 +125,7 @@ pub async fn run(
         while let Ok(e) = events.pop() {
             batch.events.push(e);
         }
-        publish(&hub, &shared, &batch, &mut cols);
+        publish(&hub, &shared, &batch);
         if let Some(tx) = &sink
             && (!batch.samples.is_empty() || !batch.events.is_empty())
             && let Err(TrySendError::Full(_)) = tx.try_send(batch)
@@ -192,12 +138,11 @@ pub async fn run(
     }
 }
 
-fn publish(hub: &Hub, shared: &Shared, batch: &Batch, cols: &mut String) {
+fn publish(hub: &Hub, shared: &Shared, batch: &Batch) {
     {
         let mut snap = hub.lock();
-        let cap = HISTORY_SECONDS * 500;
         for s in &batch.samples {
-            if snap.history.len() == cap {
+            if snap.history.len() == HISTORY_SAMPLES {
                 snap.history.pop_front();
             }
             snap.history.push_back(*s);
@@ -220,25 +165,26 @@ fn publish(hub: &Hub, shared: &Shared, batch: &Batch, cols: &mut String) {
         }
     }
     // Nobody listening is fine: `send` only fails when there are no receivers.
-    if let (Some(first), n) = (batch.samples.first(), batch.samples.len())
+    if let Some(first) = batch.samples.first()
         && hub.frames.receiver_count() > 0
     {
-        cols.clear();
-        samples_columns(&batch.samples, cols);
-        let tail = format!("\"seq0\":{},\"n\":{},\"cols\":{}}}", first.seq, n, cols);
+        let columns = serde_json::to_string(&SampleColumns::of(&batch.samples))
+            .expect("sample columns serialise");
         let _ = hub.frames.send(Frame::Samples {
             seq0: first.seq,
-            n: n as u64,
-            tail: tail.into(),
+            n: batch.samples.len() as u64,
+            columns: columns.into(),
         });
     }
     for e in &batch.events {
-        let mut v = event_json(e);
-        if let Event::Health(_) = e {
-            let h = hub.health(shared);
-            v["clients"] = json!(h.clients);
-            v["dropped"] = json!(h.dropped);
-        }
-        let _ = hub.frames.send(Frame::Text(v.to_string().into()));
+        let msg = StreamMsg::of_event(e, |h| {
+            let live = hub.health(shared);
+            LoopHealth {
+                clients: live.clients,
+                dropped: live.dropped,
+                ..h
+            }
+        });
+        let _ = hub.frames.send(Frame::Text(msg.to_text().into()));
     }
 }

@@ -1,4 +1,10 @@
-//! The live server: owns the threads, channels and I/O around the pure closed loop.
+//! The live server: owns the threads, channels and I/O around the pure closed loop. Entry
+//! point `run(listener, options, shutdown)` (mini-redis style); the binary sets up tracing,
+//! the token and the runtime. Nothing here parses the command line or calls Rerun directly.
+//!
+//! Files: `rt` (the 500 Hz loop thread), `hub` (drains the loop's rings, fans out),
+//! `api` (router, middleware, handlers), `ws` (the stream), `protocol` (every wire message),
+//! `error` (`ApiError`), `assets` (the embedded dashboard).
 //!
 //! | channel | from → to | kind | when full |
 //! |---|---|---|---|
@@ -15,33 +21,34 @@
 //! [`rt::Shared`]; the hub's mutex is shared by async tasks only, and is never held across I/O.
 
 pub mod api;
+pub mod assets;
+pub mod error;
 pub mod hub;
 pub mod protocol;
 pub mod rt;
-pub mod telemetry;
+pub mod ws;
 
 use std::future::Future;
 use std::net::{IpAddr, SocketAddr};
 use std::sync::Arc;
 use std::sync::atomic::Ordering;
-use std::time::Duration;
 
 use anyhow::Context;
 use tokio::net::TcpListener;
 use tokio::sync::{mpsc, watch};
 
-use crate::cli::ServeArgs;
-use api::{AppState, RerunInfo};
-use protocol::Settings;
+use crate::settings::Settings;
+use crate::telemetry::{self, RerunInfo};
+use api::AppState;
 
 /// Server options beyond the listener.
 #[derive(Debug, Clone, Default)]
 pub struct ServerOptions {
     /// Bearer token for mutating requests.
     pub token: Option<String>,
-    /// Rerun configuration.
+    /// Rerun configuration (default: off).
     pub rerun: telemetry::RerunOptions,
-    /// Initial settings.
+    /// Initial settings (default: the spec's).
     pub settings: Settings,
 }
 
@@ -178,105 +185,4 @@ pub const SEND_BUFFER: usize = 256 * 1024;
 pub fn tune_socket(tcp: &mut tokio::net::TcpStream) {
     let _ = tcp.set_nodelay(true);
     let _ = socket2::SockRef::from(&*tcp).set_send_buffer_size(SEND_BUFFER);
-}
-
-fn random_token() -> String {
-    use std::hash::{BuildHasher, Hasher};
-    // RandomState is seeded from the OS; two of them give 128 unpredictable bits.
-    let mut out = String::new();
-    for _ in 0..2 {
-        let mut h = std::collections::hash_map::RandomState::new().build_hasher();
-        h.write_u128(
-            std::time::SystemTime::now()
-                .duration_since(std::time::UNIX_EPOCH)
-                .map_or(0, |d| d.as_nanos()),
-        );
-        out.push_str(&format!("{:016x}", h.finish()));
-    }
-    out
-}
-
-async fn shutdown_signal() {
-    let ctrl_c = async {
-        let _ = tokio::signal::ctrl_c().await;
-    };
-    #[cfg(unix)]
-    let term = async {
-        match tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate()) {
-            Ok(mut s) => {
-                s.recv().await;
-            }
-            Err(_) => std::future::pending::<()>().await,
-        }
-    };
-    #[cfg(not(unix))]
-    let term = std::future::pending::<()>();
-    tokio::select! {
-        _ = ctrl_c => {},
-        _ = term => {},
-    }
-    tracing::info!("shutting down");
-}
-
-/// `active-damping serve`: bind, print the URLs, serve until Ctrl-C or SIGTERM.
-pub fn main(args: ServeArgs) -> anyhow::Result<()> {
-    tracing_subscriber::fmt()
-        .with_env_filter(
-            tracing_subscriber::EnvFilter::try_from_default_env()
-                .unwrap_or_else(|_| "info,tower_http=warn".into()),
-        )
-        .with_writer(std::io::stderr)
-        .init();
-    let rerun = telemetry::RerunOptions::parse(&args).map_err(|e| anyhow::anyhow!(e))?;
-    let token = match (&args.token, args.bind.is_loopback()) {
-        (Some(t), _) => Some(t.clone()),
-        (None, true) => None,
-        (None, false) => {
-            let t = random_token();
-            println!(
-                "Binding to {} (not loopback): mutating requests need 'Authorization: Bearer {t}'",
-                args.bind
-            );
-            Some(t)
-        }
-    };
-    let runtime = tokio::runtime::Builder::new_multi_thread()
-        .worker_threads(2)
-        .enable_all()
-        .build()
-        .context("starting the async runtime")?;
-    runtime.block_on(async move {
-        let listener = TcpListener::bind(SocketAddr::new(args.bind, args.port))
-            .await
-            .with_context(|| format!("binding {}:{}", args.bind, args.port))?;
-        let opts = ServerOptions {
-            token,
-            rerun,
-            settings: Settings::default(),
-        };
-        let (done_tx, done_rx) = tokio::sync::oneshot::channel::<()>();
-        let shutdown = async move {
-            shutdown_signal().await;
-            let _ = done_tx.send(());
-        };
-        let mut server = tokio::spawn(run(listener, opts, shutdown));
-        tokio::select! {
-            // The server stopped on its own: an error at start-up or while serving.
-            r = &mut server => return r?,
-            _ = done_rx => {}
-        }
-        // After the signal, give the orderly shutdown 1.5 s, then exit regardless.
-        match tokio::time::timeout(Duration::from_millis(1500), server).await {
-            Ok(Ok(r)) => r,
-            Ok(Err(e)) => Err(e.into()),
-            Err(_) => {
-                tracing::warn!("shutdown took longer than 1.5 s; exiting anyway");
-                Ok(())
-            }
-        }
-    })?;
-    tracing::debug!("server stopped; shutting the runtime down");
-    runtime.shutdown_timeout(Duration::from_millis(200));
-    tracing::debug!("runtime down");
-    Ok(())
 }

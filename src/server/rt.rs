@@ -14,30 +14,24 @@ use std::time::{Duration, Instant};
 use hdrhistogram::Histogram;
 use tokio::sync::{mpsc, oneshot, watch};
 
-use crate::closed_loop::{ClosedLoop, DT, Sample};
+use crate::closed_loop::{ClosedLoop, DT, PERIOD, Sample, TICKS_PER_SECOND};
 use crate::control::{Gains, TrajectoryKind};
-use crate::metrics::{MetricsTracker, improvement_pct};
-use crate::server::protocol::{
-    ConfigDto, Fault, Improvement, Jitter, LoopHealth, MetricsReport, Settings, WireSample,
-};
+use crate::live::{Event, Fault, Improvement, Jitter, LiveSample, LoopHealth, MetricsReport};
+use crate::metrics::{MetricsTracker, SETTLED_HOLD_S, improvement_pct};
+use crate::settings::Settings;
 
-/// Loop period (500 Hz).
-pub const PERIOD: Duration = Duration::from_millis(2);
-/// Sample ring capacity: 16 s of samples.
-pub const SAMPLE_RING: usize = 8192;
+/// Sample ring capacity: ≈ 16 s of samples (a power of two).
+pub const SAMPLE_RING: usize = (16 * TICKS_PER_SECOND as usize).next_power_of_two();
 /// Event ring capacity.
 pub const EVENT_RING: usize = 1024;
 /// Command queue capacity.
 pub const COMMAND_QUEUE: usize = 64;
 /// Ticks between metrics reports (4 Hz).
-const METRICS_EVERY: u64 = 125;
+const METRICS_EVERY: u64 = TICKS_PER_SECOND / 4;
 /// Ticks between loop-health reports (1 Hz).
-const HEALTH_EVERY: u64 = 500;
+const HEALTH_EVERY: u64 = TICKS_PER_SECOND;
 /// How far behind the loop may fall before it gives up catching up and skips ahead.
 const MAX_CATCH_UP: Duration = Duration::from_millis(200);
-/// How long a live run must stay inside its band after the motion to count as settled [s]
-/// (≈ 1.4 periods of the 2.85 rad/s base mode).
-const SETTLED_HOLD: f64 = 3.0;
 /// The hold position after a reset: the start of the paper's cubic.
 const HOME: [f64; 2] = [0.0, 0.0];
 
@@ -58,44 +52,6 @@ pub enum Command {
     Kick(f64, oneshot::Sender<()>),
 }
 
-/// Something the loop reports besides samples.
-// Metrics make this ~700 bytes; boxing them would allocate on the loop thread, and the ring is
-// only 1024 entries.
-#[allow(clippy::large_enum_variant)]
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub enum Event {
-    /// New gains took effect at sample `seq`.
-    Gains { gains: Gains, seq: u64, t: f64 },
-    /// New config took effect at `seq`; `reset` if the run was reset for it.
-    Config {
-        config: ConfigDto,
-        reset: bool,
-        seq: u64,
-        t: f64,
-    },
-    /// A motion started.
-    MotionStart {
-        motion: TrajectoryKind,
-        seq: u64,
-        t: f64,
-        duration: f64,
-    },
-    /// The moving part of the motion ended.
-    MotionEnd { motion: TrajectoryKind, t: f64 },
-    /// The run was reset.
-    Reset { seq: u64 },
-    /// Paused / resumed.
-    Paused { paused: bool, t: f64 },
-    /// The base was kicked.
-    Kick { impulse_ns: f64, t: f64 },
-    /// The live run diverged; the plant was put back to rest.
-    Fault(Fault),
-    /// Running metrics.
-    Metrics(MetricsReport),
-    /// Loop health.
-    Health(LoopHealth),
-}
-
 /// State the loop shares with the async side through atomics only.
 #[derive(Debug, Default)]
 pub struct Shared {
@@ -114,7 +70,7 @@ pub struct Parts {
     /// Commands in.
     pub commands: mpsc::Receiver<Command>,
     /// Samples out.
-    pub samples: rtrb::Producer<WireSample>,
+    pub samples: rtrb::Producer<LiveSample>,
     /// Events out.
     pub events: rtrb::Producer<Event>,
     /// Shared atomics.
@@ -174,8 +130,8 @@ struct Run {
 }
 
 impl Run {
-    fn at_rest(config: &ConfigDto) -> Self {
-        let live = ClosedLoop::holding(config.loop_config(), HOME);
+    fn at_rest(settings: &Settings) -> Self {
+        let live = ClosedLoop::holding(settings.loop_config(), HOME);
         Self {
             live,
             twin: live,
@@ -192,6 +148,7 @@ impl Run {
 struct Loop {
     p: Parts,
     settings: Settings,
+    gains: Gains,
     twin_gains: Gains,
     run: Run,
     paused: bool,
@@ -217,8 +174,9 @@ impl Loop {
     fn new(mut p: Parts) -> Self {
         let settings = *p.settings.borrow_and_update();
         Self {
-            run: Run::at_rest(&settings.config),
-            twin_gains: twin_gains(&settings.gains),
+            run: Run::at_rest(&settings),
+            gains: settings.gains(),
+            twin_gains: twin_gains(&settings.gains()),
             settings,
             p,
             paused: false,
@@ -356,7 +314,7 @@ impl Loop {
     }
 
     fn reset(&mut self) {
-        self.run = Run::at_rest(&self.settings.config);
+        self.run = Run::at_rest(&self.settings);
         self.fault = None;
     }
 
@@ -370,25 +328,27 @@ impl Loop {
         self.settings = new;
         let seq = self.seq();
         let t = self.run.live.time();
-        if new.gains != old.gains {
-            self.twin_gains = twin_gains(&new.gains);
+        if new.gains() != old.gains() {
+            self.gains = new.gains();
+            self.twin_gains = twin_gains(&self.gains);
             self.emit(Event::Gains {
-                gains: new.gains,
+                settings: new,
                 seq,
                 t,
             });
         }
-        if new.config != old.config {
-            let reset = old.config.needs_reset(&new.config);
+        // Everything but the gains is in the loop configuration.
+        let cfg = new.loop_config();
+        if cfg != old.loop_config() {
+            let reset = new.needs_reset(&old);
             if reset {
                 self.reset();
             } else {
-                let cfg = new.config.loop_config();
                 self.run.live.set_live_config(cfg);
                 self.run.twin.set_live_config(cfg);
             }
             self.emit(Event::Config {
-                config: new.config,
+                settings: new,
                 reset,
                 seq,
                 t,
@@ -397,7 +357,7 @@ impl Loop {
     }
 
     fn tick(&mut self, late: Duration) {
-        let live = self.run.live.tick(&self.settings.gains);
+        let live = self.run.live.tick(&self.gains);
         let twin = self.run.twin.tick(&self.twin_gains);
         self.window_sim_ticks += 1;
         let t0 = self.run.motion_start_t;
@@ -406,8 +366,7 @@ impl Loop {
             let fault = Fault {
                 t: live.t,
                 reason: why.describe(),
-                gains: self.settings.gains.into(),
-                config: self.settings.config,
+                settings: self.settings,
             };
             self.publish_metrics();
             self.emit(Event::Fault(fault));
@@ -418,7 +377,7 @@ impl Loop {
             );
             // The plant goes back to rest; the diverged run's metrics stay (frozen) until a
             // reset, so every client can still see what happened.
-            let rest = Run::at_rest(&self.settings.config);
+            let rest = Run::at_rest(&self.settings);
             self.run.live = rest.live;
             self.run.twin = rest.twin;
             self.run.motion_ended = true;
@@ -449,21 +408,7 @@ impl Loop {
 
     fn publish_sample(&mut self, live: &Sample, twin: &Sample, late: Duration) {
         let seq = self.p.shared.seq.fetch_add(1, Ordering::Relaxed);
-        let w = WireSample {
-            seq,
-            t: live.t,
-            y_b: live.y,
-            y_b_dot: live.y_dot,
-            q: live.q,
-            q_dot: live.q_dot,
-            q_d: live.q_d,
-            tau: live.tau,
-            tip: live.tip,
-            y_b_twin: twin.y,
-            sigma_h12: live.sigma_h12,
-            clipped: live.clipped,
-            jitter_us: late.as_secs_f32() * 1e6,
-        };
+        let w = LiveSample::new(seq, live, Some(twin), late.as_secs_f32() * 1e6);
         if self.p.samples.push(w).is_err() {
             self.p.shared.dropped.fetch_add(1, Ordering::Relaxed);
         }
@@ -471,8 +416,8 @@ impl Loop {
 
     fn publish_metrics(&mut self) {
         let r = &self.run;
-        let live = r.live_metrics.report_running(SETTLED_HOLD);
-        let twin = r.twin_metrics.report_running(SETTLED_HOLD);
+        let live = r.live_metrics.report_running(SETTLED_HOLD_S);
+        let twin = r.twin_metrics.report_running(SETTLED_HOLD_S);
         let report = MetricsReport {
             motion: r.motion,
             motion_start_t: r.motion.map(|_| r.motion_start_t),

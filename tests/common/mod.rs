@@ -64,7 +64,10 @@ where
     None
 }
 
-/// The server binary as a child process, killed on drop.
+/// Longest the server may take to print its `Dashboard:` line.
+const STARTUP_TIMEOUT: Duration = Duration::from_secs(30);
+
+/// The server binary as a child process; killed and reaped on drop, also when a test panics.
 pub struct Server {
     /// The child process.
     pub child: Child,
@@ -72,6 +75,10 @@ pub struct Server {
     pub port: u16,
     /// The `Dashboard: …` line it printed.
     pub first_line: String,
+    /// The dashboard URL (`http://127.0.0.1:PORT/`, with `?token=…` if it printed one).
+    pub url: String,
+    /// Every stdout line up to and including the `Dashboard:` line (e.g. `Rerun web viewer: …`).
+    pub lines: Vec<String>,
 }
 
 impl Drop for Server {
@@ -81,8 +88,8 @@ impl Drop for Server {
     }
 }
 
-/// Starts `active-damping serve --port 0 --rerun off ARGS` (a later `--rerun` wins) and waits
-/// for its `Dashboard:` line.
+/// Starts `active-damping serve --port 0 --rerun off ARGS` (a `--rerun` in ARGS replaces the
+/// default) and waits for its `Dashboard:` line; the one way every test starts the binary.
 pub fn spawn_server(args: &[&str]) -> Server {
     let mut child = Command::new(env!("CARGO_BIN_EXE_active-damping"))
         .args(["serve", "--port", "0"])
@@ -92,30 +99,46 @@ pub fn spawn_server(args: &[&str]) -> Server {
             &["--rerun", "off"][..]
         })
         .args(args)
+        .stdin(Stdio::null())
         .stdout(Stdio::piped())
         .stderr(Stdio::null())
         .spawn()
         .expect("server binary starts");
-    let mut out = BufReader::new(child.stdout.take().unwrap());
-    let mut text = String::new();
-    let mut first_line = String::new();
-    while !text.contains("Dashboard: ") {
-        let mut line = String::new();
-        assert!(
-            out.read_line(&mut line).unwrap() > 0,
-            "server exited early; printed {text:?}"
-        );
-        text.push_str(&line);
-        if line.starts_with("Dashboard: ") {
-            first_line = line.trim().to_string();
-        }
-    }
-    // Keep draining stdout so the child never blocks on a full pipe.
+    let stdout = child.stdout.take().expect("piped stdout");
+    // Read lines on a thread so a server that prints nothing cannot hang the test, and keep
+    // draining afterwards so the child never blocks on a full pipe.
+    let (tx, rx) = std::sync::mpsc::channel::<String>();
     std::thread::spawn(move || {
-        let mut sink = Vec::new();
-        let _ = out.read_to_end(&mut sink);
+        let mut out = BufReader::new(stdout);
+        loop {
+            let mut line = String::new();
+            match out.read_line(&mut line) {
+                Ok(0) | Err(_) => break,
+                Ok(_) => {
+                    let _ = tx.send(line);
+                }
+            }
+        }
     });
-    let port = first_line
+    let mut lines = Vec::new();
+    let deadline = std::time::Instant::now() + STARTUP_TIMEOUT;
+    let first_line = loop {
+        let left = deadline.saturating_duration_since(std::time::Instant::now());
+        let Ok(line) = rx.recv_timeout(left) else {
+            let exited = child.try_wait().ok().flatten();
+            let _ = child.kill();
+            panic!(
+                "the server printed no `Dashboard:` line within {STARTUP_TIMEOUT:?} (exited: {exited:?}); stdout so far: {lines:?}"
+            );
+        };
+        let line = line.trim().to_string();
+        lines.push(line.clone());
+        if line.starts_with("Dashboard: ") {
+            break line;
+        }
+    };
+    let url = first_line["Dashboard: ".len()..].trim().to_string();
+    let port = url
         .split("127.0.0.1:")
         .nth(1)
         .and_then(|r| r.split('/').next())
@@ -125,6 +148,8 @@ pub fn spawn_server(args: &[&str]) -> Server {
         child,
         port,
         first_line,
+        url,
+        lines,
     }
 }
 

@@ -1,0 +1,74 @@
+//! `ApiError`: every way a request can fail, mapped to a status and the JSON [`FieldError`]
+//! body. Internal faults answer 500 with a generic message and are logged, never 200 + null.
+
+use axum::Json;
+use axum::http::StatusCode;
+use axum::response::{IntoResponse, Response};
+
+use crate::server::protocol::FieldError;
+use crate::settings::SettingsError;
+
+/// Largest request body accepted [bytes].
+pub const BODY_LIMIT: usize = 16 * 1024;
+
+/// A failed request.
+#[derive(Debug)]
+pub enum ApiError {
+    /// Malformed request (bad JSON, bad query).
+    BadRequest(FieldError),
+    /// Well-formed but invalid (type, range, unknown field).
+    Unprocessable(FieldError),
+    /// Not allowed in the current state.
+    Conflict(FieldError),
+    /// Body too large.
+    TooLarge,
+    /// Missing or wrong token.
+    Unauthorized,
+    /// Cross-origin mutating request.
+    Forbidden,
+    /// The loop did not answer (queue full or stopped).
+    Unavailable(&'static str),
+    /// A bug on our side; the message is logged, the client gets a generic one.
+    Internal(String),
+}
+
+impl From<SettingsError> for ApiError {
+    fn from(e: SettingsError) -> Self {
+        Self::Unprocessable(e.into())
+    }
+}
+
+impl IntoResponse for ApiError {
+    fn into_response(self) -> Response {
+        let (status, body) = match self {
+            Self::BadRequest(e) => (StatusCode::BAD_REQUEST, e),
+            Self::Unprocessable(e) => (StatusCode::UNPROCESSABLE_ENTITY, e),
+            Self::Conflict(e) => (StatusCode::CONFLICT, e),
+            Self::TooLarge => (
+                StatusCode::PAYLOAD_TOO_LARGE,
+                FieldError::general(format!("request body exceeds {BODY_LIMIT} bytes")),
+            ),
+            Self::Unauthorized => (
+                StatusCode::UNAUTHORIZED,
+                FieldError::new(
+                    "Authorization",
+                    "a valid bearer token is required",
+                    "Authorization: Bearer <token>",
+                ),
+            ),
+            Self::Forbidden => (
+                StatusCode::FORBIDDEN,
+                FieldError::general("cross-origin requests are not allowed"),
+            ),
+            Self::Unavailable(why) => (StatusCode::SERVICE_UNAVAILABLE, FieldError::general(why)),
+            Self::Internal(why) => {
+                tracing::error!("internal error answering a request: {why}");
+                (
+                    StatusCode::INTERNAL_SERVER_ERROR,
+                    FieldError::general("internal server error (logged)"),
+                )
+            }
+        };
+        (status, Json(body)).into_response()
+    }
+}

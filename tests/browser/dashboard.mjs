@@ -147,11 +147,41 @@ const canvasStats = (page, sel) => page.evaluate((s) => {
   });
   for (const p of browser.pages()) await p.close(); // the persistent context opens with one blank tab
 
-  // a known starting point (the server may have been used before)
-  const DEFAULT_GAINS = { kp: [30, 30], kd: [0.8, 0.6], kbd: 40, damping: true };
-  await api("PATCH", "/api/config", { tde: "filtered" });
+  // a known starting point (the server may have been used before): the server's own defaults
+  const LIMITS = await api("GET", "/api/limits");
+  for (const k of ["defaults", "dt", "settled_hold_s"]) if (!(k in LIMITS)) throw new Error(`GET /api/limits lacks "${k}"`);
+  const D = LIMITS.defaults;
+  const DEFAULT_GAINS = { kp: D.kp, kd: D.kd, kbd: D.kbd, damping: D.damping };
+  const { kp: _kp, kd: _kd, kbd: _kbd, damping: _damping, ...DEFAULT_CONFIG } = D;
+  await api("PATCH", "/api/config", DEFAULT_CONFIG);
   await api("PATCH", "/api/gains", DEFAULT_GAINS);
   await api("POST", "/api/reset");
+
+  await check("without the server's limits the controls stay disabled (no built-in defaults)", async () => {
+    const p = await browser.newPage();
+    watch(p, "nolimits");
+    pages.push(p);
+    allow4xx = true; // the mocked 503s below
+    // a stream that opens but never says hello, and REST reads that fail
+    await p.routeWebSocket(/\/api\/stream/, () => { /* never connect to the server */ });
+    await p.route(/\/api\/(limits|gains|config|state|rerun)$/, (r) => r.fulfill({ status: 503, body: "not yet" }));
+    await p.goto(BASE);
+    await p.waitForFunction(() => document.getElementById("conn-pill")?.textContent === "connected", null, { timeout: 10_000 });
+    await sleep(500);
+    const s = await p.evaluate(() => ({
+      kbd: document.getElementById("kbd").value, kbdDisabled: document.getElementById("kbd").disabled,
+      slider: document.getElementById("kbd-slider").disabled, cfg: document.getElementById("cfg-base_stiffness").value,
+      cubic: document.getElementById("btn-cubic").disabled, marks: document.querySelector('.gain[data-gain="kbd"] .marks').textContent,
+      status: document.getElementById("run-status").textContent,
+    }));
+    if (!s.kbdDisabled || !s.slider || !s.cubic) throw new Error(`controls enabled without limits: ${JSON.stringify(s)}`);
+    if (s.kbd !== "" || s.cfg !== "" || s.marks !== "") throw new Error(`built-in values shown without the server: ${JSON.stringify(s)}`);
+    if (!/waiting for the server/.test(s.status)) throw new Error(`run status "${s.status}"`);
+    allow4xx = false;
+    await p.close();
+    pages.splice(pages.indexOf(p), 1);
+    consoleErrors.length = 0; // the mocked 503s log resource errors
+  });
 
   let a;
   await check("page loads, stream connected, no console errors", async () => {
@@ -161,6 +191,26 @@ const canvasStats = (page, sel) => page.evaluate((s) => {
     if (pill !== "connected") throw new Error(`connection pill says "${pill}"`);
     const rate = await a.textContent("#lh-rate");
     if (rate === "—") throw new Error("loop health never filled in (no `loop` message rendered)");
+  });
+
+  await check("ranges, marks and the default link come from GET /api/limits", async () => {
+    const g = LIMITS.gains.kbd, stab = LIMITS.paper.kbd_stability_limit_approx;
+    const s = await a.evaluate(() => ({
+      max: document.getElementById("kbd-slider").max, min: document.getElementById("kbd-slider").min,
+      zone: document.querySelector('.gain[data-gain="kbd"] .unstable-zone')?.textContent || "",
+      marks: document.querySelector('.gain[data-gain="kbd"] .marks').textContent,
+      dt: document.getElementById("step-dt").textContent, hint: document.getElementById("kbd-hint").textContent,
+      kickMax: document.getElementById("kick-impulse").max, hash: location.hash,
+    }));
+    if (Number(s.max) !== g.max || Number(s.min) !== g.min) throw new Error(`Kbd slider ${s.min}…${s.max}, server ${g.min}…${g.max}`);
+    if (!s.zone.includes(String(stab)) || !s.hint.includes(String(stab))) throw new Error(`stability limit ${stab} not shown: zone "${s.zone}", hint "${s.hint}"`);
+    if (!s.marks.includes(`default ${D.kbd}`)) throw new Error(`Kbd marks "${s.marks}" lack the server default ${D.kbd}`);
+    if (!s.dt.includes(String(LIMITS.dt * 1000))) throw new Error(`step unit "${s.dt}" is not dt = ${LIMITS.dt} s`);
+    if (Number(s.kickMax) !== LIMITS.impulse_ns.max) throw new Error(`kick max ${s.kickMax}, server ${LIMITS.impulse_ns.max}`);
+    // at the defaults the link carries the gains only
+    const keys = s.hash.replace(/^#/, "").split("&").map((kv) => kv.split("=")[0]).sort().join(",");
+    if (keys !== "damping,kbd,kd,kp") throw new Error(`hash at the defaults is "${s.hash}"`);
+    console.log(`     Kbd ${s.min}…${s.max}, "${s.zone}", step unit "${s.dt}", hash ${s.hash}`);
   });
 
   await check("invalid Kbd (5000) shows the server's error and changes nothing", async () => {
@@ -186,7 +236,7 @@ const canvasStats = (page, sel) => page.evaluate((s) => {
     await a.focus("#kbd-slider");
     for (let i = 0; i < 7; i++) await a.keyboard.press("ArrowRight");
     const want = Number(await a.inputValue("#kbd-slider"));
-    if (!(want > 40)) throw new Error(`slider value ${want} did not move up from 40`);
+    if (!(want > D.kbd)) throw new Error(`slider value ${want} did not move up from ${D.kbd}`);
     const g = await until(async () => { const x = await getGains(); return x.kbd === want ? x : null; }, 3000,
       `GET /api/gains kbd == ${want}`).catch(async (e) => { throw new Error(`${e.message}; server has ${JSON.stringify(await getGains())}`); });
     const shown = Number(await a.inputValue("#kbd"));
@@ -222,11 +272,11 @@ const canvasStats = (page, sel) => page.evaluate((s) => {
     await c.close();
     pages.splice(pages.indexOf(c), 1);
     await api("PATCH", "/api/gains", DEFAULT_GAINS);
-    await a.waitForFunction(() => document.getElementById("kbd").value === "40", null, { timeout: 2000 });
+    await a.waitForFunction((v) => document.getElementById("kbd").value === v, String(D.kbd), { timeout: 2000 });
   });
 
   let cubicPressed = 0;
-  await check("cubic: base chart draws and the metrics panel fills in; screenshot at 1400×900", async () => {
+  await check("cubic: base chart draws, the metrics panel fills in and shows the server's settled; screenshot at 1400×900", async () => {
     await a.click("#btn-cubic");
     cubicPressed = Date.now();
     if (!(await a.isHidden("#run-error"))) throw new Error(`run error: ${await a.textContent("#run-error")}`);
@@ -240,6 +290,14 @@ const canvasStats = (page, sel) => page.evaluate((s) => {
     await sleep(2000); // ≈ 3 s after pressing
     const s2 = await canvasStats(a, "#chart-base");
     if (!(s2.blue > s1.blue && s2.blue > 300)) throw new Error(`live y_b trace did not grow (blue pixels ${s0.blue} → ${s1.blue} → ${s2.blue})`);
+    // "settled" is the server's word: the badge follows GET /api/metrics once the live run held its band
+    const m = await until(async () => { const x = await api("GET", "/api/metrics"); return x.live && x.live.status === "settled" ? x : null; },
+      6000 + 1000 * LIMITS.settled_hold_s, "the server's live.status == settled");
+    await a.waitForFunction(() => /live settled/.test(document.getElementById("metrics-status").textContent), null, { timeout: 2000 })
+      .catch(async () => { throw new Error(`server says live settled at ${m.live.settling_time_s} s, badge "${await a.textContent("#metrics-status")}"`); });
+    const cell = await cellText(a, "settling", 2);
+    if (!(Math.abs(Number(cell) - m.live.settling_time_s) < 0.01)) throw new Error(`settling cell "${cell}", server ${m.live.settling_time_s}`);
+    await sleep(300);
     const status = await a.textContent("#metrics-status");
     if (!/cubic/.test(status)) throw new Error(`metrics badge says "${status}"`);
     await a.screenshot({ path: join(OUT, "dashboard-1400.png") });
@@ -265,8 +323,8 @@ const canvasStats = (page, sel) => page.evaluate((s) => {
     const s = await base();
     const m = await api("GET", "/api/metrics");
     if (typeof m.motion_start_t === "number" && !(s.t0 <= m.motion_start_t)) throw new Error(`base chart starts at t = ${s.t0} s, after the motion start ${m.motion_start_t} s`);
-    // 2 ms per sample: every sample in [t0, t1] is drawn once, or counted as missed
-    const span = Math.round((s.t1 - s.t0) / 0.002) + 1;
+    // one sample per dt: every sample in [t0, t1] is drawn once, or counted as missed
+    const span = Math.round((s.t1 - s.t0) / LIMITS.dt) + 1;
     if (Math.abs(s.points + s.missed - span) > 1) throw new Error(`base chart holds ${s.points} points (+${s.missed} missed) over t ${s.t0}…${s.t1} s = ${span} samples: duplicates or a gap`);
     if (!(s.tip > 0)) throw new Error("tip chart empty after the backfill");
     if (!/started at t = /.test(s.status)) throw new Error(`run status "${s.status}" lacks the motion start`);

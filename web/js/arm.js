@@ -1,7 +1,7 @@
 // arm.js owns the top-view animation of the arm on its spring-mounted base (spec §1 world frame: x right, y = base axis drawn up).
 
 const L1 = 0.285, L2 = 0.285;       // link lengths [m] (spec §2)
-const CIRCLE = { cx: 0.30, cy: 0.0, r: 0.2 }; // circle path [m] (spec §7.2)
+export const CIRCLE = { cx: 0.30, cy: 0.0, r: 0.2 }; // circle path [m] (spec §7.2)
 const TRAIL = 3000;                  // 6 s of tip trail at 500 Hz
 const VIEW = { x0: -0.32, x1: 0.66, y0: -0.56, y1: 0.62 }; // world window [m]
 const WALL_Y = -0.50, SPRING_X = -0.15, BLOCK = { x0: -0.25, x1: 0.05, h: 0.05 };

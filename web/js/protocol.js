@@ -1,7 +1,4 @@
-// protocol.js owns the wire contract of docs/protocol.md: field names, message kinds, fallback limits, the REST helper and the auto-reconnecting stream.
-
-/** Simulation tick [s]; sim time t = tick × DT. */
-export const DT = 0.002;
+// protocol.js owns the wire contract of docs/protocol.md: field and key lists, message kinds, the shape of the server's limits, the REST helper and the auto-reconnecting stream.
 
 /** Every column of a `samples` frame (Sample keys except `seq`). */
 export const SAMPLE_KEYS = Object.freeze([
@@ -25,72 +22,61 @@ export const TDE = Object.freeze(["filtered", "raw"]);
 export const DAMPING_SIGN = Object.freeze(["flipped", "paper"]);
 export const H12_ARG = Object.freeze(["qd", "q"]);
 
-/** The default Gains (protocol.md example; also the paper's Kp, Kd, and Kbd ≈ 40 for its 40 % result). */
-export const DEFAULT_GAINS = Object.freeze({ kp: [30, 30], kd: [0.8, 0.6], kbd: 40, damping: true });
+/** Gains fields the page reads and writes (`GET/PATCH /api/gains`, `hello.gains`, `limits.defaults`). */
+export const GAINS_KEYS = Object.freeze(["kp", "kd", "kbd", "damping"]);
 
-/** The default Config (protocol.md example). */
-export const DEFAULT_CONFIG = Object.freeze({
-  tde: "filtered", damping_sign: "flipped", h12_arg: "qd", filter_hz: 4.0, filter_order: 3,
-  mhat: [0.028, 0.005], torque_limit: null, quantize: true, base_stiffness: 38.67,
-  base_mass: 4.0, base_damping: 1.35, friction_scale: 1.0,
-});
+/** Config fields the page reads and writes (`GET/PATCH /api/config`, `hello.config`, `limits.defaults`). */
+export const CONFIG_KEYS = Object.freeze([
+  "tde", "damping_sign", "h12_arg", "filter_hz", "filter_order", "mhat", "torque_limit", "quantize",
+  "base_stiffness", "base_mass", "base_damping", "friction_scale",
+]);
 
-/**
- * Fallback for `GET /api/limits` when the server sends none (same shape).
- * `paper` is the paper's value, or the spec default where the paper's is unusable: kbd 40
- * (the paper's 300 is past this plant's limit ≈ 115; it lives in FALLBACK_PAPER.kbd_paper_literal).
- */
-export const FALLBACK_LIMITS = Object.freeze({
-  gains: {
-    kp: { min: 0, max: 500, paper: 30, unit: "N m/rad" },
-    kd: { min: 0, max: 20, paper: [0.8, 0.6], unit: "N m s/rad" },
-    kbd: { min: 0, max: 1000, paper: 40, unit: "1/s" },
-  },
-  config: {
-    filter_hz: { min: 0.5, max: 100, paper: 4, unit: "Hz" },
-    filter_order: { min: 1, max: 8, paper: 3, unit: "" },
-    mhat: { min: 1e-4, max: 1, paper: [0.028, 0.005], unit: "kg m²" },
-    torque_limit: { min: 0.01, max: 50, paper: null, unit: "N m" },
-    base_stiffness: { min: 1, max: 10000, paper: 38.67, unit: "N/m" },
-    base_mass: { min: 0.1, max: 100, paper: 4.0, unit: "kg" },
-    base_damping: { min: 0, max: 1000, paper: 1.35, unit: "N s/m" },
-    friction_scale: { min: 0, max: 10, paper: 1.0, unit: "" },
-  },
-});
+/** Fields of the `hello` frame the page reads. */
+export const HELLO_KEYS = Object.freeze([
+  "type", "gains", "config", "limits", "paused", "motion", "motion_start_t", "fault", "rerun_url", "seq",
+]);
 
-/** Extra facts the server may send next to the ranges (`paper` block of `GET /api/limits`). */
-export const FALLBACK_PAPER = Object.freeze({
-  kp: [30, 30], kd: [0.8, 0.6], mhat: [0.028, 0.005],
-  kbd_paper_literal: 300, kbd_stability_limit_approx: 115,
-});
-export const FALLBACK_IMPULSE = Object.freeze({ min: -5, max: 5, step: 0.01, unit: "N s" });
-export const FALLBACK_STEP_TICKS = Object.freeze({ min: 1, max: 5000, step: 1, unit: "-" });
+/** Fields of a `metrics` frame (and `GET /api/metrics`) the page reads. */
+export const METRICS_KEYS = Object.freeze([
+  "type", "motion", "motion_start_t", "t_motion_s", "live", "twin", "improvement_pct",
+]);
+
+/** Fields of a `loop` frame the page reads. */
+export const LOOP_KEYS = Object.freeze([
+  "type", "rate_hz", "ticks", "overruns", "sim_time_s", "realtime_factor", "jitter_us", "dropped", "clients", "paused",
+]);
 
 /**
- * Merge server limits over the fallback so a missing entry never breaks a control.
- * Result: {gains:{kp,kd,kbd}, config:{…}, paper:{kp:[2],kd:[2],mhat:[2],kbd_paper_literal,kbd_stability_limit_approx},
- * impulse_ns, step_ticks}; a per-joint `paper` pair from the `paper` block overrides a scalar one.
+ * The server's limits (`GET /api/limits`, `hello.limits`) in the shape the page uses, or null while
+ * they are missing or incomplete: the page has no built-in copy of any range or default.
+ * Result: {gains:{kp,kd,kbd}, config:{…}, paper:{…}, impulse_ns, step_ticks, defaults:{GAINS_KEYS…, CONFIG_KEYS…},
+ * dt, settled_hold_s}; a per-joint `paper` pair from the `paper` block overrides a scalar one.
  */
-export function mergeLimits(server) {
-  const sv0 = server && typeof server === "object" ? server : {};
+export function normalizeLimits(server) {
+  const obj = (v) => (v && typeof v === "object" && !Array.isArray(v) ? v : null);
+  const sv = obj(server);
+  if (!sv || !obj(sv.gains) || !obj(sv.config) || !obj(sv.defaults)) return null;
+  const num = (v) => (typeof v === "number" && Number.isFinite(v) ? v : null);
   const out = {
     gains: {}, config: {},
-    paper: { ...FALLBACK_PAPER, ...(sv0.paper && typeof sv0.paper === "object" ? sv0.paper : {}) },
-    impulse_ns: { ...FALLBACK_IMPULSE, ...(sv0.impulse_ns || {}) },
-    step_ticks: { ...FALLBACK_STEP_TICKS, ...(sv0.step_ticks || {}) },
+    paper: { ...(obj(sv.paper) || {}) },
+    impulse_ns: obj(sv.impulse_ns), step_ticks: obj(sv.step_ticks),
+    defaults: { ...sv.defaults },
+    dt: num(sv.dt), settled_hold_s: num(sv.settled_hold_s),
   };
   for (const group of ["gains", "config"]) {
-    const fb = FALLBACK_LIMITS[group];
-    const sv = (server && typeof server === "object" && server[group]) || {};
-    for (const key of Object.keys(fb)) {
-      const s = sv[key] && typeof sv[key] === "object" ? sv[key] : {};
-      out[group][key] = { ...fb[key], ...s };
-    }
+    for (const [key, lim] of Object.entries(sv[group])) if (obj(lim)) out[group][key] = { ...lim };
   }
   for (const [group, key] of [["gains", "kp"], ["gains", "kd"], ["config", "mhat"]]) {
-    if (Array.isArray(out.paper[key])) out[group][key].paper = out.paper[key];
+    if (Array.isArray(out.paper[key]) && out[group][key]) out[group][key].paper = out.paper[key];
   }
   return out;
+}
+
+/** The sampled-loop Kbd stability limit [1/s] the server reports (`paper.kbd_stability_limit_approx`), or null. */
+export function kbdStabilityLimit(limits) {
+  const v = limits && limits.paper ? limits.paper.kbd_stability_limit_approx : null;
+  return typeof v === "number" && Number.isFinite(v) ? v : null;
 }
 
 /** Paper value of joint j (limits may give one number for both joints or one per joint). */

@@ -1,0 +1,151 @@
+// chart_core.js owns the chart plumbing shared by chart.js: fonts/colours, tick steps, number formatting, and the CanvasChart base (DPR-aware sizing, redraw scheduling, ring-buffer indexing, legend, hover read-out).
+
+export const FONT = "12px system-ui, -apple-system, 'Segoe UI', Roboto, sans-serif";
+export const FONT_SMALL = "11px system-ui, -apple-system, 'Segoe UI', Roboto, sans-serif";
+export const AXIS = "#1f2933";
+export const GRID = "#e3e7ec";
+export const MUTED = "#52606d";
+
+/** A 1-2-5 step near span/target. */
+export function niceStep(span, target) {
+  const raw = span / Math.max(1, target);
+  const mag = Math.pow(10, Math.floor(Math.log10(raw)));
+  const f = raw / mag;
+  return (f < 1.5 ? 1 : f < 3.5 ? 2 : f < 7.5 ? 5 : 10) * mag;
+}
+
+export function decimalsFor(step) { return Math.max(0, Math.min(6, -Math.floor(Math.log10(step) + 1e-9))); }
+
+/** Format a value with a sensible number of significant digits for read-outs. */
+export function fmt(v, digits = 4) {
+  if (v === null || v === undefined || !Number.isFinite(v)) return "—";
+  const a = Math.abs(v);
+  if (a !== 0 && (a < 1e-3 || a >= 1e5)) return v.toExponential(2);
+  return Number(v.toPrecision(digits)).toString();
+}
+
+/** Shared canvas plumbing: DPR-aware sizing, dirty flag + requestAnimationFrame, pointer tracking, legend. */
+export class CanvasChart {
+  constructor(canvas, opts) {
+    this.canvas = canvas;
+    this.ctx = canvas.getContext("2d");
+    this.opts = opts;
+    this.series = opts.series.map((s) => ({ visible: true, width: 1.5, dash: null, scale: 1, ...s }));
+    this.capacity = opts.capacity || 10000;
+    this.t = new Float64Array(this.capacity);
+    this.head = 0;
+    this.count = 0;
+    this.w = 0; this.h = 0; this.dpr = 1;
+    this.hover = null; // {x, y} in CSS px or null
+    this.legendBoxes = [];
+    this.dirty = true;
+    this.raf = 0;
+    this.draw = this.draw.bind(this);
+
+    this.resizeObs = new ResizeObserver(() => this.resize());
+    this.resizeObs.observe(canvas);
+    canvas.addEventListener("pointermove", (e) => {
+      const r = canvas.getBoundingClientRect();
+      this.hover = this.hover || { x: 0, y: 0 };
+      this.hover.x = e.clientX - r.left; this.hover.y = e.clientY - r.top;
+      this.invalidate();
+    });
+    canvas.addEventListener("pointerleave", () => { this.hover = null; this.invalidate(); });
+    canvas.addEventListener("click", (e) => {
+      const r = canvas.getBoundingClientRect();
+      const x = e.clientX - r.left, y = e.clientY - r.top;
+      for (const b of this.legendBoxes) {
+        if (x >= b.x && x <= b.x + b.w && y >= b.y && y <= b.y + b.h) {
+          b.series.visible = !b.series.visible; this.invalidate(); return;
+        }
+      }
+    });
+    this.resize();
+  }
+
+  resize() {
+    const dpr = window.devicePixelRatio || 1;
+    const w = this.canvas.clientWidth, h = this.canvas.clientHeight;
+    if (w === 0 || h === 0) return;
+    if (w !== this.w || h !== this.h || dpr !== this.dpr) {
+      this.w = w; this.h = h; this.dpr = dpr;
+      this.canvas.width = Math.round(w * dpr);
+      this.canvas.height = Math.round(h * dpr);
+      this.invalidate();
+    }
+  }
+
+  invalidate() {
+    this.dirty = true;
+    if (!this.raf) this.raf = requestAnimationFrame(this.draw);
+  }
+
+  /** Physical index of logical sample i (0 = oldest). */
+  idx(i) { return (this.head - this.count + i + this.capacity) % this.capacity; }
+
+  clear() { this.head = 0; this.count = 0; this.canvas.dataset.points = "0"; this.invalidate(); }
+
+  /** Invalidate after new samples; the count and time span are on the canvas as data-points/-t-first/-t-last (for tests). */
+  appended() {
+    const ds = this.canvas.dataset;
+    ds.points = String(this.count);
+    if (this.count) { ds.tFirst = String(this.t[this.idx(0)]); ds.tLast = String(this.t[this.idx(this.count - 1)]); }
+    this.invalidate();
+  }
+
+  lastT() { return this.count ? this.t[this.idx(this.count - 1)] : 0; }
+
+  drawLegend(ctx, x0, y0) {
+    ctx.font = FONT;
+    ctx.textBaseline = "middle";
+    this.legendBoxes.length = 0;
+    let x = x0;
+    for (const s of this.series) {
+      const label = s.name;
+      const tw = ctx.measureText(label).width;
+      if (x + tw + 26 > this.w - 4 && x > x0) break;
+      ctx.globalAlpha = s.visible ? 1 : 0.35;
+      ctx.strokeStyle = s.color; ctx.lineWidth = Math.max(2, s.width);
+      ctx.setLineDash(s.dash || []);
+      ctx.beginPath(); ctx.moveTo(x, y0); ctx.lineTo(x + 18, y0); ctx.stroke();
+      ctx.setLineDash([]);
+      ctx.fillStyle = AXIS; ctx.fillText(label, x + 22, y0);
+      ctx.globalAlpha = 1;
+      this.legendBoxes.push({ x, y: y0 - 8, w: tw + 22, h: 16, series: s });
+      x += tw + 38;
+    }
+  }
+
+  /** Hover read-out box at the cursor, lines[0] is the title; colors[i] a swatch or null. */
+  drawReadout(ctx, px, py, lines, colors, n) {
+    ctx.font = FONT;
+    let tw = 0;
+    for (let i = 0; i < n; i++) tw = Math.max(tw, ctx.measureText(lines[i]).width);
+    const bw = tw + 28, bh = 18 * n + 8;
+    let bx = px + 14, by = py + 10;
+    if (bx + bw > this.w - 2) bx = px - 14 - bw;
+    if (by + bh > this.h - 2) by = this.h - 2 - bh;
+    if (bx < 2) bx = 2;
+    if (by < 2) by = 2;
+    ctx.fillStyle = "rgba(255,255,255,0.95)";
+    ctx.strokeStyle = "#9aa5b1"; ctx.lineWidth = 1;
+    ctx.fillRect(bx, by, bw, bh); ctx.strokeRect(bx + 0.5, by + 0.5, bw - 1, bh - 1);
+    ctx.textBaseline = "middle";
+    for (let i = 0; i < n; i++) {
+      const y = by + 13 + 18 * i;
+      if (colors[i]) { ctx.fillStyle = colors[i]; ctx.fillRect(bx + 8, y - 4, 10, 8); }
+      ctx.fillStyle = AXIS;
+      ctx.fillText(lines[i], bx + 22, y);
+    }
+  }
+
+  begin() {
+    this.raf = 0;
+    if (!this.dirty || this.w === 0) return null;
+    this.dirty = false;
+    const ctx = this.ctx;
+    ctx.setTransform(this.dpr, 0, 0, this.dpr, 0, 0);
+    ctx.clearRect(0, 0, this.w, this.h);
+    return ctx;
+  }
+}

@@ -1,0 +1,182 @@
+// metrics_view.js owns the "Is this gain better?" panel: the metrics table, headline, status badge, warnings list, and the band/settling markers on the base chart; "settled" is the server's run status.
+
+import { kbdStabilityLimit } from "./protocol.js";
+import { fmt } from "./chart.js";
+import { $, ok } from "./util.js";
+
+const mm = (v) => (typeof v === "number" ? v * 1000 : null);
+
+function pct(twin, live, higherBetter) {
+  if (!ok(twin) || !ok(live) || twin === 0) return null;
+  return higherBetter ? (100 * (live - twin)) / twin : (100 * (twin - live)) / twin;
+}
+
+/** The server says `settled` once the run has stayed inside its ±5 % band for `settled_hold_s` after the motion. */
+const isSettled = (r) => r.status === "settled" && ok(r.settling_time_s);
+
+/** Badge word for a run's server status. */
+function statusWord(r) {
+  switch (r.status) {
+    case "settled": return "settled";
+    case "running": return "ringing";
+    case "not_settled": return "not settled";
+    case "diverged": return "diverged";
+    default: return "—";
+  }
+}
+
+function settleCell(r) {
+  if (isSettled(r)) return fmt(r.settling_time_s, 3);
+  if (r.status === "diverged") return "diverged";
+  if (r.status === "not_settled") return "not settled";
+  return ok(r.settling_time_s) ? `in band since ${fmt(r.settling_time_s, 3)}…` : "ringing";
+}
+
+/** Returns { render(metricsMsg), showFault(), clear(), updateWarnings() }; `baseChart` gets the band and markers. */
+export function createMetricsView(state, baseChart) {
+  const rows = {};
+  for (const tr of document.querySelectorAll("#metrics tbody tr")) rows[tr.dataset.metric] = tr.children;
+
+  const markers = [];
+  const markerPool = [
+    { t: NaN, label: "motion start", color: "#52606d" },
+    { t: NaN, label: "", color: "#1d4e89" },
+    { t: NaN, label: "", color: "#6b7785" },
+  ];
+
+  function setRow(key, live, twin, imp, digits = 3) {
+    const cells = rows[key];
+    cells[1].textContent = ok(live) ? fmt(live, digits) : "—";
+    cells[2].textContent = ok(twin) ? fmt(twin, digits) : "—";
+    const c = cells[3];
+    c.className = "";
+    if (ok(imp)) {
+      c.textContent = `${imp >= 0 ? "+" : "−"}${Math.abs(imp).toFixed(1)} %`;
+      c.className = imp > 0.5 ? "good" : imp < -0.5 ? "bad" : "";
+    } else c.textContent = "—";
+  }
+
+  function render(m) {
+    const live = m.live || {}, twin = m.twin || {}, imp = m.improvement_pct || {};
+    // After a fault the server restarts an empty run at rest: keep the diverged run on screen.
+    if (state.fault && live.status !== "diverged") { showFault(); return; }
+    // before any motion (and after a reset) the server reports an empty "running" run
+    if (!m.motion) { clear(); return; }
+    state.metrics = m;
+    if (ok(m.motion_start_t)) state.motionStartT = m.motion_start_t;
+    const status = live.status || "—";
+    const liveOk = isSettled(live), twinOk = isSettled(twin);
+    const badge = $("metrics-status");
+    const since = ok(m.t_motion_s) ? ` · ${m.t_motion_s.toFixed(1)} s since start` : "";
+    badge.textContent = `${m.motion}: live ${statusWord(live)} · baseline ${statusWord(twin)}${since}`;
+    badge.className = `badge badge-${status === "diverged" ? "diverged" : liveOk ? "settled" : "running"}`;
+
+    const st = liveOk && twinOk ? (ok(imp.settling_time) ? imp.settling_time : pct(twin.settling_time_s, live.settling_time_s, false)) : null;
+    setRow("settling", null, null, st);
+    const sc = rows.settling;
+    sc[1].textContent = settleCell(live); sc[2].textContent = settleCell(twin);
+    sc[1].classList.toggle("pending", !liveOk); sc[2].classList.toggle("pending", !twinOk);
+    setRow("peak", mm(live.peak_base_excursion_m), mm(twin.peak_base_excursion_m),
+      ok(imp.peak) ? imp.peak : pct(twin.peak_base_excursion_m, live.peak_base_excursion_m, false));
+    setRow("rms", mm(live.rms_base_after_motion_m), mm(twin.rms_base_after_motion_m),
+      ok(imp.rms_base) ? imp.rms_base : pct(twin.rms_base_after_motion_m, live.rms_base_after_motion_m, false));
+    setRow("freq", live.base_damped_freq_rad_s, twin.base_damped_freq_rad_s, null);
+    setRow("zeta", live.base_zeta_logdec, twin.base_zeta_logdec, pct(twin.base_zeta_logdec, live.base_zeta_logdec, true));
+    setRow("tipdev", mm(live.max_tip_dev_from_circle_m), mm(twin.max_tip_dev_from_circle_m),
+      pct(twin.max_tip_dev_from_circle_m, live.max_tip_dev_from_circle_m, false));
+
+    const h = $("headline");
+    const tm = ok(m.t_motion_s) ? m.t_motion_s : null;
+    if (status === "diverged") {
+      h.textContent = `Live run diverged${ok(live.diverged_at_s) ? ` ${fmt(live.diverged_at_s, 3)} s after the start` : ""} — no settling`;
+      h.className = "headline bad";
+    } else if (ok(st)) {
+      h.textContent = `${Math.abs(st).toFixed(0)} % ${st >= 0 ? "faster" : "slower"} settling than baseline`
+        + ` (${fmt(live.settling_time_s, 3)} s vs ${fmt(twin.settling_time_s, 3)} s)`;
+      h.className = `headline ${st >= 0 ? "good" : "bad"}`;
+    } else if (liveOk && !twinOk && tm !== null) {
+      // the baseline needs at least until now (if it is in the band, since then): a lower bound
+      const twinAtLeast = ok(twin.settling_time_s) ? twin.settling_time_s : tm;
+      const lb = twinAtLeast > 0 ? (100 * (twinAtLeast - live.settling_time_s)) / twinAtLeast : null;
+      h.textContent = `Settled in ${fmt(live.settling_time_s, 3)} s — baseline ${statusWord(twin) === "ringing" ? "still ringing" : statusWord(twin)}`
+        + (ok(lb) && lb > 0 ? ` (≥ ${lb.toFixed(0)} % faster so far)` : "");
+      h.className = "headline good";
+    } else if (twinOk && !liveOk) {
+      h.textContent = `Baseline settled in ${fmt(twin.settling_time_s, 3)} s — live ${statusWord(live) === "ringing" ? "still ringing" : statusWord(live)}`;
+      h.className = "headline bad";
+    } else {
+      const hold = state.limits && ok(state.limits.settled_hold_s) ? ` for ${fmt(state.limits.settled_hold_s, 3)} s` : "";
+      h.textContent = `Running — waiting for both runs to stay inside ±5 % of their peak${hold}…`;
+      h.className = "headline neutral";
+    }
+
+    // band + settling markers on the base chart (settling times are relative to the motion start)
+    baseChart.setBand(ok(live.band_m) && live.band_m > 0 ? live.band_m * 1000 : null);
+    let t0 = state.motionStartT;
+    if (t0 === null && tm !== null && Number.isFinite(state.lastT)) t0 = state.lastT - tm;
+    markers.length = 0;
+    if (t0 !== null) {
+      markerPool[0].t = t0; markers.push(markerPool[0]);
+      if (liveOk) {
+        markerPool[1].t = t0 + live.settling_time_s; markerPool[1].label = `live settled +${fmt(live.settling_time_s, 3)} s`;
+        markers.push(markerPool[1]);
+      }
+      if (twinOk) {
+        markerPool[2].t = t0 + twin.settling_time_s; markerPool[2].label = `baseline settled +${fmt(twin.settling_time_s, 3)} s`;
+        markers.push(markerPool[2]);
+      }
+    }
+    baseChart.setMarkers(markers);
+    updateWarnings();
+  }
+
+  function showFault() {
+    const f = state.fault;
+    const into = f && Number.isFinite(f.t) && state.motionStartT !== null && f.t >= state.motionStartT
+      ? ` ${(f.t - state.motionStartT).toFixed(3)} s into the ${state.motion || "motion"}` : "";
+    const h = $("headline");
+    h.textContent = `Live run diverged${into} — no settling${f && f.reason ? ` (${f.reason})` : ""}`;
+    h.className = "headline bad";
+    const badge = $("metrics-status");
+    badge.textContent = `${state.motion ? state.motion + ": " : ""}live diverged · Reset to run again`;
+    badge.className = "badge badge-diverged";
+  }
+
+  function clear() {
+    state.metrics = null;
+    for (const key of Object.keys(rows)) setRow(key, null, null, null);
+    rows.settling[1].classList.remove("pending"); rows.settling[2].classList.remove("pending");
+    const badge = $("metrics-status");
+    badge.textContent = "no run yet"; badge.className = "badge";
+    const h = $("headline");
+    h.textContent = "Start a run to compare against the damping-off baseline."; h.className = "headline neutral";
+    markers.length = 0; baseChart.setMarkers(markers); baseChart.setBand(null);
+    updateWarnings();
+  }
+
+  let lastWarnings = "";
+  function updateWarnings() {
+    const w = [];
+    if (ok(state.sigma) && state.sigma < 0.1) w.push(`near dynamic singularity (σ(H12)=${state.sigma.toFixed(3)} 1/(kg m))`);
+    const m = state.metrics;
+    let clip = m && m.live && ok(m.live.clipped_fraction) ? m.live.clipped_fraction : null;
+    if (clip === null && state.clippedSeen > 0 && state.samplesSeen > 0) clip = state.clippedSeen / state.samplesSeen;
+    if (clip !== null && clip > 0) w.push(`torque limit clipping ${(clip * 100).toFixed(1)} % of samples`);
+    const g = state.gains, cfg = state.config;
+    if (g && cfg) {
+      const stab = kbdStabilityLimit(state.limits);
+      if (g.damping && stab !== null && g.kbd > stab && cfg.damping_sign !== "paper") w.push(`Kbd = ${g.kbd} 1/s is past the stability limit ≈ ${stab}: expect a growing oscillation`);
+      if (cfg.tde === "raw") w.push("tde = raw (paper literal) is active: expect divergence within ~1 s");
+      if (cfg.damping_sign === "paper" && g.damping) w.push("damping_sign = paper is active: active damping removes damping here (unstable past Kbd ≈ 68)");
+      if (!g.damping) w.push("active damping is off: the live run equals the baseline, Kbd is ignored");
+    }
+    const key = w.join("\n");
+    if (key === lastWarnings) return;
+    lastWarnings = key;
+    const ul = $("warnings");
+    ul.textContent = "";
+    for (const text of w) { const li = document.createElement("li"); li.textContent = text; ul.appendChild(li); }
+  }
+
+  return { render, showFault, clear, updateWarnings };
+}

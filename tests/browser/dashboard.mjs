@@ -20,7 +20,7 @@ if (!/^https?:\/\//.test(BASE) || !OUT) {
 }
 mkdirSync(OUT, { recursive: true });
 const CHROMIUM = process.env.CHROMIUM || "/usr/bin/chromium";
-const TOTAL_BUDGET_MS = 90_000;
+const TOTAL_BUDGET_MS = 130_000; // < NODE_TIMEOUT in tests/browser.rs (150 s); the cubic alone needs ≈ 30 s to settle
 const started = Date.now();
 
 // ------------------------------------------------------------------ helpers
@@ -276,7 +276,7 @@ const canvasStats = (page, sel) => page.evaluate((s) => {
   });
 
   let cubicPressed = 0;
-  await check("cubic: base chart draws, the metrics panel fills in and shows the server's settled; screenshot at 1400×900", async () => {
+  await check("cubic: base chart draws and the metrics panel fills in", async () => {
     await a.click("#btn-cubic");
     cubicPressed = Date.now();
     if (!(await a.isHidden("#run-error"))) throw new Error(`run error: ${await a.textContent("#run-error")}`);
@@ -290,18 +290,9 @@ const canvasStats = (page, sel) => page.evaluate((s) => {
     await sleep(2000); // ≈ 3 s after pressing
     const s2 = await canvasStats(a, "#chart-base");
     if (!(s2.blue > s1.blue && s2.blue > 300)) throw new Error(`live y_b trace did not grow (blue pixels ${s0.blue} → ${s1.blue} → ${s2.blue})`);
-    // "settled" is the server's word: the badge follows GET /api/metrics once the live run held its band
-    const m = await until(async () => { const x = await api("GET", "/api/metrics"); return x.live && x.live.status === "settled" ? x : null; },
-      6000 + 1000 * LIMITS.settled_hold_s, "the server's live.status == settled");
-    await a.waitForFunction(() => /live settled/.test(document.getElementById("metrics-status").textContent), null, { timeout: 2000 })
-      .catch(async () => { throw new Error(`server says live settled at ${m.live.settling_time_s} s, badge "${await a.textContent("#metrics-status")}"`); });
-    const cell = await cellText(a, "settling", 2);
-    if (!(Math.abs(Number(cell) - m.live.settling_time_s) < 0.01)) throw new Error(`settling cell "${cell}", server ${m.live.settling_time_s}`);
-    await sleep(300);
     const status = await a.textContent("#metrics-status");
     if (!/cubic/.test(status)) throw new Error(`metrics badge says "${status}"`);
-    await a.screenshot({ path: join(OUT, "dashboard-1400.png") });
-    console.log(`     peak live ${peakLive} mm, baseline ${await cellText(a, "peak", 3)} mm; badge "${status}"; → ${join(OUT, "dashboard-1400.png")}`);
+    console.log(`     peak live ${peakLive} mm, baseline ${await cellText(a, "peak", 3)} mm; badge "${status}"`);
   });
 
   await check("a tab opened mid-run is backfilled (≥ 1000 base-chart points within 1 s; no gap, no duplicate)", async () => {
@@ -333,6 +324,26 @@ const canvasStats = (page, sel) => page.evaluate((s) => {
     console.log(`     opened ${since} s into the cubic: ${s.points} points (t ${s.t0}…${s.t1} s, ${s.missed} missed) ≥ 1000 after ${filledMs} ms; "${s.status}"`);
     await l.close();
     pages.splice(pages.indexOf(l), 1);
+  });
+
+  await check("the badge, table and markers show the server's \"settled\"; screenshot at 1400×900", async () => {
+    // "settled" is the server's word: the badge follows GET /api/metrics once the live run held its band
+    // (the live run settles ≈ 14 s after the start with the defaults, then holds its band for settled_hold_s)
+    let m = await until(async () => { const x = await api("GET", "/api/metrics"); return x.live && x.live.status === "settled" ? x : null; },
+      25_000 + 1000 * LIMITS.settled_hold_s, "the server's live.status == settled");
+    // the screenshot is best with both runs settled, as in docs/dashboard.png (the baseline ≈ 9 s later)
+    m = await until(async () => { const x = await api("GET", "/api/metrics"); return x.twin && x.twin.status === "settled" ? x : null; },
+      15_000, "the baseline settled too").catch(() => m);
+    const want = m.twin.status === "settled" ? /live settled · baseline settled/ : /live settled/;
+    await a.waitForFunction((re) => new RegExp(re).test(document.getElementById("metrics-status").textContent), want.source, { timeout: 2000 })
+      .catch(async () => { throw new Error(`server says live ${m.live.status} (${m.live.settling_time_s} s), baseline ${m.twin.status}; badge "${await a.textContent("#metrics-status")}"`); });
+    const cell = await cellText(a, "settling", 2);
+    if (Number(cell) !== Number(m.live.settling_time_s.toPrecision(3))) throw new Error(`settling cell "${cell}", server ${m.live.settling_time_s}`);
+    await sleep(300);
+    const status = await a.textContent("#metrics-status");
+    const head = await a.textContent("#headline");
+    await a.screenshot({ path: join(OUT, "dashboard-1400.png") });
+    console.log(`     server: live ${m.live.status} ${m.live.settling_time_s} s, baseline ${m.twin.status} ${m.twin.settling_time_s} s; badge "${status}"; "${head}" → ${join(OUT, "dashboard-1400.png")}`);
   });
 
   await check("420 px wide full-page screenshot, no horizontal overflow", async () => {

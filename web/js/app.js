@@ -36,7 +36,7 @@ const state = {
 
 // ---------------------------------------------------------------- views
 const stream = createStream(state, {
-  changed: () => { metrics.updateWarnings(); run.updateStatus(); },
+  changed: (backfilled) => { metrics.updateWarnings(); if (backfilled) run.updateStatus(); },
   replay: (msg) => onMessage(msg),
 });
 const metrics = createMetricsView(state, stream.charts.base);
@@ -55,12 +55,16 @@ const share = createShare(state, {
 });
 
 // ---------------------------------------------------------------- state updates
+const LIMITS_MISSING = "The server's limits lack gains/config/defaults: the controls stay disabled.";
+
 function setLimits(raw) {
   const lim = normalizeLimits(raw);
+  const err = $("run-error");
   if (!lim) {
-    if (!state.limits) showError($("run-error"), null, "The server's limits lack gains/config/defaults: the controls stay disabled.");
+    if (!state.limits) showError(err, null, LIMITS_MISSING);
     return;
   }
+  if (err.textContent === LIMITS_MISSING) showError(err, null, "");
   state.limits = lim;
   controls.setupRanges();
   run.setupRanges();

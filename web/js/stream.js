@@ -10,7 +10,8 @@ const BACKFILL_TIMEOUT_MS = 5000;
 
 /**
  * The charts and the arm, fed from `samples` frames and the backfill.
- * hooks.changed() runs after new samples changed σ/clipping/run state (warnings, status line);
+ * hooks.changed(backfilled) runs after new samples changed σ/clipping (warnings), with `true` after a
+ * backfill, which may also have changed the run state (status line);
  * hooks.replay(msg) re-dispatches a frame queued while the backfill was in flight.
  * Returns { charts, arm, setPath, clearViews, handleSamples, resolveHeld, startBackfill, queueDuringBackfill }.
  */
@@ -135,7 +136,7 @@ export function createStream(state, hooks) {
     if (jump < 0) appendRange(cols, i0, n);
     else { appendRange(cols, i0, jump); state.held = { cols, from: jump, n }; }
     countSamples(cols, i0, n);
-    if (!changedTimer) changedTimer = setTimeout(() => { changedTimer = 0; hooks.changed(); }, 250);
+    if (!changedTimer) changedTimer = setTimeout(() => { changedTimer = 0; hooks.changed(false); }, 250);
   }
 
   /**
@@ -205,7 +206,7 @@ export function createStream(state, hooks) {
     state.lastT = t[n - 1];
     state.expectedSeq = d.seq0 + n;
     countSamples(cols, from, n);
-    hooks.changed();
+    hooks.changed(true);
   }
 
   /** A joiner misses motion_start and its `duration`: read whether the motion still moves off q_d. */

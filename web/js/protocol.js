@@ -17,10 +17,6 @@ export const EVENT = Object.freeze({
   RESET: "reset", PAUSED: "paused", RESUMED: "resumed", KICK: "kick", FAULT: "fault",
 });
 
-export const TRAJECTORIES = Object.freeze(["cubic", "circle"]);
-export const TDE = Object.freeze(["filtered", "raw"]);
-export const DAMPING_SIGN = Object.freeze(["flipped", "paper"]);
-export const H12_ARG = Object.freeze(["qd", "q"]);
 
 /** Gains fields the page reads and writes (`GET/PATCH /api/gains`, `hello.gains`, `limits.defaults`). */
 export const GAINS_KEYS = Object.freeze(["kp", "kd", "kbd", "damping"]);

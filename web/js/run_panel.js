@@ -85,7 +85,8 @@ export function createRunPanel(state, hooks) {
       const t = Number.isFinite(f.t) ? f.t.toFixed(3) : "?";
       const into = Number.isFinite(f.t) && state.motionStartT !== null && f.t >= state.motionStartT
         ? ` (${(f.t - state.motionStartT).toFixed(3)} s into the ${state.motion || "motion"})` : "";
-      const cfg = f.config || {}, g = f.gains || {};
+      // A fault carries every setting, flat (protocol.md: Fault = {t, reason, settings}).
+      const cfg = f.settings || {}, g = f.settings || {};
       const culprits = [];
       if (cfg.tde === "raw") culprits.push("tde = raw");
       if (cfg.damping_sign === "paper") culprits.push("damping_sign = paper");

@@ -88,7 +88,8 @@ async fn ask<T>(
     tokio::time::timeout(Duration::from_secs(2), rx)
         .await
         .map_err(|_| ApiError::Unavailable("the loop did not answer"))?
-        .map_err(|_| ApiError::Unavailable("the loop has stopped"))
+        // The loop dropped the reply without answering: it is gone, which is our bug.
+        .map_err(|_| ApiError::Internal("the loop thread dropped a command reply".into()))
 }
 
 /// The router, with all middleware.

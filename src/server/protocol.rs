@@ -700,6 +700,21 @@ mod tests {
                "friction_scale": 1.0})
     }
 
+    fn hello(rerun_url: Option<&str>) -> StreamMsg {
+        let s = Settings::default();
+        StreamMsg::Hello(Hello {
+            gains: s.view(Group::Gains),
+            config: s.view(Group::Config),
+            limits: Limits::new(),
+            paused: false,
+            motion: None,
+            motion_start_t: None,
+            fault: None,
+            rerun_url: rerun_url.map(String::from),
+            seq: Some(3),
+        })
+    }
+
     fn msg(e: &Event) -> Value {
         serde_json::from_str(&StreamMsg::of_event(e, |h| h).to_text()).unwrap()
     }
@@ -882,18 +897,7 @@ mod tests {
 
     #[test]
     fn hello_state_and_limits_golden() {
-        let s = Settings::default();
-        let hello = StreamMsg::Hello(Hello {
-            gains: s.view(Group::Gains),
-            config: s.view(Group::Config),
-            limits: Limits::new(),
-            paused: false,
-            motion: None,
-            motion_start_t: None,
-            fault: None,
-            rerun_url: Some("http://127.0.0.1:9090/".into()),
-            seq: Some(3),
-        });
+        let hello = hello(Some("http://127.0.0.1:9090/"));
         let v: Value = serde_json::from_str(&hello.to_text()).unwrap();
         let keys: Vec<&str> = v.as_object().unwrap().keys().map(|k| k.as_str()).collect();
         assert_eq!(
@@ -1004,17 +1008,7 @@ mod tests {
         );
 
         let s = Settings::default();
-        let hello = StreamMsg::Hello(Hello {
-            gains: s.view(Group::Gains),
-            config: s.view(Group::Config),
-            limits: Limits::new(),
-            paused: false,
-            motion: None,
-            motion_start_t: None,
-            fault: None,
-            rerun_url: None,
-            seq: None,
-        });
+        let hello = hello(None);
         let hello: Value = serde_json::from_str(&hello.to_text()).unwrap();
         assert_eq!(
             sorted(js_list(&js, "HELLO_KEYS")),

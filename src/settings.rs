@@ -11,16 +11,16 @@
 use serde::{Deserialize, Serialize};
 use serde_json::{Map, Value};
 use thiserror::Error;
-use utoipa::ToSchema;
 
 use crate::closed_loop::LoopConfig;
 use crate::control::{ControllerConfig, DampingSign, Gains, H12Arg, Tde};
 use crate::limits::{self, Limit};
 use crate::sim::PlantParams;
 
-/// Every setting, flat. `Default` is the spec's configuration (Kbd = 40 1/s, filtered tde,
+/// Every setting, flat (its OpenAPI schema is generated from [`FIELDS`] in `server::schema`).
+/// `Default` is the spec's configuration (Kbd = 40 1/s, filtered tde,
 /// flipped damping sign, H12 at q_d, quantised encoders, nominal plant).
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, ToSchema)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Settings {
     /// Proportional gains Kp1, Kp2 [N m/rad] (default: (30, 30)).
@@ -32,13 +32,10 @@ pub struct Settings {
     /// Base damping on/off; off means u_slow = 0 whatever Kbd is (default: on).
     pub damping: bool,
     /// Time-delay estimate: `filtered` (default) or `raw` (paper literal; diverges).
-    #[schema(value_type = String)]
     pub tde: Tde,
     /// Damping sign: `flipped` (default, σ = +1) or `paper` (σ = −1; anti-damping).
-    #[schema(value_type = String)]
     pub damping_sign: DampingSign,
     /// Argument of H12: `qd` (default) or `q`.
-    #[schema(value_type = String)]
     pub h12_arg: H12Arg,
     /// Butterworth cutoff of both filters [Hz] (default: 4).
     pub filter_hz: f64,

@@ -33,6 +33,7 @@ use crate::server::protocol::{
     State as StateBody,
 };
 use crate::server::rt::{Command, Shared};
+use crate::server::schema;
 use crate::server::ws;
 use crate::settings::{Group, Settings, SettingsPatch};
 use crate::telemetry::RerunInfo;
@@ -216,7 +217,10 @@ fn same_origin(h: &HeaderMap) -> bool {
         ws::stream
     ),
     components(schemas(
-        protocol::GainsView,
+        schema::GainsSchema,
+        schema::GainsPatchSchema,
+        schema::ConfigSchema,
+        schema::ConfigPatchSchema,
         Settings,
         FieldError,
         LoopHealth,
@@ -299,14 +303,14 @@ fn change_gains(
 }
 
 /// Current gains.
-#[utoipa::path(get, path = "/api/gains", responses((status = 200, body = protocol::GainsView)))]
+#[utoipa::path(get, path = "/api/gains", responses((status = 200, body = schema::GainsSchema)))]
 async fn get_gains(State(app): State<AppState>) -> Json<Value> {
     let s = *app.settings.borrow();
     Json(s.view(Group::Gains))
 }
 
 /// Replace all gains. `seq` in the answer is the sample number when the change was handed to the loop.
-#[utoipa::path(put, path = "/api/gains", request_body = protocol::GainsView, responses((status = 200, body = protocol::GainsView), (status = 422, body = FieldError), (status = 400, body = FieldError)))]
+#[utoipa::path(put, path = "/api/gains", request_body = schema::GainsSchema, responses((status = 200, body = schema::GainsSchema), (status = 422, body = FieldError), (status = 400, body = FieldError)))]
 async fn put_gains(
     State(app): State<AppState>,
     body: Result<Bytes, BytesRejection>,
@@ -316,7 +320,7 @@ async fn put_gains(
 }
 
 /// Change some gains.
-#[utoipa::path(patch, path = "/api/gains", request_body = protocol::GainsView, responses((status = 200, body = protocol::GainsView), (status = 422, body = FieldError), (status = 400, body = FieldError)))]
+#[utoipa::path(patch, path = "/api/gains", request_body = schema::GainsPatchSchema, responses((status = 200, body = schema::GainsSchema), (status = 422, body = FieldError), (status = 400, body = FieldError)))]
 async fn patch_gains(
     State(app): State<AppState>,
     body: Result<Bytes, BytesRejection>,
@@ -326,14 +330,14 @@ async fn patch_gains(
 }
 
 /// Current configuration (every setting but the gains).
-#[utoipa::path(get, path = "/api/config", responses((status = 200, description = "the configuration fields of Settings")))]
+#[utoipa::path(get, path = "/api/config", responses((status = 200, body = schema::ConfigSchema)))]
 async fn get_config(State(app): State<AppState>) -> Json<Value> {
     let s = *app.settings.borrow();
     Json(s.view(Group::Config))
 }
 
 /// Change some configuration fields; `reset` says whether the run was reset for it.
-#[utoipa::path(patch, path = "/api/config", request_body = Settings, responses((status = 200, description = "{config, reset}"), (status = 422, body = FieldError)))]
+#[utoipa::path(patch, path = "/api/config", request_body = schema::ConfigPatchSchema, responses((status = 200, description = "{config, reset}"), (status = 422, body = FieldError)))]
 async fn patch_config(
     State(app): State<AppState>,
     body: Result<Bytes, BytesRejection>,

@@ -4,7 +4,8 @@
 //!
 //! Files: `rt` (the 500 Hz loop thread), `hub` (drains the loop's rings, fans out),
 //! `api` (router, middleware, handlers), `ws` (the stream), `protocol` (every wire message),
-//! `error` (`ApiError`), `assets` (the embedded dashboard).
+//! `error` (`ApiError`), `assets` (the embedded dashboard), `schema` (OpenAPI schemas of the
+//! settings views, generated from the settings table).
 //!
 //! | channel | from → to | kind | when full |
 //! |---|---|---|---|
@@ -26,6 +27,7 @@ pub mod error;
 pub mod hub;
 pub mod protocol;
 pub mod rt;
+pub mod schema;
 pub mod ws;
 
 use std::future::Future;

@@ -57,20 +57,6 @@ impl From<SettingsError> for FieldError {
     }
 }
 
-/// `/api/gains` view (schema for the OpenAPI document; the body is [`Settings::view`]).
-#[derive(Debug, ToSchema)]
-#[allow(dead_code)]
-pub struct GainsView {
-    /// Kp1, Kp2 [N m/rad], 0 ≤ kp ≤ 500.
-    kp: [f64; 2],
-    /// Kd1, Kd2 [N m s/rad], 0 ≤ kd ≤ 20.
-    kd: [f64; 2],
-    /// Kbd [1/s], 0 ≤ kbd ≤ 1000.
-    kbd: f64,
-    /// Base damping on/off.
-    damping: bool,
-}
-
 /// `PATCH /api/config` answer.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct ConfigChanged {

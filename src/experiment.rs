@@ -96,22 +96,24 @@ pub const CSV_HEADER: &str = "t,y_b,y_b_dot,q1,q2,q1_dot,q2_dot,tau1,tau2,q1_d,q
 
 /// Appends one CSV row of spec §9 for `s` to `out` (full round-trip precision).
 pub fn csv_row(s: &Sample, out: &mut String) {
+    write_csv(&spec_columns(s), out);
+}
+
+/// The values of spec §9's CSV columns, in [`CSV_HEADER`] order.
+pub fn spec_columns(s: &Sample) -> [f64; 13] {
+    [
+        s.t, s.y, s.y_dot, s.q[0], s.q[1], s.q_dot[0], s.q_dot[1], s.tau[0], s.tau[1], s.q_d[0],
+        s.q_d[1], s.tip[0], s.tip[1],
+    ]
+}
+
+/// Appends `values` comma-separated (no newline) to `out`.
+pub fn write_csv(values: &[f64], out: &mut String) {
     use std::fmt::Write;
-    let _ = write!(
-        out,
-        "{},{},{},{},{},{},{},{},{},{},{},{},{}",
-        s.t,
-        s.y,
-        s.y_dot,
-        s.q[0],
-        s.q[1],
-        s.q_dot[0],
-        s.q_dot[1],
-        s.tau[0],
-        s.tau[1],
-        s.q_d[0],
-        s.q_d[1],
-        s.tip[0],
-        s.tip[1]
-    );
+    for (i, v) in values.iter().enumerate() {
+        if i > 0 {
+            out.push(',');
+        }
+        let _ = write!(out, "{v}");
+    }
 }

@@ -617,31 +617,18 @@ impl Default for Limits {
     }
 }
 
-/// The CSV header of `GET /api/history` (spec §9 plus the twin).
+/// The CSV header of `GET /api/history`: spec §9's columns plus the twin.
 pub const HISTORY_HEADER: &str =
     "t,y_b,y_b_dot,q1,q2,q1_dot,q2_dot,tau1,tau2,q1_d,q2_d,tip_x,tip_y,y_b_twin";
 
-/// One CSV row of `GET /api/history`.
+/// One CSV row of `GET /api/history` (with its newline).
 pub fn history_row(s: &LiveSample, out: &mut String) {
-    use std::fmt::Write;
-    let _ = writeln!(
-        out,
-        "{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
-        s.t,
-        s.y_b,
-        s.y_b_dot,
-        s.q[0],
-        s.q[1],
-        s.q_dot[0],
-        s.q_dot[1],
-        s.tau[0],
-        s.tau[1],
-        s.q_d[0],
-        s.q_d[1],
-        s.tip[0],
-        s.tip[1],
-        s.y_b_twin
-    );
+    let spec = [
+        s.t, s.y_b, s.y_b_dot, s.q[0], s.q[1], s.q_dot[0], s.q_dot[1], s.tau[0], s.tau[1],
+        s.q_d[0], s.q_d[1], s.tip[0], s.tip[1], s.y_b_twin,
+    ];
+    crate::experiment::write_csv(&spec, out);
+    out.push('\n');
 }
 
 #[cfg(test)]
@@ -703,6 +690,20 @@ mod tests {
 
     fn msg(e: &Event) -> Value {
         serde_json::from_str(&StreamMsg::of_event(e, |h| h).to_text()).unwrap()
+    }
+
+    #[test]
+    fn history_csv_is_the_spec_csv_plus_the_twin() {
+        assert_eq!(
+            HISTORY_HEADER,
+            format!("{},y_b_twin", crate::experiment::CSV_HEADER)
+        );
+        let mut out = String::new();
+        history_row(&sample(1), &mut out);
+        assert_eq!(
+            out,
+            "0.5,0.001,-0.25,0.1,0.2,1,2,0.5,-0.5,0.15,0.25,0.4,0.3,NaN\n"
+        );
     }
 
     #[test]

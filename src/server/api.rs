@@ -219,6 +219,7 @@ fn same_origin(h: &HeaderMap) -> bool {
     components(schemas(
         schema::GainsSchema,
         schema::GainsPatchSchema,
+        schema::GainsAcceptedSchema,
         schema::ConfigSchema,
         schema::ConfigPatchSchema,
         Settings,
@@ -310,7 +311,7 @@ async fn get_gains(State(app): State<AppState>) -> Json<Value> {
 }
 
 /// Replace all gains. `seq` in the answer is the sample number when the change was handed to the loop.
-#[utoipa::path(put, path = "/api/gains", request_body = schema::GainsSchema, responses((status = 200, body = schema::GainsSchema), (status = 422, body = FieldError), (status = 400, body = FieldError)))]
+#[utoipa::path(put, path = "/api/gains", request_body = schema::GainsSchema, responses((status = 200, body = schema::GainsAcceptedSchema), (status = 422, body = FieldError), (status = 400, body = FieldError)))]
 async fn put_gains(
     State(app): State<AppState>,
     body: Result<Bytes, BytesRejection>,
@@ -320,7 +321,7 @@ async fn put_gains(
 }
 
 /// Change some gains.
-#[utoipa::path(patch, path = "/api/gains", request_body = schema::GainsPatchSchema, responses((status = 200, body = schema::GainsSchema), (status = 422, body = FieldError), (status = 400, body = FieldError)))]
+#[utoipa::path(patch, path = "/api/gains", request_body = schema::GainsPatchSchema, responses((status = 200, body = schema::GainsAcceptedSchema), (status = 422, body = FieldError), (status = 400, body = FieldError)))]
 async fn patch_gains(
     State(app): State<AppState>,
     body: Result<Bytes, BytesRejection>,

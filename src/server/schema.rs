@@ -68,6 +68,10 @@ fn field_schema(f: &Field, default: &serde_json::Value) -> Schema {
 
 /// An object of the fields in `group` (all for `None`); `required` lists every one of them.
 fn object(group: Option<Group>, required: bool, description: &str) -> RefOr<Schema> {
+    RefOr::T(object_builder(group, required, description).into())
+}
+
+fn object_builder(group: Option<Group>, required: bool, description: &str) -> ObjectBuilder {
     let defaults = Settings::default().to_json();
     let mut b = ObjectBuilder::new()
         .schema_type(Type::Object)
@@ -84,7 +88,7 @@ fn object(group: Option<Group>, required: bool, description: &str) -> RefOr<Sche
     if !required {
         b = b.min_properties(Some(1));
     }
-    RefOr::T(b.into())
+    b
 }
 
 macro_rules! view {
@@ -134,6 +138,31 @@ view!(
     false,
     "Some configuration fields (PATCH /api/config)."
 );
+
+/// The answer of PUT/PATCH /api/gains: the gains as accepted and the sample number the change
+/// was handed to the loop at.
+pub struct GainsAcceptedSchema;
+
+impl PartialSchema for GainsAcceptedSchema {
+    fn schema() -> RefOr<Schema> {
+        let seq = ObjectBuilder::new()
+            .schema_type(Type::Integer)
+            .minimum(Some(0))
+            .description(Some("Sample number when the change was handed to the loop"));
+        RefOr::T(
+            object_builder(Some(Group::Gains), true, "The gains as accepted, with seq.")
+                .property("seq", seq)
+                .required("seq")
+                .into(),
+        )
+    }
+}
+
+impl ToSchema for GainsAcceptedSchema {
+    fn name() -> Cow<'static, str> {
+        Cow::Borrowed("GainsAccepted")
+    }
+}
 
 impl PartialSchema for Settings {
     fn schema() -> RefOr<Schema> {

@@ -1,0 +1,21 @@
+//! The wire format of the HTTP API and the WebSocket stream: every JSON message is a
+//! `Serialize` type in this module (documented in `docs/protocol.md`, mirrored in
+//! `web/js/protocol.js`, pinned by the golden tests in `golden`). Handlers and the hub build
+//! these; none writes JSON by hand. `request`: errors and request bodies; `http`: answers;
+//! `limits`: the limits body; `samples`: sample columns, frames and CSV; `stream`: the other
+//! stream messages.
+
+mod http;
+mod limits;
+mod request;
+mod samples;
+mod stream;
+
+#[cfg(test)]
+mod golden;
+
+pub use http::*;
+pub use limits::*;
+pub use request::*;
+pub use samples::*;
+pub use stream::*;

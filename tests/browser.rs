@@ -14,7 +14,7 @@ use std::time::{Duration, Instant};
 mod common;
 
 const CHROMIUM: &str = "/usr/bin/chromium";
-/// Longest a node script may run before it is killed (the scripts have their own ~90 s budget).
+/// Longest a node script may run before it is killed (the scripts have their own budgets: 130 s for the dashboard, 110 s for the Rerun viewer).
 const NODE_TIMEOUT: Duration = Duration::from_secs(150);
 
 /// The browser tests take turns: two Chromiums (one compiling the Rerun viewer's wasm) on a

@@ -51,12 +51,20 @@ pub struct ServeArgs {
     /// HTTP port; 0 picks a free one.
     #[arg(long, default_value_t = 8080)]
     pub port: u16,
-    /// Bearer token required on mutating requests (generated if binding non-loopback without one).
+    /// Bearer token required on every /api request (generated if binding non-loopback without one).
     #[arg(long)]
     pub token: Option<String>,
+    /// Answer for this host name too (besides IP addresses and localhost); repeatable. Requests
+    /// naming any other host are refused (DNS rebinding).
+    #[arg(long = "allow-host", value_name = "NAME")]
+    pub allow_hosts: Vec<String>,
     /// Rerun telemetry: web | connect[=URL] | spawn | save=PATH.rrd | off.
     #[arg(long, default_value = "web")]
     pub rerun: String,
+    /// Address the Rerun gRPC and web-viewer servers bind to (they have no token: keep them
+    /// on loopback unless you mean it).
+    #[arg(long, default_value = "127.0.0.1")]
+    pub rerun_bind: IpAddr,
     /// Port of the Rerun gRPC server in `web` mode.
     #[arg(long, default_value_t = 9876)]
     pub rerun_grpc_port: u16,
@@ -121,7 +129,7 @@ impl ServeArgs {
         }
         Ok(RerunOptions {
             mode,
-            bind: self.bind,
+            bind: self.rerun_bind,
             memory_limit: self.rerun_memory_mb << 20,
             live_rate_hz: self.rerun_rate,
         })
@@ -436,6 +444,26 @@ mod tests {
             let e = parse(args).unwrap_err().to_string();
             assert!(e.contains(flag), "{args:?}: {e}");
         }
+    }
+
+    #[test]
+    fn rerun_servers_stay_on_loopback_when_the_api_is_exposed() {
+        let serve = |args: &[&str]| match parse(args).unwrap().command {
+            Some(Command::Serve(a)) => a,
+            _ => panic!("serve"),
+        };
+        let a = serve(&["serve", "--bind", "0.0.0.0", "--token", "t"]);
+        assert!(a.rerun_options().unwrap().bind.is_loopback());
+        let a = serve(&["serve", "--bind", "0.0.0.0", "--rerun-bind", "0.0.0.0"]);
+        assert!(a.rerun_options().unwrap().bind.is_unspecified());
+        let a = serve(&[
+            "serve",
+            "--allow-host",
+            "a.example",
+            "--allow-host",
+            "b.example",
+        ]);
+        assert_eq!(a.allow_hosts, ["a.example", "b.example"]);
     }
 
     #[test]

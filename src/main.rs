@@ -52,20 +52,12 @@ fn experiment(args: &active_damping::cli::ExperimentArgs) -> Experiment {
     })
 }
 
-fn random_token() -> String {
-    use std::hash::{BuildHasher, Hasher};
-    // RandomState is seeded from the OS; two of them give 128 unpredictable bits.
-    let mut out = String::new();
-    for _ in 0..2 {
-        let mut h = std::collections::hash_map::RandomState::new().build_hasher();
-        h.write_u128(
-            std::time::SystemTime::now()
-                .duration_since(std::time::UNIX_EPOCH)
-                .map_or(0, |d| d.as_nanos()),
-        );
-        out.push_str(&format!("{:016x}", h.finish()));
-    }
-    out
+/// 128 bits from the OS's random source, as hex.
+fn random_token() -> anyhow::Result<String> {
+    let mut bytes = [0u8; 16];
+    getrandom::fill(&mut bytes)
+        .map_err(|e| anyhow::anyhow!("no random source for the token: {e}"))?;
+    Ok(bytes.iter().map(|b| format!("{b:02x}")).collect())
 }
 
 async fn shutdown_signal() {
@@ -107,7 +99,7 @@ fn serve(args: ServeArgs) -> anyhow::Result<()> {
         (Some(t), _) => Some(t.clone()),
         (None, true) => None,
         (None, false) => {
-            let t = random_token();
+            let t = random_token()?;
             println!(
                 "Binding to {} (not loopback): mutating requests need 'Authorization: Bearer {t}'",
                 args.bind
@@ -128,6 +120,7 @@ fn serve(args: ServeArgs) -> anyhow::Result<()> {
             .with_context(|| format!("binding {bind}:{port}"))?;
         let opts = ServerOptions {
             token,
+            allow_hosts: args.allow_hosts,
             rerun,
             settings,
         };

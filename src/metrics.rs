@@ -120,6 +120,24 @@ impl MetricsTracker {
     pub fn new(t_motion: f64, circle_from: Option<f64>, dt: f64) -> Self {
         let trace_cap = (TRACE_SECONDS / dt).ceil() as usize;
         Self {
+            trace: Vec::with_capacity(trace_cap),
+            ..Self::empty(t_motion, circle_from, dt, trace_cap)
+        }
+    }
+
+    /// Starts over for a new run, keeping the trace buffer (no allocation): the live loop
+    /// resets its trackers in place on every motion, reset and fault.
+    pub fn reset(&mut self, t_motion: f64, circle_from: Option<f64>) {
+        let mut trace = std::mem::take(&mut self.trace);
+        trace.clear();
+        *self = Self {
+            trace,
+            ..Self::empty(t_motion, circle_from, self.dt, self.trace_cap)
+        };
+    }
+
+    fn empty(t_motion: f64, circle_from: Option<f64>, dt: f64, trace_cap: usize) -> Self {
+        Self {
             t_motion,
             circle: circle_from,
             dt,
@@ -139,7 +157,7 @@ impl MetricsTracker {
             diverged_at: None,
             last_t: 0.0,
             trace_t0: None,
-            trace: Vec::with_capacity(trace_cap),
+            trace: Vec::new(),
             trace_cap,
         }
     }
@@ -429,6 +447,19 @@ mod tests {
         );
         assert!((r.in_band_for_s.unwrap() - (24.0 - ts)).abs() < 0.01);
         assert_eq!(m.report_running(100.0).status, Status::Running);
+    }
+
+    #[test]
+    fn reset_in_place_equals_a_new_tracker() {
+        let mut fresh = MetricsTracker::new(1.0, None, 0.002);
+        ringdown(2.85, 0.05, &mut fresh, 10.0);
+        let mut reused = MetricsTracker::new(3.0, Some(0.5), 0.002);
+        ringdown(1.0, 0.2, &mut reused, 5.0);
+        let cap = reused.trace.capacity();
+        reused.reset(1.0, None);
+        assert_eq!(reused.trace.capacity(), cap, "the buffer is kept");
+        ringdown(2.85, 0.05, &mut reused, 10.0);
+        assert_eq!(reused.report(true), fresh.report(true));
     }
 
     #[test]

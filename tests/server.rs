@@ -21,7 +21,9 @@ async fn serve(srv: &active_damping::server::Running) -> std::net::SocketAddr {
     let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
     let addr = listener.local_addr().unwrap();
     let app = srv.app.clone();
-    let listener = axum::serve::ListenerExt::tap_io(listener, active_damping::server::tune_socket);
+    let listener = axum::serve::ListenerExt::tap_io(listener, |tcp: &mut tokio::net::TcpStream| {
+        active_damping::server::tune_socket(tcp)
+    });
     tokio::spawn(async move { axum::serve(listener, app).await });
     addr
 }
@@ -204,7 +206,7 @@ async fn divergence_is_a_fault_and_the_server_keeps_serving() {
 }
 
 #[test]
-fn non_loopback_bind_requires_the_token_on_mutations() {
+fn a_token_guards_every_api_request_but_not_the_page() {
     let srv = spawn_server(&["--bind", "0.0.0.0", "--token", "s3cret"]);
     assert!(
         srv.first_line.contains("?token=s3cret"),
@@ -213,8 +215,19 @@ fn non_loopback_bind_requires_the_token_on_mutations() {
     );
     assert_eq!(
         http(srv.port, "GET", "/api/gains", None),
+        401,
+        "reads need the token too"
+    );
+    assert_eq!(http(srv.port, "GET", "/api/gains", Some("s3cret")), 200);
+    assert_eq!(
+        http(srv.port, "GET", "/api/history?seconds=1&token=s3cret", None),
         200,
-        "reads need no token"
+        "a download link carries it in the query"
+    );
+    assert_eq!(
+        http(srv.port, "GET", "/", None),
+        200,
+        "the page itself is public"
     );
     assert_eq!(http(srv.port, "POST", "/api/reset", None), 401);
     assert_eq!(http(srv.port, "POST", "/api/reset", Some("wrong")), 401);

@@ -9,7 +9,7 @@ use std::time::Duration;
 use axum::body::Bytes;
 use axum::extract::rejection::BytesRejection;
 use axum::extract::{DefaultBodyLimit, Query, Request, State};
-use axum::http::{HeaderMap, Method, StatusCode, Uri, header};
+use axum::http::{StatusCode, Uri, header};
 use axum::middleware::{self, Next};
 use axum::response::{IntoResponse, Response};
 use axum::routing::{get, post};
@@ -25,18 +25,23 @@ use utoipa::OpenApi;
 use crate::closed_loop::SAMPLE_HZ;
 use crate::limits;
 use crate::live::{Fault, LoopHealth};
+use crate::server::access::{self, Access, Refusal};
 use crate::server::assets::static_file;
 use crate::server::error::{ApiError, BODY_LIMIT};
+use crate::server::handoff::SettingsIn;
 use crate::server::hub::{HISTORY_SECONDS, Hub};
 use crate::server::protocol::{
     self, ConfigChanged, FieldError, HISTORY_HEADER, Limits, MetricsBody, SampleColumns,
     State as StateBody,
 };
-use crate::server::rt::{Command, Shared};
+use crate::server::rt::{Command, Envelope, Shared};
 use crate::server::schema;
 use crate::server::ws;
 use crate::settings::{Group, Settings, SettingsPatch};
 use crate::telemetry::RerunInfo;
+
+/// `/api/history` bodies go out in chunks of this size [bytes].
+const HISTORY_CHUNK: usize = 64 * 1024;
 
 /// Per-request timeout (the WebSocket upgrade answers at once and is not affected).
 pub const REQUEST_TIMEOUT: Duration = Duration::from_secs(10);
@@ -45,15 +50,17 @@ pub const REQUEST_TIMEOUT: Duration = Duration::from_secs(10);
 #[derive(Clone)]
 pub struct AppState {
     /// Settings to the loop (last value wins).
-    pub settings: watch::Sender<Settings>,
+    pub settings: Arc<SettingsIn>,
     /// Commands to the loop (bounded).
-    pub commands: mpsc::Sender<Command>,
+    pub commands: mpsc::Sender<Envelope>,
     /// The telemetry hub.
     pub hub: Arc<Hub>,
     /// Loop atomics.
     pub shared: Arc<Shared>,
-    /// Bearer token required on mutating requests, if any.
-    pub token: Option<Arc<str>>,
+    /// Host, Origin and token rules.
+    pub access: Arc<Access>,
+    /// At most this many `/api/history` bodies are built at once.
+    pub history_permits: Arc<tokio::sync::Semaphore>,
     /// Tells WebSocket tasks to close at shutdown.
     pub shutdown: watch::Receiver<bool>,
     /// Rerun mode and viewer URL, for `GET /api/rerun`.
@@ -83,15 +90,29 @@ async fn ask<T>(
     make: impl FnOnce(oneshot::Sender<T>) -> Command,
 ) -> Result<T, ApiError> {
     let (tx, rx) = oneshot::channel();
+    // The loop applies a command only before its deadline, and answers at once when it does;
+    // we wait a little longer, so a command we answer 503 for is never applied later.
+    let deadline = std::time::Instant::now() + COMMAND_DEADLINE;
     app.commands
-        .try_send(make(tx))
+        .try_send(Envelope {
+            deadline,
+            command: make(tx),
+        })
         .map_err(|_| ApiError::Unavailable("the loop is busy; try again"))?;
-    tokio::time::timeout(Duration::from_secs(2), rx)
-        .await
-        .map_err(|_| ApiError::Unavailable("the loop did not answer"))?
-        // The loop dropped the reply without answering: it is gone, which is our bug.
-        .map_err(|_| ApiError::Internal("the loop thread dropped a command reply".into()))
+    match tokio::time::timeout(COMMAND_DEADLINE + Duration::from_millis(200), rx).await {
+        Ok(Ok(v)) => Ok(v),
+        _ if app.shared.dead.load(Ordering::Relaxed) => {
+            Err(ApiError::Internal("the loop thread has stopped".into()))
+        }
+        // Timed out, or the loop dropped it past its deadline: not applied.
+        _ => Err(ApiError::Unavailable(
+            "the loop did not take the command in time; it was not applied",
+        )),
+    }
 }
+
+/// How long a command may wait in the queue before the loop must not apply it any more.
+const COMMAND_DEADLINE: Duration = Duration::from_secs(2);
 
 /// The router, with all middleware.
 pub fn app(state: AppState) -> Router {
@@ -125,6 +146,7 @@ pub fn app(state: AppState) -> Router {
             REQUEST_TIMEOUT,
         ))
         .layer(middleware::from_fn(json_errors))
+        .layer(middleware::from_fn(security_headers))
         .layer(TraceLayer::new_for_http())
         .with_state(state)
 }
@@ -148,45 +170,23 @@ async fn json_errors(req: Request, next: Next) -> Response {
     res
 }
 
-/// Same-origin and token checks for mutating requests.
+/// Host, Origin and token checks on every request (page, API and WebSocket upgrade alike).
 async fn guard(State(app): State<AppState>, req: Request, next: Next) -> Response {
-    let mutating = !matches!(*req.method(), Method::GET | Method::HEAD | Method::OPTIONS);
-    if mutating {
-        if !same_origin(req.headers()) {
-            return ApiError::Forbidden.into_response();
+    match app.access.check(req.uri(), req.headers()) {
+        Ok(()) => next.run(req).await,
+        Err(Refusal::Host { host, allowed }) => {
+            ApiError::MisdirectedHost { host, allowed }.into_response()
         }
-        if let Some(token) = &app.token {
-            let ok = req
-                .headers()
-                .get(header::AUTHORIZATION)
-                .and_then(|v| v.to_str().ok())
-                .and_then(|v| v.strip_prefix("Bearer "))
-                .is_some_and(|t| constant_time_eq(t.as_bytes(), token.as_bytes()));
-            if !ok {
-                return ApiError::Unauthorized.into_response();
-            }
-        }
+        Err(Refusal::Origin) => ApiError::Forbidden.into_response(),
+        Err(Refusal::Token) => ApiError::Unauthorized.into_response(),
     }
-    next.run(req).await
 }
 
-fn constant_time_eq(a: &[u8], b: &[u8]) -> bool {
-    a.len() == b.len() && a.iter().zip(b).fold(0u8, |acc, (x, y)| acc | (x ^ y)) == 0
-}
-
-/// A browser's cross-site request carries an Origin that differs from Host; scripts and curl
-/// send none. Without CORS headers a preflighted request fails anyway; this also stops the
-/// "simple" (form-like) POSTs that skip the preflight.
-fn same_origin(h: &HeaderMap) -> bool {
-    let Some(origin) = h.get(header::ORIGIN).and_then(|v| v.to_str().ok()) else {
-        return true;
-    };
-    let host = h
-        .get(header::HOST)
-        .and_then(|v| v.to_str().ok())
-        .unwrap_or("");
-    let origin_host = origin.split_once("://").map_or(origin, |(_, rest)| rest);
-    origin_host == host
+/// The security headers on every answer, errors included.
+async fn security_headers(req: Request, next: Next) -> Response {
+    let mut res = next.run(req).await;
+    access::add_security_headers(res.headers_mut());
+    res
 }
 
 #[derive(OpenApi)]
@@ -247,12 +247,21 @@ async fn api_not_found(uri: Uri) -> ApiError {
 
 /// Server status.
 #[utoipa::path(get, path = "/api/health", responses((status = 200, description = "ok")))]
-async fn health(State(app): State<AppState>) -> Json<protocol::Health> {
-    Json(protocol::Health {
-        status: "ok",
-        version: env!("CARGO_PKG_VERSION"),
-        seq: app.shared.seq.load(Ordering::Relaxed),
-    })
+async fn health(State(app): State<AppState>) -> (StatusCode, Json<protocol::Health>) {
+    let dead = app.shared.dead.load(Ordering::Relaxed);
+    let status = if dead {
+        StatusCode::SERVICE_UNAVAILABLE
+    } else {
+        StatusCode::OK
+    };
+    (
+        status,
+        Json(protocol::Health {
+            status: if dead { "loop thread stopped" } else { "ok" },
+            version: env!("CARGO_PKG_VERSION"),
+            seq: app.shared.seq.load(Ordering::Relaxed),
+        }),
+    )
 }
 
 /// The gains view with the sample number the change was handed to the loop at.
@@ -263,27 +272,9 @@ struct GainsAccepted {
     seq: u64,
 }
 
-/// Applies `patch` to the loop's settings; returns (before, after). Validation runs on a copy,
-/// outside the channel's lock; the lock is held only to compare and store (retrying if another
-/// request changed the settings in between), so the loop never waits on a handler's checks.
+/// Applies `patch` to the loop's settings; returns (before, after).
 fn change(app: &AppState, patch: &SettingsPatch) -> Result<(Settings, Settings), ApiError> {
-    loop {
-        let base = *app.settings.borrow();
-        let next = base.patched(patch)?;
-        let mut stored = false;
-        app.settings.send_if_modified(|s| {
-            if *s != base {
-                return false;
-            }
-            stored = true;
-            let changed = next != *s;
-            *s = next;
-            changed
-        });
-        if stored {
-            return Ok((base, next));
-        }
-    }
+    Ok(app.settings.change(patch)?)
 }
 
 fn change_gains(
@@ -306,7 +297,7 @@ fn change_gains(
 /// Current gains.
 #[utoipa::path(get, path = "/api/gains", responses((status = 200, body = schema::GainsSchema)))]
 async fn get_gains(State(app): State<AppState>) -> Json<Value> {
-    let s = *app.settings.borrow();
+    let s = app.settings.get();
     Json(s.view(Group::Gains))
 }
 
@@ -333,7 +324,7 @@ async fn patch_gains(
 /// Current configuration (every setting but the gains).
 #[utoipa::path(get, path = "/api/config", responses((status = 200, body = schema::ConfigSchema)))]
 async fn get_config(State(app): State<AppState>) -> Json<Value> {
-    let s = *app.settings.borrow();
+    let s = app.settings.get();
     Json(s.view(Group::Config))
 }
 
@@ -487,6 +478,9 @@ async fn get_loop(State(app): State<AppState>) -> Json<LoopHealth> {
 struct HistoryQuery {
     seconds: Option<f64>,
     format: Option<String>,
+    /// The token, for a download link (checked by the access guard).
+    #[allow(dead_code)]
+    token: Option<String>,
 }
 
 /// The last `seconds` (≤ 90) of samples as CSV (spec §9 columns + y_b_twin), or as columnar JSON.
@@ -507,16 +501,10 @@ async fn history(
             allowed,
         )));
     }
-    let n = (secs * SAMPLE_HZ).round() as usize;
-    let rows: Vec<_> = {
-        let s = app.hub.lock();
-        let skip = s.history.len().saturating_sub(n);
-        s.history.iter().skip(skip).copied().collect()
-    };
-    match q.format.as_deref() {
-        None | Some("csv") => {}
+    let json = match q.format.as_deref() {
+        None | Some("csv") => false,
         // The stream's columnar shape, so a client that connects mid-run can fill its charts.
-        Some("json") => return Ok(Json(SampleColumns::of(&rows)).into_response()),
+        Some("json") => true,
         Some(other) => {
             return Err(ApiError::BadRequest(FieldError::new(
                 "format",
@@ -524,24 +512,60 @@ async fn history(
                 "csv | json",
             )));
         }
-    }
-    let mut out = String::with_capacity(rows.len() * 200 + 128);
-    out.push_str(HISTORY_HEADER);
-    out.push('\n');
-    for r in &rows {
-        protocol::history_row(r, &mut out);
-    }
-    Ok((
-        [
+    };
+    // A body is up to ~10 MB: build at most a few at once, off the async workers.
+    let permit = app
+        .history_permits
+        .clone()
+        .try_acquire_owned()
+        .map_err(|_| ApiError::TooMany(1))?;
+    let n = (secs * SAMPLE_HZ).round() as usize;
+    let rows: Vec<_> = {
+        let s = app.hub.lock();
+        let skip = s.history.len().saturating_sub(n);
+        s.history.iter().skip(skip).copied().collect()
+    };
+    let body = tokio::task::spawn_blocking(move || {
+        if json {
+            return serde_json::to_vec(&SampleColumns::of(&rows)).map_err(|e| e.to_string());
+        }
+        let mut out = String::with_capacity(rows.len() * 200 + 128);
+        out.push_str(HISTORY_HEADER);
+        out.push('\n');
+        for r in &rows {
+            protocol::history_row(r, &mut out);
+        }
+        Ok(out.into_bytes())
+    })
+    .await
+    .map_err(|e| ApiError::Internal(format!("history task: {e}")))?
+    .map_err(ApiError::Internal)?;
+    // Sent in chunks; the permit goes with the body, so a client that reads slowly holds one
+    // of the few and the next asks get 429 instead of pinning another ~10 MB each.
+    let body = Bytes::from(body);
+    let chunks = (0..body.len().div_ceil(HISTORY_CHUNK)).map(move |i| {
+        let _held = &permit;
+        let end = ((i + 1) * HISTORY_CHUNK).min(body.len());
+        Ok::<_, std::convert::Infallible>(body.slice(i * HISTORY_CHUNK..end))
+    });
+    let body = axum::body::Body::from_stream(futures_util::stream::iter(chunks));
+    let headers: &[(header::HeaderName, &str)] = if json {
+        &[(header::CONTENT_TYPE, "application/json")]
+    } else {
+        &[
             (header::CONTENT_TYPE, "text/csv; charset=utf-8"),
             (
                 header::CONTENT_DISPOSITION,
                 "attachment; filename=\"active-damping-history.csv\"",
             ),
-        ],
-        out,
-    )
-        .into_response())
+        ]
+    };
+    let mut res = body.into_response();
+    for (k, v) in headers {
+        res.headers_mut()
+            .insert(k.clone(), header::HeaderValue::from_static(v));
+    }
+    Ok(res)
 }
 
 /// Rerun mode and viewer URL.

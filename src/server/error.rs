@@ -2,7 +2,7 @@
 //! body. Internal faults answer 500 with a generic message and are logged, never 200 + null.
 
 use axum::Json;
-use axum::http::StatusCode;
+use axum::http::{StatusCode, header};
 use axum::response::{IntoResponse, Response};
 
 use crate::server::protocol::FieldError;
@@ -24,8 +24,17 @@ pub enum ApiError {
     TooLarge,
     /// Missing or wrong token.
     Unauthorized,
-    /// Cross-origin mutating request.
+    /// Cross-origin request (foreign or `null` Origin).
     Forbidden,
+    /// The Host header names a host this server does not answer for (DNS rebinding).
+    MisdirectedHost {
+        /// The Host it named.
+        host: String,
+        /// The allowed hosts.
+        allowed: String,
+    },
+    /// Too many expensive requests at once; retry after this many seconds.
+    TooMany(u64),
     /// The loop did not answer (queue full or stopped).
     Unavailable(&'static str),
     /// A bug on our side; the message is logged, the client gets a generic one.
@@ -58,8 +67,29 @@ impl IntoResponse for ApiError {
             ),
             Self::Forbidden => (
                 StatusCode::FORBIDDEN,
-                FieldError::general("cross-origin requests are not allowed"),
+                FieldError::new(
+                    "Origin",
+                    "cross-origin requests are not allowed",
+                    "no Origin, or the server's own origin",
+                ),
             ),
+            Self::MisdirectedHost { host, allowed } => (
+                StatusCode::MISDIRECTED_REQUEST,
+                FieldError::new(
+                    "Host",
+                    format!("this server does not answer for host {host:?}"),
+                    allowed,
+                ),
+            ),
+            Self::TooMany(retry) => {
+                let body = FieldError::general(format!(
+                    "too many requests of this kind at once; retry in {retry} s"
+                ));
+                let mut res = (StatusCode::TOO_MANY_REQUESTS, Json(body)).into_response();
+                res.headers_mut()
+                    .insert(header::RETRY_AFTER, header::HeaderValue::from(retry));
+                return res;
+            }
             Self::Unavailable(why) => (StatusCode::SERVICE_UNAVAILABLE, FieldError::general(why)),
             Self::Internal(why) => {
                 tracing::error!("internal error answering a request: {why}");

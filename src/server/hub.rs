@@ -13,8 +13,9 @@ use tokio::sync::broadcast;
 
 use crate::closed_loop::TICKS_PER_SECOND;
 use crate::live::{Batch, Event, Fault, LiveSample, LoopHealth, MetricsReport};
+use crate::server::handoff::SettingsIn;
 use crate::server::protocol::{SampleColumns, StreamMsg};
-use crate::server::rt::Shared;
+use crate::server::rt::{Latched, Shared};
 
 /// Drain period of the rings (≈ 50 frames/s).
 pub const FRAME_PERIOD: Duration = Duration::from_millis(20);
@@ -102,31 +103,66 @@ impl Hub {
     }
 }
 
-/// Drains the rings until `stop` resolves, then drains once more.
-pub async fn run(
-    hub: Arc<Hub>,
-    shared: Arc<Shared>,
-    mut samples: rtrb::Consumer<LiveSample>,
-    mut events: rtrb::Consumer<Event>,
-    sink: Option<SyncSender<Batch>>,
-    mut stop: tokio::sync::watch::Receiver<bool>,
-) {
+/// What the hub task reads from.
+pub struct Inputs {
+    /// Loop atomics.
+    pub shared: Arc<Shared>,
+    /// Samples from the loop.
+    pub samples: rtrb::Consumer<LiveSample>,
+    /// Events from the loop.
+    pub events: rtrb::Consumer<Event>,
+    /// The loop's latched state.
+    pub latched: triple_buffer::Output<Latched>,
+    /// The current settings (for the fault a dead loop thread cannot report itself).
+    pub settings: Arc<SettingsIn>,
+    /// Batches to the telemetry sink.
+    pub sink: Option<SyncSender<Batch>>,
+}
+
+/// Drains the rings every frame until `stop` says so, then once more (the loop has been
+/// joined by then, so nothing it produced is lost).
+pub async fn run(hub: Arc<Hub>, mut inp: Inputs, mut stop: tokio::sync::watch::Receiver<bool>) {
     let mut interval = tokio::time::interval(FRAME_PERIOD);
     interval.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
+    let mut seen = Latched::default();
+    let mut dead_reported = false;
     loop {
         let stopping = tokio::select! {
             _ = interval.tick() => false,
             _ = stop.changed() => true,
         };
         let mut batch = Batch::default();
-        while let Ok(s) = samples.pop() {
+        while let Ok(s) = inp.samples.pop() {
             batch.samples.push(s);
         }
-        while let Ok(e) = events.pop() {
+        while let Ok(e) = inp.events.pop() {
             batch.events.push(e);
         }
-        publish(&hub, &shared, &batch);
-        if let Some(tx) = &sink
+        inp.latched.update();
+        let latched = *inp.latched.peek_output_buffer();
+        restore_dropped(&mut batch, &seen, &latched, &hub);
+        seen = latched;
+        if inp.shared.dead.load(Ordering::Relaxed) && !dead_reported {
+            dead_reported = true;
+            let t = hub.lock().latest.map_or(0.0, |s| s.t);
+            let fault = Fault {
+                t,
+                reason: "the loop thread stopped (a bug: see the server log)",
+                settings: inp.settings.get(),
+            };
+            batch.events.push(Event::Fault(fault));
+        }
+        for e in &batch.events {
+            if let Event::Fault(f) = e {
+                tracing::warn!(
+                    t = f.t,
+                    reason = f.reason,
+                    "run diverged; plant reset to rest"
+                );
+            }
+        }
+        publish(&hub, &inp.shared, &batch);
+        if let Some(tx) = &inp.sink
             && (!batch.samples.is_empty() || !batch.events.is_empty())
             && let Err(TrySendError::Full(_)) = tx.try_send(batch)
         {
@@ -135,6 +171,29 @@ pub async fn run(
         if stopping || *stop.borrow() {
             break;
         }
+    }
+}
+
+/// Events the loop latched but whose announcement a full ring dropped: made up from the
+/// latched state, so the snapshot and every client still learn of them.
+fn restore_dropped(batch: &mut Batch, seen: &Latched, now: &Latched, hub: &Hub) {
+    let has = |batch: &Batch, f: fn(&Event) -> bool| batch.events.iter().any(f);
+    let seq = hub.lock().latest.map_or(0, |s| s.seq + 1);
+    let t = batch.samples.last().map_or(0.0, |s| s.t);
+    if now.resets != seen.resets && !has(batch, |e| matches!(e, Event::Reset { .. })) {
+        batch.events.insert(0, Event::Reset { seq });
+    }
+    if now.paused != seen.paused && !has(batch, |e| matches!(e, Event::Paused { .. })) {
+        batch.events.push(Event::Paused {
+            paused: now.paused,
+            t,
+        });
+    }
+    if let Some(f) = now.fault
+        && now.fault != seen.fault
+        && !has(batch, |e| matches!(e, Event::Fault(_)))
+    {
+        batch.events.push(Event::Fault(f));
     }
 }
 

@@ -9,21 +9,30 @@
 //!
 //! | channel | from → to | kind | when full |
 //! |---|---|---|---|
-//! | settings (`watch<Settings>`) | HTTP handlers → loop thread | last value wins | n/a: slider spam collapses |
-//! | commands (`mpsc`, 64) | HTTP handlers → loop thread | bounded, `try_recv` in the loop | handler answers 503 |
+//! | settings (`handoff`: triple buffer) | HTTP handlers → loop thread | last value wins, wait-free for the loop | n/a: slider spam collapses |
+//! | commands (`mpsc`, 64, with a deadline) | HTTP handlers → loop thread | bounded, `try_recv` in the loop; past its deadline a command is dropped | handler answers 503 |
 //! | command replies (`oneshot`) | loop thread → handler | one value | n/a |
 //! | samples (`rtrb`, 8192 ≈ 16 s) | loop thread → hub task | lock-free SPSC ring | sample dropped and counted |
-//! | events (`rtrb`, 1024) | loop thread → hub task | lock-free SPSC ring | event dropped and counted |
-//! | frames (`broadcast`, 256 ≈ 4.6 s) | hub task → WebSocket clients | serialised once, fan-out | a lagging client skips ahead and is told how many samples it missed |
+//! | events (`rtrb`, 1024) | loop thread → hub task | lock-free SPSC ring | event dropped and counted (latched state restores the ones that matter) |
+//! | latched state (triple buffer) | loop thread → hub task | fault, paused, resets; newest wins | n/a |
+//! | frames (`broadcast`, 256 ≈ 4.6 s) | hub task → WebSocket clients | serialised once, fan-out | a lagging client skips ahead, is told how many samples it missed, and gets a fresh `hello` |
 //! | batches (`sync_channel`, 64) | hub task → Rerun thread | bounded, `try_send` | batch dropped and counted |
-//! | shutdown (`watch<bool>`) | main → hub, clients | flag | n/a |
+//! | close (`watch<bool>`) | `run` → WebSocket clients | flag | n/a |
+//! | hub stop (`watch<bool>`) | `Running::stop` → hub, after the loop is joined | flag | n/a |
 //!
 //! The loop thread touches only its own receivers/producers and the atomics in
 //! [`rt::Shared`]; the hub's mutex is shared by async tasks only, and is never held across I/O.
+//!
+//! Connections (`run`): HTTP/1.1 only, at most [`MAX_CONNECTIONS`] (beyond: a canned 503);
+//! request headers within [`HEADER_TIMEOUT`] (also the keep-alive idle limit); a socket that
+//! neither reads nor writes for [`IO_TIMEOUT`] is closed (a client that stops reading a body,
+//! a dead peer); graceful shutdown waits at most [`SHUTDOWN_GRACE`] for in-flight requests.
 
+pub mod access;
 pub mod api;
 pub mod assets;
 pub mod error;
+pub mod handoff;
 pub mod hub;
 pub mod protocol;
 pub mod rt;
@@ -34,20 +43,40 @@ use std::future::Future;
 use std::net::{IpAddr, SocketAddr};
 use std::sync::Arc;
 use std::sync::atomic::Ordering;
+use std::time::{Duration, Instant};
 
 use anyhow::Context;
+use hyper_util::rt::{TokioExecutor, TokioIo, TokioTimer};
+use hyper_util::service::TowerToHyperService;
+use tokio::io::AsyncWriteExt;
 use tokio::net::TcpListener;
-use tokio::sync::{mpsc, watch};
+use tokio::sync::{Semaphore, mpsc, watch};
 
 use crate::settings::Settings;
 use crate::telemetry::{self, RerunInfo};
 use api::AppState;
 
+/// Most simultaneous connections; more get a canned 503 and are closed.
+pub const MAX_CONNECTIONS: usize = 256;
+/// Most WebSocket clients; more get 503.
+pub const MAX_STREAM_CLIENTS: u64 = 64;
+/// Time a client has to send a request's headers; also how long an idle keep-alive
+/// connection stays open.
+pub const HEADER_TIMEOUT: Duration = Duration::from_secs(10);
+/// A socket that makes no read or write progress for this long is closed.
+pub const IO_TIMEOUT: Duration = Duration::from_secs(30);
+/// How long shutdown waits for in-flight requests.
+pub const SHUTDOWN_GRACE: Duration = Duration::from_secs(1);
+/// `/api/history` bodies built at once; more get 429.
+pub const HISTORY_CONCURRENCY: usize = 2;
+
 /// Server options beyond the listener.
 #[derive(Debug, Clone, Default)]
 pub struct ServerOptions {
-    /// Bearer token for mutating requests.
+    /// Bearer token required on every `/api` request, if set.
     pub token: Option<String>,
+    /// Host names to answer for besides IP literals and `localhost` (`--allow-host`).
+    pub allow_hosts: Vec<String>,
     /// Rerun configuration (default: off).
     pub rerun: telemetry::RerunOptions,
     /// Initial settings (default: the spec's).
@@ -59,7 +88,8 @@ pub struct ServerOptions {
 pub struct Running {
     /// The router with all middleware.
     pub app: axum::Router,
-    stop: watch::Sender<bool>,
+    close: watch::Sender<bool>,
+    hub_stop: watch::Sender<bool>,
     shared: Arc<rt::Shared>,
     loop_thread: std::thread::JoinHandle<()>,
     hub_task: tokio::task::JoinHandle<()>,
@@ -68,11 +98,14 @@ pub struct Running {
 
 /// Starts the loop thread, the hub and the Rerun sink (inside a tokio runtime).
 pub fn start(opts: ServerOptions) -> anyhow::Result<Running> {
-    let (settings_tx, settings_rx) = watch::channel(opts.settings);
+    let (settings_in, settings_out) = handoff::channel(opts.settings);
+    let settings_in = Arc::new(settings_in);
     let (cmd_tx, cmd_rx) = mpsc::channel(rt::COMMAND_QUEUE);
     let (sample_tx, sample_rx) = rtrb::RingBuffer::new(rt::SAMPLE_RING);
     let (event_tx, event_rx) = rtrb::RingBuffer::new(rt::EVENT_RING);
-    let (stop_tx, stop_rx) = watch::channel(false);
+    let (latched_in, latched_out) = triple_buffer::triple_buffer(&rt::Latched::default());
+    let (close_tx, close_rx) = watch::channel(false);
+    let (hub_stop_tx, hub_stop_rx) = watch::channel(false);
     let shared = Arc::new(rt::Shared::default());
     let hub = hub::Hub::new();
 
@@ -85,8 +118,9 @@ pub fn start(opts: ServerOptions) -> anyhow::Result<Running> {
         |s| s.info.clone(),
     );
     let loop_thread = rt::spawn(rt::Parts {
-        settings: settings_rx,
+        settings: settings_out,
         commands: cmd_rx,
+        latched: latched_in,
         samples: sample_tx,
         events: event_tx,
         shared: shared.clone(),
@@ -94,24 +128,30 @@ pub fn start(opts: ServerOptions) -> anyhow::Result<Running> {
     .context("starting the loop thread")?;
     let hub_task = tokio::spawn(hub::run(
         hub.clone(),
-        shared.clone(),
-        sample_rx,
-        event_rx,
-        sink.as_ref().map(|s| s.batches.clone()),
-        stop_rx.clone(),
+        hub::Inputs {
+            shared: shared.clone(),
+            samples: sample_rx,
+            events: event_rx,
+            latched: latched_out,
+            settings: settings_in.clone(),
+            sink: sink.as_ref().map(|s| s.batches.clone()),
+        },
+        hub_stop_rx,
     ));
     let state = AppState {
-        settings: settings_tx,
+        settings: settings_in,
         commands: cmd_tx,
         hub,
         shared: shared.clone(),
-        token: opts.token.map(Into::into),
-        shutdown: stop_rx,
+        access: Arc::new(access::Access::new(&opts.allow_hosts, opts.token)),
+        history_permits: Arc::new(Semaphore::new(HISTORY_CONCURRENCY)),
+        shutdown: close_rx,
         rerun: Arc::new(rerun_info),
     };
     Ok(Running {
         app: api::app(state),
-        stop: stop_tx,
+        close: close_tx,
+        hub_stop: hub_stop_tx,
         shared,
         loop_thread,
         hub_task,
@@ -120,23 +160,27 @@ pub fn start(opts: ServerOptions) -> anyhow::Result<Running> {
 }
 
 impl Running {
-    /// Orderly stop: close the streams, stop and join the loop, drain the hub, flush Rerun.
+    /// Orderly stop: close the streams, stop and join the loop, then let the hub drain what
+    /// the loop produced, then flush Rerun (its own time budget inside). An error means the
+    /// Rerun stream or file could not be completed.
     pub async fn stop(self) -> anyhow::Result<()> {
-        let _ = self.stop.send(true);
+        let _ = self.close.send(true);
         self.shared.stop.store(true, Ordering::Relaxed);
         let _ = tokio::task::spawn_blocking(move || self.loop_thread.join()).await;
+        let _ = self.hub_stop.send(true);
         let _ = self.hub_task.await;
         if let Some(s) = self.sink {
             tokio::task::spawn_blocking(move || s.finish())
                 .await
-                .context("joining the Rerun sink")?;
+                .context("joining the Rerun sink")??;
         }
         Ok(())
     }
 }
 
 /// Runs the server on `listener` until `shutdown` resolves: stop accepting, close the streams,
-/// stop and join the loop thread, flush the Rerun sink, return.
+/// give in-flight requests [`SHUTDOWN_GRACE`], stop and join the loop thread, drain the hub,
+/// flush the Rerun sink, return.
 pub async fn run(
     listener: TcpListener,
     opts: ServerOptions,
@@ -158,23 +202,74 @@ pub async fn run(
         "Dashboard: http://{}/{query}",
         SocketAddr::new(shown, addr.port())
     );
-    let stop = running.stop.clone();
-    let listener = axum::serve::ListenerExt::tap_io(listener, tune_socket);
-    let served = axum::serve(
-        listener,
-        running
-            .app
-            .clone()
-            .into_make_service_with_connect_info::<SocketAddr>(),
-    )
-    .with_graceful_shutdown(async move {
-        shutdown.await;
-        // Close the WebSocket streams too, or graceful shutdown would wait for them.
-        let _ = stop.send(true);
+    let graceful = hyper_util::server::graceful::GracefulShutdown::new();
+    let permits = Arc::new(Semaphore::new(MAX_CONNECTIONS));
+    let mut http = hyper_util::server::conn::auto::Builder::new(TokioExecutor::new()).http1_only();
+    http.http1()
+        .timer(TokioTimer::new())
+        .header_read_timeout(HEADER_TIMEOUT)
+        .max_buf_size(64 * 1024);
+    tokio::pin!(shutdown);
+    loop {
+        let (tcp, _peer) = tokio::select! {
+            r = listener.accept() => match r {
+                Ok(c) => c,
+                Err(e) => {
+                    // Out of file descriptors and the like: back off instead of spinning.
+                    tracing::warn!("accept failed: {e}");
+                    tokio::time::sleep(Duration::from_millis(50)).await;
+                    continue;
+                }
+            },
+            _ = &mut shutdown => break,
+        };
+        tune_socket(&tcp);
+        let Ok(permit) = permits.clone().try_acquire_owned() else {
+            tokio::spawn(refuse(tcp));
+            continue;
+        };
+        let mut io = tokio_io_timeout::TimeoutStream::new(tcp);
+        io.set_read_timeout(Some(IO_TIMEOUT));
+        io.set_write_timeout(Some(IO_TIMEOUT));
+        let service = TowerToHyperService::new(running.app.clone());
+        let conn = http
+            .serve_connection_with_upgrades(TokioIo::new(Box::pin(io)), service)
+            .into_owned();
+        let conn = graceful.watch(conn);
+        tokio::spawn(async move {
+            let _ = conn.await;
+            drop(permit);
+        });
+    }
+    drop(listener);
+    // Close the WebSocket streams, or they would hold the graceful shutdown.
+    let _ = running.close.send(true);
+    let started = Instant::now();
+    if tokio::time::timeout(SHUTDOWN_GRACE, graceful.shutdown())
+        .await
+        .is_err()
+    {
+        tracing::info!(
+            "in-flight requests still open after {:?}; closing them",
+            started.elapsed()
+        );
+    }
+    running.stop().await
+}
+
+/// The answer to a connection over [`MAX_CONNECTIONS`].
+async fn refuse(mut tcp: tokio::net::TcpStream) {
+    let body = r#"{"error":"too many connections; try again later","field":null,"allowed":null}"#;
+    let head = format!(
+        "HTTP/1.1 503 Service Unavailable\r\nContent-Type: application/json\r\nContent-Length: {}\r\nRetry-After: 1\r\nConnection: close\r\n\r\n",
+        body.len()
+    );
+    let _ = tokio::time::timeout(Duration::from_secs(2), async {
+        tcp.write_all(head.as_bytes()).await?;
+        tcp.write_all(body.as_bytes()).await?;
+        tcp.shutdown().await
     })
     .await;
-    running.stop().await?;
-    served.context("serving HTTP")
 }
 
 /// Kernel send buffer per connection [bytes]: ~1.5 s of stream. A client that stops reading
@@ -184,7 +279,7 @@ pub const SEND_BUFFER: usize = 256 * 1024;
 
 /// Per-connection socket options: no Nagle delay (frames are already batched at 50 Hz), and a
 /// bounded send buffer.
-pub fn tune_socket(tcp: &mut tokio::net::TcpStream) {
+pub fn tune_socket(tcp: &tokio::net::TcpStream) {
     let _ = tcp.set_nodelay(true);
-    let _ = socket2::SockRef::from(&*tcp).set_send_buffer_size(SEND_BUFFER);
+    let _ = socket2::SockRef::from(tcp).set_send_buffer_size(SEND_BUFFER);
 }

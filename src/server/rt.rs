@@ -1,10 +1,12 @@
 //! The 500 Hz loop thread: runs the live closed loop and its damping-off twin in lockstep on
 //! absolute deadlines, applies settings and commands, and publishes samples and events.
 //!
-//! It never blocks on I/O or on a lock an I/O task holds: settings come through a `watch`
-//! (copied out at once), commands through a bounded queue drained with `try_recv`, and
-//! everything it publishes goes into lock-free single-producer rings; a full ring drops (and
-//! counts) instead of waiting.
+//! It never blocks on I/O or on a lock an I/O task holds: settings come through a triple
+//! buffer (wait-free), commands through a bounded queue drained with `try_recv`, and
+//! everything it publishes goes into lock-free single-producer rings (a full ring drops and
+//! counts instead of waiting) or, for the latched state (fault, paused, resets), a triple
+//! buffer the hub reads every frame, so no dropped event can leave a client out of sync. After
+//! start it neither allocates nor logs (a test with a counting allocator checks).
 
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
@@ -12,12 +14,13 @@ use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
 use hdrhistogram::Histogram;
-use tokio::sync::{mpsc, oneshot, watch};
+use tokio::sync::{mpsc, oneshot};
 
 use crate::closed_loop::{ClosedLoop, DT, PERIOD, Sample, TICKS_PER_SECOND};
 use crate::control::{Gains, TrajectoryKind};
 use crate::live::{Event, Fault, Improvement, Jitter, LiveSample, LoopHealth, MetricsReport};
 use crate::metrics::{MetricsTracker, SETTLED_HOLD_S, improvement_pct};
+use crate::server::handoff::SettingsOut;
 use crate::settings::Settings;
 
 /// Sample ring capacity: ≈ 16 s of samples (a power of two).
@@ -34,6 +37,28 @@ const HEALTH_EVERY: u64 = TICKS_PER_SECOND;
 const MAX_CATCH_UP: Duration = Duration::from_millis(200);
 /// The hold position after a reset: the start of the paper's cubic.
 const HOME: [f64; 2] = [0.0, 0.0];
+
+/// A command with the time after which the loop must not apply it any more: its sender has
+/// given up waiting by then and answered 503, so applying it later would be a lie.
+#[derive(Debug)]
+pub struct Envelope {
+    /// Apply only before this instant.
+    pub deadline: Instant,
+    /// What to do.
+    pub command: Command,
+}
+
+/// The state the loop latches (not only announces): what a client that missed events, or a
+/// hub whose event ring overflowed, still needs to know.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Latched {
+    /// The fault of the current run, until a reset.
+    pub fault: Option<Fault>,
+    /// Paused.
+    pub paused: bool,
+    /// Resets since start (a change means the run was reset).
+    pub resets: u64,
+}
 
 /// A one-shot command to the loop; replies travel back on the oneshot.
 #[derive(Debug)]
@@ -61,14 +86,18 @@ pub struct Shared {
     pub dropped: AtomicU64,
     /// Set to stop the loop.
     pub stop: AtomicBool,
+    /// Set by the loop thread when it ends for any reason but `stop` (a panic).
+    pub dead: AtomicBool,
 }
 
 /// Everything the loop thread owns.
 pub struct Parts {
     /// Settings in.
-    pub settings: watch::Receiver<Settings>,
+    pub settings: SettingsOut,
     /// Commands in.
-    pub commands: mpsc::Receiver<Command>,
+    pub commands: mpsc::Receiver<Envelope>,
+    /// Latched state out.
+    pub latched: triple_buffer::Input<Latched>,
     /// Samples out.
     pub samples: rtrb::Producer<LiveSample>,
     /// Events out.
@@ -83,7 +112,14 @@ pub fn spawn(parts: Parts) -> std::io::Result<JoinHandle<()>> {
         .name("rt-loop".into())
         .spawn(move || {
             realtime_hints();
-            Loop::new(parts).run();
+            let shared = parts.shared.clone();
+            let lp = Loop::new(parts);
+            // A panic must not go unnoticed: the hub reports it as a fault and /api/health
+            // answers 503. AssertUnwindSafe: nothing is used after the unwind but the atomics.
+            let r = std::panic::catch_unwind(std::panic::AssertUnwindSafe(move || lp.run()));
+            if r.is_err() || !shared.stop.load(Ordering::Relaxed) {
+                shared.dead.store(true, Ordering::Relaxed);
+            }
         })
 }
 
@@ -98,7 +134,25 @@ fn realtime_hints() {
         if libc::sched_setscheduler(0, libc::SCHED_FIFO, &param) != 0 {
             tracing::info!("loop thread runs without SCHED_FIFO (not permitted here)");
         }
+        // Lock the pages mapped now (not future ones: that would make every later allocation
+        // of the process count against RLIMIT_MEMLOCK) and touch this thread's stack, so the
+        // loop does not page-fault on them later.
+        if libc::mlockall(libc::MCL_CURRENT) != 0 {
+            tracing::info!("loop thread runs without mlockall (not permitted here)");
+        }
     }
+    prefault_stack();
+}
+
+/// Touches 256 KiB of stack so its pages are mapped before the loop starts.
+#[inline(never)]
+fn prefault_stack() {
+    let mut buf = [0u8; 256 * 1024];
+    for i in (0..buf.len()).step_by(4096) {
+        // SAFETY: a volatile write inside a local array, to keep the touch from being optimised out.
+        unsafe { std::ptr::write_volatile(&mut buf[i], 1) };
+    }
+    std::hint::black_box(&buf);
 }
 
 /// Sleeps until shortly before `deadline`, then spins to it.
@@ -130,6 +184,7 @@ struct Run {
 }
 
 impl Run {
+    /// A run at rest; allocates its metric trackers (once, at start).
     fn at_rest(settings: &Settings) -> Self {
         let live = ClosedLoop::holding(settings.loop_config(), HOME);
         Self {
@@ -143,6 +198,23 @@ impl Run {
             motion_ended: true,
         }
     }
+
+    /// Back to rest in place: the trackers keep their buffers (no allocation).
+    fn reset(&mut self, settings: &Settings) {
+        self.rest(settings);
+        self.live_metrics.reset(0.0, None);
+        self.twin_metrics.reset(0.0, None);
+        self.motion = None;
+        self.motion_start_t = 0.0;
+        self.motion_duration = 0.0;
+        self.motion_ended = true;
+    }
+
+    /// The plant back to rest, the trackers untouched (a fault keeps the diverged metrics).
+    fn rest(&mut self, settings: &Settings) {
+        self.live = ClosedLoop::holding(settings.loop_config(), HOME);
+        self.twin = self.live;
+    }
 }
 
 struct Loop {
@@ -154,6 +226,7 @@ struct Loop {
     paused: bool,
     step_budget: u64,
     fault: Option<Fault>,
+    resets: u64,
     jitter: Histogram<u64>,
     overruns: u64,
     ticks: u64,
@@ -172,7 +245,8 @@ fn twin_gains(g: &Gains) -> Gains {
 
 impl Loop {
     fn new(mut p: Parts) -> Self {
-        let settings = *p.settings.borrow_and_update();
+        p.settings.update();
+        let settings = *p.settings.peek_output_buffer();
         Self {
             run: Run::at_rest(&settings),
             gains: settings.gains(),
@@ -182,6 +256,7 @@ impl Loop {
             paused: false,
             step_budget: 0,
             fault: None,
+            resets: 0,
             // 1 ns … 60 s, 3 significant digits: fixed size, no allocation when recording.
             jitter: Histogram::new_with_bounds(1, 60_000_000_000, 3)
                 .expect("valid histogram bounds"),
@@ -241,8 +316,12 @@ impl Loop {
     }
 
     fn commands(&mut self) {
-        while let Ok(cmd) = self.p.commands.try_recv() {
-            match cmd {
+        while let Ok(Envelope { deadline, command }) = self.p.commands.try_recv() {
+            // Its sender has answered 503 by now (or will before it could see a reply).
+            if Instant::now() >= deadline {
+                continue;
+            }
+            match command {
                 Command::Motion(kind, reply) => {
                     if self.fault.is_some() {
                         let _ = reply.send(Err("the run diverged; POST /api/reset first"));
@@ -256,8 +335,8 @@ impl Loop {
                     r.twin.start_motion(kind);
                     let t = r.live.time();
                     let circle_from = (kind == TrajectoryKind::Circle).then_some(m.main_offset());
-                    r.live_metrics = MetricsTracker::new(m.duration(), circle_from, DT);
-                    r.twin_metrics = MetricsTracker::new(m.duration(), circle_from, DT);
+                    r.live_metrics.reset(m.duration(), circle_from);
+                    r.twin_metrics.reset(m.duration(), circle_from);
                     r.motion = Some(kind);
                     r.motion_start_t = t;
                     r.motion_duration = m.duration();
@@ -279,6 +358,7 @@ impl Loop {
                 }
                 Command::Pause(reply) => {
                     self.paused = true;
+                    self.latch();
                     self.step_budget = 0;
                     let _ = reply.send(());
                     let t = self.run.live.time();
@@ -286,6 +366,7 @@ impl Loop {
                 }
                 Command::Resume(reply) => {
                     self.paused = false;
+                    self.latch();
                     let _ = reply.send(());
                     let t = self.run.live.time();
                     self.emit(Event::Paused { paused: false, t });
@@ -314,16 +395,26 @@ impl Loop {
     }
 
     fn reset(&mut self) {
-        self.run = Run::at_rest(&self.settings);
+        self.run.reset(&self.settings);
         self.fault = None;
+        self.resets += 1;
+        self.latch();
+    }
+
+    /// Publishes the latched state (wait-free; the hub reads the newest).
+    fn latch(&mut self) {
+        self.p.latched.write(Latched {
+            fault: self.fault,
+            paused: self.paused,
+            resets: self.resets,
+        });
     }
 
     fn settings_changes(&mut self) {
-        if !self.p.settings.has_changed().unwrap_or(false) {
+        if !self.p.settings.update() {
             return;
         }
-        // Copy out at once: a held borrow would block the sender.
-        let new = *self.p.settings.borrow_and_update();
+        let new = *self.p.settings.peek_output_buffer();
         let old = self.settings;
         self.settings = new;
         let seq = self.seq();
@@ -343,6 +434,7 @@ impl Loop {
             let reset = new.needs_reset(&old);
             if reset {
                 self.reset();
+                self.emit(Event::Reset { seq });
             } else {
                 self.run.live.set_live_config(cfg);
                 self.run.twin.set_live_config(cfg);
@@ -370,18 +462,12 @@ impl Loop {
             };
             self.publish_metrics();
             self.emit(Event::Fault(fault));
-            tracing::warn!(
-                t = live.t,
-                reason = why.describe(),
-                "run diverged; plant reset to rest"
-            );
             // The plant goes back to rest; the diverged run's metrics stay (frozen) until a
-            // reset, so every client can still see what happened.
-            let rest = Run::at_rest(&self.settings);
-            self.run.live = rest.live;
-            self.run.twin = rest.twin;
+            // reset, so every client can still see what happened. (The hub logs the fault.)
+            self.run.rest(&self.settings);
             self.run.motion_ended = true;
             self.fault = Some(fault);
+            self.latch();
             return;
         }
         if self.fault.is_some() {

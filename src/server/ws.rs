@@ -3,30 +3,46 @@
 //! for, and it is closed at shutdown.
 
 use std::sync::atomic::Ordering;
+use std::time::Duration;
 
 use axum::extract::State;
 use axum::extract::ws::{Message, WebSocket, WebSocketUpgrade};
-use axum::response::Response;
+use axum::response::{IntoResponse, Response};
 use tokio::sync::broadcast::error::RecvError;
+use tokio::time::Instant;
+
+use crate::server::MAX_STREAM_CLIENTS;
+use crate::server::error::ApiError;
 
 use crate::server::api::AppState;
 use crate::server::hub::Frame;
 use crate::server::protocol::{Hello, Limits, StreamMsg, samples_frame};
 use crate::settings::Group;
 
-/// Largest message a client may send [bytes] (clients send nothing but pings and close).
+/// Largest message or frame a client may send [bytes] (clients send nothing but pongs and close).
 const MAX_CLIENT_MESSAGE: usize = 64 * 1024;
+/// A ping this often; the browser answers it without the page's help.
+const PING_EVERY: Duration = Duration::from_secs(10);
+/// A client silent (no pong, nothing) for this long is gone.
+const IDLE_LIMIT: Duration = Duration::from_secs(30);
+/// A frame the client does not take within this long: it has stopped reading and is closed.
+/// (A client that reads slowly is not: it lags, skips ahead and is told.)
+const SEND_TIMEOUT: Duration = crate::server::IO_TIMEOUT;
 
 /// WebSocket stream of samples (~50 frames/s), events, metrics and loop health.
-#[utoipa::path(get, path = "/api/stream", responses((status = 101, description = "WebSocket upgrade")))]
+#[utoipa::path(get, path = "/api/stream", responses((status = 101, description = "WebSocket upgrade"), (status = 503, description = "too many stream clients")))]
 pub async fn stream(State(app): State<AppState>, ws: WebSocketUpgrade) -> Response {
+    if app.hub.clients.load(Ordering::Relaxed) >= MAX_STREAM_CLIENTS {
+        return ApiError::Unavailable("too many stream clients; try again later").into_response();
+    }
     ws.max_message_size(MAX_CLIENT_MESSAGE)
+        .max_frame_size(MAX_CLIENT_MESSAGE)
         .on_upgrade(move |socket| client(app, socket))
 }
 
 fn hello(app: &AppState) -> String {
     let s = app.hub.lock();
-    let settings = *app.settings.borrow();
+    let settings = app.settings.get();
     StreamMsg::Hello(Hello {
         gains: settings.view(Group::Gains),
         config: settings.view(Group::Config),
@@ -41,13 +57,22 @@ fn hello(app: &AppState) -> String {
     .to_text()
 }
 
+async fn send(socket: &mut WebSocket, text: String) -> bool {
+    matches!(
+        tokio::time::timeout(SEND_TIMEOUT, socket.send(Message::Text(text.into()))).await,
+        Ok(Ok(()))
+    )
+}
+
 async fn client(app: AppState, mut socket: WebSocket) {
     let mut rx = app.hub.frames.subscribe();
     app.hub.clients.fetch_add(1, Ordering::Relaxed);
-    let hello = hello(&app);
     let mut shutdown = app.shutdown.clone();
     let mut expected: Option<u64> = None;
-    if socket.send(Message::Text(hello.into())).await.is_ok() {
+    let mut ping = tokio::time::interval(PING_EVERY);
+    ping.reset();
+    let mut last_heard = Instant::now();
+    if send(&mut socket, hello(&app)).await {
         loop {
             tokio::select! {
                 frame = rx.recv() => {
@@ -58,18 +83,28 @@ async fn client(app: AppState, mut socket: WebSocket) {
                             samples_frame(missed, &columns)
                         }
                         Ok(Frame::Text(t)) => t.to_string(),
-                        // Fell behind: skip ahead; the next samples frame reports the gap.
-                        Err(RecvError::Lagged(_)) => continue,
+                        // Fell behind: skip ahead (the next samples frame reports the gap) and
+                        // resynchronise with a fresh hello: the events it missed may matter.
+                        Err(RecvError::Lagged(_)) => hello(&app),
                         Err(RecvError::Closed) => break,
                     };
-                    if socket.send(Message::Text(text.into())).await.is_err() {
+                    if !send(&mut socket, text).await {
                         break;
                     }
                 }
                 msg = socket.recv() => match msg {
                     Some(Ok(Message::Close(_))) | None | Some(Err(_)) => break,
-                    Some(Ok(_)) => {}
+                    Some(Ok(_)) => last_heard = Instant::now(),
                 },
+                _ = ping.tick() => {
+                    if last_heard.elapsed() > IDLE_LIMIT {
+                        break;
+                    }
+                    let ping = socket.send(Message::Ping(Vec::new().into()));
+                    if !matches!(tokio::time::timeout(SEND_TIMEOUT, ping).await, Ok(Ok(()))) {
+                        break;
+                    }
+                }
                 _ = shutdown.changed() => {
                     let _ = socket.send(Message::Close(None)).await;
                     break;

@@ -29,6 +29,9 @@ const TWIN: [u8; 3] = [150, 150, 150];
 const J1: [u8; 3] = [31, 119, 180];
 const J2: [u8; 3] = [44, 160, 44];
 
+/// How long closing a stream may take to flush.
+pub const FLUSH_BUDGET: Duration = Duration::from_secs(1);
+
 /// Samples per `send_columns` chunk at the full rate (200 ms): fewer, larger chunks keep a
 /// viewer fed.
 const COLUMN_SECONDS: f64 = 0.2;
@@ -391,11 +394,10 @@ impl Logger {
         Ok(())
     }
 
-    /// Sends what is buffered, reports the logging cost, flushes the stream.
-    pub fn close(mut self, what: &str) {
-        if let Err(e) = self.flush_columns() {
-            tracing::warn!("Rerun logging failed: {e}");
-        }
+    /// Sends what is buffered, reports the logging cost, flushes the stream within
+    /// [`FLUSH_BUDGET`]. An error means data could not be written.
+    pub fn close(mut self, what: &str) -> anyhow::Result<()> {
+        let logged = self.flush_columns();
         let per_batch = if self.batches > 0 {
             self.log_time.as_secs_f64() * 1e6 / self.batches as f64
         } else {
@@ -407,8 +409,9 @@ impl Logger {
             self.batches,
             per_batch
         );
-        if let Err(e) = self.rec.flush_with_timeout(Duration::from_secs(1)) {
-            tracing::warn!("Rerun flush: {e}");
-        }
+        logged.map_err(|e| anyhow::anyhow!("Rerun {what}: logging failed: {e}"))?;
+        self.rec
+            .flush_with_timeout(FLUSH_BUDGET)
+            .map_err(|e| anyhow::anyhow!("Rerun {what}: flush failed: {e}"))
     }
 }

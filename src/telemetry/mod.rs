@@ -39,7 +39,9 @@ mod disabled {
 
     impl Sink {
         /// Nothing to stop.
-        pub fn finish(self) {}
+        pub fn finish(self) -> anyhow::Result<()> {
+            Ok(())
+        }
     }
 
     /// `None` when off, else an error.

@@ -68,7 +68,6 @@ impl RrdWriter {
     /// Logs the rest and closes the file (the footer is written when the stream drops).
     pub fn finish(mut self) -> anyhow::Result<()> {
         self.flush();
-        self.logger.close("recording");
-        Ok(())
+        self.logger.close("recording")
     }
 }

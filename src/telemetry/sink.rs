@@ -22,14 +22,17 @@ pub struct Sink {
     pub batches: SyncSender<Batch>,
     /// What `GET /api/rerun` shows.
     pub info: RerunInfo,
-    thread: JoinHandle<()>,
+    thread: JoinHandle<anyhow::Result<()>>,
 }
 
 impl Sink {
-    /// Stops the thread after it has logged what it has, and flushes/closes the stream.
-    pub fn finish(self) {
+    /// Stops the thread after it has logged what it has, and flushes/closes the stream (within
+    /// the logger's flush budget). An error means the stream or file is incomplete.
+    pub fn finish(self) -> anyhow::Result<()> {
         drop(self.batches);
-        let _ = self.thread.join();
+        self.thread
+            .join()
+            .map_err(|_| anyhow::anyhow!("the Rerun sink thread panicked"))?
     }
 }
 
@@ -140,7 +143,7 @@ fn sink_thread(
     rx: Receiver<Batch>,
     opts: LoggerOptions,
     blocking_sink: bool,
-) {
+) -> anyhow::Result<()> {
     let mut logger = Logger::new(rec, opts);
     let g = logger.gains;
     if let Err(e) = logger.log_gains(0.0, &g) {
@@ -154,9 +157,10 @@ fn sink_thread(
         logger.log(&batch, seq_now);
     }
     let rec = logger.rec.clone();
-    logger.close("stream");
+    let closed = logger.close("stream");
     if blocking_sink {
         // A gRPC client with nobody listening blocks forever in its Drop; never wait for it.
         std::mem::forget(rec);
     }
+    closed
 }

@@ -171,3 +171,22 @@ pub fn http_body(port: u16, method: &str, path: &str, auth: Option<&str>, body: 
         .and_then(|c| c.parse().ok())
         .unwrap_or(0)
 }
+
+/// Sends `request` (a complete HTTP/1.1 request, `\r\n` line ends) on a fresh connection and
+/// returns everything the server answered before closing (or 5 s of silence).
+pub fn raw(port: u16, request: &str) -> String {
+    let mut s = TcpStream::connect(("127.0.0.1", port)).unwrap();
+    s.set_read_timeout(Some(Duration::from_secs(5))).unwrap();
+    s.write_all(request.as_bytes()).unwrap();
+    let mut resp = Vec::new();
+    let _ = s.read_to_end(&mut resp);
+    String::from_utf8_lossy(&resp).to_string()
+}
+
+/// The status code of a raw answer.
+pub fn status_of(resp: &str) -> u16 {
+    resp.split_whitespace()
+        .nth(1)
+        .and_then(|c| c.parse().ok())
+        .unwrap_or(0)
+}

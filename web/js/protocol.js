@@ -88,7 +88,8 @@ const token = new URLSearchParams(location.search).get("token");
 export async function request(method, path, body) {
   const headers = {};
   if (body !== undefined) headers["Content-Type"] = "application/json";
-  if (token && method !== "GET") headers.Authorization = `Bearer ${token}`;
+  // With a token set, every /api request needs it, reads included.
+  if (token) headers.Authorization = `Bearer ${token}`;
   let resp;
   try {
     resp = await fetch(path, {
@@ -126,7 +127,10 @@ export const api = {
 };
 
 /** CSV of the last `seconds` of history (a plain GET, so a link works). */
-export function historyUrl(seconds) { return `/api/history?seconds=${seconds}`; }
+export function historyUrl(seconds) {
+  // A link cannot carry a header: the token goes in the query.
+  return `/api/history?seconds=${seconds}${token ? `&token=${encodeURIComponent(token)}` : ""}`;
+}
 
 /**
  * Open `/api/stream` and keep it open: on close, retry with exponential backoff

@@ -1,0 +1,76 @@
+//! The settings hand-off from the HTTP handlers to the loop thread: a triple buffer, which the
+//! loop reads wait-free (it can never wait for a handler, whatever the handler does), and the
+//! handlers' writer behind a mutex that only handlers take. Validation runs on a copy before
+//! the mutex is taken; under it a handler only compares and stores (last value wins).
+
+use std::sync::Mutex;
+
+use crate::settings::{Settings, SettingsError, SettingsPatch};
+
+/// The handlers' side.
+pub struct SettingsIn {
+    inner: Mutex<(triple_buffer::Input<Settings>, Settings)>,
+}
+
+/// The loop's side: [`triple_buffer::Output::update`] tells whether new settings arrived.
+pub type SettingsOut = triple_buffer::Output<Settings>;
+
+/// A hand-off starting at `initial`.
+pub fn channel(initial: Settings) -> (SettingsIn, SettingsOut) {
+    let (input, output) = triple_buffer::triple_buffer(&initial);
+    (
+        SettingsIn {
+            inner: Mutex::new((input, initial)),
+        },
+        output,
+    )
+}
+
+impl SettingsIn {
+    /// The settings the loop has been handed last.
+    pub fn get(&self) -> Settings {
+        self.inner.lock().unwrap_or_else(|e| e.into_inner()).1
+    }
+
+    /// Applies `patch` (validated on a copy) and publishes the result; returns (before, after).
+    /// If another handler changed the settings in between, the patch is applied again to
+    /// theirs, so no change is lost.
+    pub fn change(&self, patch: &SettingsPatch) -> Result<(Settings, Settings), SettingsError> {
+        loop {
+            let base = self.get();
+            let next = base.patched(patch)?;
+            let mut g = self.inner.lock().unwrap_or_else(|e| e.into_inner());
+            if g.1 != base {
+                continue;
+            }
+            if next != base {
+                g.0.write(next);
+                g.1 = next;
+            }
+            return Ok((base, next));
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use serde_json::json;
+
+    #[test]
+    fn the_loop_sees_the_last_value_once() {
+        let (tx, mut rx) = channel(Settings::default());
+        assert!(!rx.update());
+        for kbd in [10, 20, 30] {
+            let p = SettingsPatch::from_json(&json!({ "kbd": kbd }), None).unwrap();
+            tx.change(&p).unwrap();
+        }
+        assert!(rx.update());
+        assert_eq!(rx.peek_output_buffer().kbd, 30.0);
+        assert!(!rx.update());
+        let bad = SettingsPatch::from_json(&json!({"kbd": -1}), None).unwrap();
+        assert!(tx.change(&bad).is_err());
+        assert!(!rx.update(), "a rejected patch publishes nothing");
+        assert_eq!(tx.get().kbd, 30.0);
+    }
+}

@@ -33,7 +33,7 @@ use crate::server::protocol::{
     State as StateBody,
 };
 use crate::server::rt::{Command, Shared};
-use crate::server::schema;
+use crate::server::schema::{self, Statuses};
 use crate::server::ws;
 use crate::settings::{Group, Settings, SettingsPatch};
 use crate::telemetry::RerunInfo;
@@ -227,10 +227,12 @@ fn same_origin(h: &HeaderMap) -> bool {
         LoopHealth,
         Fault,
         RerunInfo,
-        protocol::MotionBody,
-        protocol::StepBody,
-        protocol::KickBody
-    ))
+        schema::MotionBodySchema,
+        schema::StepBodySchema,
+        schema::KickBodySchema,
+        schema::NoBodySchema
+    )),
+    modifiers(&Statuses)
 )]
 struct ApiDoc;
 
@@ -261,6 +263,18 @@ struct GainsAccepted {
     #[serde(flatten)]
     gains: Value,
     seq: u64,
+}
+
+/// A PATCH must name at least one field of `group` (its schema says `minProperties: 1`).
+fn not_empty(patch: &SettingsPatch, group: Group) -> Result<(), ApiError> {
+    if patch.is_empty() {
+        return Err(ApiError::Unprocessable(FieldError {
+            error: "the body must name at least one field".into(),
+            field: None,
+            allowed: Some(crate::settings::names(Some(group))),
+        }));
+    }
+    Ok(())
 }
 
 /// Applies `patch` to the loop's settings; returns (before, after). Validation runs on a copy,
@@ -294,6 +308,8 @@ fn change_gains(
     let patch = SettingsPatch::from_json(body, Some(Group::Gains))?;
     if whole {
         patch.require_all(Group::Gains)?;
+    } else {
+        not_empty(&patch, Group::Gains)?;
     }
     let seq = app.shared.seq.load(Ordering::Relaxed);
     let (_, next) = change(app, &patch)?;
@@ -311,7 +327,7 @@ async fn get_gains(State(app): State<AppState>) -> Json<Value> {
 }
 
 /// Replace all gains. `seq` in the answer is the sample number when the change was handed to the loop.
-#[utoipa::path(put, path = "/api/gains", request_body = schema::GainsSchema, responses((status = 200, body = schema::GainsAcceptedSchema), (status = 422, body = FieldError), (status = 400, body = FieldError)))]
+#[utoipa::path(put, path = "/api/gains", request_body = schema::GainsSchema, responses((status = 200, body = schema::GainsAcceptedSchema), (status = 400, description = "Malformed JSON or an unreadable body.", body = FieldError), (status = 422, description = "A field is missing, unknown, of the wrong type or out of range; nothing changed.", body = FieldError)))]
 async fn put_gains(
     State(app): State<AppState>,
     body: Result<Bytes, BytesRejection>,
@@ -321,7 +337,7 @@ async fn put_gains(
 }
 
 /// Change some gains.
-#[utoipa::path(patch, path = "/api/gains", request_body = schema::GainsPatchSchema, responses((status = 200, body = schema::GainsAcceptedSchema), (status = 422, body = FieldError), (status = 400, body = FieldError)))]
+#[utoipa::path(patch, path = "/api/gains", request_body = schema::GainsPatchSchema, responses((status = 200, body = schema::GainsAcceptedSchema), (status = 400, description = "Malformed JSON or an unreadable body.", body = FieldError), (status = 422, description = "No field given, or a field is unknown, of the wrong type or out of range; nothing changed.", body = FieldError)))]
 async fn patch_gains(
     State(app): State<AppState>,
     body: Result<Bytes, BytesRejection>,
@@ -338,13 +354,14 @@ async fn get_config(State(app): State<AppState>) -> Json<Value> {
 }
 
 /// Change some configuration fields; `reset` says whether the run was reset for it.
-#[utoipa::path(patch, path = "/api/config", request_body = schema::ConfigPatchSchema, responses((status = 200, description = "{config, reset}"), (status = 422, body = FieldError)))]
+#[utoipa::path(patch, path = "/api/config", request_body = schema::ConfigPatchSchema, responses((status = 200, description = "{config, reset}"), (status = 400, description = "Malformed JSON or an unreadable body.", body = FieldError), (status = 422, description = "No field given, or a field is unknown, of the wrong type or out of range; nothing changed.", body = FieldError)))]
 async fn patch_config(
     State(app): State<AppState>,
     body: Result<Bytes, BytesRejection>,
 ) -> Result<Json<ConfigChanged>, ApiError> {
     let v = json_body(body)?;
     let patch = SettingsPatch::from_json(&v, Some(Group::Config))?;
+    not_empty(&patch, Group::Config)?;
     let (before, after) = change(&app, &patch)?;
     Ok(Json(ConfigChanged {
         config: after.view(Group::Config),
@@ -359,7 +376,7 @@ async fn get_limits() -> Json<Limits> {
 }
 
 /// Start a motion (`cubic` or `circle`) from the current hold.
-#[utoipa::path(post, path = "/api/motion", request_body = protocol::MotionBody, responses((status = 200, description = "{motion, start_seq}"), (status = 409, body = FieldError), (status = 422, body = FieldError)))]
+#[utoipa::path(post, path = "/api/motion", request_body = schema::MotionBodySchema, responses((status = 200, description = "{motion, start_seq}"), (status = 400, description = "Malformed JSON or an unreadable body.", body = FieldError), (status = 409, description = "A fault is latched (reset first).", body = FieldError), (status = 422, description = "Missing or unknown trajectory, or an unknown field.", body = FieldError), (status = 503, description = "The loop is busy or did not answer; try again.", body = FieldError), (status = 500, description = "The loop thread is gone (a bug; logged).", body = FieldError)))]
 async fn motion(
     State(app): State<AppState>,
     body: Result<Bytes, BytesRejection>,
@@ -374,8 +391,12 @@ async fn motion(
     }
 }
 
+/// The body of a command without arguments: empty, `{}` or `null`.
 fn no_body(body: Result<Bytes, BytesRejection>) -> Result<(), ApiError> {
     let v = json_body(body)?;
+    if v.is_null() {
+        return Ok(());
+    }
     match protocol::object(&v) {
         Ok(o) if o.is_empty() => Ok(()),
         Ok(o) => {
@@ -391,7 +412,7 @@ fn no_body(body: Result<Bytes, BytesRejection>) -> Result<(), ApiError> {
 }
 
 /// Back to rest at the home position; clears a fault.
-#[utoipa::path(post, path = "/api/reset", responses((status = 200, description = "ok")))]
+#[utoipa::path(post, path = "/api/reset", request_body = Option<schema::NoBodySchema>, responses((status = 200, description = "ok"), (status = 400, description = "Malformed JSON or an unreadable body.", body = FieldError), (status = 422, description = "The body is not empty, `{}` or `null`.", body = FieldError), (status = 503, description = "The loop is busy or did not answer; try again.", body = FieldError), (status = 500, description = "The loop thread is gone (a bug; logged).", body = FieldError)))]
 async fn reset(
     State(app): State<AppState>,
     body: Result<Bytes, BytesRejection>,
@@ -405,7 +426,7 @@ async fn reset(
 }
 
 /// Pause the simulation clock.
-#[utoipa::path(post, path = "/api/pause", responses((status = 200, description = "{paused}")))]
+#[utoipa::path(post, path = "/api/pause", request_body = Option<schema::NoBodySchema>, responses((status = 200, description = "{paused}"), (status = 400, description = "Malformed JSON or an unreadable body.", body = FieldError), (status = 422, description = "The body is not empty, `{}` or `null`.", body = FieldError), (status = 503, description = "The loop is busy or did not answer; try again.", body = FieldError), (status = 500, description = "The loop thread is gone (a bug; logged).", body = FieldError)))]
 async fn pause(
     State(app): State<AppState>,
     body: Result<Bytes, BytesRejection>,
@@ -416,7 +437,7 @@ async fn pause(
 }
 
 /// Resume.
-#[utoipa::path(post, path = "/api/resume", responses((status = 200, description = "{paused}")))]
+#[utoipa::path(post, path = "/api/resume", request_body = Option<schema::NoBodySchema>, responses((status = 200, description = "{paused}"), (status = 400, description = "Malformed JSON or an unreadable body.", body = FieldError), (status = 422, description = "The body is not empty, `{}` or `null`.", body = FieldError), (status = 503, description = "The loop is busy or did not answer; try again.", body = FieldError), (status = 500, description = "The loop thread is gone (a bug; logged).", body = FieldError)))]
 async fn resume(
     State(app): State<AppState>,
     body: Result<Bytes, BytesRejection>,
@@ -427,7 +448,7 @@ async fn resume(
 }
 
 /// Advance `ticks` samples while paused (1 ≤ ticks ≤ 5000).
-#[utoipa::path(post, path = "/api/step", request_body = protocol::StepBody, responses((status = 200, description = "{ticks}"), (status = 409, body = FieldError)))]
+#[utoipa::path(post, path = "/api/step", request_body = schema::StepBodySchema, responses((status = 200, description = "{ticks}"), (status = 400, description = "Malformed JSON or an unreadable body.", body = FieldError), (status = 409, description = "The simulation is running (pause first) or a fault is latched.", body = FieldError), (status = 422, description = "ticks missing, not an integer or out of range, or an unknown field.", body = FieldError), (status = 503, description = "The loop is busy or did not answer; try again.", body = FieldError), (status = 500, description = "The loop thread is gone (a bug; logged).", body = FieldError)))]
 async fn step(
     State(app): State<AppState>,
     body: Result<Bytes, BytesRejection>,
@@ -448,7 +469,7 @@ async fn step(
 }
 
 /// Give the base a velocity step of impulse / M_yy (−5 ≤ impulse_ns ≤ 5 N s).
-#[utoipa::path(post, path = "/api/kick", request_body = protocol::KickBody, responses((status = 200, description = "ok"), (status = 422, body = FieldError)))]
+#[utoipa::path(post, path = "/api/kick", request_body = schema::KickBodySchema, responses((status = 200, description = "ok"), (status = 400, description = "Malformed JSON or an unreadable body.", body = FieldError), (status = 422, description = "impulse_ns missing, not a number or out of range, or an unknown field.", body = FieldError), (status = 503, description = "The loop is busy or did not answer; try again.", body = FieldError), (status = 500, description = "The loop thread is gone (a bug; logged).", body = FieldError)))]
 async fn kick(
     State(app): State<AppState>,
     body: Result<Bytes, BytesRejection>,
@@ -490,7 +511,7 @@ struct HistoryQuery {
 }
 
 /// The last `seconds` (≤ 90) of samples as CSV (spec §9 columns + y_b_twin), or as columnar JSON.
-#[utoipa::path(get, path = "/api/history", params(("seconds" = Option<f64>, Query, description = "0 < seconds ≤ 90, default 60"), ("format" = Option<String>, Query, description = "csv (default) or json (the stream's columnar samples shape)")), responses((status = 200, description = "text/csv")))]
+#[utoipa::path(get, path = "/api/history", params(schema::HistoryParams), responses((status = 200, description = "CSV (spec §9 columns + y_b_twin), or with format=json the columnar samples", content(("text/csv"), ("application/json"))), (status = 400, description = "seconds out of range or not a number, format not one of the options, or an unknown parameter.", body = FieldError)))]
 async fn history(
     State(app): State<AppState>,
     q: Result<Query<HistoryQuery>, axum::extract::rejection::QueryRejection>,

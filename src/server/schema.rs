@@ -1,13 +1,20 @@
 //! OpenAPI schemas of the settings and their two API views, generated from
 //! `settings::FIELDS`: every field with its type, range, unit and choices, so a client
-//! generated from `/api/openapi.json` knows exactly what the server accepts.
+//! generated from `/api/openapi.json` knows exactly what the server accepts. Also the command
+//! bodies (ranges from `limits`, the trajectory enum from `TrajectoryKind`), the history
+//! query, and [`Statuses`]: the error answers the middleware can give to every operation.
 
 use std::borrow::Cow;
 
-use utoipa::openapi::RefOr;
+use utoipa::openapi::path::{Operation, Parameter, ParameterBuilder, ParameterIn, PathItem};
 use utoipa::openapi::schema::{ArrayBuilder, ObjectBuilder, Schema, SchemaType, Type};
-use utoipa::{PartialSchema, ToSchema};
+use utoipa::openapi::{ContentBuilder, Ref, RefOr, Required, Response, ResponseBuilder};
+use utoipa::{IntoParams, Modify, PartialSchema, ToSchema};
 
+use crate::limits::{self, Limit};
+use crate::server::error::BODY_LIMIT;
+use crate::server::hub::HISTORY_SECONDS;
+use crate::server::protocol::trajectory_names;
 use crate::settings::{Domain, FIELDS, Field, Group, Settings};
 
 fn number(kind: Type, l: &crate::limits::Limit) -> ObjectBuilder {
@@ -171,6 +178,222 @@ impl PartialSchema for Settings {
 }
 
 impl ToSchema for Settings {}
+
+macro_rules! named_schema {
+    ($ty:ident, $name:literal, $doc:literal, $body:expr) => {
+        #[doc = $doc]
+        pub struct $ty;
+
+        impl PartialSchema for $ty {
+            fn schema() -> RefOr<Schema> {
+                RefOr::T($body.description(Some($doc)).into())
+            }
+        }
+
+        impl ToSchema for $ty {
+            fn name() -> Cow<'static, str> {
+                Cow::Borrowed($name)
+            }
+        }
+    };
+}
+
+/// A closed object (no other properties).
+fn closed() -> ObjectBuilder {
+    ObjectBuilder::new()
+        .schema_type(Type::Object)
+        .additional_properties(Some(
+            utoipa::openapi::schema::AdditionalProperties::FreeForm(false),
+        ))
+}
+
+/// `{"<l.name>": x}` with x in `l`, required.
+fn single(kind: Type, l: &Limit) -> ObjectBuilder {
+    let x = number(kind, l).description(Some(format!("allowed: {}", l.allowed())));
+    closed().property(l.name, x).required(l.name)
+}
+
+named_schema!(
+    MotionBodySchema,
+    "MotionBody",
+    "`POST /api/motion` body: the trajectory to run from the current hold.",
+    closed()
+        .property(
+            "trajectory",
+            ObjectBuilder::new()
+                .schema_type(Type::String)
+                .enum_values(Some(trajectory_names())),
+        )
+        .required("trajectory")
+);
+named_schema!(
+    StepBodySchema,
+    "StepBody",
+    "`POST /api/step` body: ticks to advance while paused.",
+    single(Type::Integer, &limits::STEP_TICKS)
+);
+named_schema!(
+    KickBodySchema,
+    "KickBody",
+    "`POST /api/kick` body: impulse along y [N s].",
+    single(Type::Number, &limits::IMPULSE)
+);
+named_schema!(
+    NoBodySchema,
+    "NoBody",
+    "The optional body of a command that takes no arguments: nothing, `{}` (or `null`).",
+    closed().max_properties(Some(0))
+);
+
+/// The query of `GET /api/history`; other parameters are answered 400.
+pub struct HistoryParams;
+
+impl IntoParams for HistoryParams {
+    fn into_params(_: impl Fn() -> Option<ParameterIn>) -> Vec<Parameter> {
+        let seconds = ObjectBuilder::new()
+            .schema_type(Type::Number)
+            .exclusive_minimum(Some(0.0))
+            .maximum(Some(HISTORY_SECONDS as f64))
+            .default(Some(60.0.into()));
+        let format = ObjectBuilder::new()
+            .schema_type(Type::String)
+            .enum_values(Some(["csv", "json"]))
+            .default(Some("csv".into()));
+        vec![
+            ParameterBuilder::new()
+                .name("seconds")
+                .parameter_in(ParameterIn::Query)
+                .required(Required::False)
+                .description(Some(format!(
+                    "How far back [s]: 0 < seconds ≤ {HISTORY_SECONDS}, default 60"
+                )))
+                .schema(Some(seconds))
+                .build(),
+            ParameterBuilder::new()
+                .name("format")
+                .parameter_in(ParameterIn::Query)
+                .required(Required::False)
+                .description(Some(
+                    "csv (default) or json (the stream's columnar samples shape)",
+                ))
+                .schema(Some(format))
+                .build(),
+        ]
+    }
+}
+
+/// An error answer with the [`FieldError`](crate::server::protocol::FieldError) body.
+pub fn error_response(description: &str) -> Response {
+    ResponseBuilder::new()
+        .description(description)
+        .content(
+            "application/json",
+            ContentBuilder::new()
+                .schema(Some(Ref::from_schema_name("FieldError")))
+                .build(),
+        )
+        .build()
+}
+
+/// Adds the answers the middleware gives to every operation it applies to: 413 (body over
+/// the limit, checked on any method), 408 (timeout) and, on mutating methods, 401 (token)
+/// and 403 (cross-origin). Handler-specific statuses are in each `#[utoipa::path]`.
+pub struct Statuses;
+
+impl Modify for Statuses {
+    fn modify(&self, doc: &mut utoipa::openapi::OpenApi) {
+        for (path, item) in doc.paths.paths.iter_mut() {
+            let stream = path == "/api/stream";
+            if stream && let Some(op) = item.get.as_mut() {
+                websocket_upgrade(op);
+            }
+            for (op, mutating) in operations(item) {
+                let mut add = |code: &str, description: String| {
+                    op.responses
+                        .responses
+                        .entry(code.to_string())
+                        .or_insert_with(|| RefOr::T(error_response(&description)));
+                };
+                add(
+                    "413",
+                    format!("The request body exceeds {BODY_LIMIT} bytes."),
+                );
+                if !stream {
+                    add("408", "The request timed out.".into());
+                }
+                if mutating {
+                    add(
+                        "401",
+                        "A bearer token is required (the server was started with one) and was missing or wrong.".into(),
+                    );
+                    add(
+                        "403",
+                        "Cross-origin request (its Origin is not the Host).".into(),
+                    );
+                }
+            }
+        }
+    }
+}
+
+/// `GET /api/stream` is a WebSocket upgrade (RFC 6455): the handshake headers are required,
+/// and a plain GET is answered 400 with a plain-text reason.
+fn websocket_upgrade(op: &mut Operation) {
+    let header = |name: &str, schema: ObjectBuilder, description: &str| {
+        ParameterBuilder::new()
+            .name(name)
+            .parameter_in(ParameterIn::Header)
+            .required(Required::True)
+            .description(Some(description))
+            .schema(Some(schema.schema_type(Type::String)))
+            .build()
+    };
+    let one = |v: &str| ObjectBuilder::new().enum_values(Some([v.to_string()]));
+    op.parameters.get_or_insert_with(Vec::new).extend([
+        header("Connection", one("Upgrade"), "Must include `Upgrade`."),
+        header("Upgrade", one("websocket"), "The protocol to switch to."),
+        header("Sec-WebSocket-Version", one("13"), "RFC 6455 version."),
+        header(
+            "Sec-WebSocket-Key",
+            ObjectBuilder::new(),
+            "Base64 of 16 random bytes (RFC 6455; not checked beyond being present).",
+        ),
+    ]);
+    op.responses
+        .responses
+        .entry("400".into())
+        .or_insert_with(|| {
+            RefOr::T(
+                ResponseBuilder::new()
+                    .description(
+                        "Not a WebSocket upgrade request (a plain GET); the body says why.",
+                    )
+                    .content(
+                        "text/plain",
+                        ContentBuilder::new()
+                            .schema(Some(ObjectBuilder::new().schema_type(Type::String)))
+                            .build(),
+                    )
+                    .build(),
+            )
+        });
+}
+
+/// The operations of `item`, each with whether its method is mutating.
+fn operations(item: &mut PathItem) -> impl Iterator<Item = (&mut Operation, bool)> {
+    [
+        (&mut item.get, false),
+        (&mut item.head, false),
+        (&mut item.options, false),
+        (&mut item.put, true),
+        (&mut item.post, true),
+        (&mut item.delete, true),
+        (&mut item.patch, true),
+        (&mut item.trace, true),
+    ]
+    .into_iter()
+    .filter_map(|(op, mutating)| op.as_mut().map(|op| (op, mutating)))
+}
 
 #[cfg(test)]
 mod tests {

@@ -56,10 +56,28 @@ pub fn object(body: &Value) -> Result<&Map<String, Value>, FieldError> {
         .ok_or_else(|| FieldError::general("the body must be a JSON object"))
 }
 
+/// Every trajectory kind, in the order the API lists them.
+pub const TRAJECTORIES: [TrajectoryKind; 2] = [TrajectoryKind::Cubic, TrajectoryKind::Circle];
+
+/// The API names of [`TRAJECTORIES`] (their serde names), e.g. for the OpenAPI enum.
+pub fn trajectory_names() -> Vec<String> {
+    // A new variant fails to compile here until it is added to TRAJECTORIES.
+    let _exhaustive = |k: TrajectoryKind| match k {
+        TrajectoryKind::Cubic | TrajectoryKind::Circle => (),
+    };
+    TRAJECTORIES
+        .iter()
+        .map(|k| match serde_json::to_value(k) {
+            Ok(Value::String(s)) => s,
+            other => unreachable!("TrajectoryKind serialises to a string, got {other:?}"),
+        })
+        .collect()
+}
+
 /// `POST /api/motion` body.
 pub fn parse_motion(body: &Value) -> Result<TrajectoryKind, FieldError> {
     let obj = object(body)?;
-    let allowed = "cubic | circle";
+    let allowed = trajectory_names().join(" | ");
     if let Some(k) = obj.keys().find(|k| *k != "trajectory") {
         return Err(FieldError::new(
             k,
@@ -69,7 +87,7 @@ pub fn parse_motion(body: &Value) -> Result<TrajectoryKind, FieldError> {
     }
     let v = obj
         .get("trajectory")
-        .ok_or_else(|| FieldError::new("trajectory", "trajectory is required", allowed))?;
+        .ok_or_else(|| FieldError::new("trajectory", "trajectory is required", &allowed))?;
     serde_json::from_value(v.clone()).map_err(|_| {
         FieldError::new(
             "trajectory",

@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # Installs what the full test suite needs beyond cargo: Debian's Chromium (browser tests),
-# playwright-core (drives it; no browser download), and the Rerun reader (rerun-sdk 0.36.3).
+# playwright-core (drives it; no browser download), the Rerun reader (rerun-sdk 0.36.3) and
+# schemathesis 4.32.5 (tests/openapi.rs fuzzes the server against its OpenAPI document).
 # Idempotent: skips what is already there.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -18,3 +19,7 @@ if ! python3 -c "import rerun, datafusion, pandas" >/dev/null 2>&1 || ! command 
   python3 -m pip install --quiet --disable-pip-version-check "rerun-sdk[datafusion]==0.36.3"
 fi
 rerun analytics disable >/dev/null 2>&1 || true
+
+if ! schemathesis --version 2>/dev/null | grep -q "4\.32\.5"; then
+  python3 -m pip install --quiet --disable-pip-version-check "schemathesis==4.32.5"
+fi

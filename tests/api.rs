@@ -464,3 +464,109 @@ async fn cross_origin_mutations_are_refused() {
     assert_eq!(s, StatusCode::OK);
     srv.stop().await.unwrap();
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn empty_patches_are_refused_and_argumentless_commands_take_null() {
+    let srv = start();
+    let app = &srv.app;
+    for path in ["/api/gains", "/api/config"] {
+        for body in [None, Some("{}"), Some("  ")] {
+            let (s, v, text) = call(app, "PATCH", path, body).await;
+            assert_eq!(
+                s,
+                StatusCode::UNPROCESSABLE_ENTITY,
+                "PATCH {path} {body:?}: {text}"
+            );
+            assert!(
+                v["error"]
+                    .as_str()
+                    .is_some_and(|e| e.contains("at least one")),
+                "{text}"
+            );
+            assert!(v["allowed"].is_string(), "{text}");
+        }
+    }
+    // JSON Schema's `integer` includes 5.0; the server takes it as 5 (a fraction stays 422).
+    let (s, v, text) = call(
+        app,
+        "PATCH",
+        "/api/config",
+        Some(r#"{"filter_order": 5.0}"#),
+    )
+    .await;
+    assert_eq!(s, StatusCode::OK, "{text}");
+    assert_eq!(v["config"]["filter_order"], 5, "{text}");
+    for path in ["/api/pause", "/api/resume", "/api/reset"] {
+        let (s, _, text) = call(app, "POST", path, Some("null")).await;
+        assert_eq!(s, StatusCode::OK, "POST {path} null: {text}");
+        let (s, _, text) = call(app, "POST", path, Some("[]")).await;
+        assert_eq!(
+            s,
+            StatusCode::UNPROCESSABLE_ENTITY,
+            "POST {path} []: {text}"
+        );
+    }
+    srv.stop().await.unwrap();
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn openapi_documents_ranges_enums_and_error_statuses() {
+    let srv = start();
+    let (s, doc, _) = call(&srv.app, "GET", "/api/openapi.json", None).await;
+    assert_eq!(s, StatusCode::OK);
+    let schemas = &doc["components"]["schemas"];
+    let ticks = &schemas["StepBody"]["properties"]["ticks"];
+    assert_eq!(
+        (ticks["minimum"].as_f64(), ticks["maximum"].as_f64()),
+        (Some(1.0), Some(5000.0))
+    );
+    let impulse = &schemas["KickBody"]["properties"]["impulse_ns"];
+    assert_eq!(
+        (impulse["minimum"].as_f64(), impulse["maximum"].as_f64()),
+        (Some(-5.0), Some(5.0))
+    );
+    assert_eq!(
+        schemas["MotionBody"]["properties"]["trajectory"]["enum"],
+        json!(["cubic", "circle"])
+    );
+    let history = doc["paths"]["/api/history"]["get"]["parameters"]
+        .as_array()
+        .unwrap();
+    let format = history.iter().find(|p| p["name"] == "format").unwrap();
+    assert_eq!(format["schema"]["enum"], json!(["csv", "json"]));
+    let seconds = history.iter().find(|p| p["name"] == "seconds").unwrap();
+    assert_eq!(seconds["schema"]["exclusiveMinimum"].as_f64(), Some(0.0));
+    assert_eq!(seconds["schema"]["maximum"].as_f64(), Some(90.0));
+    for (path, item) in doc["paths"].as_object().unwrap() {
+        for (method, op) in item.as_object().unwrap() {
+            let responses = op["responses"].as_object().unwrap();
+            let mut want = vec!["413"];
+            if path != "/api/stream" {
+                want.push("408");
+            }
+            if method != "get" {
+                want.extend(["400", "401", "403", "422"]);
+            }
+            for code in want {
+                assert!(responses.contains_key(code), "{method} {path} lacks {code}");
+            }
+            for (code, r) in responses {
+                if code.starts_with('4') || code.starts_with('5') {
+                    let content = r["content"].as_object().unwrap();
+                    assert!(
+                        content.contains_key("application/json")
+                            || (path == "/api/stream" && code == "400"),
+                        "{method} {path} {code} has no JSON error body"
+                    );
+                }
+            }
+        }
+    }
+    for path in ["/api/motion", "/api/step", "/api/kick", "/api/reset"] {
+        assert!(
+            doc["paths"][path]["post"]["responses"]["503"].is_object(),
+            "{path} can answer 503"
+        );
+    }
+    srv.stop().await.unwrap();
+}

@@ -35,7 +35,7 @@ use crate::server::protocol::{
 use crate::server::rt::{Command, Shared};
 use crate::server::schema::{self, Statuses};
 use crate::server::ws;
-use crate::settings::{Group, Settings, SettingsPatch};
+use crate::settings::{Domain, FIELDS, Group, Settings, SettingsPatch};
 use crate::telemetry::RerunInfo;
 
 /// Per-request timeout (the WebSocket upgrade answers at once and is not affected).
@@ -265,6 +265,27 @@ struct GainsAccepted {
     seq: u64,
 }
 
+/// Writes whole numbers given as floats (`5.0`) to integer settings as integers, as JSON
+/// Schema's `integer` (and the CLI) allow; a fraction is left for validation to reject.
+fn whole_integers(mut body: Value) -> Value {
+    if let Some(obj) = body.as_object_mut() {
+        for f in FIELDS
+            .iter()
+            .filter(|f| matches!(f.domain, Domain::Integer(_)))
+        {
+            if let Some(v) = obj.get_mut(f.name)
+                && !v.is_u64()
+                && let Some(x) = v.as_f64()
+                && x.fract() == 0.0
+                && (0.0..=u32::MAX as f64).contains(&x)
+            {
+                *v = Value::from(x as u64);
+            }
+        }
+    }
+    body
+}
+
 /// A PATCH must name at least one field of `group` (its schema says `minProperties: 1`).
 fn not_empty(patch: &SettingsPatch, group: Group) -> Result<(), ApiError> {
     if patch.is_empty() {
@@ -305,7 +326,7 @@ fn change_gains(
     body: &Value,
     whole: bool,
 ) -> Result<Json<GainsAccepted>, ApiError> {
-    let patch = SettingsPatch::from_json(body, Some(Group::Gains))?;
+    let patch = SettingsPatch::from_json(&whole_integers(body.clone()), Some(Group::Gains))?;
     if whole {
         patch.require_all(Group::Gains)?;
     } else {
@@ -359,7 +380,7 @@ async fn patch_config(
     State(app): State<AppState>,
     body: Result<Bytes, BytesRejection>,
 ) -> Result<Json<ConfigChanged>, ApiError> {
-    let v = json_body(body)?;
+    let v = whole_integers(json_body(body)?);
     let patch = SettingsPatch::from_json(&v, Some(Group::Config))?;
     not_empty(&patch, Group::Config)?;
     let (before, after) = change(&app, &patch)?;

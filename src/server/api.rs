@@ -230,7 +230,13 @@ fn same_origin(h: &HeaderMap) -> bool {
         schema::MotionBodySchema,
         schema::StepBodySchema,
         schema::KickBodySchema,
-        schema::NoBodySchema
+        schema::NoBodySchema,
+        schema::HealthSchema,
+        schema::ConfigChangedSchema,
+        schema::MotionStartedSchema,
+        schema::DoneSchema,
+        schema::PausedSchema,
+        schema::SteppedSchema
     )),
     modifiers(&Statuses)
 )]
@@ -248,7 +254,7 @@ async fn api_not_found(uri: Uri) -> ApiError {
 }
 
 /// Server status.
-#[utoipa::path(get, path = "/api/health", responses((status = 200, description = "ok")))]
+#[utoipa::path(get, path = "/api/health", responses((status = 200, body = schema::HealthSchema)))]
 async fn health(State(app): State<AppState>) -> Json<protocol::Health> {
     Json(protocol::Health {
         status: "ok",
@@ -375,7 +381,7 @@ async fn get_config(State(app): State<AppState>) -> Json<Value> {
 }
 
 /// Change some configuration fields; `reset` says whether the run was reset for it.
-#[utoipa::path(patch, path = "/api/config", request_body = schema::ConfigPatchSchema, responses((status = 200, description = "{config, reset}"), (status = 400, description = "Malformed JSON or an unreadable body.", body = FieldError), (status = 422, description = "No field given, or a field is unknown, of the wrong type or out of range; nothing changed.", body = FieldError)))]
+#[utoipa::path(patch, path = "/api/config", request_body = schema::ConfigPatchSchema, responses((status = 200, body = schema::ConfigChangedSchema), (status = 400, description = "Malformed JSON or an unreadable body.", body = FieldError), (status = 422, description = "No field given, or a field is unknown, of the wrong type or out of range; nothing changed.", body = FieldError)))]
 async fn patch_config(
     State(app): State<AppState>,
     body: Result<Bytes, BytesRejection>,
@@ -397,7 +403,7 @@ async fn get_limits() -> Json<Limits> {
 }
 
 /// Start a motion (`cubic` or `circle`) from the current hold.
-#[utoipa::path(post, path = "/api/motion", request_body = schema::MotionBodySchema, responses((status = 200, description = "{motion, start_seq}"), (status = 400, description = "Malformed JSON or an unreadable body.", body = FieldError), (status = 409, description = "A fault is latched (reset first).", body = FieldError), (status = 422, description = "Missing or unknown trajectory, or an unknown field.", body = FieldError), (status = 503, description = "The loop is busy or did not answer; try again.", body = FieldError), (status = 500, description = "The loop thread is gone (a bug; logged).", body = FieldError)))]
+#[utoipa::path(post, path = "/api/motion", request_body = schema::MotionBodySchema, responses((status = 200, body = schema::MotionStartedSchema), (status = 400, description = "Malformed JSON or an unreadable body.", body = FieldError), (status = 409, description = "A fault is latched (reset first).", body = FieldError), (status = 422, description = "Missing or unknown trajectory, or an unknown field.", body = FieldError), (status = 503, description = "The loop is busy or did not answer; try again.", body = FieldError), (status = 500, description = "The loop thread is gone (a bug; logged).", body = FieldError)))]
 async fn motion(
     State(app): State<AppState>,
     body: Result<Bytes, BytesRejection>,
@@ -433,7 +439,7 @@ fn no_body(body: Result<Bytes, BytesRejection>) -> Result<(), ApiError> {
 }
 
 /// Back to rest at the home position; clears a fault.
-#[utoipa::path(post, path = "/api/reset", request_body = Option<schema::NoBodySchema>, responses((status = 200, description = "ok"), (status = 400, description = "Malformed JSON or an unreadable body.", body = FieldError), (status = 422, description = "The body is not empty, `{}` or `null`.", body = FieldError), (status = 503, description = "The loop is busy or did not answer; try again.", body = FieldError), (status = 500, description = "The loop thread is gone (a bug; logged).", body = FieldError)))]
+#[utoipa::path(post, path = "/api/reset", request_body = Option<schema::NoBodySchema>, responses((status = 200, body = schema::DoneSchema), (status = 400, description = "Malformed JSON or an unreadable body.", body = FieldError), (status = 422, description = "The body is not empty, `{}` or `null`.", body = FieldError), (status = 503, description = "The loop is busy or did not answer; try again.", body = FieldError), (status = 500, description = "The loop thread is gone (a bug; logged).", body = FieldError)))]
 async fn reset(
     State(app): State<AppState>,
     body: Result<Bytes, BytesRejection>,
@@ -447,7 +453,7 @@ async fn reset(
 }
 
 /// Pause the simulation clock.
-#[utoipa::path(post, path = "/api/pause", request_body = Option<schema::NoBodySchema>, responses((status = 200, description = "{paused}"), (status = 400, description = "Malformed JSON or an unreadable body.", body = FieldError), (status = 422, description = "The body is not empty, `{}` or `null`.", body = FieldError), (status = 503, description = "The loop is busy or did not answer; try again.", body = FieldError), (status = 500, description = "The loop thread is gone (a bug; logged).", body = FieldError)))]
+#[utoipa::path(post, path = "/api/pause", request_body = Option<schema::NoBodySchema>, responses((status = 200, body = schema::PausedSchema), (status = 400, description = "Malformed JSON or an unreadable body.", body = FieldError), (status = 422, description = "The body is not empty, `{}` or `null`.", body = FieldError), (status = 503, description = "The loop is busy or did not answer; try again.", body = FieldError), (status = 500, description = "The loop thread is gone (a bug; logged).", body = FieldError)))]
 async fn pause(
     State(app): State<AppState>,
     body: Result<Bytes, BytesRejection>,
@@ -458,7 +464,7 @@ async fn pause(
 }
 
 /// Resume.
-#[utoipa::path(post, path = "/api/resume", request_body = Option<schema::NoBodySchema>, responses((status = 200, description = "{paused}"), (status = 400, description = "Malformed JSON or an unreadable body.", body = FieldError), (status = 422, description = "The body is not empty, `{}` or `null`.", body = FieldError), (status = 503, description = "The loop is busy or did not answer; try again.", body = FieldError), (status = 500, description = "The loop thread is gone (a bug; logged).", body = FieldError)))]
+#[utoipa::path(post, path = "/api/resume", request_body = Option<schema::NoBodySchema>, responses((status = 200, body = schema::PausedSchema), (status = 400, description = "Malformed JSON or an unreadable body.", body = FieldError), (status = 422, description = "The body is not empty, `{}` or `null`.", body = FieldError), (status = 503, description = "The loop is busy or did not answer; try again.", body = FieldError), (status = 500, description = "The loop thread is gone (a bug; logged).", body = FieldError)))]
 async fn resume(
     State(app): State<AppState>,
     body: Result<Bytes, BytesRejection>,
@@ -469,7 +475,7 @@ async fn resume(
 }
 
 /// Advance `ticks` samples while paused (1 ≤ ticks ≤ 5000).
-#[utoipa::path(post, path = "/api/step", request_body = schema::StepBodySchema, responses((status = 200, description = "{ticks}"), (status = 400, description = "Malformed JSON or an unreadable body.", body = FieldError), (status = 409, description = "The simulation is running (pause first) or a fault is latched.", body = FieldError), (status = 422, description = "ticks missing, not an integer or out of range, or an unknown field.", body = FieldError), (status = 503, description = "The loop is busy or did not answer; try again.", body = FieldError), (status = 500, description = "The loop thread is gone (a bug; logged).", body = FieldError)))]
+#[utoipa::path(post, path = "/api/step", request_body = schema::StepBodySchema, responses((status = 200, body = schema::SteppedSchema), (status = 400, description = "Malformed JSON or an unreadable body.", body = FieldError), (status = 409, description = "The simulation is running (pause first) or a fault is latched.", body = FieldError), (status = 422, description = "ticks missing, not an integer or out of range, or an unknown field.", body = FieldError), (status = 503, description = "The loop is busy or did not answer; try again.", body = FieldError), (status = 500, description = "The loop thread is gone (a bug; logged).", body = FieldError)))]
 async fn step(
     State(app): State<AppState>,
     body: Result<Bytes, BytesRejection>,
@@ -490,7 +496,7 @@ async fn step(
 }
 
 /// Give the base a velocity step of impulse / M_yy (−5 ≤ impulse_ns ≤ 5 N s).
-#[utoipa::path(post, path = "/api/kick", request_body = schema::KickBodySchema, responses((status = 200, description = "ok"), (status = 400, description = "Malformed JSON or an unreadable body.", body = FieldError), (status = 422, description = "impulse_ns missing, not a number or out of range, or an unknown field.", body = FieldError), (status = 503, description = "The loop is busy or did not answer; try again.", body = FieldError), (status = 500, description = "The loop thread is gone (a bug; logged).", body = FieldError)))]
+#[utoipa::path(post, path = "/api/kick", request_body = schema::KickBodySchema, responses((status = 200, body = schema::DoneSchema), (status = 400, description = "Malformed JSON or an unreadable body.", body = FieldError), (status = 422, description = "impulse_ns missing, not a number or out of range, or an unknown field.", body = FieldError), (status = 503, description = "The loop is busy or did not answer; try again.", body = FieldError), (status = 500, description = "The loop thread is gone (a bug; logged).", body = FieldError)))]
 async fn kick(
     State(app): State<AppState>,
     body: Result<Bytes, BytesRejection>,
@@ -587,7 +593,7 @@ async fn history(
 }
 
 /// Rerun mode and viewer URL.
-#[utoipa::path(get, path = "/api/rerun", responses((status = 200, description = "{mode, viewer_url}")))]
+#[utoipa::path(get, path = "/api/rerun", responses((status = 200, body = RerunInfo)))]
 async fn get_rerun(State(app): State<AppState>) -> Json<RerunInfo> {
     Json((*app.rerun).clone())
 }

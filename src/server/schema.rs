@@ -245,6 +245,85 @@ named_schema!(
     closed().max_properties(Some(0))
 );
 
+fn integer_from(min: i64, description: &str) -> ObjectBuilder {
+    ObjectBuilder::new()
+        .schema_type(Type::Integer)
+        .minimum(Some(min))
+        .description(Some(description))
+}
+
+fn string_of(options: impl IntoIterator<Item = impl Into<serde_json::Value>>) -> ObjectBuilder {
+    ObjectBuilder::new()
+        .schema_type(Type::String)
+        .enum_values(Some(options))
+}
+
+named_schema!(
+    HealthSchema,
+    "Health",
+    "`GET /api/health` answer.",
+    closed()
+        .property("status", string_of(["ok"]))
+        .property("version", ObjectBuilder::new().schema_type(Type::String))
+        .property("seq", integer_from(0, "Next sample's sequence number"))
+        .required("status")
+        .required("version")
+        .required("seq")
+);
+named_schema!(
+    ConfigChangedSchema,
+    "ConfigChanged",
+    "`PATCH /api/config` answer: the configuration after the change, and whether the run was reset for it.",
+    closed()
+        .property("config", Ref::from_schema_name("Config"))
+        .property("reset", ObjectBuilder::new().schema_type(Type::Boolean))
+        .required("config")
+        .required("reset")
+);
+named_schema!(
+    MotionStartedSchema,
+    "MotionStarted",
+    "`POST /api/motion` answer.",
+    closed()
+        .property("motion", string_of(trajectory_names()))
+        .property(
+            "start_seq",
+            integer_from(0, "Sequence number of the motion's first sample")
+        )
+        .required("motion")
+        .required("start_seq")
+);
+named_schema!(
+    DoneSchema,
+    "Done",
+    "The answer of `reset` and `kick` (`impulse_ns`: the impulse applied, kick only).",
+    closed()
+        .property(
+            "ok",
+            ObjectBuilder::new()
+                .schema_type(Type::Boolean)
+                .enum_values(Some([true]))
+        )
+        .property("impulse_ns", number(Type::Number, &limits::IMPULSE))
+        .required("ok")
+);
+named_schema!(
+    PausedSchema,
+    "Paused",
+    "`POST /api/pause` and `/api/resume` answer.",
+    closed()
+        .property("paused", ObjectBuilder::new().schema_type(Type::Boolean))
+        .required("paused")
+);
+named_schema!(
+    SteppedSchema,
+    "Stepped",
+    "`POST /api/step` answer: the ticks queued.",
+    closed()
+        .property("ticks", number(Type::Integer, &limits::STEP_TICKS))
+        .required("ticks")
+);
+
 /// The query of `GET /api/history`; other parameters are answered 400.
 pub struct HistoryParams;
 

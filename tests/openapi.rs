@@ -45,15 +45,34 @@ fn schemathesis_version() -> Result<String, String> {
     }
 }
 
+/// The schemathesis runs take turns (two at once on 2 cores only slow each other down).
+static ONE_AT_A_TIME: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
 #[test]
 fn schemathesis_finds_no_failure() {
+    schemathesis(&[], &[], "no-token");
+}
+
+/// With a token: schemathesis sends it, and its `ignored_auth` check also sends each
+/// mutating request without it, which must be answered 401.
+#[test]
+fn schemathesis_finds_no_failure_with_a_token() {
+    schemathesis(
+        &["--token", "s3cret"],
+        &["--header", "Authorization: Bearer s3cret"],
+        "token",
+    );
+}
+
+/// Runs `schemathesis run … --checks all` against `active-damping serve SERVER_ARGS`.
+fn schemathesis(server_args: &[&str], extra_args: &[&str], name: &str) {
     let version = match schemathesis_version() {
         Ok(v) => v,
         Err(why) if in_ci() => panic!("schemathesis is missing under CI: {why}"),
         Err(why) => {
             eprintln!();
             eprintln!("==================================================================");
-            eprintln!("SKIPPING schemathesis: {why}");
+            eprintln!("SKIPPING schemathesis ({name}): {why}");
             eprintln!("(set CI=1 to make this a failure)");
             eprintln!("==================================================================");
             eprintln!();
@@ -63,7 +82,8 @@ fn schemathesis_finds_no_failure() {
     if !version.contains(SCHEMATHESIS_VERSION) {
         eprintln!("warning: {version}, the pinned version is {SCHEMATHESIS_VERSION}");
     }
-    let srv = common::spawn_server(&[]);
+    let _turn = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let srv = common::spawn_server(server_args);
     let port = srv.port;
 
     // `/api/stream` is a WebSocket upgrade: a schema-valid request (the handshake headers the
@@ -77,14 +97,16 @@ fn schemathesis_finds_no_failure() {
         "a plain GET of /api/stream is answered 400, as the document says"
     );
 
-    let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("schemathesis");
+    let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR"))
+        .join("schemathesis")
+        .join(name);
     // Its crash cache (replayed first on the next run) starts empty, so every run is the same.
-    let _ = std::fs::remove_dir_all(dir.join(".schemathesis"));
+    let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir).unwrap();
     let log = dir.join("output.txt");
     let out = std::fs::File::create(&log).unwrap();
     let url = format!("http://127.0.0.1:{port}/api/openapi.json");
-    let args = [
+    let mut args = vec![
         "run",
         &url,
         "--checks",
@@ -101,9 +123,10 @@ fn schemathesis_finds_no_failure() {
         "15",
         "--no-color",
     ];
+    args.extend(extra_args);
     let started = Instant::now();
     let mut child = Command::new("schemathesis")
-        .args(args)
+        .args(&args)
         .current_dir(&dir)
         .stdin(Stdio::null())
         .stdout(out.try_clone().unwrap())
@@ -135,7 +158,9 @@ fn schemathesis_finds_no_failure() {
             );
         }
         Some(s) => panic!("{command} failed ({s}); its output:\n{output}"),
-        None => panic!("{command} did not finish within {TIMEOUT:?}; its output so far:\n{output}"),
+        None => {
+            panic!("{command} did not finish within {TIMEOUT:?}; its output so far:\n{output}")
+        }
     }
     drop(srv);
 }

@@ -242,8 +242,12 @@ fn same_origin(h: &HeaderMap) -> bool {
 )]
 struct ApiDoc;
 
-async fn openapi() -> Json<utoipa::openapi::OpenApi> {
-    Json(ApiDoc::openapi())
+async fn openapi(State(app): State<AppState>) -> Json<utoipa::openapi::OpenApi> {
+    let mut doc = ApiDoc::openapi();
+    if app.token.is_some() {
+        schema::require_token(&mut doc);
+    }
+    Json(doc)
 }
 
 async fn api_not_found(uri: Uri) -> ApiError {

@@ -381,6 +381,15 @@ pub struct Statuses;
 
 impl Modify for Statuses {
     fn modify(&self, doc: &mut utoipa::openapi::OpenApi) {
+        use utoipa::openapi::security::{
+            Http, HttpAuthScheme, SecurityRequirement, SecurityScheme,
+        };
+        doc.components
+            .get_or_insert_with(Default::default)
+            .add_security_scheme(
+                "bearer",
+                SecurityScheme::Http(Http::new(HttpAuthScheme::Bearer)),
+            );
         for (path, item) in doc.paths.paths.iter_mut() {
             let stream = path == "/api/stream";
             if stream && let Some(op) = item.get.as_mut() {
@@ -401,6 +410,18 @@ impl Modify for Statuses {
                     add("408", "The request timed out.".into());
                 }
                 if mutating {
+                    // Only when the server was started with a token (non-loopback bind);
+                    // `require_token` drops the "none" alternative in that server's document.
+                    op.security = Some(vec![
+                        SecurityRequirement::default(),
+                        SecurityRequirement::new("bearer", Vec::<String>::new()),
+                    ]);
+                    let mut add = |code: &str, description: String| {
+                        op.responses
+                            .responses
+                            .entry(code.to_string())
+                            .or_insert_with(|| RefOr::T(error_response(&description)));
+                    };
                     add(
                         "401",
                         "A bearer token is required (the server was started with one) and was missing or wrong.".into(),
@@ -410,6 +431,19 @@ impl Modify for Statuses {
                         "Cross-origin request (its Origin is not the Host).".into(),
                     );
                 }
+            }
+        }
+    }
+}
+
+/// The document of a server started with a token: the bearer is required, not optional, on
+/// every mutating operation.
+pub fn require_token(doc: &mut utoipa::openapi::OpenApi) {
+    use utoipa::openapi::security::SecurityRequirement;
+    for item in doc.paths.paths.values_mut() {
+        for (op, _) in operations(item) {
+            if let Some(security) = op.security.as_mut() {
+                security.retain(|r| *r != SecurityRequirement::default());
             }
         }
     }

@@ -295,7 +295,22 @@ impl SettingsPatch {
                 ));
             }
         }
-        Ok(Self(obj.clone()))
+        let mut obj = obj.clone();
+        // JSON Schema's `integer` (and the CLI) take 5.0 as 5; a fraction fails validation.
+        for f in FIELDS
+            .iter()
+            .filter(|f| matches!(f.domain, Domain::Integer(_)))
+        {
+            if let Some(v) = obj.get_mut(f.name)
+                && !v.is_u64()
+                && let Some(x) = v.as_f64()
+                && x.fract() == 0.0
+                && (0.0..=f64::from(u32::MAX)).contains(&x)
+            {
+                *v = Value::from(x as u64);
+            }
+        }
+        Ok(Self(obj))
     }
 
     /// Checks that every field of `group` is present (a PUT replaces the whole view).

@@ -2,7 +2,6 @@
 
 use serde::Serialize;
 use serde_json::Value;
-use utoipa::ToSchema;
 
 use crate::control::TrajectoryKind;
 use crate::live::{Fault, LiveSample, MetricsReport};
@@ -58,27 +57,6 @@ pub struct Paused {
 pub struct Stepped {
     /// Ticks queued.
     pub ticks: u32,
-}
-
-/// `POST /api/motion` body (schema for the OpenAPI document).
-#[derive(Debug, ToSchema)]
-pub struct MotionBody {
-    /// `cubic` or `circle`.
-    pub trajectory: String,
-}
-
-/// `POST /api/step` body.
-#[derive(Debug, ToSchema)]
-pub struct StepBody {
-    /// Ticks to advance, 1 ≤ ticks ≤ 5000.
-    pub ticks: u32,
-}
-
-/// `POST /api/kick` body.
-#[derive(Debug, ToSchema)]
-pub struct KickBody {
-    /// Impulse along y [N s], −5 ≤ impulse_ns ≤ 5.
-    pub impulse_ns: f64,
 }
 
 /// `GET /api/state` body: the newest sample (absent before the first), the fault, paused.

@@ -91,8 +91,12 @@ fn schemathesis(server_args: &[&str], extra_args: &[&str], name: &str) {
     // schemathesis' HTTP client would then reuse for the next request. So it is left out of
     // the fuzzing (tests/server.rs covers the stream) and only its documented refusal of a
     // plain GET is checked here.
+    let token = server_args
+        .iter()
+        .position(|a| *a == "--token")
+        .map(|i| server_args[i + 1]);
     assert_eq!(
-        common::http(port, "GET", "/api/stream", None),
+        common::http(port, "GET", "/api/stream", token),
         400,
         "a plain GET of /api/stream is answered 400, as the document says"
     );

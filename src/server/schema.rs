@@ -374,9 +374,8 @@ pub fn error_response(description: &str) -> Response {
         .build()
 }
 
-/// Adds the answers the middleware gives to every operation it applies to: 413 (body over
-/// the limit, checked on any method), 408 (timeout) and, on mutating methods, 401 (token)
-/// and 403 (cross-origin). Handler-specific statuses are in each `#[utoipa::path]`.
+/// Adds the answers the middleware gives to every operation: 413 (body over the limit), 408
+/// (timeout), 421 (foreign Host), 403 (cross-origin) and 401 (token, when one is set). Handler-specific statuses are in each `#[utoipa::path]`.
 pub struct Statuses;
 
 impl Modify for Statuses {
@@ -409,28 +408,25 @@ impl Modify for Statuses {
                 if !stream {
                     add("408", "The request timed out.".into());
                 }
-                if mutating {
-                    // Only when the server was started with a token (non-loopback bind);
-                    // `require_token` drops the "none" alternative in that server's document.
-                    op.security = Some(vec![
-                        SecurityRequirement::default(),
-                        SecurityRequirement::new("bearer", Vec::<String>::new()),
-                    ]);
-                    let mut add = |code: &str, description: String| {
-                        op.responses
-                            .responses
-                            .entry(code.to_string())
-                            .or_insert_with(|| RefOr::T(error_response(&description)));
-                    };
-                    add(
-                        "401",
-                        "A bearer token is required (the server was started with one) and was missing or wrong.".into(),
-                    );
-                    add(
-                        "403",
-                        "Cross-origin request (its Origin is not the Host).".into(),
-                    );
-                }
+                add(
+                    "421",
+                    "The Host header names a host this server does not answer for (an IP address, localhost and --allow-host names are answered).".into(),
+                );
+                add(
+                    "403",
+                    "Cross-origin request (its Origin is not the server's own).".into(),
+                );
+                let _ = mutating;
+                // Only when the server was started with a token (non-loopback bind);
+                // `require_token` drops the "none" alternative in that server's document.
+                op.security = Some(vec![
+                    SecurityRequirement::default(),
+                    SecurityRequirement::new("bearer", Vec::<String>::new()),
+                ]);
+                add(
+                    "401",
+                    "A bearer token is required (the server was started with one) and was missing or wrong.".into(),
+                );
             }
         }
     }

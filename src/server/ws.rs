@@ -30,7 +30,7 @@ const IDLE_LIMIT: Duration = Duration::from_secs(30);
 const SEND_TIMEOUT: Duration = crate::server::IO_TIMEOUT;
 
 /// WebSocket stream of samples (~50 frames/s), events, metrics and loop health.
-#[utoipa::path(get, path = "/api/stream", responses((status = 101, description = "WebSocket upgrade"), (status = 503, description = "too many stream clients")))]
+#[utoipa::path(get, path = "/api/stream", responses((status = 101, description = "WebSocket upgrade"), (status = 503, description = "Too many stream clients; try again later.", body = crate::server::protocol::FieldError)))]
 pub async fn stream(State(app): State<AppState>, ws: WebSocketUpgrade) -> Response {
     if app.hub.clients.load(Ordering::Relaxed) >= MAX_STREAM_CLIENTS {
         return ApiError::Unavailable("too many stream clients; try again later").into_response();

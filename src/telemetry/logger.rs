@@ -32,10 +32,6 @@ const J2: [u8; 3] = [44, 160, 44];
 /// How long closing a stream may take to flush.
 pub const FLUSH_BUDGET: Duration = Duration::from_secs(1);
 
-/// Samples per `send_columns` chunk at the full rate (200 ms): fewer, larger chunks keep a
-/// viewer fed.
-const COLUMN_SECONDS: f64 = 0.2;
-
 const SERIES: [&str; 12] = [
     "base/y_b",
     "base/y_b_twin",
@@ -163,6 +159,37 @@ pub struct LoggerOptions {
     pub decimation: u64,
     /// Link lengths of the arm [m].
     pub links: [f64; 2],
+    /// Time one `send_columns` chunk of every series covers [s].
+    pub chunk_seconds: f64,
+    /// Geometry frames per second.
+    pub scene_hz: u64,
+}
+
+impl LoggerOptions {
+    /// For a file: every sample, 200 ms chunks, 25 Hz geometry.
+    pub fn file(twin: bool, links: [f64; 2]) -> Self {
+        Self {
+            twin,
+            decimation: 1,
+            links,
+            chunk_seconds: 0.2,
+            scene_hz: 25,
+        }
+    }
+
+    /// For a live viewer: the web viewer takes in a bounded number of messages per frame
+    /// (≈ 70 per second rendering in software), whatever their size, so a live stream sends
+    /// few, large ones: 1 s chunks of the (decimated) series and 5 Hz geometry, ≈ 40 messages/s
+    /// in all instead of ≈ 190.
+    pub fn live(decimation: u64, links: [f64; 2]) -> Self {
+        Self {
+            twin: true,
+            decimation,
+            links,
+            chunk_seconds: 1.0,
+            scene_hz: 5,
+        }
+    }
 }
 
 /// Logs batches; owns the per-stream state (scene, current motion, last gains, column buffers).
@@ -192,12 +219,12 @@ impl Logger {
         {
             tracing::warn!("Rerun: could not log styles/blueprint: {e}");
         }
-        let full_chunk = (COLUMN_SECONDS / DT).round() as u64;
+        let full_chunk = (opts.chunk_seconds / DT).round() as u64;
         Self {
             rec,
             opts,
             circle: false,
-            scene: Scene::new(opts.links),
+            scene: Scene::new(opts.links, opts.scene_hz),
             last_scene: None,
             cols: vec![Vec::new(); SERIES.len()],
             times: Vec::new(),

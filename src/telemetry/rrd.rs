@@ -20,14 +20,7 @@ impl RrdWriter {
         let rec = rec_builder().save(path)?;
         let plant = e.settings.loop_config().plant;
         let links = [plant.l1, plant.l2];
-        let mut logger = Logger::new(
-            rec,
-            LoggerOptions {
-                twin: false,
-                decimation: 1,
-                links,
-            },
-        );
+        let mut logger = Logger::new(rec, LoggerOptions::file(false, links));
         logger.gains = e.settings.gains();
         let g = logger.gains;
         logger.log_gains(0.0, &g)?;

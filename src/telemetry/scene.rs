@@ -1,5 +1,5 @@
 //! The arm on its moving base as Rerun 2D geometry (top view, y up): base box, spring, links,
-//! joints, tip trail and desired path, logged at 25 Hz. Link lengths come from the plant
+//! joints, tip trail and desired path, logged at a chosen rate (25 Hz in files, fewer live). Link lengths come from the plant
 //! parameters and the kinematics from `control`; nothing here knows a number of its own.
 
 use std::collections::VecDeque;
@@ -11,8 +11,6 @@ use crate::closed_loop::{DT, TICKS_PER_SECOND};
 use crate::control::{CIRCLE_CENTRE, CIRCLE_RADIUS, forward_kinematics};
 use crate::live::LiveSample;
 
-/// Geometry frames per second.
-const SCENE_HZ: u64 = 25;
 /// Where the spring is anchored along y [m] (drawing only).
 const WALL_Y: f64 = -0.30;
 /// Half sizes of the base box [m] (drawing only).
@@ -26,15 +24,17 @@ fn f(p: [f64; 2]) -> [f32; 2] {
 /// Per-stream scene state: link lengths, the tip trail, the desired path of the motion.
 pub struct Scene {
     links: [f64; 2],
+    every: u64,
     trail: VecDeque<[f32; 2]>,
     desired: Vec<[f32; 2]>,
 }
 
 impl Scene {
-    /// A scene for an arm with link lengths `links` [m].
-    pub fn new(links: [f64; 2]) -> Self {
+    /// A scene for an arm with link lengths `links` [m], drawn `hz` times per second.
+    pub fn new(links: [f64; 2], hz: u64) -> Self {
         Self {
             links,
+            every: (TICKS_PER_SECOND / hz.clamp(1, TICKS_PER_SECOND)).max(1),
             trail: VecDeque::with_capacity(128),
             desired: Vec::new(),
         }
@@ -76,14 +76,14 @@ impl Scene {
         )
     }
 
-    /// Logs the geometry of the samples that fall on the 25 Hz grid; returns the last one's seq.
+    /// Logs the geometry of the samples that fall on the scene's grid; returns the last one's seq.
     pub fn log(
         &mut self,
         rec: &RecordingStream,
         samples: &[LiveSample],
     ) -> rerun::RecordingStreamResult<Option<u64>> {
-        let every = TICKS_PER_SECOND / SCENE_HZ;
         let mut last = None;
+        let every = self.every;
         for s in samples.iter().filter(|s| s.seq.is_multiple_of(every)) {
             self.frame(rec, s)?;
             last = Some(s.seq);

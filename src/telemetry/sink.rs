@@ -119,13 +119,11 @@ pub fn start(opts: &RerunOptions) -> anyhow::Result<Option<Sink>> {
         }
     };
     let blocking_sink = matches!(opts.mode, RerunMode::Connect(_) | RerunMode::Spawn);
-    let logger_opts = LoggerOptions {
-        twin: true,
-        decimation: opts.decimation(),
-        links: {
-            let p = PlantParams::default();
-            [p.l1, p.l2]
-        },
+    let p = PlantParams::default();
+    let links = [p.l1, p.l2];
+    let logger_opts = match opts.mode {
+        RerunMode::Save(_) => LoggerOptions::file(true, links),
+        _ => LoggerOptions::live(opts.decimation(), links),
     };
     let (tx, rx) = sync_channel(SINK_QUEUE);
     let thread = std::thread::Builder::new()

@@ -1,9 +1,12 @@
 //! Load benchmark: N WebSocket clients and an HTTP request loop against a running server for T
 //! seconds, then the server's `/api/loop` (rate, overruns, jitter, drops) and RSS.
 //!
-//! `cargo run --release --example load -- [CLIENTS] [SECONDS] [--slow K]` starts the server in
-//! this process (loop thread + axum on 127.0.0.1:0, Rerun off unless `--rerun web`) and loads
-//! it; K of the clients read only one frame per second (slow consumers).
+//! `cargo run --release --example load -- [CLIENTS] [SECONDS] [--slow K] [--stalled S]
+//! [--url http://127.0.0.1:PORT --pid PID]` starts the server in this process (loop thread +
+//! the real `server::run` on 127.0.0.1:0, Rerun off unless `web`) and loads it — or, with
+//! `--url`, loads a separate server process (its RSS read from `/proc/PID` with `--pid`), so
+//! the load and the server do not share a process. K of the clients read only one frame per
+//! second (slow consumers); S more connect and never read (stalled).
 
 use std::time::{Duration, Instant};
 
@@ -12,8 +15,8 @@ use active_damping::telemetry::{RerunMode, RerunOptions};
 use futures_util::StreamExt;
 use tokio::io::{AsyncReadExt, AsyncWriteExt};
 
-fn rss_mb() -> f64 {
-    std::fs::read_to_string("/proc/self/status")
+fn rss_of(status: &str) -> f64 {
+    std::fs::read_to_string(status)
         .ok()
         .and_then(|s| {
             s.lines()
@@ -66,17 +69,61 @@ async fn main() -> anyhow::Result<()> {
             web_port: 19090,
         };
     }
-    let running = server::start(ServerOptions {
-        rerun,
-        ..Default::default()
-    })?;
-    let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await?;
-    let addr = listener.local_addr()?;
-    let app = running.app.clone();
-    tokio::spawn(async move { axum::serve(listener, app).await });
+    let flag = |name: &str| {
+        args.iter()
+            .position(|a| a == name)
+            .and_then(|i| args.get(i + 1))
+            .cloned()
+    };
+    let stalled: usize = flag("--stalled").and_then(|a| a.parse().ok()).unwrap_or(0);
+    let pid: Option<u32> = flag("--pid").and_then(|a| a.parse().ok());
+    let (addr, server) = match flag("--url") {
+        Some(url) => {
+            let hostport = url
+                .trim_start_matches("http://")
+                .split('/')
+                .next()
+                .unwrap_or("")
+                .to_string();
+            (tokio::net::lookup_host(hostport).await?.next().expect("an address"), None)
+        }
+        None => {
+            let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await?;
+            let addr = listener.local_addr()?;
+            let opts = ServerOptions {
+                rerun,
+                ..Default::default()
+            };
+            let (stop_tx, stop_rx) = tokio::sync::oneshot::channel::<()>();
+            let task = tokio::spawn(server::run(listener, opts, async move {
+                let _ = stop_rx.await;
+            }));
+            tokio::time::sleep(Duration::from_millis(300)).await;
+            (addr, Some((stop_tx, task)))
+        }
+    };
+    let in_process = server.is_some();
+    let rss_mb = move || match pid {
+        Some(p) => rss_of(&format!("/proc/{p}/status")),
+        None if !in_process => f64::NAN,
+        None => rss_of("/proc/self/status"),
+    };
+    let mut stalled_socks = Vec::new();
+    for _ in 0..stalled {
+        let sock = tokio::net::TcpSocket::new_v4()?;
+        sock.set_recv_buffer_size(4096)?;
+        let tcp = sock.connect(addr).await?;
+        let (ws, _) =
+            tokio_tungstenite::client_async(format!("ws://{addr}/api/stream"), tcp).await?;
+        stalled_socks.push(ws);
+    }
     println!(
-        "load: {clients} stream clients ({slow} slow), HTTP loop, {seconds} s, Rerun {}",
-        if rerun_web { "web" } else { "off" }
+        "load: {clients} stream clients ({slow} slow), {stalled} stalled, HTTP loop, {seconds} s, server {}",
+        if in_process {
+            if rerun_web { "in process, Rerun web" } else { "in process, Rerun off" }
+        } else {
+            "separate process"
+        }
     );
     let rss0 = rss_mb();
     let stop = Instant::now() + Duration::from_secs(seconds);
@@ -149,9 +196,14 @@ async fn main() -> anyhow::Result<()> {
         requests as f64 / seconds as f64
     );
     println!(
-        "RSS (whole process, incl. clients): start {rss0:.1} MB, mid {rss_mid:.1} MB, end {:.1} MB",
+        "RSS ({}): start {rss0:.1} MB, mid {rss_mid:.1} MB, end {:.1} MB",
+        if pid.is_some() { "server process" } else { "this process, incl. clients" },
         rss_mb()
     );
-    running.stop().await?;
+    drop(stalled_socks);
+    if let Some((stop, task)) = server {
+        let _ = stop.send(());
+        task.await??;
+    }
     Ok(())
 }

@@ -85,7 +85,13 @@ async fn main() -> anyhow::Result<()> {
                 .next()
                 .unwrap_or("")
                 .to_string();
-            (tokio::net::lookup_host(hostport).await?.next().expect("an address"), None)
+            (
+                tokio::net::lookup_host(hostport)
+                    .await?
+                    .next()
+                    .expect("an address"),
+                None,
+            )
         }
         None => {
             let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await?;
@@ -120,7 +126,11 @@ async fn main() -> anyhow::Result<()> {
     println!(
         "load: {clients} stream clients ({slow} slow), {stalled} stalled, HTTP loop, {seconds} s, server {}",
         if in_process {
-            if rerun_web { "in process, Rerun web" } else { "in process, Rerun off" }
+            if rerun_web {
+                "in process, Rerun web"
+            } else {
+                "in process, Rerun off"
+            }
         } else {
             "separate process"
         }
@@ -197,7 +207,11 @@ async fn main() -> anyhow::Result<()> {
     );
     println!(
         "RSS ({}): start {rss0:.1} MB, mid {rss_mid:.1} MB, end {:.1} MB",
-        if pid.is_some() { "server process" } else { "this process, incl. clients" },
+        if pid.is_some() {
+            "server process"
+        } else {
+            "this process, incl. clients"
+        },
         rss_mb()
     );
     drop(stalled_socks);

@@ -111,6 +111,8 @@ pub struct MetricsTracker {
     trace_t0: Option<f64>,
     trace: Vec<f64>,
     trace_cap: usize,
+    scan: Scan,
+    scan_dirty: bool,
 }
 
 impl MetricsTracker {
@@ -159,6 +161,8 @@ impl MetricsTracker {
             trace_t0: None,
             trace: Vec::new(),
             trace_cap,
+            scan: Scan::default(),
+            scan_dirty: false,
         }
     }
 
@@ -167,6 +171,7 @@ impl MetricsTracker {
         self.samples += 1;
         self.last_t = s.t;
         let ay = s.y.abs();
+        let peak_grew = ay > self.peak;
         self.peak = self.peak.max(ay);
         // When the peak grows the new peak sample itself is outside the band, so tracking the
         // last outside sample against the running peak gives the batch definition exactly.
@@ -183,6 +188,7 @@ impl MetricsTracker {
             if self.trace.len() < self.trace_cap {
                 self.trace.push(s.y);
             }
+            self.update_scan(peak_grew);
         }
         for j in 0..2 {
             let e = s.q_d[j] - s.q[j];
@@ -237,7 +243,7 @@ impl MetricsTracker {
     pub fn report(&self, finished: bool) -> Metrics {
         let settling = self.settling_time();
         let band = SETTLING_FRACTION * self.peak;
-        let (freq, zeta) = self.oscillation(settling, band);
+        let (freq, zeta) = self.oscillation(band);
         let n = self.samples.max(1) as f64;
         let status = match (self.diverged_at, finished, settling) {
             (Some(_), ..) => Status::Diverged,
@@ -272,71 +278,139 @@ impl MetricsTracker {
         }
     }
 
-    /// Damped frequency and ζ over t_m ≤ t ≤ t_s (or the end) with a Schmitt trigger of ±band.
-    fn oscillation(&self, settling: Option<f64>, band: f64) -> (Option<f64>, Option<f64>) {
-        let Some(t0) = self.trace_t0 else {
-            return (None, None);
-        };
-        if band <= 0.0 {
-            return (None, None);
+    /// Damped frequency and ζ: the incremental scan when it is current, else a fresh scan of
+    /// the trace (only while the peak has just grown).
+    fn oscillation(&self, band: f64) -> (Option<f64>, Option<f64>) {
+        if !self.scan_dirty && self.scan.band == band {
+            return self.scan.result();
         }
-        let t_end = settling.unwrap_or(f64::INFINITY);
-        let mut crossings = 0usize;
-        let (mut first_cross, mut last_cross) = (0.0, 0.0);
-        let mut armed = false; // has been below −band since the last counted crossing
-        let mut zero_up = None; // latest interpolated upward zero crossing while armed
-        let mut lobe_max: Option<f64> = None;
-        let (mut first_lobe, mut last_lobe, mut lobes) = (0.0, 0.0, 0usize);
-        let mut add_lobe = |a: f64| {
-            if lobes == 0 {
-                first_lobe = a;
-            }
-            last_lobe = a;
-            lobes += 1;
+        let mut scan = Scan::new(band);
+        if let Some(t0) = self.trace_t0 {
+            scan.advance(&self.trace, t0, self.dt);
+        }
+        scan.result()
+    }
+
+    /// Keeps the scan current after `push`: one sample when the band is unchanged, a rescan
+    /// of the trace at the first sample after the peak stopped growing.
+    fn update_scan(&mut self, peak_grew: bool) {
+        let Some(t0) = self.trace_t0 else {
+            return;
         };
-        let mut prev: Option<(f64, f64)> = None;
-        for (i, &y) in self.trace.iter().enumerate() {
-            let t = t0 + i as f64 * self.dt;
-            if t > t_end + 1e-9 {
-                break;
-            }
+        let band = SETTLING_FRACTION * self.peak;
+        if peak_grew {
+            self.scan_dirty = true;
+            return;
+        }
+        if self.scan_dirty || self.scan.band != band {
+            self.scan = Scan::new(band);
+            self.scan_dirty = false;
+        }
+        self.scan.advance(&self.trace, t0, self.dt);
+    }
+}
+
+/// The state of a Schmitt-triggered scan of the post-motion trace (spec §8): upward zero
+/// crossings for the damped frequency, positive-lobe maxima above the band for ζ. Resumable, so
+/// the live loop scans each sample once instead of the whole trace four times a second.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+struct Scan {
+    /// Half-width of the band the scan uses [m].
+    band: f64,
+    /// Next trace index to scan.
+    next: usize,
+    /// Has been below −band since the last counted crossing.
+    armed: bool,
+    /// Latest interpolated upward zero crossing while armed [s].
+    zero_up: Option<f64>,
+    /// An upward zero crossing has happened: lobes count from here on (spec §8: a lobe under
+    /// way at t_m has its maximum cut off).
+    counting_lobes: bool,
+    /// Maximum of the lobe above the band under way.
+    lobe_max: Option<f64>,
+    crossings: usize,
+    first_cross: f64,
+    last_cross: f64,
+    lobes: usize,
+    first_lobe: f64,
+    last_lobe: f64,
+    /// The previous sample (t, y).
+    prev: Option<(f64, f64)>,
+}
+
+impl Scan {
+    fn new(band: f64) -> Self {
+        Self {
+            band,
+            ..Default::default()
+        }
+    }
+
+    fn add_lobe(&mut self, a: f64) {
+        if self.lobes == 0 {
+            self.first_lobe = a;
+        }
+        self.last_lobe = a;
+        self.lobes += 1;
+    }
+
+    /// Scans `trace[self.next..]`; sample i is at t0 + i·dt.
+    fn advance(&mut self, trace: &[f64], t0: f64, dt: f64) {
+        let band = self.band;
+        if band <= 0.0 {
+            self.next = trace.len();
+            return;
+        }
+        for (i, &y) in trace.iter().enumerate().skip(self.next) {
+            let t = t0 + i as f64 * dt;
             if y < -band {
-                armed = true;
-                if let Some(a) = lobe_max.take() {
-                    add_lobe(a);
+                self.armed = true;
+                if let Some(a) = self.lobe_max.take() {
+                    self.add_lobe(a);
                 }
             }
-            if let Some((tp, yp)) = prev
-                && armed
+            if let Some((tp, yp)) = self.prev
+                && self.armed
                 && yp < 0.0
                 && y >= 0.0
             {
-                zero_up = Some(tp + (t - tp) * (-yp) / (y - yp));
+                self.zero_up = Some(tp + (t - tp) * (-yp) / (y - yp));
+                self.counting_lobes = true;
             }
             if y > band {
-                lobe_max = Some(lobe_max.map_or(y, |m: f64| m.max(y)));
-                if armed && let Some(tc) = zero_up.take() {
-                    if crossings == 0 {
-                        first_cross = tc;
+                if self.counting_lobes {
+                    self.lobe_max = Some(self.lobe_max.map_or(y, |m: f64| m.max(y)));
+                }
+                if self.armed
+                    && let Some(tc) = self.zero_up.take()
+                {
+                    if self.crossings == 0 {
+                        self.first_cross = tc;
                     }
-                    last_cross = tc;
-                    crossings += 1;
-                    armed = false;
+                    self.last_cross = tc;
+                    self.crossings += 1;
+                    self.armed = false;
                 }
             }
-            prev = Some((t, y));
+            self.prev = Some((t, y));
         }
+        self.next = trace.len();
+    }
+
+    /// (damped frequency [rad/s], ζ) from what has been scanned.
+    fn result(&self) -> (Option<f64>, Option<f64>) {
+        let mut s = *self;
         // A last lobe that has already come back inside the band counts too.
-        if let (Some(a), Some((_, y))) = (lobe_max, prev)
-            && y < band
+        if let (Some(a), Some((_, y))) = (s.lobe_max, s.prev)
+            && y < s.band
         {
-            add_lobe(a);
+            s.add_lobe(a);
         }
-        let freq = (crossings >= 2).then(|| {
-            2.0 * std::f64::consts::PI * (crossings - 1) as f64 / (last_cross - first_cross)
+        let freq = (s.crossings >= 2).then(|| {
+            2.0 * std::f64::consts::PI * (s.crossings - 1) as f64 / (s.last_cross - s.first_cross)
         });
-        let zeta = (lobes >= 2).then(|| {
-            let delta = (first_lobe / last_lobe).ln() / (lobes - 1) as f64;
+        let zeta = (s.lobes >= 2).then(|| {
+            let delta = (s.first_lobe / s.last_lobe).ln() / (s.lobes - 1) as f64;
             delta / (4.0 * std::f64::consts::PI * std::f64::consts::PI + delta * delta).sqrt()
         });
         (freq, zeta)
@@ -447,6 +521,64 @@ mod tests {
         );
         assert!((r.in_band_for_s.unwrap() - (24.0 - ts)).abs() < 0.01);
         assert_eq!(m.report_running(100.0).status, Status::Running);
+    }
+
+    /// A damped ringdown that starts mid-lobe at t_m (as the end of a motion does), and its
+    /// mirror image.
+    fn mid_lobe(sign: f64) -> MetricsTracker {
+        let mut m = MetricsTracker::new(1.0, None, 0.002);
+        let (omega, zeta): (f64, f64) = (2.85, 0.05);
+        let wd = omega * (1.0f64 - zeta * zeta).sqrt();
+        for k in 0..15_000 {
+            let t = k as f64 * 0.002;
+            let tt = (t - 1.0).max(0.0);
+            // At t_m the base is at +60 % of a lobe on its way down: that lobe's maximum is
+            // cut off.
+            let y =
+                0.01 * (-zeta * omega * tt).exp() * (wd * tt + 0.3 * std::f64::consts::PI).cos();
+            m.push(&MetricsInput {
+                t,
+                y: sign * y,
+                ..Default::default()
+            });
+        }
+        m
+    }
+
+    #[test]
+    fn a_trace_and_its_mirror_give_the_same_zeta() {
+        let up = mid_lobe(1.0).report(true);
+        let down = mid_lobe(-1.0).report(true);
+        let (a, b) = (up.base_zeta_logdec.unwrap(), down.base_zeta_logdec.unwrap());
+        assert_abs_diff_eq!(a, 0.05, epsilon = 2e-3);
+        assert!((a - b).abs() < 0.02 * a, "ζ {a} vs mirrored {b}");
+    }
+
+    #[test]
+    fn incremental_scan_equals_a_fresh_scan() {
+        // A growing, then decaying oscillation with ripple: the peak grows after t_m too.
+        let mut m = MetricsTracker::new(0.5, None, 0.002);
+        for k in 0..20_000 {
+            let t = k as f64 * 0.002;
+            let env = if t < 10.0 {
+                0.002 * t
+            } else {
+                0.02 * (-(t - 10.0) / 8.0).exp()
+            };
+            let y = env * (4.0 * t).sin() + 1e-5 * (300.0 * t).sin();
+            m.push(&MetricsInput {
+                t,
+                y,
+                ..Default::default()
+            });
+            if k % 997 == 0 {
+                let band = SETTLING_FRACTION * m.peak;
+                let mut fresh = Scan::new(band);
+                fresh.advance(&m.trace, m.trace_t0.unwrap_or(0.0), m.dt);
+                assert_eq!(m.oscillation(band), fresh.result(), "at sample {k}");
+            }
+        }
+        assert!(m.report(true).base_damped_freq_rad_s.is_some());
     }
 
     #[test]

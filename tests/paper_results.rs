@@ -114,3 +114,37 @@ fn unquantised_runs_do_not_depend_on_quantisation_noise() {
     let ts = r.settling_time_s.unwrap();
     assert!((ts - 13.7).abs() < 1.0, "unquantised settling {ts}");
 }
+
+/// ζ of the return cubic (1,1) → (0,0), run the way the live server runs it: from rest at
+/// (1,1), through `ClosedLoop::start_motion`, 30 s.
+fn return_cubic_zeta(kbd: f64) -> f64 {
+    use active_damping::closed_loop::{ClosedLoop, DT};
+    use active_damping::metrics::MetricsTracker;
+    let s = with_kbd(kbd).settings;
+    let mut cl = ClosedLoop::holding(s.loop_config(), [1.0, 1.0]);
+    let m = cl.start_motion(TrajectoryKind::Cubic);
+    assert_eq!(m.main.eval(0.0).q, [1.0, 1.0], "the return direction");
+    let mut metrics = MetricsTracker::new(m.duration(), None, DT);
+    let g = s.gains();
+    for _ in 0..=(30.0 / DT) as usize {
+        let row = cl.tick(&g);
+        metrics.push(&row.metrics_input(0.0));
+    }
+    metrics.report(true).base_zeta_logdec.unwrap()
+}
+
+#[test]
+fn the_return_cubic_gives_the_outbound_zeta() {
+    // Without active damping the base mode does not depend on the arm's posture: the two
+    // directions agree to 2 % (spec §8's lobe rule; the first version read 0.030 on the return).
+    // With Kbd 40 the damping acts through H12 at the end posture, (1,1) outbound and (0,0)
+    // on the return, so the two differ a little for a physical reason: 5 %.
+    for (kbd, tol) in [(0.0, 0.02), (40.0, 0.05)] {
+        let out = with_kbd(kbd).run(|_| {}).metrics.base_zeta_logdec.unwrap();
+        let back = return_cubic_zeta(kbd);
+        assert!(
+            (back - out).abs() < tol * out,
+            "Kbd {kbd}: return ζ {back:.4} vs outbound {out:.4}"
+        );
+    }
+}

@@ -135,14 +135,15 @@ fn serve(args: ServeArgs) -> anyhow::Result<()> {
             r = &mut server => return r?,
             _ = done_rx => {}
         }
-        // After the signal, give the orderly shutdown 1.5 s, then exit regardless.
-        match tokio::time::timeout(Duration::from_millis(1500), server).await {
+        // After the signal the orderly shutdown gets 1.8 s (in-flight requests 0.5 s, then the
+        // loop, the hub and the Rerun flush); past that, exit anyway — with an error, since a
+        // `--rerun save=` file may then be incomplete.
+        match tokio::time::timeout(Duration::from_millis(1800), server).await {
             Ok(Ok(r)) => r,
             Ok(Err(e)) => Err(e.into()),
-            Err(_) => {
-                tracing::warn!("shutdown took longer than 1.5 s; exiting anyway");
-                Ok(())
-            }
+            Err(_) => Err(anyhow::anyhow!(
+                "shutdown took longer than 1.8 s; exiting anyway (a --rerun save= file may be incomplete)"
+            )),
         }
     })?;
     tracing::debug!("server stopped; shutting the runtime down");

@@ -66,7 +66,7 @@ pub const HEADER_TIMEOUT: Duration = Duration::from_secs(10);
 /// A socket that makes no read or write progress for this long is closed.
 pub const IO_TIMEOUT: Duration = Duration::from_secs(30);
 /// How long shutdown waits for in-flight requests.
-pub const SHUTDOWN_GRACE: Duration = Duration::from_secs(1);
+pub const SHUTDOWN_GRACE: Duration = Duration::from_millis(500);
 /// `/api/history` bodies built at once; more get 429.
 pub const HISTORY_CONCURRENCY: usize = 2;
 

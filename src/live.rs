@@ -12,10 +12,11 @@ use crate::metrics::Metrics;
 use crate::settings::Settings;
 
 /// One tick of the live loop with its twin's base displacement (`Copy`, so it fits a lock-free
-/// ring).
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
+/// ring). Its JSON (`GET /api/state`) leaves out `seq` (the body has its own) and the jitter.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize)]
 pub struct LiveSample {
     /// Contiguous sequence number since the server started.
+    #[serde(skip)]
     pub seq: u64,
     /// Simulation time of the current run [s].
     pub t: f64,
@@ -40,6 +41,7 @@ pub struct LiveSample {
     /// Torque limit clipped this tick.
     pub clipped: bool,
     /// Start-time lateness of this tick [µs] (period jitter).
+    #[serde(skip)]
     pub jitter_us: f32,
 }
 

@@ -59,47 +59,22 @@ pub struct Stepped {
     pub ticks: u32,
 }
 
-/// `GET /api/state` body: the newest sample (absent before the first), the fault, paused.
+/// `GET /api/state` body: the newest sample (absent before the first; pairs as arrays, the
+/// twin's y_b, no jitter), the fault, paused.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct State {
     /// The newest sample's seq, `null` before the first.
     pub seq: Option<u64>,
-    /// The newest sample.
+    /// Same as `seq` (kept for clients of the first API); absent before the first sample.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub tick: Option<u64>,
+    /// The newest sample (its `seq` is above).
     #[serde(flatten)]
-    pub latest: Option<StateSample>,
+    pub latest: Option<LiveSample>,
     /// The latched fault, if any.
     pub fault: Option<Fault>,
     /// Paused.
     pub paused: bool,
-}
-
-/// The newest sample in `GET /api/state` (arrays per joint, unlike the columns).
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
-pub struct StateSample {
-    /// Same as `seq` (kept for clients of the first API).
-    pub tick: u64,
-    /// Run time [s].
-    pub t: f64,
-    /// Base displacement [m].
-    pub y_b: f64,
-    /// Base velocity [m/s].
-    pub y_b_dot: f64,
-    /// Joint angles [rad].
-    pub q: [f64; 2],
-    /// Joint rates [rad/s].
-    pub q_dot: [f64; 2],
-    /// Desired joint angles [rad].
-    pub q_d: [f64; 2],
-    /// Torques [N m].
-    pub tau: [f64; 2],
-    /// World-frame tip [m].
-    pub tip: [f64; 2],
-    /// Twin base displacement [m].
-    pub y_b_twin: f64,
-    /// ‖H12‖ [1/(kg m)].
-    pub sigma_h12: f64,
-    /// Torque limit clipped.
-    pub clipped: bool,
 }
 
 impl State {
@@ -107,20 +82,8 @@ impl State {
     pub fn new(latest: Option<LiveSample>, fault: Option<Fault>, paused: bool) -> Self {
         Self {
             seq: latest.map(|s| s.seq),
-            latest: latest.map(|s| StateSample {
-                tick: s.seq,
-                t: s.t,
-                y_b: s.y_b,
-                y_b_dot: s.y_b_dot,
-                q: s.q,
-                q_dot: s.q_dot,
-                q_d: s.q_d,
-                tau: s.tau,
-                tip: s.tip,
-                y_b_twin: s.y_b_twin,
-                sigma_h12: s.sigma_h12,
-                clipped: s.clipped,
-            }),
+            tick: latest.map(|s| s.seq),
+            latest,
             fault,
             paused,
         }

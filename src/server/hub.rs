@@ -247,3 +247,54 @@ fn publish(hub: &Hub, shared: &Shared, batch: &Batch) {
         let _ = hub.frames.send(Frame::Text(msg.to_text().into()));
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::settings::Settings;
+
+    #[test]
+    fn latched_state_restores_events_a_full_ring_dropped() {
+        let hub = Hub::new();
+        let fault = Fault {
+            t: 0.1,
+            reason: "|τ| exceeded 50 N m",
+            settings: Settings::default(),
+        };
+        let seen = Latched::default();
+        let now = Latched {
+            fault: Some(fault),
+            paused: true,
+            resets: 1,
+        };
+        let mut batch = Batch::default();
+        restore_dropped(&mut batch, &seen, &now, &hub);
+        assert!(matches!(batch.events[0], Event::Reset { .. }));
+        assert!(batch.events.contains(&Event::Paused {
+            paused: true,
+            t: 0.0
+        }));
+        assert!(batch.events.contains(&Event::Fault(fault)));
+        // Announced ones are not doubled, and nothing is made up when nothing changed.
+        let mut batch = Batch {
+            events: vec![Event::Fault(fault)],
+            ..Default::default()
+        };
+        restore_dropped(
+            &mut batch,
+            &Latched {
+                fault: Some(fault),
+                ..seen
+            },
+            &Latched {
+                fault: Some(fault),
+                ..seen
+            },
+            &hub,
+        );
+        assert_eq!(batch.events.len(), 1);
+        let mut batch = Batch::default();
+        restore_dropped(&mut batch, &now, &now, &hub);
+        assert!(batch.events.is_empty());
+    }
+}

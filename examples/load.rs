@@ -114,15 +114,6 @@ async fn main() -> anyhow::Result<()> {
         None if !in_process => f64::NAN,
         None => rss_of("/proc/self/status"),
     };
-    let mut stalled_socks = Vec::new();
-    for _ in 0..stalled {
-        let sock = tokio::net::TcpSocket::new_v4()?;
-        sock.set_recv_buffer_size(4096)?;
-        let tcp = sock.connect(addr).await?;
-        let (ws, _) =
-            tokio_tungstenite::client_async(format!("ws://{addr}/api/stream"), tcp).await?;
-        stalled_socks.push(ws);
-    }
     println!(
         "load: {clients} stream clients ({slow} slow), {stalled} stalled, HTTP loop, {seconds} s, server {}",
         if in_process {
@@ -167,6 +158,26 @@ async fn main() -> anyhow::Result<()> {
             }
             (frames, bytes, missed)
         }));
+    }
+    // Let the streaming clients connect before the stalled ones fill the server's cap.
+    tokio::time::sleep(Duration::from_millis(500)).await;
+    let mut stalled_socks = Vec::new();
+    let mut refused = 0;
+    for _ in 0..stalled {
+        let sock = tokio::net::TcpSocket::new_v4()?;
+        sock.set_recv_buffer_size(4096)?;
+        let tcp = sock.connect(addr).await?;
+        // Past the server's stream-client cap the upgrade is refused (503): counted.
+        match tokio_tungstenite::client_async(format!("ws://{addr}/api/stream"), tcp).await {
+            Ok((ws, _)) => stalled_socks.push(ws),
+            Err(_) => refused += 1,
+        }
+    }
+    if refused > 0 {
+        println!(
+            "stalled clients: {} connected, {refused} refused by the server's cap",
+            stalled_socks.len()
+        );
     }
     let http = tokio::spawn(async move {
         let mut n = 0u64;

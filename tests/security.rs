@@ -202,8 +202,15 @@ fn connections_beyond_the_cap_get_503() {
 fn a_history_flood_is_bounded() {
     let srv = spawn_server(&[]);
     let p = srv.port;
-    // Some history first, so each body is larger than the socket buffers.
-    std::thread::sleep(Duration::from_secs(4));
+    // History of a moving arm first, so each body (≈ 140 kB per second as JSON; at rest the
+    // numbers are short) is well over the socket buffers (the server's 256 KiB send buffer,
+    // doubled by the kernel, plus the client's): a body that fits in them is handed over at
+    // once and frees its slot.
+    assert_eq!(
+        common::http_body(p, "POST", "/api/motion", None, r#"{"trajectory":"cubic"}"#),
+        200
+    );
+    std::thread::sleep(Duration::from_secs(9));
     let readers: Vec<TcpStream> = (0..12)
         .map(|_| {
             let sock =

@@ -428,8 +428,8 @@ mod tests {
         };
         let s = a.experiment.experiment().unwrap().settings;
         assert_eq!(s.base_mass, 5.0);
-        assert!(!s.damping);
-        assert_eq!(s.kbd, Settings::default().kbd);
+        assert!(!s.gains.damping);
+        assert_eq!(s.gains.kbd, Settings::default().gains.kbd);
     }
 
     #[test]

@@ -13,38 +13,27 @@ use serde_json::{Map, Value};
 use thiserror::Error;
 
 use crate::closed_loop::LoopConfig;
-use crate::control::{ControllerConfig, DampingSign, Gains, H12Arg, Tde};
+use crate::control::{ControllerConfig, Gains};
 use crate::limits::{self, Limit};
 use crate::sim::PlantParams;
 
-/// Every setting, flat (its OpenAPI schema is generated from [`FIELDS`] in `server::schema`).
-/// `Default` is the spec's configuration (Kbd = 40 1/s, filtered tde,
-/// flipped damping sign, H12 at q_d, quantised encoders, nominal plant).
+/// Every setting, flat on the wire (its OpenAPI schema is generated from [`FIELDS`] in
+/// `server::schema`). The gains and the controller options are the pure layers' own types,
+/// flattened, so each of those fields is declared once, where the controller uses it; the
+/// plant what-ifs and the encoder switch, which only the closed loop applies, are declared here.
+/// `Default` is the spec's configuration (Kbd = 40 1/s, filtered tde, flipped damping sign, H12
+/// at q_d, quantised encoders, nominal plant).
+///
+/// Unknown fields: serde cannot deny them through `flatten`; every input goes through
+/// [`SettingsPatch::from_json`], which checks each key against [`FIELDS`].
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
 pub struct Settings {
-    /// Proportional gains Kp1, Kp2 [N m/rad] (default: (30, 30)).
-    pub kp: [f64; 2],
-    /// Derivative gains Kd1, Kd2 [N m s/rad] (default: (0.8, 0.6)).
-    pub kd: [f64; 2],
-    /// Base damping rate Kbd [1/s] (default: 40).
-    pub kbd: f64,
-    /// Base damping on/off; off means u_slow = 0 whatever Kbd is (default: on).
-    pub damping: bool,
-    /// Time-delay estimate: `filtered` (default) or `raw` (paper literal; diverges).
-    pub tde: Tde,
-    /// Damping sign: `flipped` (default, σ = +1) or `paper` (σ = −1; anti-damping).
-    pub damping_sign: DampingSign,
-    /// Argument of H12: `qd` (default) or `q`.
-    pub h12_arg: H12Arg,
-    /// Butterworth cutoff of both filters [Hz] (default: 4).
-    pub filter_hz: f64,
-    /// Butterworth order [-] (default: 3).
-    pub filter_order: usize,
-    /// Estimated inertia diagonal M̂11, M̂22 [kg m²] (default: (0.028, 0.005)).
-    pub mhat: [f64; 2],
-    /// Symmetric joint torque limit [N m]; `null` = none (default: none).
-    pub torque_limit: Option<f64>,
+    /// Kp, Kd, Kbd, damping on/off.
+    #[serde(flatten)]
+    pub gains: Gains,
+    /// tde, damping sign, H12 argument, filter cutoff and order, M̂, torque limit.
+    #[serde(flatten)]
+    pub controller: ControllerConfig,
     /// Encoder quantisation (default: on).
     pub quantize: bool,
     /// True base stiffness k_b [N/m] (default: 38.67).
@@ -59,22 +48,11 @@ pub struct Settings {
 
 impl Default for Settings {
     fn default() -> Self {
-        let g = Gains::default();
-        let c = ControllerConfig::default();
         let l = LoopConfig::default();
         let p = PlantParams::default();
         Self {
-            kp: g.kp,
-            kd: g.kd,
-            kbd: g.kbd,
-            damping: g.damping,
-            tde: c.tde,
-            damping_sign: c.damping_sign,
-            h12_arg: c.h12_arg,
-            filter_hz: c.filter_hz,
-            filter_order: c.filter_order,
-            mhat: c.mhat,
-            torque_limit: c.torque_limit,
+            gains: Gains::default(),
+            controller: ControllerConfig::default(),
             quantize: l.quantize,
             base_stiffness: p.base_stiffness,
             base_mass: p.base_mass,
@@ -416,12 +394,7 @@ impl Settings {
 
     /// The gains the controller uses every tick.
     pub fn gains(&self) -> Gains {
-        Gains {
-            kp: self.kp,
-            kd: self.kd,
-            kbd: self.kbd,
-            damping: self.damping,
-        }
+        self.gains
     }
 
     /// The closed-loop configuration: controller options, sensors and the true plant (the
@@ -435,15 +408,7 @@ impl Settings {
         }
         .with_friction_scale(self.friction_scale);
         LoopConfig {
-            controller: ControllerConfig {
-                tde: self.tde,
-                damping_sign: self.damping_sign,
-                h12_arg: self.h12_arg,
-                filter_hz: self.filter_hz,
-                filter_order: self.filter_order,
-                mhat: self.mhat,
-                torque_limit: self.torque_limit,
-            },
+            controller: self.controller,
             quantize: self.quantize,
             plant,
         }
@@ -551,9 +516,9 @@ mod tests {
     fn defaults_are_valid_and_the_spec_values() {
         let s = Settings::default();
         s.validate().unwrap();
-        assert_eq!(s.kbd, 40.0);
+        assert_eq!(s.gains.kbd, 40.0);
         assert_eq!(s.base_stiffness, 38.67);
-        assert_eq!(s.mhat, [0.028, 0.005]);
+        assert_eq!(s.controller.mhat, [0.028, 0.005]);
         assert_eq!(s.loop_config(), LoopConfig::default());
         assert_eq!(s.gains(), Gains::default());
     }
@@ -599,8 +564,8 @@ mod tests {
         }
         let p = SettingsPatch::from_json(&json!({"kbd": 55, "torque_limit": null}), None).unwrap();
         let next = s.patched(&p).unwrap();
-        assert_eq!(next.kbd, 55.0);
-        assert_eq!(next.torque_limit, None);
+        assert_eq!(next.gains.kbd, 55.0);
+        assert_eq!(next.controller.torque_limit, None);
     }
 
     #[test]
@@ -622,21 +587,33 @@ mod tests {
     fn reset_only_for_filters_and_plant() {
         let s = Settings::default();
         let live = Settings {
-            kbd: 3.0,
-            tde: Tde::Raw,
-            mhat: [0.02, 0.004],
-            torque_limit: Some(1.0),
+            gains: Gains {
+                kbd: 3.0,
+                ..s.gains
+            },
+            controller: ControllerConfig {
+                tde: crate::control::Tde::Raw,
+                mhat: [0.02, 0.004],
+                torque_limit: Some(1.0),
+                ..s.controller
+            },
             quantize: false,
             ..s
         };
         assert!(!live.needs_reset(&s));
         for f in [
             Settings {
-                filter_hz: 5.0,
+                controller: ControllerConfig {
+                    filter_hz: 5.0,
+                    ..s.controller
+                },
                 ..s
             },
             Settings {
-                filter_order: 2,
+                controller: ControllerConfig {
+                    filter_order: 2,
+                    ..s.controller
+                },
                 ..s
             },
             Settings {
@@ -655,8 +632,14 @@ mod tests {
     #[test]
     fn with_number_reaches_pairs_and_checks_ranges() {
         let s = Settings::default();
-        assert_eq!(s.with_number("kp2", 12.0).unwrap().kp, [30.0, 12.0]);
-        assert_eq!(s.with_number("filter-hz", 6.0).unwrap().filter_hz, 6.0);
+        assert_eq!(s.with_number("kp2", 12.0).unwrap().gains.kp, [30.0, 12.0]);
+        assert_eq!(
+            s.with_number("filter-hz", 6.0)
+                .unwrap()
+                .controller
+                .filter_hz,
+            6.0
+        );
         assert_eq!(s.with_number("kbd", -1.0).unwrap_err().field, "kbd");
         assert_eq!(s.with_number("tde", 1.0).unwrap_err().field, "param");
         assert_eq!(s.with_number("kp", 1.0).unwrap_err().field, "param");

@@ -208,15 +208,15 @@ fn simulate_echoes_every_setting_including_what_ifs() {
         String::from_utf8_lossy(&out.stderr)
     );
     let m = last_json(&out);
-    let want = active_damping::settings::Settings {
+    let mut want = active_damping::settings::Settings {
         base_mass: 5.0,
         friction_scale: 0.5,
         base_damping: 2.0,
-        damping: false,
-        torque_limit: Some(3.0),
         ..Default::default()
-    }
-    .to_json();
+    };
+    want.gains.damping = false;
+    want.controller.torque_limit = Some(3.0);
+    let want = want.to_json();
     assert_echoes_every_setting(&m["settings"], &want);
     assert_eq!(m["settings"]["duration_s"], 1.0);
 }
@@ -242,12 +242,12 @@ fn sweep_varies_any_numeric_setting_and_echoes_all() {
     assert_eq!(lines.len(), 3);
     for (line, k) in lines[..2].iter().zip([30.0, 50.0]) {
         assert_eq!(line["param"], "base_stiffness");
-        let want = active_damping::settings::Settings {
+        let mut want = active_damping::settings::Settings {
             base_stiffness: k,
-            kbd: 20.0,
             ..Default::default()
-        }
-        .to_json();
+        };
+        want.gains.kbd = 20.0;
+        let want = want.to_json();
         assert_echoes_every_setting(&line["settings"], &want);
     }
     // A pair element, and an integer setting that needs whole steps.

@@ -7,7 +7,7 @@ use active_damping::metrics::Status;
 
 fn with_kbd(kbd: f64) -> Experiment {
     let mut e = Experiment::default();
-    e.settings.kbd = kbd;
+    e.settings.gains.kbd = kbd;
     e
 }
 
@@ -43,7 +43,7 @@ fn kbd_40_shortens_settling_by_at_least_35_percent() {
 #[test]
 fn paper_literal_tde_diverges_and_is_reported() {
     let mut e = with_kbd(0.0);
-    e.settings.tde = Tde::Raw;
+    e.settings.controller.tde = Tde::Raw;
     let mut last = None;
     let r = e.run(|s| last = Some(*s)).metrics;
     assert_eq!(r.status, Status::Diverged);
@@ -59,7 +59,7 @@ fn paper_literal_tde_diverges_and_is_reported() {
 fn paper_damping_sign_is_worse_than_no_damping() {
     let none = with_kbd(0.0).run(|_| {}).metrics;
     let mut e = with_kbd(20.0);
-    e.settings.damping_sign = DampingSign::Paper;
+    e.settings.controller.damping_sign = DampingSign::Paper;
     let paper = e.run(|_| {}).metrics;
     let z = paper.base_zeta_logdec.unwrap();
     assert!(z < none.base_zeta_logdec.unwrap(), "paper sign zeta {z}");
@@ -74,7 +74,7 @@ fn runs_are_bit_identical() {
         duration: 8.0,
         ..Default::default()
     };
-    e.settings.kbd = 55.0;
+    e.settings.gains.kbd = 55.0;
     let mut a = Vec::new();
     let mut b = Vec::new();
     let ra = e.run(|s| a.push(*s));

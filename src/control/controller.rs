@@ -26,7 +26,6 @@ pub const H12_EPSILON: f64 = 0.05;
 
 /// Gains that may change every tick.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
 pub struct Gains {
     /// Proportional gains [N m/rad] (default: (30, 30)).
     pub kp: [f64; 2],
@@ -80,7 +79,7 @@ pub enum H12Arg {
 }
 
 /// Controller options; `Default` is the spec's default configuration.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct ControllerConfig {
     /// Time-delay estimate variant (default: filtered).
     pub tde: Tde,

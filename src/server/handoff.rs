@@ -66,11 +66,11 @@ mod tests {
             tx.change(&p).unwrap();
         }
         assert!(rx.update());
-        assert_eq!(rx.peek_output_buffer().kbd, 30.0);
+        assert_eq!(rx.peek_output_buffer().gains.kbd, 30.0);
         assert!(!rx.update());
         let bad = SettingsPatch::from_json(&json!({"kbd": -1}), None).unwrap();
         assert!(tx.change(&bad).is_err());
         assert!(!rx.update(), "a rejected patch publishes nothing");
-        assert_eq!(tx.get().kbd, 30.0);
+        assert_eq!(tx.get().gains.kbd, 30.0);
     }
 }

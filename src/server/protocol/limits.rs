@@ -91,9 +91,9 @@ impl Limits {
             step_ticks: limits::STEP_TICKS,
             enums,
             paper: PaperFacts {
-                mhat: d.mhat,
-                kp: d.kp,
-                kd: d.kd,
+                mhat: d.controller.mhat,
+                kp: d.gains.kp,
+                kd: d.gains.kd,
                 kbd_paper_literal: limits::KBD_PAPER_LITERAL,
                 kbd_stability_limit_approx: limits::KBD_STABILITY_LIMIT_APPROX,
             },

@@ -177,6 +177,9 @@ pub async fn run(hub: Arc<Hub>, mut inp: Inputs, mut stop: tokio::sync::watch::R
 /// Events the loop latched but whose announcement a full ring dropped: made up from the
 /// latched state, so the snapshot and every client still learn of them.
 fn restore_dropped(batch: &mut Batch, seen: &Latched, now: &Latched, hub: &Hub) {
+    if now == seen {
+        return;
+    }
     let has = |batch: &Batch, f: fn(&Event) -> bool| batch.events.iter().any(f);
     let seq = hub.lock().latest.map_or(0, |s| s.seq + 1);
     let t = batch.samples.last().map_or(0.0, |s| s.t);

@@ -40,6 +40,10 @@ pub enum Command {
     /// Sweep one setting over a range in parallel; one metrics JSON line per value, then a summary.
     #[command(allow_negative_numbers = true)]
     Sweep(SweepArgs),
+    /// Linear stability analysis of the sampled loop at a hold posture: modes, the base mode,
+    /// the Kbd stability limit here and along each trajectory; the last stdout line is JSON.
+    #[command(allow_negative_numbers = true)]
+    Analyze(AnalyzeArgs),
 }
 
 /// `serve` flags.
@@ -390,6 +394,64 @@ impl SweepArgs {
             .map(|i| self.from + (self.to - self.from) * i as f64 / (n - 1) as f64)
             .collect()
     }
+}
+
+/// `analyze` flags.
+#[derive(Debug, Clone, Args)]
+pub struct AnalyzeArgs {
+    /// Hold posture `Q1,Q2` [rad] the loop is linearised about (default: the cubic's end).
+    #[arg(long, value_parser = posture, default_value = "1,1")]
+    pub posture: [f64; 2],
+    /// Root locus of Kbd: `FROM:TO:N` [1/s], N ≤ 400.
+    #[arg(long, value_parser = locus)]
+    pub locus: Option<crate::analysis::LocusGrid>,
+    /// The settings.
+    #[command(flatten)]
+    pub settings: SettingsArgs,
+}
+
+impl AnalyzeArgs {
+    /// The analysis request these flags describe.
+    pub fn request(&self) -> crate::analysis::Request {
+        crate::analysis::Request {
+            posture: self.posture,
+            locus: self.locus.map(crate::analysis::Locus::Grid),
+            along_paths: true,
+        }
+    }
+}
+
+fn posture(s: &str) -> Result<[f64; 2], String> {
+    crate::analysis::parse_posture(s)
+}
+
+fn locus(s: &str) -> Result<crate::analysis::LocusGrid, String> {
+    let parts: Vec<&str> = s.split(':').collect();
+    let [from, to, n] = parts[..] else {
+        return Err("expected FROM:TO:N, e.g. 0:200:41".into());
+    };
+    let num = |v: &str| -> Result<f64, String> {
+        let x: f64 = v
+            .trim()
+            .parse()
+            .map_err(|_| format!("{v:?} is not a number"))?;
+        limits::KBD.check(x)
+    };
+    let n: usize = n
+        .trim()
+        .parse()
+        .map_err(|_| format!("N = {n:?} is not a whole number"))?;
+    if !(1..=crate::analysis::MAX_LOCUS_POINTS).contains(&n) {
+        return Err(format!(
+            "N = {n} is outside 1…{}",
+            crate::analysis::MAX_LOCUS_POINTS
+        ));
+    }
+    Ok(crate::analysis::LocusGrid {
+        from: num(from)?,
+        to: num(to)?,
+        n,
+    })
 }
 
 #[cfg(test)]

@@ -149,6 +149,29 @@ impl Motion {
     }
 }
 
+/// One entry of the loop's state vector ([`ClosedLoop::export_state`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum StateVar {
+    /// Base displacement y_b [m].
+    BasePosition,
+    /// Base velocity ẏ_b [m/s].
+    BaseVelocity,
+    /// Joint angle q_j [rad].
+    JointAngle(usize),
+    /// Joint rate q̇_j [rad/s].
+    JointRate(usize),
+    /// Joint j's encoder history q_{k−1}, q_{k−2} [rad] (for the differences).
+    JointHistory(usize),
+    /// The base encoder's history y_{k−1} [m].
+    BaseHistory,
+    /// A state of joint j's time-delay-estimate filter.
+    TdeFilter(usize),
+    /// A state of the base-velocity filter.
+    BaseFilter,
+    /// The one-sample torque memory τ_prev [N m].
+    TorqueMemory,
+}
+
 /// Length of the transfer cubic that brings the arm to a trajectory's start [s].
 pub const TRANSFER_DURATION: f64 = 1.5;
 
@@ -284,6 +307,58 @@ impl ClosedLoop {
             main,
         };
         self.motion
+    }
+
+    /// The loop's whole discrete state as one vector, in the order of [`StateVar`]s given by
+    /// [`ClosedLoop::state_vars`]: plant positions and velocities, the sensors' difference
+    /// history, then the controller's filters and torque memory. The linear analysis
+    /// differentiates [`ClosedLoop::tick`] over it.
+    pub fn export_state(&self) -> Vec<f64> {
+        let mut out = Vec::with_capacity(self.state_len());
+        out.extend(self.state.x.iter().chain(self.state.v.iter()));
+        self.sensors.export_state(&mut out);
+        self.controller.export_state(&mut out);
+        out
+    }
+
+    /// Replaces the loop's state by `values` (in [`ClosedLoop::export_state`]'s order).
+    pub fn import_state(&mut self, values: &[f64]) {
+        let mut it = values.iter().copied();
+        for c in self.state.x.iter_mut().chain(self.state.v.iter_mut()) {
+            *c = it.next().unwrap_or(0.0);
+        }
+        self.sensors.import_state(&mut it);
+        self.controller.import_state(&mut it);
+    }
+
+    /// Length of the state vector.
+    pub fn state_len(&self) -> usize {
+        6 + Sensors::STATE_LEN + self.controller.state_len()
+    }
+
+    /// What each entry of the state vector is.
+    pub fn state_vars(&self) -> Vec<StateVar> {
+        let order = self.config.controller.filter_order;
+        let mut v = vec![
+            StateVar::BasePosition,
+            StateVar::JointAngle(0),
+            StateVar::JointAngle(1),
+            StateVar::BaseVelocity,
+            StateVar::JointRate(0),
+            StateVar::JointRate(1),
+        ];
+        v.extend([
+            StateVar::JointHistory(0),
+            StateVar::JointHistory(1),
+            StateVar::JointHistory(0),
+            StateVar::JointHistory(1),
+            StateVar::BaseHistory,
+        ]);
+        v.extend(std::iter::repeat_n(StateVar::TdeFilter(0), order));
+        v.extend(std::iter::repeat_n(StateVar::TdeFilter(1), order));
+        v.extend(std::iter::repeat_n(StateVar::BaseFilter, order));
+        v.extend([StateVar::TorqueMemory; 2]);
+        v
     }
 
     /// Adds `dv` [m/s] to the base velocity (a disturbance).

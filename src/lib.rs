@@ -4,6 +4,7 @@
 //! `experiment` and `sweep` run it headless; `live` is what the live loop reports; `telemetry`
 //! logs to Rerun; `server` owns the threads, channels and I/O; `cli` parses the command line.
 
+pub mod analysis;
 pub mod cli;
 pub mod closed_loop;
 pub mod control;

@@ -175,6 +175,8 @@ pub enum Event {
         t: f64,
         /// Length of the moving part [s].
         duration: f64,
+        /// The posture the motion ends in and holds [rad].
+        hold: [f64; 2],
     },
     /// The moving part of the motion ended.
     MotionEnd {

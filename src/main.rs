@@ -10,7 +10,7 @@ use anyhow::Context;
 use clap::{CommandFactory, Parser, error::ErrorKind};
 use tokio::net::TcpListener;
 
-use active_damping::cli::{Cli, Command, ServeArgs, SimulateArgs, SweepArgs};
+use active_damping::cli::{AnalyzeArgs, Cli, Command, ServeArgs, SimulateArgs, SweepArgs};
 use active_damping::experiment::{CSV_HEADER, Experiment, csv_row};
 use active_damping::server::{self, ServerOptions};
 use active_damping::sweep;
@@ -25,6 +25,7 @@ fn main() -> ExitCode {
         Command::Serve(args) => serve(args),
         Command::Simulate(args) => simulate(args),
         Command::Sweep(args) => run_sweep(args),
+        Command::Analyze(args) => analyze(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
@@ -237,5 +238,15 @@ fn run_sweep(args: SweepArgs) -> anyhow::Result<()> {
         "{}",
         serde_json::to_string(&sweep::Line::summary(&param, &summary))?
     )?;
+    Ok(())
+}
+
+fn analyze(args: AnalyzeArgs) -> anyhow::Result<()> {
+    let settings = args.settings.settings().unwrap_or_else(|e| {
+        usage_error(&format!("--{}", e.field.replace('_', "-")), &e.to_string())
+    });
+    let analysis = active_damping::analysis::analyze(&settings, &args.request());
+    let report = active_damping::analysis::Report { analysis, settings };
+    println!("{}", serde_json::to_string(&report)?);
     Ok(())
 }

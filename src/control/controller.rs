@@ -223,6 +223,32 @@ impl Controller {
         (self.config.filter_hz, self.config.filter_order) = keep;
     }
 
+    /// Number of state variables: both TDE filters, the base filter and the torque memory.
+    pub fn state_len(&self) -> usize {
+        self.tde_filter[0].state_len() * 2 + self.base_filter.state_len() + 2
+    }
+
+    /// Appends the state variables (TDE filters, base filter, τ_prev) to `out` (for
+    /// linearisation; not for the loop).
+    pub fn export_state(&self, out: &mut Vec<f64>) {
+        for f in &self.tde_filter {
+            f.export_state(out);
+        }
+        self.base_filter.export_state(out);
+        out.extend(self.tau_prev);
+    }
+
+    /// Reads the state variables back in [`Controller::export_state`]'s order.
+    pub fn import_state(&mut self, values: &mut impl Iterator<Item = f64>) {
+        for f in &mut self.tde_filter {
+            f.import_state(values);
+        }
+        self.base_filter.import_state(values);
+        for t in &mut self.tau_prev {
+            *t = values.next().unwrap_or(0.0);
+        }
+    }
+
     /// H12(q) = −(1/M_yy) [M_y1/M̂11, M_y2/M̂22] (1×2) [1/(kg m)].
     pub fn h12(&self, q: [f64; 2]) -> [f64; 2] {
         let c1 = q[0].cos();

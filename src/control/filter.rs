@@ -172,6 +172,37 @@ impl Iir {
     pub fn reset(&mut self) {
         self.z = [[0.0; 2]; MAX_SECTIONS];
     }
+
+    /// Number of state variables: the filter order (a first-order section has one).
+    pub fn state_len(&self) -> usize {
+        self.coeffs.order
+    }
+
+    /// Appends the state variables to `out` (for linearisation; not for the loop).
+    pub fn export_state(&self, out: &mut Vec<f64>) {
+        for (i, z) in self.z[..self.coeffs.n_sections].iter().enumerate() {
+            out.push(z[0]);
+            if self.second_order(i) {
+                out.push(z[1]);
+            }
+        }
+    }
+
+    /// Reads the state variables back in [`Iir::export_state`]'s order.
+    pub fn import_state(&mut self, values: &mut impl Iterator<Item = f64>) {
+        for i in 0..self.coeffs.n_sections {
+            self.z[i][0] = values.next().unwrap_or(0.0);
+            self.z[i][1] = if self.second_order(i) {
+                values.next().unwrap_or(0.0)
+            } else {
+                0.0
+            };
+        }
+    }
+
+    fn second_order(&self, section: usize) -> bool {
+        section < self.coeffs.order / 2
+    }
 }
 
 #[cfg(test)]

@@ -47,6 +47,24 @@ impl Sensors {
         s
     }
 
+    /// Appends the difference history (q_{k−1}, q_{k−2}, y_{k−1}) to `out` (for
+    /// linearisation; not for the loop).
+    pub fn export_state(&self, out: &mut Vec<f64>) {
+        out.extend(self.q_prev.iter().flatten());
+        out.push(self.y_prev);
+    }
+
+    /// Reads the history back in [`Sensors::export_state`]'s order.
+    pub fn import_state(&mut self, values: &mut impl Iterator<Item = f64>) {
+        for q in self.q_prev.iter_mut().flatten() {
+            *q = values.next().unwrap_or(0.0);
+        }
+        self.y_prev = values.next().unwrap_or(0.0);
+    }
+
+    /// Number of state variables in the history.
+    pub const STATE_LEN: usize = 5;
+
     /// Switches quantisation on or off from the next read on (the history is kept).
     pub fn set_quantize(&mut self, on: bool) {
         self.quantize = on;

@@ -49,6 +49,8 @@ pub const REQUEST_TIMEOUT: Duration = Duration::from_secs(10);
 /// What the handlers share.
 #[derive(Clone)]
 pub struct AppState {
+    /// The live stability analysis.
+    pub analyst: Arc<crate::server::analysis::Analyst>,
     /// Settings to the loop (last value wins).
     pub settings: Arc<SettingsIn>,
     /// Commands to the loop (bounded).
@@ -132,6 +134,7 @@ pub fn app(state: AppState) -> Router {
         .route("/loop", get(get_loop))
         .route("/history", get(history))
         .route("/rerun", get(get_rerun))
+        .route("/analysis", get(get_analysis).post(post_analysis))
         .route("/openapi.json", get(openapi))
         .route("/stream", get(ws::stream))
         .fallback(api_not_found);
@@ -214,6 +217,8 @@ async fn security_headers(req: Request, next: Next) -> Response {
         get_loop,
         history,
         get_rerun,
+        get_analysis,
+        post_analysis,
         ws::stream
     ),
     components(schemas(
@@ -236,7 +241,9 @@ async fn security_headers(req: Request, next: Next) -> Response {
         schema::MotionStartedSchema,
         schema::DoneSchema,
         schema::PausedSchema,
-        schema::SteppedSchema
+        schema::SteppedSchema,
+        schema::AnalysisSchema,
+        schema::AnalysisRequestSchema
     )),
     modifiers(&Statuses)
 )]
@@ -604,4 +611,34 @@ async fn history(
 #[utoipa::path(get, path = "/api/rerun", responses((status = 200, body = RerunInfo)))]
 async fn get_rerun(State(app): State<AppState>) -> Json<RerunInfo> {
     Json((*app.rerun).clone())
+}
+
+/// The stability analysis of the current settings at the current hold posture (cached;
+/// recomputed when either changes): modes, base mode, the Kbd limit here and along each
+/// trajectory, and the root locus of Kbd.
+#[utoipa::path(get, path = "/api/analysis", responses((status = 200, body = schema::AnalysisSchema)))]
+async fn get_analysis(State(app): State<AppState>) -> Json<protocol::AnalysisBody> {
+    let r = app.analyst.current(&app.settings, &app.hub).await;
+    Json((*r).clone())
+}
+
+/// A what-if: the analysis of the current settings with a patch and/or at another posture,
+/// without applying anything.
+#[utoipa::path(post, path = "/api/analysis", request_body = schema::AnalysisRequestSchema, responses((status = 200, body = schema::AnalysisSchema), (status = 400, description = "Malformed JSON or an unreadable body.", body = FieldError), (status = 422, description = "An unknown field, or a setting, posture or locus out of range; nothing changed.", body = FieldError), (status = 429, description = "Too many what-ifs at once; retry.", body = FieldError)))]
+async fn post_analysis(
+    State(app): State<AppState>,
+    body: Result<Bytes, BytesRejection>,
+) -> ApiResult<protocol::AnalysisBody> {
+    let v = json_body(body)?;
+    let hold = app.hub.lock().hold;
+    let (settings, request) = protocol::parse_analysis_request(&v, &app.settings.get(), hold)
+        .map_err(ApiError::Unprocessable)?;
+    let _permit = app
+        .analyst
+        .what_ifs
+        .try_acquire()
+        .map_err(|_| ApiError::TooMany(1))?;
+    Ok(Json(
+        crate::server::analysis::compute((settings, request.posture), request).await,
+    ))
 }

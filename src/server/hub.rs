@@ -59,6 +59,8 @@ pub struct Snapshot {
     pub paused: bool,
     /// Bounded history.
     pub history: VecDeque<LiveSample>,
+    /// The posture the arm holds, or will hold when the current motion ends [rad].
+    pub hold: [f64; 2],
 }
 
 /// Shared between the hub task and the handlers. The loop thread never touches it.
@@ -220,7 +222,9 @@ fn publish(hub: &Hub, shared: &Shared, batch: &Batch) {
                 Event::Reset { .. } => {
                     snap.fault = None;
                     snap.metrics = None;
+                    snap.hold = crate::server::rt::HOME;
                 }
+                Event::MotionStart { hold, .. } => snap.hold = *hold,
                 Event::Paused { paused, .. } => snap.paused = *paused,
                 _ => {}
             }

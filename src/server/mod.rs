@@ -3,6 +3,7 @@
 //! the token and the runtime. Nothing here parses the command line or calls Rerun directly.
 //!
 //! Files: `rt` (the 500 Hz loop thread), `hub` (drains the loop's rings, fans out),
+//! `analysis` (the live stability analysis, on the blocking pool),
 //! `api` (router, middleware, handlers), `ws` (the stream), `protocol` (every wire message),
 //! `error` (`ApiError`), `assets` (the embedded dashboard), `schema` (OpenAPI schemas of the
 //! settings views, generated from the settings table).
@@ -17,7 +18,8 @@
 //! | latched state (triple buffer) | loop thread → hub task | fault, paused, resets; newest wins | n/a |
 //! | frames (`broadcast`, 256 ≈ 4.6 s) | hub task → WebSocket clients | serialised once, fan-out | a lagging client skips ahead, is told how many samples it missed, and gets a fresh `hello` |
 //! | batches (`sync_channel`, 64) | hub task → Rerun thread | bounded, `try_send` | batch dropped and counted |
-//! | close (`watch<bool>`) | `run` → WebSocket clients | flag | n/a |
+//! | analysis (`Mutex` cache + hub frames) | analysis task (blocking pool) → handlers, WebSocket clients | latest only; recomputed when settings or hold posture change | n/a |
+//! | close (`watch<bool>`) | `run` → WebSocket clients, analysis task | flag | n/a |
 //! | hub stop (`watch<bool>`) | `Running::stop` → hub, after the loop is joined | flag | n/a |
 //!
 //! The loop thread touches only its own receivers/producers and the atomics in
@@ -29,6 +31,7 @@
 //! a dead peer); graceful shutdown waits at most [`SHUTDOWN_GRACE`] for in-flight requests.
 
 pub mod access;
+pub mod analysis;
 pub mod api;
 pub mod assets;
 pub mod error;
@@ -138,7 +141,15 @@ pub fn start(opts: ServerOptions) -> anyhow::Result<Running> {
         },
         hub_stop_rx,
     ));
+    let analyst = analysis::Analyst::new();
+    tokio::spawn(analysis::run(
+        analyst.clone(),
+        settings_in.clone(),
+        hub.clone(),
+        close_rx.clone(),
+    ));
     let state = AppState {
+        analyst,
         settings: settings_in,
         commands: cmd_tx,
         hub,

@@ -24,13 +24,15 @@ impl RrdWriter {
         logger.gains = e.settings.gains();
         let g = logger.gains;
         logger.log_gains(0.0, &g)?;
-        let duration = Trajectory::of_kind(e.trajectory, links).duration();
+        let traj = Trajectory::of_kind(e.trajectory, links);
+        let duration = traj.duration();
         // The headless run is one motion from t = 0.
         let start = Event::MotionStart {
             motion: e.trajectory,
             seq: 0,
             t: 0.0,
             duration,
+            hold: traj.eval(duration).q,
         };
         Ok(Self {
             logger,

@@ -6,6 +6,7 @@ import { createControls } from "./controls.js";
 import { createMetricsView } from "./metrics_view.js";
 import { createRunPanel } from "./run_panel.js";
 import { createShare } from "./share.js";
+import { createStability } from "./stability.js";
 import { $, ok, showError } from "./util.js";
 
 const state = {
@@ -53,6 +54,42 @@ const share = createShare(state, {
   gainsAccepted: (g) => setGains(g),
   configAccepted: (cfg, reset) => { setConfig(cfg); if (reset) controls.showResetNotice(); },
 });
+
+const stability = createStability(state, {
+  setUnstableZone: (here, along) => { if (controls.setUnstableZone) controls.setUnstableZone(here, along); updateRunWarning(); },
+  previewFields: () => previewFields(),
+});
+
+/** Control ids whose drags preview the analysis, each with the patch its current value means. */
+function previewFields() {
+  const num = (id) => { const v = Number($(id).value); return $(id).value.trim() !== "" && Number.isFinite(v) ? v : null; };
+  const map = {};
+  const scalar = (id, key, src) => { map[id] = { patch: () => { const v = num(src || id); return v === null ? null : { [key]: v }; } }; };
+  const pair = (id, key, j, from) => {
+    map[id] = { patch: () => {
+      const v = num(id.replace("-slider", "")); const cur = from()[key];
+      if (v === null || !Array.isArray(cur)) return null;
+      const p = [...cur]; p[j] = v; return { [key]: p };
+    } };
+  };
+  for (const k of ["kbd"]) { scalar(k, k); scalar(`${k}-slider`, k, k); }
+  for (const [k, j] of [["kp", 0], ["kp", 1], ["kd", 0], ["kd", 1]]) {
+    const id = `${k}${j + 1}`;
+    pair(id, k, j, () => state.gains || {}); pair(`${id}-slider`, k, j, () => state.gains || {});
+  }
+  pair("cfg-mhat1", "mhat", 0, () => state.config || {}); pair("cfg-mhat2", "mhat", 1, () => state.config || {});
+  for (const k of ["filter_hz", "filter_order", "base_stiffness", "base_mass", "base_damping", "friction_scale"]) scalar(`cfg-${k}`, k);
+  for (const k of ["tde", "damping_sign", "h12_arg"]) map[`cfg-${k}`] = { patch: () => ({ [k]: $(`cfg-${k}`).value }) };
+  return map;
+}
+
+/** The warning shown before a motion whose path passes a posture where the settings are predicted unstable. */
+function updateRunWarning() {
+  const el = $("run-warning");
+  const w = ["cubic", "circle"].map((m) => stability.warningFor(m)).filter(Boolean);
+  el.textContent = [...new Set(w)].join(" ");
+  el.hidden = w.length === 0;
+}
 
 // ---------------------------------------------------------------- state updates
 const LIMITS_MISSING = "The server's limits lack gains/config/defaults: the controls stay disabled.";
@@ -152,7 +189,8 @@ function onMessage(msg) {
     case MSG.HELLO: handleHello(msg); break;
     case MSG.SAMPLES: stream.handleSamples(msg); break;
     case MSG.EVENT: handleEvent(msg); break;
-    case MSG.METRICS: metrics.render(msg); break;
+    case MSG.METRICS: metrics.render(msg); stability.measured(msg); break;
+    case MSG.ANALYSIS: stability.onAnalysis(msg); break;
     case MSG.LOOP: renderLoop(msg); break;
     default: break;
   }
@@ -182,6 +220,7 @@ async function refetchAll() {
   if (cfg.ok && cfg.data && state.configVer === cv) setConfig(cfg.data);
   if (rr.ok && rr.data && rr.data.viewer_url) setRerun(rr.data.viewer_url);
   if (st.ok && st.data && st.data.fault) run.setFault(st.data.fault);
+  stability.refresh();
   // a hello that came before any limits could not apply the link yet
   if (!state.gotHello && state.limits && state.gains && state.config) { state.gotHello = true; share.applyHashOnce(); }
 }

@@ -9,7 +9,14 @@ export const SAMPLE_KEYS = Object.freeze([
 /** Stream frame types. */
 export const MSG = Object.freeze({
   HELLO: "hello", SAMPLES: "samples", EVENT: "event", METRICS: "metrics", LOOP: "loop",
+  ANALYSIS: "analysis",
 });
+
+/** Fields of an `analysis` frame (and `GET/POST /api/analysis`) the page reads, besides `type`. */
+export const ANALYSIS_KEYS = Object.freeze([
+  "posture", "spectral_radius", "stable", "base_mode", "kbd_limit", "kbd_margin", "kbd_limit_along",
+  "modes", "locus", "assumptions", "settings",
+]);
 
 /** `kind` of an `event` frame. */
 export const EVENT = Object.freeze({

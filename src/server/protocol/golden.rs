@@ -144,9 +144,10 @@ fn event_frames_golden() {
             motion: TrajectoryKind::Cubic,
             seq: 9,
             t: 1.0,
-            duration: 2.0
+            duration: 2.0,
+            hold: [1.0, 1.0],
         }),
-        json!({"type": "event", "kind": "motion_start", "motion": "cubic", "seq": 9, "t": 1.0, "duration": 2.0})
+        json!({"type": "event", "kind": "motion_start", "motion": "cubic", "seq": 9, "t": 1.0, "duration": 2.0, "hold": [1.0, 1.0]})
     );
     assert_eq!(
         msg(&Event::MotionEnd {
@@ -399,10 +400,20 @@ fn web_protocol_js_keys_match_the_server() {
         "LOOP_KEYS"
     );
 
+    let analysis = serde_json::to_value(StreamMsg::Analysis(Box::new(analysis_body()))).unwrap();
+    let mut analysis_keys = keys(&analysis);
+    analysis_keys.retain(|k| k != "type");
+    assert_eq!(
+        sorted(js_list(&js, "ANALYSIS_KEYS")),
+        analysis_keys,
+        "ANALYSIS_KEYS"
+    );
+
     let types = [
         hello["type"].clone(),
         metrics["type"].clone(),
         health["type"].clone(),
+        analysis["type"].clone(),
         msg(&Event::Reset { seq: 0 })["type"].clone(),
         json!("samples"),
     ];
@@ -430,6 +441,7 @@ fn web_protocol_js_keys_match_the_server() {
             seq: 0,
             t: 0.0,
             duration: 1.0,
+            hold: [0.0, 0.0],
         },
         Event::MotionEnd {
             motion: TrajectoryKind::Cubic,
@@ -455,4 +467,55 @@ fn web_protocol_js_keys_match_the_server() {
         .map(|e| msg(e)["kind"].as_str().unwrap().to_string())
         .collect();
     assert_eq!(sorted(js_list(&js, "EVENT")), sorted(kinds), "EVENT");
+}
+
+fn analysis_body() -> AnalysisBody {
+    let settings = Settings::default();
+    AnalysisBody {
+        analysis: crate::analysis::analyze(
+            &settings,
+            &crate::analysis::Request {
+                locus: Some(crate::analysis::Locus::Grid(crate::analysis::LocusGrid {
+                    from: 0.0,
+                    to: 100.0,
+                    n: 3,
+                })),
+                ..Default::default()
+            },
+        ),
+        settings,
+    }
+}
+
+#[test]
+fn analysis_message_golden() {
+    let v = serde_json::to_value(StreamMsg::Analysis(Box::new(analysis_body()))).unwrap();
+    assert_eq!(v["type"], "analysis");
+    assert_eq!(v["posture"], json!([1.0, 1.0]));
+    assert_eq!(v["stable"], true);
+    assert_eq!(v["settings"], Settings::default().to_json());
+    let base = &v["base_mode"];
+    for k in [
+        "z",
+        "magnitude",
+        "s",
+        "freq_rad_s",
+        "damped_freq_rad_s",
+        "zeta",
+        "kind",
+        "base_participation",
+    ] {
+        assert!(base.get(k).is_some(), "base_mode.{k}");
+    }
+    assert_eq!(base["kind"], "base");
+    let along = &v["kbd_limit_along"];
+    for k in ["cubic", "circle", "cubic_posture", "circle_posture"] {
+        assert!(along.get(k).is_some(), "kbd_limit_along.{k}");
+    }
+    let locus = v["locus"].as_array().unwrap();
+    assert_eq!(locus.len(), 3);
+    for k in ["kbd", "spectral_radius", "poles", "base_mode"] {
+        assert!(locus[0].get(k).is_some(), "locus[].{k}");
+    }
+    assert!(v["assumptions"].as_str().unwrap().contains("Coulomb"));
 }

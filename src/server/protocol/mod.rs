@@ -2,9 +2,10 @@
 //! `Serialize` type in this module (documented in `docs/protocol.md`, mirrored in
 //! `web/js/protocol.js`, pinned by the golden tests in `golden`). Handlers and the hub build
 //! these; none writes JSON by hand. `request`: errors and request bodies; `http`: answers;
-//! `limits`: the limits body; `samples`: sample columns, frames and CSV; `stream`: the other
+//! `limits`: the limits body; `analysis`: the stability analysis; `samples`: sample columns, frames and CSV; `stream`: the other
 //! stream messages.
 
+mod analysis;
 mod http;
 mod limits;
 mod request;
@@ -14,6 +15,7 @@ mod stream;
 #[cfg(test)]
 mod golden;
 
+pub use analysis::*;
 pub use http::*;
 pub use limits::*;
 pub use request::*;

@@ -43,6 +43,8 @@ pub enum EventMsg {
         t: f64,
         /// Length of the moving part [s].
         duration: f64,
+        /// The posture the motion ends in and holds [rad].
+        hold: [f64; 2],
     },
     /// The moving part ended.
     MotionEnd {
@@ -96,6 +98,9 @@ pub enum StreamMsg {
     Metrics(MetricsReport),
     /// Loop health (1 Hz).
     Loop(LoopHealth),
+    /// The stability analysis of the current settings at the current hold posture, after
+    /// either changed.
+    Analysis(Box<super::AnalysisBody>),
 }
 
 impl StreamMsg {
@@ -124,11 +129,13 @@ impl StreamMsg {
                 seq,
                 t,
                 duration,
+                hold,
             } => ev(EventMsg::MotionStart {
                 motion,
                 seq,
                 t,
                 duration,
+                hold,
             }),
             Event::MotionEnd { motion, t } => ev(EventMsg::MotionEnd { motion, t }),
             Event::Reset { seq } => ev(EventMsg::Reset { seq, t: 0.0 }),

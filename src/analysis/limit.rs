@@ -1,0 +1,136 @@
+//! Where the edge is: the smallest Kbd at which the linear loop becomes unstable at a posture
+//! (a coarse scan, then bisection to [`KBD_TOLERANCE`]), its minimum over the postures a
+//! trajectory passes through, and the root locus of Kbd.
+
+use serde::Serialize;
+
+use super::linear::LinearLoop;
+use super::modes::{self, Mode};
+use crate::control::{Trajectory, TrajectoryKind};
+use crate::settings::Settings;
+
+/// Width of the final bisection bracket [1/s].
+pub const KBD_TOLERANCE: f64 = 0.05;
+/// Coarse-scan points over the Kbd range (denser at low Kbd, where the limits are).
+const SCAN_POINTS: usize = 48;
+/// Postures sampled along a trajectory for its minimum limit.
+pub const PATH_POSTURES: usize = 25;
+
+/// The smallest Kbd in [0, `kbd_max`] at which `lin` is unstable (ρ ≥ 1), to within
+/// [`KBD_TOLERANCE`] (the value returned is unstable, the one 0.05 below it stable); `None`
+/// if it is stable over the whole range.
+pub fn kbd_limit(lin: &LinearLoop, kbd_max: f64) -> Option<f64> {
+    let unstable = |k: f64| modes::spectral_radius(&lin.matrix(k)) >= 1.0;
+    if unstable(0.0) {
+        return Some(0.0);
+    }
+    if lin.kbd_inert() {
+        return None;
+    }
+    let mut lo = 0.0;
+    for i in 1..=SCAN_POINTS {
+        let f = i as f64 / SCAN_POINTS as f64;
+        let k = kbd_max * f * f;
+        if unstable(k) {
+            return Some(bisect(&unstable, lo, k));
+        }
+        lo = k;
+    }
+    None
+}
+
+/// The smallest limit over `postures` (each at most `kbd_max`), pruning a posture with one
+/// evaluation when it is still stable at the best limit found so far. Returns the limit and
+/// the posture it occurs at.
+pub fn kbd_limit_over(
+    settings: &Settings,
+    postures: impl IntoIterator<Item = [f64; 2]>,
+    kbd_max: f64,
+    start: Option<(f64, [f64; 2])>,
+) -> Option<(f64, [f64; 2])> {
+    let mut best = start;
+    for q in postures {
+        let lin = LinearLoop::at(settings, q);
+        let found = match best {
+            Some((limit, _)) => {
+                let below = (limit - KBD_TOLERANCE).max(0.0);
+                if modes::spectral_radius(&lin.matrix(below)) < 1.0 {
+                    continue;
+                }
+                kbd_limit(&lin, below)
+            }
+            None => kbd_limit(&lin, kbd_max),
+        };
+        if let Some(limit) = found
+            && best.is_none_or(|(b, _)| limit < b)
+        {
+            best = Some((limit, q));
+        }
+    }
+    best
+}
+
+/// Postures a trajectory's reference passes through, evenly in time.
+pub fn path_postures(kind: TrajectoryKind, l: [f64; 2]) -> Vec<[f64; 2]> {
+    let traj = Trajectory::of_kind(kind, l);
+    let tf = traj.duration();
+    (0..PATH_POSTURES)
+        .map(|i| traj.eval(tf * i as f64 / (PATH_POSTURES - 1) as f64).q)
+        .collect()
+}
+
+fn bisect(unstable: &impl Fn(f64) -> bool, mut lo: f64, mut hi: f64) -> f64 {
+    while hi - lo > KBD_TOLERANCE {
+        let mid = 0.5 * (lo + hi);
+        if unstable(mid) {
+            hi = mid;
+        } else {
+            lo = mid;
+        }
+    }
+    hi
+}
+
+/// The poles at one Kbd of a root locus.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct LocusPoint {
+    /// Kbd [1/s].
+    pub kbd: f64,
+    /// Spectral radius max |z|.
+    pub spectral_radius: f64,
+    /// Every pole z = (re, im), both of each complex pair.
+    pub poles: Vec<[f64; 2]>,
+    /// The base mode at this Kbd.
+    pub base_mode: Option<Mode>,
+}
+
+/// The poles over `n` Kbd values evenly from `from` to `to` [1/s].
+pub fn root_locus(lin: &LinearLoop, from: f64, to: f64, n: usize) -> Vec<LocusPoint> {
+    (0..n)
+        .map(|i| {
+            let kbd = if n > 1 {
+                from + (to - from) * i as f64 / (n - 1) as f64
+            } else {
+                from
+            };
+            let a = lin.matrix(kbd);
+            let poles: Vec<[f64; 2]> = modes::eigenvalues(&a)
+                .unwrap_or_default()
+                .iter()
+                .map(|z| [z.re, z.im])
+                .collect();
+            let spectral_radius = if poles.is_empty() {
+                f64::INFINITY
+            } else {
+                poles.iter().map(|z| z[0].hypot(z[1])).fold(0.0, f64::max)
+            };
+            let base_mode = modes::modes(&a, &lin.vars).and_then(|m| modes::base_mode(&m));
+            LocusPoint {
+                kbd,
+                spectral_radius,
+                poles,
+                base_mode,
+            }
+        })
+        .collect()
+}

@@ -1,0 +1,208 @@
+//! Live stability analysis of the sampled closed loop (pure): the linearisation of the real
+//! tick about a hold posture ([`linear`]), its modes ([`modes`]), the Kbd stability limit at the
+//! posture and along each trajectory, and the root locus of Kbd ([`limit`]).
+
+pub mod limit;
+pub mod linear;
+pub mod modes;
+
+use serde::Serialize;
+
+pub use limit::{KBD_TOLERANCE, LocusPoint, kbd_limit, root_locus};
+pub use linear::{ASSUMPTIONS, LinearLoop};
+pub use modes::{Mode, ModeKind};
+
+use crate::control::TrajectoryKind;
+use crate::limits::KBD;
+use crate::settings::Settings;
+
+/// The default posture: the end of the paper's cubic, (1, 1) rad.
+pub const DEFAULT_POSTURE: [f64; 2] = [1.0, 1.0];
+
+/// Range of a posture angle [rad]: beyond one turn a posture repeats.
+pub const POSTURE_RANGE: (f64, f64) = (-std::f64::consts::TAU, std::f64::consts::TAU);
+
+/// Checks a posture: both angles finite and within [`POSTURE_RANGE`].
+pub fn check_posture(q: [f64; 2]) -> Result<[f64; 2], String> {
+    for (j, v) in q.iter().enumerate() {
+        if !(v.is_finite() && (POSTURE_RANGE.0..=POSTURE_RANGE.1).contains(v)) {
+            return Err(format!(
+                "q{} = {v} is outside the allowed range [-2π, 2π] rad",
+                j + 1
+            ));
+        }
+    }
+    Ok(q)
+}
+
+/// Parses `Q1,Q2` [rad].
+pub fn parse_posture(s: &str) -> Result<[f64; 2], String> {
+    let parts: Vec<&str> = s.split(',').collect();
+    let [a, b] = parts[..] else {
+        return Err("expected Q1,Q2 in rad, e.g. 1,1".into());
+    };
+    let num = |v: &str| -> Result<f64, String> {
+        v.trim()
+            .parse()
+            .map_err(|_| format!("{v:?} is not a number"))
+    };
+    check_posture([num(a)?, num(b)?])
+}
+
+/// The report `analyze` prints and `/api/analysis` serves: the analysis and the settings it
+/// was made for.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Report {
+    /// The analysis.
+    #[serde(flatten)]
+    pub analysis: Analysis,
+    /// The full settings echo.
+    pub settings: Settings,
+}
+
+/// A root-locus request: `n` Kbd values from `from` to `to` [1/s].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LocusGrid {
+    /// First Kbd [1/s].
+    pub from: f64,
+    /// Last Kbd [1/s].
+    pub to: f64,
+    /// Number of values (≥ 1).
+    pub n: usize,
+}
+
+/// Largest root-locus grid accepted.
+pub const MAX_LOCUS_POINTS: usize = 400;
+
+/// Points of an automatic root locus ([`Locus::Auto`]).
+pub const AUTO_LOCUS_POINTS: usize = 61;
+
+/// Which root locus of Kbd to compute.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Locus {
+    /// The given grid.
+    Grid(LocusGrid),
+    /// [`AUTO_LOCUS_POINTS`] values from 0 to 1.3 × the larger of the limit and Kbd (at least
+    /// 100 1/s, at most the Kbd range): the region a tuner looks at.
+    Auto,
+}
+
+/// What to analyse beyond the settings.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Request {
+    /// Hold posture q [rad] (default: [`DEFAULT_POSTURE`]).
+    pub posture: [f64; 2],
+    /// Root locus of Kbd, if wanted.
+    pub locus: Option<Locus>,
+    /// Also compute the minimum limit along each trajectory (default: yes).
+    pub along_paths: bool,
+}
+
+impl Default for Request {
+    fn default() -> Self {
+        Self {
+            posture: DEFAULT_POSTURE,
+            locus: None,
+            along_paths: true,
+        }
+    }
+}
+
+/// The Kbd limit's minimum over the postures each trajectory passes through [1/s] (`None`:
+/// stable over the whole Kbd range everywhere on it).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct AlongPaths {
+    /// Along the cubic (0,0) ↔ (1,1) (both directions pass the same postures).
+    pub cubic: Option<f64>,
+    /// Along the circle.
+    pub circle: Option<f64>,
+    /// Posture [rad] where the cubic's minimum occurs.
+    pub cubic_posture: Option<[f64; 2]>,
+    /// Posture [rad] where the circle's minimum occurs.
+    pub circle_posture: Option<[f64; 2]>,
+}
+
+/// The analysis of one setting at one posture.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Analysis {
+    /// Hold posture q [rad].
+    pub posture: [f64; 2],
+    /// max |z| over all modes (+∞ reported as null when the eigenvalues failed).
+    pub spectral_radius: f64,
+    /// True when every mode lies inside the unit circle.
+    pub stable: bool,
+    /// The mode that dominates the base.
+    pub base_mode: Option<Mode>,
+    /// Smallest Kbd ≥ 0 [1/s] at which the loop is unstable at this posture, everything else
+    /// as set (to [`KBD_TOLERANCE`]); `None` if stable up to the Kbd range's maximum.
+    pub kbd_limit: Option<f64>,
+    /// How far Kbd can rise before the limit, as a factor (limit / Kbd); `None` when Kbd is 0,
+    /// damping is off or there is no limit.
+    pub kbd_margin: Option<f64>,
+    /// The limit's minimum along each trajectory (`None` if not asked for).
+    pub kbd_limit_along: Option<AlongPaths>,
+    /// Every mode, slowest-decaying first (one per complex pair).
+    pub modes: Vec<Mode>,
+    /// The root locus of Kbd, if asked for.
+    pub locus: Option<Vec<LocusPoint>>,
+    /// What the linear model leaves out.
+    pub assumptions: &'static str,
+}
+
+/// Analyses `settings` (validated) as `request` asks.
+pub fn analyze(settings: &Settings, request: &Request) -> Analysis {
+    let lin = LinearLoop::at(settings, request.posture);
+    let gains = settings.gains();
+    let kbd_now = if gains.damping { gains.kbd } else { 0.0 };
+    let a = lin.matrix(kbd_now);
+    let modes = modes::modes(&a, &lin.vars).unwrap_or_default();
+    let spectral_radius = if modes.is_empty() {
+        f64::INFINITY
+    } else {
+        modes.iter().map(|m| m.magnitude).fold(0.0, f64::max)
+    };
+    let kbd_limit = limit::kbd_limit(&lin, KBD.max);
+    let kbd_margin = match kbd_limit {
+        Some(l) if gains.damping && gains.kbd > 0.0 => Some(l / gains.kbd),
+        _ => None,
+    };
+    let kbd_limit_along = request.along_paths.then(|| {
+        let l = [
+            crate::sim::PlantParams::default().l1,
+            crate::sim::PlantParams::default().l2,
+        ];
+        let path =
+            |kind| limit::kbd_limit_over(settings, limit::path_postures(kind, l), KBD.max, None);
+        let cubic = path(TrajectoryKind::Cubic);
+        let circle = path(TrajectoryKind::Circle);
+        AlongPaths {
+            cubic: cubic.map(|c| c.0),
+            circle: circle.map(|c| c.0),
+            cubic_posture: cubic.map(|c| c.1),
+            circle_posture: circle.map(|c| c.1),
+        }
+    });
+    let locus = request.locus.map(|l| {
+        let g = match l {
+            Locus::Grid(g) => g,
+            Locus::Auto => LocusGrid {
+                from: 0.0,
+                to: (1.3 * kbd_limit.unwrap_or(KBD.max).max(gains.kbd)).clamp(100.0, KBD.max),
+                n: AUTO_LOCUS_POINTS,
+            },
+        };
+        limit::root_locus(&lin, g.from, g.to, g.n.clamp(1, MAX_LOCUS_POINTS))
+    });
+    Analysis {
+        posture: request.posture,
+        spectral_radius,
+        stable: spectral_radius < 1.0,
+        base_mode: modes::base_mode(&modes),
+        kbd_limit,
+        kbd_margin,
+        kbd_limit_along,
+        modes,
+        locus,
+        assumptions: linear::ASSUMPTIONS,
+    }
+}

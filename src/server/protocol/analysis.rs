@@ -1,0 +1,104 @@
+//! The stability analysis on the wire: `GET/POST /api/analysis` answer an
+//! [`crate::analysis::Report`] (the analysis flattened, plus the settings it is for); the
+//! stream pushes the same as `{"type": "analysis", …}`; the what-if request body is parsed here.
+
+use serde_json::Value;
+
+use super::request::{FieldError, object};
+use crate::analysis::{self, Locus, LocusGrid, MAX_LOCUS_POINTS, Request};
+use crate::limits::KBD;
+use crate::settings::{Settings, SettingsPatch};
+
+/// The answer of `/api/analysis` and the stream's `analysis` message body.
+pub type AnalysisBody = analysis::Report;
+
+/// Keys of the `POST /api/analysis` body.
+pub const ANALYSIS_REQUEST_KEYS: [&str; 4] = ["settings", "posture", "locus", "along_paths"];
+
+/// `POST /api/analysis` body: `{"settings": {patch}, "posture": [q1, q2], "locus": "auto" |
+/// {"from", "to", "n"} | null, "along_paths": bool}`, every key optional. `current` and
+/// `hold` are what is applied now; the patch applies to a copy of `current`.
+pub fn parse_analysis_request(
+    body: &Value,
+    current: &Settings,
+    hold: [f64; 2],
+) -> Result<(Settings, Request), FieldError> {
+    let obj = object(body)?;
+    if let Some(k) = obj
+        .keys()
+        .find(|k| !ANALYSIS_REQUEST_KEYS.contains(&k.as_str()))
+    {
+        return Err(FieldError::new(
+            k,
+            format!("unknown field {k:?}"),
+            ANALYSIS_REQUEST_KEYS.join(", "),
+        ));
+    }
+    let settings = match obj.get("settings") {
+        None | Some(Value::Null) => *current,
+        Some(v) => current.patched(&SettingsPatch::from_json(v, None)?)?,
+    };
+    let posture = match obj.get("posture") {
+        None | Some(Value::Null) => hold,
+        Some(v) => {
+            let bad =
+                |msg: String| FieldError::new("posture", msg, "[q1, q2] in rad, each in [-2π, 2π]");
+            let arr = v
+                .as_array()
+                .filter(|a| a.len() == 2)
+                .ok_or_else(|| bad("expected an array of two numbers".into()))?;
+            let num = |x: &Value| x.as_f64().ok_or_else(|| bad("expected numbers".into()));
+            analysis::check_posture([num(&arr[0])?, num(&arr[1])?]).map_err(bad)?
+        }
+    };
+    let locus_allowed = format!(
+        "\"auto\", null, or {{\"from\", \"to\" in [{}, {}] 1/s, \"n\" in 1…{MAX_LOCUS_POINTS}}}",
+        KBD.min, KBD.max
+    );
+    let locus = match obj.get("locus") {
+        None | Some(Value::Null) => None,
+        Some(Value::String(s)) if s == "auto" => Some(Locus::Auto),
+        Some(Value::Object(m)) => {
+            let bad = |msg: &str| FieldError::new("locus", msg, &locus_allowed);
+            if m.keys().any(|k| !["from", "to", "n"].contains(&k.as_str())) {
+                return Err(bad("unknown key in locus"));
+            }
+            let kbd = |k: &str| {
+                m.get(k)
+                    .and_then(Value::as_f64)
+                    .filter(|x| (KBD.min..=KBD.max).contains(x))
+                    .ok_or_else(|| bad(&format!("locus.{k} must be a number in the Kbd range")))
+            };
+            let n = m
+                .get("n")
+                .and_then(Value::as_u64)
+                .filter(|n| (1..=MAX_LOCUS_POINTS as u64).contains(n))
+                .ok_or_else(|| bad("locus.n must be a whole number in range"))?;
+            Some(Locus::Grid(LocusGrid {
+                from: kbd("from")?,
+                to: kbd("to")?,
+                n: n as usize,
+            }))
+        }
+        Some(_) => return Err(FieldError::new("locus", "not a locus", locus_allowed)),
+    };
+    let along_paths = match obj.get("along_paths") {
+        None | Some(Value::Null) => true,
+        Some(Value::Bool(b)) => *b,
+        Some(_) => {
+            return Err(FieldError::new(
+                "along_paths",
+                "expected a boolean",
+                "true | false",
+            ));
+        }
+    };
+    Ok((
+        settings,
+        Request {
+            posture,
+            locus,
+            along_paths,
+        },
+    ))
+}

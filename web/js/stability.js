@@ -1,0 +1,206 @@
+// stability.js owns the Stability panel: the server's linear analysis (stream `analysis` messages, GET/POST /api/analysis) as predicted-vs-measured base ζ and ω_d, the Kbd limit and margin, warnings, and the s-plane pole plot with the root locus of Kbd; previews what-ifs while a control is dragged.
+
+import { request, ANALYSIS_KEYS } from "./protocol.js";
+import { $, ok } from "./util.js";
+
+const PREVIEW_MIN_MS = 30; // at most one preview in flight, and no more often than this
+const KIND_COLOUR = {
+  base: "#1f6feb", joint1: "#d97706", joint2: "#b45309",
+  tde_filter: "#6b7280", base_filter: "#0891b2", torque_memory: "#9ca3af",
+};
+const KIND_LABEL = {
+  base: "base", joint1: "joint 1", joint2: "joint 2",
+  tde_filter: "TDE filter", base_filter: "base-velocity filter", torque_memory: "torque memory",
+};
+
+const fmtNum = (v, d = 2) => (ok(v) ? v.toFixed(d) : "—");
+
+/**
+ * The Stability panel. hooks.setUnstableZone(limitHere, limitAlong) marks the Kbd slider;
+ * hooks.previewFields() lists the control ids whose drags are previewed with their setting name.
+ * Returns { onAnalysis(msg), refresh(), measured(metricsMsg), warningFor(motion) }.
+ */
+export function createStability(state, hooks) {
+  const canvas = $("pole-plot");
+  let current = null;   // the live analysis (stream / GET)
+  let preview = null;   // a what-if shown while dragging, null otherwise
+  let measured = null;  // the last run's live metrics
+  let inFlight = false, queued = null, lastSent = 0, previewTimer = null;
+
+  function setText(id, text) { const el = $(id); if (el) el.textContent = text; }
+
+  function limitsOf(a) {
+    const along = a && a.kbd_limit_along;
+    return { here: a ? a.kbd_limit : null, cubic: along ? along.cubic : null, circle: along ? along.circle : null };
+  }
+
+  function render() {
+    const a = preview || current;
+    if (!a) return;
+    const kbd = a.settings ? a.settings.kbd : null;
+    const damping = a.settings ? a.settings.damping : true;
+    const base = a.base_mode;
+    setText("st-posture", `q = (${fmtNum(a.posture[0])}, ${fmtNum(a.posture[1])}) rad`);
+    setText("st-zeta-pred", base ? fmtNum(base.zeta, 4) : "—");
+    setText("st-wd-pred", base ? fmtNum(base.damped_freq_rad_s, 3) : "—");
+    const m = measured;
+    setText("st-zeta-meas", m && ok(m.base_zeta_logdec) ? m.base_zeta_logdec.toFixed(4) : "—");
+    setText("st-wd-meas", m && ok(m.base_damped_freq_rad_s) ? m.base_damped_freq_rad_s.toFixed(3) : "—");
+    const L = limitsOf(a);
+    setText("st-limit", L.here === null ? "none up to the range" : `${fmtNum(L.here, 1)} 1/s`);
+    setText("st-along", `cubic ${L.cubic === null ? "—" : fmtNum(L.cubic, 1)} · circle ${L.circle === null ? "—" : fmtNum(L.circle, 1)}`);
+    let margin;
+    if (!a.stable) margin = "unstable now";
+    else if (!damping) margin = "damping off: Kbd has no effect";
+    else if (ok(a.kbd_margin)) margin = `Kbd can rise ×${a.kbd_margin.toFixed(2)} before the loop goes unstable here`;
+    else if (L.here === null) margin = "stable over the whole Kbd range here";
+    else margin = "Kbd 0: any Kbd below the limit is stable";
+    setText("st-margin", margin);
+    setText("st-rho", `ρ = ${fmtNum(a.spectral_radius, 5)}`);
+    const warn = $("st-warning");
+    const w = [];
+    if (!a.stable) {
+      const um = (a.modes || []).filter((x) => x.magnitude >= 1);
+      const kinds = [...new Set(um.map((x) => KIND_LABEL[x.kind] || x.kind))].join(", ");
+      w.push(`Predicted unstable${preview ? " (preview)" : ""}: ${kinds || "a mode"} outside the unit circle (ρ = ${fmtNum(a.spectral_radius, 4)}).`);
+    } else if (damping && ok(kbd)) {
+      for (const [name, lim] of [["cubic", L.cubic], ["circle", L.circle]]) {
+        if (ok(lim) && kbd >= lim) w.push(`Kbd ${fmtNum(kbd, 1)} is past the limit ${fmtNum(lim, 1)} somewhere along the ${name}: that motion will not settle.`);
+      }
+    }
+    warn.textContent = w.join(" ");
+    warn.hidden = w.length === 0;
+    setText("st-source", preview ? "preview (not applied)" : "current settings");
+    hooks.setUnstableZone(L.here, Math.min(...[L.cubic, L.circle].filter(ok)) === Infinity ? null : Math.min(...[L.cubic, L.circle].filter(ok)));
+    draw(a);
+  }
+
+  // --------------------------------------------------------------- pole plot (s-plane, upper half)
+  function draw(a) {
+    const dpr = window.devicePixelRatio || 1;
+    const w = canvas.clientWidth || 300, h = canvas.clientHeight || 220;
+    if (canvas.width !== Math.round(w * dpr)) { canvas.width = Math.round(w * dpr); canvas.height = Math.round(h * dpr); }
+    const g = canvas.getContext("2d");
+    g.setTransform(dpr, 0, 0, dpr, 0, 0);
+    g.clearRect(0, 0, w, h);
+    const sOf = (z) => { // s = ln z / T
+      const r = Math.hypot(z[0], z[1]);
+      if (r < 1e-9) return null;
+      const dt = state.limits && ok(state.limits.dt) ? state.limits.dt : 0.002;
+      return [Math.log(r) / dt, Math.atan2(z[1], z[0]) / dt];
+    };
+    // scale: show the slow modes; faster ones are counted, not drawn
+    const wMax = 60, xMin = -70, xMax = 10;
+    const pad = 28;
+    const X = (re) => pad + ((re - xMin) / (xMax - xMin)) * (w - pad - 6);
+    const Y = (im) => h - pad - (im / wMax) * (h - pad - 6);
+    g.font = "11px system-ui, sans-serif";
+    g.strokeStyle = "#d1d5db"; g.fillStyle = "#6b7280"; g.lineWidth = 1;
+    // ζ rays
+    for (const z of [0.05, 0.1, 0.2, 0.5]) {
+      const ang = Math.acos(z);
+      const L = 200;
+      g.beginPath(); g.moveTo(X(0), Y(0)); g.lineTo(X(-L * Math.cos(ang)), Y(L * Math.sin(ang))); g.stroke();
+      const lx = -wMax * 0.95 / Math.tan(ang), ly = wMax * 0.95;
+      if (lx > xMin) g.fillText(`ζ ${z}`, X(lx) + 2, Y(ly) + 10);
+    }
+    // axes
+    g.strokeStyle = "#9ca3af";
+    g.beginPath(); g.moveTo(pad, Y(0)); g.lineTo(w - 6, Y(0)); g.stroke();
+    g.strokeStyle = "#dc2626"; g.lineWidth = 1.5;
+    g.beginPath(); g.moveTo(X(0), Y(0)); g.lineTo(X(0), 6); g.stroke();
+    g.lineWidth = 1; g.fillStyle = "#374151";
+    g.fillText("Re s [1/s]", w - 70, h - 8);
+    g.save(); g.translate(10, 60); g.rotate(-Math.PI / 2); g.fillText("Im s [rad/s]", -40, 0); g.restore();
+    for (const re of [-60, -40, -20, 0]) g.fillText(String(re), X(re) - 8, h - pad + 12);
+    for (const im of [20, 40]) g.fillText(String(im), 4, Y(im) + 4);
+    // root locus, faint
+    const locus = (a.locus || []);
+    g.fillStyle = "rgba(107,114,128,0.35)";
+    for (const p of locus) {
+      for (const z of p.poles) {
+        const s = sOf(z);
+        if (!s || s[1] < 0 || s[0] < xMin || s[0] > xMax || s[1] > wMax) continue;
+        g.fillRect(X(s[0]) - 1, Y(s[1]) - 1, 2, 2);
+      }
+    }
+    // the base mode along the locus, as a line
+    g.strokeStyle = "rgba(31,111,235,0.45)"; g.lineWidth = 2; g.beginPath();
+    let started = false;
+    for (const p of locus) {
+      const s = p.base_mode && p.base_mode.s;
+      if (!s) continue;
+      if (!started) { g.moveTo(X(s[0]), Y(Math.abs(s[1]))); started = true; } else g.lineTo(X(s[0]), Y(Math.abs(s[1])));
+    }
+    g.stroke(); g.lineWidth = 1;
+    // current poles
+    let off = 0;
+    for (const m of a.modes || []) {
+      if (!m.s) { off++; continue; }
+      const [re, im] = [m.s[0], Math.abs(m.s[1])];
+      if (re < xMin || re > xMax || im > wMax) { off++; continue; }
+      g.fillStyle = m.magnitude >= 1 ? "#dc2626" : (KIND_COLOUR[m.kind] || "#111827");
+      g.beginPath(); g.arc(X(re), Y(im), m.kind === "base" ? 5 : 3.5, 0, 2 * Math.PI); g.fill();
+      if (m.kind === "base") { g.strokeStyle = "#111827"; g.stroke(); }
+    }
+    g.fillStyle = "#6b7280";
+    if (off) g.fillText(`${off} faster mode${off > 1 ? "s" : ""} off-scale`, pad + 4, 14);
+    canvas.dataset.poles = String((a.modes || []).length - off);
+    const base = a.base_mode && a.base_mode.s;
+    canvas.dataset.base = base ? `${base[0].toFixed(4)},${Math.abs(base[1]).toFixed(4)}` : "";
+  }
+
+  // --------------------------------------------------------------- what-if previews while dragging
+  async function send(patch) {
+    inFlight = true; lastSent = performance.now();
+    const r = await request("POST", "/api/analysis", { settings: patch, locus: "auto" });
+    inFlight = false;
+    if (r.ok && r.data && ANALYSIS_KEYS.every((k) => k in r.data)) { preview = r.data; render(); }
+    if (queued) { const q = queued; queued = null; schedule(q); }
+  }
+
+  function schedule(patch) {
+    if (inFlight) { queued = patch; return; }
+    const wait = Math.max(0, PREVIEW_MIN_MS - (performance.now() - lastSent));
+    clearTimeout(previewTimer);
+    previewTimer = setTimeout(() => send(patch), wait);
+  }
+
+  /** A control moved: preview the analysis with its value (not applied by us). */
+  function onInput(ev) {
+    const t = ev.target;
+    if (!t || !t.id) return;
+    const map = hooks.previewFields();
+    const f = map[t.id];
+    if (!f) return;
+    requestAnimationFrame(() => {
+      const patch = f.patch();
+      if (patch) schedule(patch);
+    });
+  }
+  document.addEventListener("input", onInput, true);
+  // released: the live analysis takes over again once it arrives
+  document.addEventListener("change", () => { setTimeout(() => { if (!inFlight && !queued) { preview = null; render(); } }, 800); }, true);
+
+  return {
+    onAnalysis(msg) { current = msg; if (!inFlight && !queued) preview = null; render(); },
+    async refresh() {
+      const r = await request("GET", "/api/analysis");
+      if (r.ok && r.data) { current = r.data; render(); }
+    },
+    measured(msg) {
+      if (msg && msg.live && ok(msg.live.base_zeta_logdec)) { measured = msg.live; render(); }
+    },
+    /** A warning before starting `motion`, or null: Kbd past the predicted limit along it. */
+    warningFor(motion) {
+      const a = current;
+      if (!a || !a.settings || !a.settings.damping) return null;
+      const lim = a.kbd_limit_along && a.kbd_limit_along[motion];
+      if (!a.stable) return "The loop is predicted unstable at the current posture.";
+      if (ok(lim) && a.settings.kbd >= lim) {
+        return `Kbd ${a.settings.kbd} is past the predicted stability limit ${lim.toFixed(1)} along the ${motion}: the run will oscillate.`;
+      }
+      return null;
+    },
+  };
+}

@@ -104,8 +104,11 @@ pub struct LocusPoint {
     pub base_mode: Option<Mode>,
 }
 
-/// The poles over `n` Kbd values evenly from `from` to `to` [1/s].
+/// The poles over `n` Kbd values evenly from `from` to `to` [1/s]. The base mode is found
+/// from eigenvectors at the first value and then followed by continuity (the pole nearest the
+/// previous one), so each further point costs one eigenvalue computation.
 pub fn root_locus(lin: &LinearLoop, from: f64, to: f64, n: usize) -> Vec<LocusPoint> {
+    let mut base: Option<Mode> = None;
     (0..n)
         .map(|i| {
             let kbd = if n > 1 {
@@ -114,22 +117,28 @@ pub fn root_locus(lin: &LinearLoop, from: f64, to: f64, n: usize) -> Vec<LocusPo
                 from
             };
             let a = lin.matrix(kbd);
-            let poles: Vec<[f64; 2]> = modes::eigenvalues(&a)
-                .unwrap_or_default()
-                .iter()
-                .map(|z| [z.re, z.im])
-                .collect();
+            let eig = modes::eigenvalues(&a).unwrap_or_default();
+            let poles: Vec<[f64; 2]> = eig.iter().map(|z| [z.re, z.im]).collect();
             let spectral_radius = if poles.is_empty() {
                 f64::INFINITY
             } else {
-                poles.iter().map(|z| z[0].hypot(z[1])).fold(0.0, f64::max)
+                eig.iter().map(|z| z.norm()).fold(0.0, f64::max)
             };
-            let base_mode = modes::modes(&a, &lin.vars).and_then(|m| modes::base_mode(&m));
+            base = match base {
+                None => modes::modes(&a, &lin.vars).and_then(|m| modes::base_mode(&m)),
+                Some(prev) => {
+                    let p = nalgebra::Complex::new(prev.z[0], prev.z[1]);
+                    eig.iter()
+                        .filter(|z| z.im >= 0.0)
+                        .min_by(|a, b| (*a - p).norm().total_cmp(&(*b - p).norm()))
+                        .map(|z| Mode::following(*z, &prev))
+                }
+            };
             LocusPoint {
                 kbd,
                 spectral_radius,
                 poles,
-                base_mode,
+                base_mode: base,
             }
         })
         .collect()

@@ -108,6 +108,24 @@ impl Mode {
     }
 }
 
+impl Mode {
+    /// The mode at eigenvalue `z` that continues `prev` along a locus (same kind and
+    /// participation, new pole).
+    pub fn following(z: Complex<f64>, prev: &Mode) -> Self {
+        let mut p = [0.0; 6];
+        p[0] = prev.base_participation;
+        let k = ModeKind::ALL
+            .iter()
+            .position(|k| *k == prev.kind)
+            .unwrap_or(0);
+        p[k] = p[k].max(1.0 - prev.base_participation);
+        let mut m = Self::new(z, p);
+        m.kind = prev.kind;
+        m.base_participation = prev.base_participation;
+        m
+    }
+}
+
 /// The matrix's eigenvalues, or `None` if the Schur iteration did not converge.
 pub fn eigenvalues(a: &DMatrix<f64>) -> Option<Vec<Complex<f64>>> {
     if !a.iter().all(|v| v.is_finite()) {

@@ -280,19 +280,7 @@ impl ClosedLoop {
         let t = self.time() - self.motion.start_tick as f64 * DT;
         let hold = self.motion.eval(t.max(self.motion.duration())).q;
         let l = [self.config.plant.l1, self.config.plant.l2];
-        let mut main = Trajectory::of_kind(kind, l);
-        if kind == TrajectoryKind::Cubic {
-            // The paper's cubic goes (0,0) → (1,1); from (1,1) it goes back, so repeated presses
-            // alternate and each one is the same kind of experiment.
-            let back = (hold[0] - 1.0).abs() < 1e-6 && (hold[1] - 1.0).abs() < 1e-6;
-            if back {
-                main = Trajectory::Cubic {
-                    q0: [1.0, 1.0],
-                    qf: [0.0, 0.0],
-                    tf: crate::control::CUBIC_DURATION,
-                };
-            }
-        }
+        let main = next_trajectory(kind, hold, l);
         let start = main.eval(0.0).q;
         let far = (start[0] - hold[0]).abs().max((start[1] - hold[1]).abs()) > 1e-6;
         let transfer = far.then_some(Trajectory::Cubic {
@@ -400,6 +388,23 @@ impl ClosedLoop {
         self.state = self.plant.step(&self.state, out.tau, DT);
         self.tick += 1;
         sample
+    }
+}
+
+/// The trajectory a motion of `kind` runs from the hold posture `hold` [rad] (link lengths `l`
+/// [m]): the paper's cubic goes (0,0) → (1,1) and, from (1,1), back, so repeated presses
+/// alternate and each one is the same kind of experiment; the circle is always the same.
+pub fn next_trajectory(kind: TrajectoryKind, hold: [f64; 2], l: [f64; 2]) -> Trajectory {
+    let main = Trajectory::of_kind(kind, l);
+    let back = (hold[0] - 1.0).abs() < 1e-6 && (hold[1] - 1.0).abs() < 1e-6;
+    if kind == TrajectoryKind::Cubic && back {
+        Trajectory::Cubic {
+            q0: [1.0, 1.0],
+            qf: [0.0, 0.0],
+            tf: crate::control::CUBIC_DURATION,
+        }
+    } else {
+        main
     }
 }
 

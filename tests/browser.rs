@@ -234,3 +234,27 @@ fn post_motion(port: u16) {
     );
     assert_eq!(status, 200, "POST /api/motion");
 }
+
+/// The Stability panel: predicted ζ, poles that move while Kbd is dragged, an unstable zone
+/// that follows M̂, a warning before a motion past the limit (tests/browser/stability.mjs).
+#[test]
+fn stability_panel_in_headless_chromium() {
+    let _turn = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    if !prerequisites_or_skip("stability_panel_in_headless_chromium") {
+        return;
+    }
+    let server = common::spawn_server(&["--rerun", "off"]);
+    let out_dir = shots_dir();
+    std::fs::create_dir_all(&out_dir).expect("create target/browser-shots");
+    let out_dir = out_dir.to_string_lossy().into_owned();
+    let run = run_node("tests/browser/stability.mjs", &[&server.url, &out_dir]);
+    println!("{}", run.stdout);
+    assert!(
+        run.success,
+        "tests/browser/stability.mjs failed ({}, after {:.1} s)\n--- stdout ---\n{}\n--- stderr ---\n{}",
+        run.status,
+        run.elapsed.as_secs_f64(),
+        run.stdout,
+        run.stderr
+    );
+}

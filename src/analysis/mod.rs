@@ -122,6 +122,25 @@ pub struct AlongPaths {
     pub circle_posture: Option<[f64; 2]>,
 }
 
+/// The Kbd limit at the posture the next motion of a kind ends in (and holds).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct MotionEnd {
+    /// The posture the motion ends in [rad].
+    pub posture: [f64; 2],
+    /// The Kbd limit there [1/s] (`None`: stable over the Kbd range).
+    pub kbd_limit: Option<f64>,
+}
+
+/// The next motion of each kind from the analysed posture: where it ends and the limit there.
+/// A Kbd past it means the run ends in a sustained or growing oscillation.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct MotionEnds {
+    /// The next cubic (from (1, 1) it goes back to (0, 0)).
+    pub cubic: MotionEnd,
+    /// The circle.
+    pub circle: MotionEnd,
+}
+
 /// The analysis of one setting at one posture.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Analysis {
@@ -139,8 +158,12 @@ pub struct Analysis {
     /// How far Kbd can rise before the limit, as a factor (limit / Kbd); `None` when Kbd is 0,
     /// damping is off or there is no limit.
     pub kbd_margin: Option<f64>,
-    /// The limit's minimum along each trajectory (`None` if not asked for).
+    /// The limit's minimum along each trajectory (`None` if not asked for). A motion passes
+    /// these postures briefly; where it ends counts ([`Analysis::motion_ends`]).
     pub kbd_limit_along: Option<AlongPaths>,
+    /// The limit at the end posture of the next motion of each kind (`None` if the paths were
+    /// not asked for).
+    pub motion_ends: Option<MotionEnds>,
     /// Every mode, slowest-decaying first (one per complex pair).
     pub modes: Vec<Mode>,
     /// The root locus of Kbd, if asked for.
@@ -182,6 +205,25 @@ pub fn analyze(settings: &Settings, request: &Request) -> Analysis {
             circle_posture: circle.map(|c| c.1),
         }
     });
+    let motion_ends = request.along_paths.then(|| {
+        let p = crate::sim::PlantParams::default();
+        let end = |kind| {
+            let traj = crate::closed_loop::next_trajectory(kind, request.posture, [p.l1, p.l2]);
+            let posture = traj.eval(traj.duration()).q;
+            let same = (posture[0] - request.posture[0]).abs() < 1e-9
+                && (posture[1] - request.posture[1]).abs() < 1e-9;
+            let kbd_limit = if same {
+                kbd_limit
+            } else {
+                limit::kbd_limit(&LinearLoop::at(settings, posture), KBD.max)
+            };
+            MotionEnd { posture, kbd_limit }
+        };
+        MotionEnds {
+            cubic: end(TrajectoryKind::Cubic),
+            circle: end(TrajectoryKind::Circle),
+        }
+    });
     let locus = request.locus.map(|l| {
         let g = match l {
             Locus::Grid(g) => g,
@@ -201,6 +243,7 @@ pub fn analyze(settings: &Settings, request: &Request) -> Analysis {
         kbd_limit,
         kbd_margin,
         kbd_limit_along,
+        motion_ends,
         modes,
         locus,
         assumptions: linear::ASSUMPTIONS,

@@ -610,6 +610,12 @@ named_schema!(
         )
         .property("kbd_margin", nullable(&[Type::Number]))
         .property("kbd_limit_along", nullable(&[Type::Object]))
+        .property(
+            "motion_ends",
+            nullable(&[Type::Object]).description(Some(
+                "The next cubic's and circle's end posture and the Kbd limit there"
+            ))
+        )
         .property("modes", ArrayBuilder::new().items(mode_schema()))
         .property(
             "locus",

@@ -63,15 +63,19 @@ export function createStability(state, hooks) {
       const um = (a.modes || []).filter((x) => x.magnitude >= 1);
       const kinds = [...new Set(um.map((x) => KIND_LABEL[x.kind] || x.kind))].join(", ");
       w.push(`Predicted unstable${preview ? " (preview)" : ""}: ${kinds || "a mode"} outside the unit circle (ρ = ${fmtNum(a.spectral_radius, 4)}).`);
-    } else if (damping && ok(kbd)) {
-      for (const [name, lim] of [["cubic", L.cubic], ["circle", L.circle]]) {
-        if (ok(lim) && kbd >= lim) w.push(`Kbd ${fmtNum(kbd, 1)} is past the limit ${fmtNum(lim, 1)} somewhere along the ${name}: that motion will not settle.`);
+    } else if (damping && ok(kbd) && a.motion_ends) {
+      for (const [name, end] of Object.entries(a.motion_ends)) {
+        if (end && ok(end.kbd_limit) && kbd >= end.kbd_limit) w.push(`Kbd ${fmtNum(kbd, 1)} is past the limit ${fmtNum(end.kbd_limit, 1)} at the posture the next ${name} ends in, (${fmtNum(end.posture[0])}, ${fmtNum(end.posture[1])}) rad: that run will end in a sustained or growing oscillation.`);
       }
     }
     warn.textContent = w.join(" ");
     warn.hidden = w.length === 0;
     setText("st-source", preview ? "preview (not applied)" : "current settings");
-    hooks.setUnstableZone(L.here, Math.min(...[L.cubic, L.circle].filter(ok)) === Infinity ? null : Math.min(...[L.cubic, L.circle].filter(ok)));
+    const ends = a.motion_ends || {};
+    const endText = (k) => { const e = ends[k]; return e ? `${k} → (${fmtNum(e.posture[0])}, ${fmtNum(e.posture[1])}): ${ok(e.kbd_limit) ? fmtNum(e.kbd_limit, 1) : "none"}` : `${k} —`; };
+    setText("st-ends", `${endText("cubic")} · ${endText("circle")}`);
+    const traj = state.motion === "circle" ? "circle" : "cubic";
+    hooks.setUnstableZone(L.here, ok(L[traj]) ? L[traj] : null);
     draw(a);
   }
 
@@ -191,14 +195,14 @@ export function createStability(state, hooks) {
     measured(msg) {
       if (msg && msg.live && ok(msg.live.base_zeta_logdec)) { measured = msg.live; render(); }
     },
-    /** A warning before starting `motion`, or null: Kbd past the predicted limit along it. */
+    /** A warning before starting `motion`, or null: Kbd past the predicted limit where it ends. */
     warningFor(motion) {
       const a = current;
       if (!a || !a.settings || !a.settings.damping) return null;
-      const lim = a.kbd_limit_along && a.kbd_limit_along[motion];
       if (!a.stable) return "The loop is predicted unstable at the current posture.";
-      if (ok(lim) && a.settings.kbd >= lim) {
-        return `Kbd ${a.settings.kbd} is past the predicted stability limit ${lim.toFixed(1)} along the ${motion}: the run will oscillate.`;
+      const end = a.motion_ends && a.motion_ends[motion];
+      if (end && ok(end.kbd_limit) && a.settings.kbd >= end.kbd_limit) {
+        return `Before you run the ${motion}: Kbd ${a.settings.kbd} is past the predicted stability limit ${end.kbd_limit.toFixed(1)} at its end posture (${fmtNum(end.posture[0])}, ${fmtNum(end.posture[1])}) rad; the run will end in a sustained or growing oscillation.`;
       }
       return null;
     },

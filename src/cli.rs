@@ -294,6 +294,25 @@ fn duration(s: &str) -> Result<f64, String> {
     limits::DURATION.check(x)
 }
 
+fn posture(s: &str) -> Result<[f64; 2], String> {
+    const ALLOWED: &str = "two angles q1,q2 in rad, each within ±π";
+    let v: Vec<f64> = s
+        .split(',')
+        .map(|x| x.trim().parse::<f64>())
+        .collect::<Result<_, _>>()
+        .map_err(|_| format!("not two numbers; allowed: {ALLOWED}"))?;
+    match v[..] {
+        [a, b]
+            if [a, b]
+                .iter()
+                .all(|x| x.is_finite() && x.abs() <= std::f64::consts::PI) =>
+        {
+            Ok([a, b])
+        }
+        _ => Err(format!("out of range; allowed: {ALLOWED}")),
+    }
+}
+
 /// Experiment flags shared by `simulate` and `sweep`; defaults are the spec's.
 #[derive(Debug, Clone, Args)]
 pub struct ExperimentArgs {
@@ -303,6 +322,10 @@ pub struct ExperimentArgs {
     /// Run length [s], 0.002 ≤ duration ≤ 3600.
     #[arg(long, default_value = "30", value_parser = duration)]
     pub duration: f64,
+    /// Rest posture q1,q2 [rad] the motion starts from, each within ±π (default: the
+    /// trajectory's start). `--start-q 1,1` runs the return cubic (1,1) → (0,0).
+    #[arg(long, value_parser = posture, value_name = "Q1,Q2")]
+    pub start_q: Option<[f64; 2]>,
     /// The settings.
     #[command(flatten)]
     pub settings: SettingsArgs,
@@ -314,6 +337,7 @@ impl ExperimentArgs {
         Ok(Experiment {
             trajectory: self.trajectory.into(),
             duration: self.duration,
+            start_q: self.start_q,
             settings: self.settings.settings()?,
         })
     }

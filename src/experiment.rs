@@ -15,6 +15,11 @@ pub struct Experiment {
     pub trajectory: TrajectoryKind,
     /// Run length [s] (default: 30).
     pub duration: f64,
+    /// Joint angles the arm holds at rest before the motion starts [rad] (default `None`: the
+    /// trajectory's own start). From (1, 1) the cubic goes back to (0, 0), as the live
+    /// server's second *cubic* does; elsewhere a transfer cubic brings the arm to the
+    /// trajectory's start first, as live.
+    pub start_q: Option<[f64; 2]>,
     /// Every gain, controller option and plant what-if (default: the spec's).
     pub settings: Settings,
 }
@@ -24,6 +29,7 @@ impl Default for Experiment {
         Self {
             trajectory: TrajectoryKind::Cubic,
             duration: 30.0,
+            start_q: None,
             settings: Settings::default(),
         }
     }
@@ -37,6 +43,8 @@ pub struct SettingsEcho {
     pub trajectory: TrajectoryKind,
     /// Run length [s].
     pub duration_s: f64,
+    /// The rest posture the motion started from [rad] (`null`: the trajectory's start).
+    pub start_q: Option<[f64; 2]>,
     /// Every setting.
     #[serde(flatten)]
     pub settings: Settings,
@@ -58,6 +66,7 @@ impl Experiment {
         SettingsEcho {
             trajectory: self.trajectory,
             duration_s: self.duration,
+            start_q: self.start_q,
             settings: self.settings,
         }
     }
@@ -70,10 +79,21 @@ impl Experiment {
     /// Runs the experiment, calling `on_sample` for every recorded row, and returns the report.
     /// A divergence stops the run at that sample (the row is passed with `diverged` set).
     pub fn run(&self, mut on_sample: impl FnMut(&Sample)) -> Report {
-        let mut cl = ClosedLoop::new(self.settings.loop_config(), self.trajectory);
+        let config = self.settings.loop_config();
+        let (mut cl, motion) = match self.start_q {
+            None => {
+                let cl = ClosedLoop::new(config, self.trajectory);
+                (cl, *cl.motion())
+            }
+            Some(q) => {
+                let mut cl = ClosedLoop::holding(config, q);
+                let m = cl.start_motion(self.trajectory);
+                (cl, m)
+            }
+        };
         let gains = self.settings.gains();
-        let t_m = cl.motion().duration();
-        let circle = (self.trajectory == TrajectoryKind::Circle).then_some(0.0);
+        let t_m = motion.duration();
+        let circle = (self.trajectory == TrajectoryKind::Circle).then_some(motion.main_offset());
         let mut metrics = MetricsTracker::new(t_m, circle, DT);
         for _ in 0..self.rows() {
             let s = cl.tick(&gains);

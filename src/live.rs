@@ -43,6 +43,10 @@ pub struct LiveSample {
     /// Start-time lateness of this tick [µs] (period jitter).
     #[serde(skip)]
     pub jitter_us: f32,
+    /// Which run since the server started this sample belongs to: counts the restarts of `t`
+    /// (resets, resetting config changes, the restart at rest after a fault).
+    #[serde(skip)]
+    pub run: u64,
 }
 
 impl LiveSample {
@@ -62,6 +66,7 @@ impl LiveSample {
             sigma_h12: live.sigma_h12,
             clipped: live.clipped,
             jitter_us,
+            run: 0,
         }
     }
 }
@@ -77,6 +82,27 @@ pub struct Fault {
     pub settings: Settings,
 }
 
+/// What started the comparison of the live loop with its twin: a motion or a base kick.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum RunKind {
+    /// The joint cubic.
+    Cubic,
+    /// The tip circle.
+    Circle,
+    /// A base kick (the arm holding or moving).
+    Kick,
+}
+
+impl From<TrajectoryKind> for RunKind {
+    fn from(k: TrajectoryKind) -> Self {
+        match k {
+            TrajectoryKind::Cubic => Self::Cubic,
+            TrajectoryKind::Circle => Self::Circle,
+        }
+    }
+}
+
 /// Running metrics of the live loop and the twin, and the improvement.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct MetricsReport {
@@ -86,6 +112,13 @@ pub struct MetricsReport {
     pub motion_start_t: Option<f64>,
     /// Time since the motion started [s].
     pub t_motion_s: f64,
+    /// What started the comparison these metrics measure (the latest motion or kick), if any
+    /// since the last reset. Every time in `live` and `twin` counts from its start.
+    pub run: Option<RunKind>,
+    /// Simulation time the comparison started at [s].
+    pub run_start_t: Option<f64>,
+    /// Time since the comparison started [s].
+    pub t_run_s: f64,
     /// Live loop (damping as set).
     pub live: Metrics,
     /// Twin (damping off).

@@ -10,6 +10,16 @@ use crate::control::{CIRCLE_CENTRE, CIRCLE_RADIUS};
 pub const SETTLING_FRACTION: f64 = 0.05;
 /// Longest stretch after the end of the motion kept for the frequency and ζ estimates [s].
 pub const TRACE_SECONDS: f64 = 120.0;
+/// Lobes (one per period) the sustained-oscillation verdict looks back over.
+pub const OSCILLATION_LOBES: usize = 6;
+/// The newest of [`OSCILLATION_LOBES`] lobes at least this fraction of the oldest: the
+/// oscillation is not dying out (0.9 over five periods is ζ ≲ 0.0034; the undamped base mode
+/// loses 80 % over five periods at its ζ ≈ 0.05).
+pub const SUSTAINED_RATIO: f64 = 0.9;
+/// Newest over oldest lobe above this: growing.
+pub const GROWING_RATIO: f64 = 1.05;
+/// Moves shorter than this do not get an overshoot [rad].
+pub const MIN_MOVE_RAD: f64 = 1e-3;
 
 /// Overall state of a run.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
@@ -29,6 +39,21 @@ pub enum Status {
 /// as settled [s] (≈ 1.4 periods of the 2.85 rad/s base mode). The one definition of
 /// "settled" while a run goes on: the server reports it, the dashboard shows it.
 pub const SETTLED_HOLD_S: f64 = 3.0;
+
+/// A run that ends in an oscillation that does not die out: its newest
+/// [`OSCILLATION_LOBES`] positive lobes above the band keep (or grow) their height and the
+/// newest is recent. Not a settling failure by a slow decay: an instability.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct SustainedOscillation {
+    /// The lobes grow (newest/oldest > [`GROWING_RATIO`]); else they hold their height.
+    pub growing: bool,
+    /// Frequency from the lobe spacing [rad/s].
+    pub freq_rad_s: f64,
+    /// Height of the newest lobe [m].
+    pub amplitude_m: f64,
+    /// Newest lobe over the oldest of the window.
+    pub amplitude_ratio: f64,
+}
 
 /// One row the metrics need (true state, time relative to the motion start).
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
@@ -72,6 +97,11 @@ pub struct Metrics {
     pub base_damped_freq_rad_s: Option<f64>,
     /// Damping ratio from the log decrement of positive-lobe maxima.
     pub base_zeta_logdec: Option<f64>,
+    /// A growing or sustained oscillation at the end of the trace, if there is one.
+    pub sustained_oscillation: Option<SustainedOscillation>,
+    /// Per joint: how far q went past its final target after t_m, as a fraction of the move
+    /// |q_d(t_m) − q_d(0)| (0 when it never did; `None` for moves under [`MIN_MOVE_RAD`]).
+    pub overshoot_frac: [Option<f64>; 2],
     /// Max | ‖tip − c‖ − R | over the circle [m] (circle only).
     pub max_tip_dev_from_circle_m: Option<f64>,
     /// RMS of the same quantity [m] (circle only).
@@ -101,6 +131,9 @@ pub struct MetricsTracker {
     n_after: u64,
     sum_e2: [f64; 2],
     max_e: [f64; 2],
+    q_d0: [f64; 2],
+    q_d_end: [f64; 2],
+    past_target: [f64; 2],
     tip_max: f64,
     tip_sum2: f64,
     tip_n: u64,
@@ -151,6 +184,9 @@ impl MetricsTracker {
             n_after: 0,
             sum_e2: [0.0; 2],
             max_e: [0.0; 2],
+            q_d0: [0.0; 2],
+            q_d_end: [0.0; 2],
+            past_target: [0.0; 2],
             tip_max: 0.0,
             tip_sum2: 0.0,
             tip_n: 0,
@@ -168,6 +204,9 @@ impl MetricsTracker {
 
     /// Adds one sample.
     pub fn push(&mut self, s: &MetricsInput) {
+        if self.samples == 0 {
+            self.q_d0 = s.q_d;
+        }
         self.samples += 1;
         self.last_t = s.t;
         let ay = s.y.abs();
@@ -189,6 +228,12 @@ impl MetricsTracker {
                 self.trace.push(s.y);
             }
             self.update_scan(peak_grew);
+            // After t_m q_d holds the move's final target.
+            self.q_d_end = s.q_d;
+            for j in 0..2 {
+                let dir = (s.q_d[j] - self.q_d0[j]).signum();
+                self.past_target[j] = self.past_target[j].max((s.q[j] - s.q_d[j]) * dir);
+            }
         }
         for j in 0..2 {
             let e = s.q_d[j] - s.q[j];
@@ -243,7 +288,7 @@ impl MetricsTracker {
     pub fn report(&self, finished: bool) -> Metrics {
         let settling = self.settling_time();
         let band = SETTLING_FRACTION * self.peak;
-        let (freq, zeta) = self.oscillation(band);
+        let (freq, zeta, sustained) = self.oscillation(band);
         let n = self.samples.max(1) as f64;
         let status = match (self.diverged_at, finished, settling) {
             (Some(_), ..) => Status::Diverged,
@@ -267,6 +312,8 @@ impl MetricsTracker {
             max_track_err_rad: self.max_e,
             base_damped_freq_rad_s: freq,
             base_zeta_logdec: zeta,
+            sustained_oscillation: sustained,
+            overshoot_frac: self.overshoot(),
             max_tip_dev_from_circle_m: (self.circle.is_some() && self.tip_n > 0)
                 .then_some(self.tip_max),
             rms_tip_dev_from_circle_m: (self.circle.is_some() && self.tip_n > 0)
@@ -278,17 +325,35 @@ impl MetricsTracker {
         }
     }
 
-    /// Damped frequency and ζ: the incremental scan when it is current, else a fresh scan of
-    /// the trace (only while the peak has just grown).
-    fn oscillation(&self, band: f64) -> (Option<f64>, Option<f64>) {
+    /// Overshoot past the final target per joint (see [`Metrics::overshoot_frac`]).
+    fn overshoot(&self) -> [Option<f64>; 2] {
+        let mut out = [None; 2];
+        if self.n_after == 0 {
+            return out;
+        }
+        for (j, o) in out.iter_mut().enumerate() {
+            let step = (self.q_d_end[j] - self.q_d0[j]).abs();
+            if step >= MIN_MOVE_RAD {
+                *o = Some(self.past_target[j] / step);
+            }
+        }
+        out
+    }
+
+    /// Damped frequency, ζ and a sustained oscillation: the incremental scan when it is
+    /// current, else a fresh scan of the trace (only while the peak has just grown).
+    fn oscillation(&self, band: f64) -> ScanResult {
+        let now = self
+            .trace_t0
+            .map(|t0| t0 + self.trace.len().saturating_sub(1) as f64 * self.dt);
         if !self.scan_dirty && self.scan.band == band {
-            return self.scan.result();
+            return self.scan.result(now);
         }
         let mut scan = Scan::new(band);
         if let Some(t0) = self.trace_t0 {
             scan.advance(&self.trace, t0, self.dt);
         }
-        scan.result()
+        scan.result(now)
     }
 
     /// Keeps the scan current after `push`: one sample when the band is unchanged, a rescan
@@ -310,6 +375,9 @@ impl MetricsTracker {
     }
 }
 
+/// What a scan finds: damped frequency [rad/s], ζ, a sustained oscillation.
+type ScanResult = (Option<f64>, Option<f64>, Option<SustainedOscillation>);
+
 /// The state of a Schmitt-triggered scan of the post-motion trace (spec §8): upward zero
 /// crossings for the damped frequency, positive-lobe maxima above the band for ζ. Resumable, so
 /// the live loop scans each sample once instead of the whole trace four times a second.
@@ -326,8 +394,10 @@ struct Scan {
     /// An upward zero crossing has happened: lobes count from here on (spec §8: a lobe under
     /// way at t_m has its maximum cut off).
     counting_lobes: bool,
-    /// Maximum of the lobe above the band under way.
-    lobe_max: Option<f64>,
+    /// Maximum of the lobe above the band under way, and its time [s].
+    lobe_max: Option<(f64, f64)>,
+    /// The newest lobes (height [m], time [s]), a ring of [`OSCILLATION_LOBES`].
+    recent: [(f64, f64); OSCILLATION_LOBES],
     crossings: usize,
     first_cross: f64,
     last_cross: f64,
@@ -346,12 +416,34 @@ impl Scan {
         }
     }
 
-    fn add_lobe(&mut self, a: f64) {
+    fn add_lobe(&mut self, (a, t): (f64, f64)) {
         if self.lobes == 0 {
             self.first_lobe = a;
         }
         self.last_lobe = a;
+        self.recent[self.lobes % OSCILLATION_LOBES] = (a, t);
         self.lobes += 1;
+    }
+
+    /// The newest lobes, if there are [`OSCILLATION_LOBES`] of them and the newest came
+    /// within two lobe spacings of `now` [s], judged for a sustained oscillation.
+    fn sustained(&self, now: f64) -> Option<SustainedOscillation> {
+        const N: usize = OSCILLATION_LOBES;
+        if self.lobes < N {
+            return None;
+        }
+        let (oldest, t_old) = self.recent[self.lobes % N];
+        let (newest, t_new) = self.recent[(self.lobes - 1) % N];
+        let spacing = (t_new - t_old) / (N - 1) as f64;
+        let ratio = newest / oldest;
+        (spacing > 0.0 && now - t_new <= 2.0 * spacing && ratio >= SUSTAINED_RATIO).then_some(
+            SustainedOscillation {
+                growing: ratio > GROWING_RATIO,
+                freq_rad_s: 2.0 * std::f64::consts::PI / spacing,
+                amplitude_m: newest,
+                amplitude_ratio: ratio,
+            },
+        )
     }
 
     /// Scans `trace[self.next..]`; sample i is at t0 + i·dt.
@@ -379,7 +471,10 @@ impl Scan {
             }
             if y > band {
                 if self.counting_lobes {
-                    self.lobe_max = Some(self.lobe_max.map_or(y, |m: f64| m.max(y)));
+                    self.lobe_max = match self.lobe_max {
+                        Some((m, tm)) if m >= y => Some((m, tm)),
+                        _ => Some((y, t)),
+                    };
                 }
                 if self.armed
                     && let Some(tc) = self.zero_up.take()
@@ -397,8 +492,9 @@ impl Scan {
         self.next = trace.len();
     }
 
-    /// (damped frequency [rad/s], ζ) from what has been scanned.
-    fn result(&self) -> (Option<f64>, Option<f64>) {
+    /// (damped frequency [rad/s], ζ, sustained oscillation) from what has been scanned; `now`
+    /// is the time of the newest trace sample [s].
+    fn result(&self, now: Option<f64>) -> ScanResult {
         let mut s = *self;
         // A last lobe that has already come back inside the band counts too.
         if let (Some(a), Some((_, y))) = (s.lobe_max, s.prev)
@@ -413,7 +509,8 @@ impl Scan {
             let delta = (s.first_lobe / s.last_lobe).ln() / (s.lobes - 1) as f64;
             delta / (4.0 * std::f64::consts::PI * std::f64::consts::PI + delta * delta).sqrt()
         });
-        (freq, zeta)
+        let sustained = now.and_then(|now| s.sustained(now));
+        (freq, zeta, sustained)
     }
 }
 
@@ -575,7 +672,8 @@ mod tests {
                 let band = SETTLING_FRACTION * m.peak;
                 let mut fresh = Scan::new(band);
                 fresh.advance(&m.trace, m.trace_t0.unwrap_or(0.0), m.dt);
-                assert_eq!(m.oscillation(band), fresh.result(), "at sample {k}");
+                let now = m.trace_t0.map(|t0| t0 + (m.trace.len() - 1) as f64 * m.dt);
+                assert_eq!(m.oscillation(band), fresh.result(now), "at sample {k}");
             }
         }
         assert!(m.report(true).base_damped_freq_rad_s.is_some());
@@ -592,6 +690,88 @@ mod tests {
         assert_eq!(reused.trace.capacity(), cap, "the buffer is kept");
         ringdown(2.85, 0.05, &mut reused, 10.0);
         assert_eq!(reused.report(true), fresh.report(true));
+    }
+
+    /// A ringdown at 2.85 rad/s until t = 6 s, then a 14.5 rad/s oscillation whose envelope
+    /// changes by `growth` [1/s] (0: sustained).
+    fn late_mode(growth: f64) -> MetricsTracker {
+        let mut m = MetricsTracker::new(1.0, None, 0.002);
+        for k in 0..10_000 {
+            let t = k as f64 * 0.002;
+            let y = if t < 1.0 {
+                0.015 * t
+            } else if t < 6.0 {
+                0.015 * (-0.14 * (t - 1.0)).exp() * (2.85 * (t - 1.0)).cos()
+            } else {
+                0.025 * (growth * (t - 6.0)).exp() * (14.5 * (t - 6.0)).sin()
+            };
+            m.push(&MetricsInput {
+                t,
+                y,
+                ..Default::default()
+            });
+        }
+        m
+    }
+
+    #[test]
+    fn sustained_and_growing_oscillations_are_named() {
+        let r = late_mode(0.0).report(true);
+        let o = r.sustained_oscillation.expect("sustained");
+        assert!(!o.growing, "{o:?}");
+        assert_abs_diff_eq!(o.freq_rad_s, 14.5, epsilon = 0.2);
+        assert_abs_diff_eq!(o.amplitude_m, 0.025, epsilon = 5e-4);
+        let o = late_mode(0.1)
+            .report(true)
+            .sustained_oscillation
+            .expect("growing");
+        assert!(o.growing, "{o:?}");
+        // Dying out (ζ ≈ 0.05 at 14.5 rad/s) is not sustained, nor is the base mode's ringdown.
+        assert_eq!(late_mode(-0.7).report(true).sustained_oscillation, None);
+        let mut m = MetricsTracker::new(1.0, None, 0.002);
+        ringdown(2.85, 0.05, &mut m, 30.0);
+        assert_eq!(m.report(true).sustained_oscillation, None);
+    }
+
+    #[test]
+    fn an_oscillation_that_stopped_is_not_sustained() {
+        let mut m = late_mode(0.0);
+        for k in 0..2000 {
+            m.push(&MetricsInput {
+                t: 20.0 + k as f64 * 0.002,
+                y: 0.0,
+                ..Default::default()
+            });
+        }
+        assert_eq!(m.report(true).sustained_oscillation, None);
+    }
+
+    #[test]
+    fn overshoot_is_measured_past_the_final_target() {
+        let mut m = MetricsTracker::new(1.0, None, 0.002);
+        for k in 0..3000 {
+            let t = k as f64 * 0.002;
+            let qd = t.min(1.0);
+            // joint 1 swings to 2.4 for a 1 rad move; joint 2 stays short of its target
+            let q1 = if t < 1.0 {
+                qd
+            } else {
+                1.0 + 1.4 * (3.0 * (t - 1.0)).sin().max(0.0)
+            };
+            m.push(&MetricsInput {
+                t,
+                q: [q1, 0.9 * qd],
+                q_d: [qd, qd],
+                ..Default::default()
+            });
+        }
+        let o = m.report(true).overshoot_frac;
+        assert_abs_diff_eq!(o[0].unwrap(), 1.4, epsilon = 1e-3);
+        assert_eq!(o[1], Some(0.0));
+        // No move, no overshoot.
+        let mut m = MetricsTracker::new(0.0, None, 0.002);
+        ringdown(2.85, 0.05, &mut m, 2.0);
+        assert_eq!(m.report(true).overshoot_frac, [None, None]);
     }
 
     #[test]

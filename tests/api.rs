@@ -121,11 +121,12 @@ async fn happy_paths() {
     let mut lines = csv.lines();
     assert_eq!(
         lines.next().unwrap(),
-        "t,y_b,y_b_dot,q1,q2,q1_dot,q2_dot,tau1,tau2,q1_d,q2_d,tip_x,tip_y,y_b_twin"
+        "seq,server_time [s],run,t [s],y_b [m],y_b_dot [m/s],q1 [rad],q2 [rad],q1_dot [rad/s],\
+q2_dot [rad/s],tau1 [N m],tau2 [N m],q1_d [rad],q2_d [rad],tip_x [m],tip_y [m],y_b_twin [m]"
     );
     let rows: Vec<&str> = lines.collect();
     assert!(!rows.is_empty() && rows.len() <= 500, "{} rows", rows.len());
-    assert!(rows.iter().all(|r| r.split(',').count() == 14));
+    assert!(rows.iter().all(|r| r.split(',').count() == 17));
 
     let (s, v, _) = call(app, "GET", "/api/history?seconds=1&format=json", None).await;
     assert_eq!(s, StatusCode::OK);

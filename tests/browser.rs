@@ -14,7 +14,7 @@ use std::time::{Duration, Instant};
 mod common;
 
 const CHROMIUM: &str = "/usr/bin/chromium";
-/// Longest a node script may run before it is killed (the scripts have their own budgets: 130 s for the dashboard, 110 s for the Rerun viewer).
+/// Longest a node script may run before it is killed (the scripts have their own budgets: 130 s for the dashboard and truth checks, 110 s for the Rerun viewer).
 const NODE_TIMEOUT: Duration = Duration::from_secs(150);
 
 /// The browser tests take turns: two Chromiums (one compiling the Rerun viewer's wasm) on a
@@ -153,6 +153,33 @@ fn dashboard_in_headless_chromium() {
     assert!(
         run.success,
         "tests/browser/dashboard.mjs failed ({}, after {:.1} s) against {}\n--- node stdout ---\n{}\n--- node stderr ---\n{}\n(screenshots in {})",
+        run.status,
+        run.elapsed.as_secs_f64(),
+        server.url,
+        run.stdout,
+        run.stderr,
+        out_dir
+    );
+    drop(server);
+}
+
+/// The dashboard tells the truth and tunes precisely (issue 13): typed input, keyboard burst,
+/// drag resolution, kick comparison, the Kp1 = 5 verdict, the chart 30 s in, the shared link.
+#[test]
+fn dashboard_tells_the_truth() {
+    let _turn = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    if !prerequisites_or_skip("dashboard_tells_the_truth") {
+        return;
+    }
+    let server = common::spawn_server(&["--rerun", "off"]);
+    let out_dir = shots_dir();
+    std::fs::create_dir_all(&out_dir).expect("create target/browser-shots");
+    let out_dir = out_dir.to_string_lossy().into_owned();
+    let run = run_node("tests/browser/truth.mjs", &[&server.url, &out_dir]);
+    println!("{}", run.stdout);
+    assert!(
+        run.success,
+        "tests/browser/truth.mjs failed ({}, after {:.1} s) against {}\n--- node stdout ---\n{}\n--- node stderr ---\n{}\n(screenshots in {})",
         run.status,
         run.elapsed.as_secs_f64(),
         server.url,

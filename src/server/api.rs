@@ -515,8 +515,8 @@ struct HistoryQuery {
     token: Option<String>,
 }
 
-/// The last `seconds` (≤ 90) of samples as CSV (spec §9 columns + y_b_twin), or as columnar JSON.
-#[utoipa::path(get, path = "/api/history", params(schema::HistoryParams), responses((status = 429, description = "Too many history downloads at once; see Retry-After.", body = FieldError), (status = 200, description = "CSV (spec §9 columns + y_b_twin), or with format=json the columnar samples", content(("text/csv"), ("application/json"))), (status = 400, description = "seconds out of range or not a number, format not one of the options, or an unknown parameter.", body = FieldError)))]
+/// The last `seconds` (≤ 90) of samples as CSV (seq, server time, run, spec §9 columns + y_b_twin, each header with its unit), or as columnar JSON.
+#[utoipa::path(get, path = "/api/history", params(schema::HistoryParams), responses((status = 429, description = "Too many history downloads at once; see Retry-After.", body = FieldError), (status = 200, description = "CSV (seq, server time, run, spec §9 columns + y_b_twin, each header with its unit), or with format=json the columnar samples", content(("text/csv"), ("application/json"))), (status = 400, description = "seconds out of range or not a number, format not one of the options, or an unknown parameter.", body = FieldError)))]
 async fn history(
     State(app): State<AppState>,
     q: Result<Query<HistoryQuery>, axum::extract::rejection::QueryRejection>,

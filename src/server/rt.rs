@@ -18,7 +18,9 @@ use tokio::sync::{mpsc, oneshot};
 
 use crate::closed_loop::{ClosedLoop, DT, PERIOD, Sample, TICKS_PER_SECOND};
 use crate::control::{Gains, TrajectoryKind};
-use crate::live::{Event, Fault, Improvement, Jitter, LiveSample, LoopHealth, MetricsReport};
+use crate::live::{
+    Event, Fault, Improvement, Jitter, LiveSample, LoopHealth, MetricsReport, RunKind,
+};
 use crate::metrics::{MetricsTracker, SETTLED_HOLD_S, improvement_pct};
 use crate::server::handoff::SettingsOut;
 use crate::settings::Settings;
@@ -181,6 +183,12 @@ struct Run {
     motion_start_t: f64,
     motion_duration: f64,
     motion_ended: bool,
+    /// Simulation time the circle proper starts at [s], while a circle motion goes on.
+    circle_main_t: Option<f64>,
+    /// What started the comparison the trackers measure.
+    kind: Option<RunKind>,
+    /// Simulation time it started at; the trackers' time counts from here [s].
+    start_t: f64,
 }
 
 impl Run {
@@ -196,6 +204,9 @@ impl Run {
             motion_start_t: 0.0,
             motion_duration: 0.0,
             motion_ended: true,
+            circle_main_t: None,
+            kind: None,
+            start_t: 0.0,
         }
     }
 
@@ -208,6 +219,30 @@ impl Run {
         self.motion_start_t = 0.0;
         self.motion_duration = 0.0;
         self.motion_ended = true;
+        self.circle_main_t = None;
+        self.kind = None;
+        self.start_t = 0.0;
+    }
+
+    /// A base kick starts a comparison as a motion does: the twin takes the live loop's exact
+    /// state and the trackers start over at `t` [s] (a motion still under way keeps its end
+    /// as t_m, and a circle its deviation window).
+    fn start_kick_comparison(&mut self, t: f64) {
+        self.twin = self.live;
+        let moving = !self.motion_ended;
+        let t_m = if moving {
+            (self.motion_start_t + self.motion_duration - t).max(0.0)
+        } else {
+            0.0
+        };
+        let circle_from = self
+            .circle_main_t
+            .filter(|_| moving)
+            .map(|c| (c - t).max(0.0));
+        self.live_metrics.reset(t_m, circle_from);
+        self.twin_metrics.reset(t_m, circle_from);
+        self.kind = Some(RunKind::Kick);
+        self.start_t = t;
     }
 
     /// The plant back to rest, the trackers untouched (a fault keeps the diverged metrics).
@@ -227,6 +262,8 @@ struct Loop {
     step_budget: u64,
     fault: Option<Fault>,
     resets: u64,
+    /// Restarts of the run's time since start (stamped on every sample).
+    run_id: u64,
     jitter: Histogram<u64>,
     overruns: u64,
     ticks: u64,
@@ -257,6 +294,7 @@ impl Loop {
             step_budget: 0,
             fault: None,
             resets: 0,
+            run_id: 0,
             // 1 ns … 60 s, 3 significant digits: fixed size, no allocation when recording.
             jitter: Histogram::new_with_bounds(1, 60_000_000_000, 3)
                 .expect("valid histogram bounds"),
@@ -341,6 +379,9 @@ impl Loop {
                     r.motion_start_t = t;
                     r.motion_duration = m.duration();
                     r.motion_ended = false;
+                    r.circle_main_t = circle_from.map(|c| t + c);
+                    r.kind = Some(kind.into());
+                    r.start_t = t;
                     let seq = self.seq();
                     let _ = reply.send(Ok(seq));
                     self.emit(Event::MotionStart {
@@ -380,11 +421,14 @@ impl Loop {
                     }
                 }
                 Command::Kick(impulse, reply) => {
+                    let t = self.run.live.time();
+                    if self.fault.is_none() {
+                        self.run.start_kick_comparison(t);
+                    }
                     let dv = impulse / self.run.live.config().plant.m_yy();
                     self.run.live.kick(dv);
                     self.run.twin.kick(dv);
                     let _ = reply.send(());
-                    let t = self.run.live.time();
                     self.emit(Event::Kick {
                         impulse_ns: impulse,
                         t,
@@ -398,6 +442,7 @@ impl Loop {
         self.run.reset(&self.settings);
         self.fault = None;
         self.resets += 1;
+        self.run_id += 1;
         self.latch();
     }
 
@@ -452,7 +497,7 @@ impl Loop {
         let live = self.run.live.tick(&self.gains);
         let twin = self.run.twin.tick(&self.twin_gains);
         self.window_sim_ticks += 1;
-        let t0 = self.run.motion_start_t;
+        let t0 = self.run.start_t;
         if let Some(why) = live.diverged {
             self.run.live_metrics.diverged(live.t - t0);
             let fault = Fault {
@@ -466,6 +511,8 @@ impl Loop {
             // reset, so every client can still see what happened. (The hub logs the fault.)
             self.run.rest(&self.settings);
             self.run.motion_ended = true;
+            self.run.circle_main_t = None;
+            self.run_id += 1;
             self.fault = Some(fault);
             self.latch();
             return;
@@ -481,7 +528,7 @@ impl Loop {
         }
         if let Some(kind) = self.run.motion
             && !self.run.motion_ended
-            && live.t - t0 >= self.run.motion_duration
+            && live.t - self.run.motion_start_t >= self.run.motion_duration
         {
             self.run.motion_ended = true;
             self.emit(Event::MotionEnd {
@@ -494,7 +541,10 @@ impl Loop {
 
     fn publish_sample(&mut self, live: &Sample, twin: &Sample, late: Duration) {
         let seq = self.p.shared.seq.fetch_add(1, Ordering::Relaxed);
-        let w = LiveSample::new(seq, live, Some(twin), late.as_secs_f32() * 1e6);
+        let w = LiveSample {
+            run: self.run_id,
+            ..LiveSample::new(seq, live, Some(twin), late.as_secs_f32() * 1e6)
+        };
         if self.p.samples.push(w).is_err() {
             self.p.shared.dropped.fetch_add(1, Ordering::Relaxed);
         }
@@ -504,13 +554,14 @@ impl Loop {
         let r = &self.run;
         let live = r.live_metrics.report_running(SETTLED_HOLD_S);
         let twin = r.twin_metrics.report_running(SETTLED_HOLD_S);
+        let now = self.fault.map_or(r.live.time(), |f| f.t);
         let report = MetricsReport {
             motion: r.motion,
             motion_start_t: r.motion.map(|_| r.motion_start_t),
-            t_motion_s: match self.fault {
-                Some(f) => f.t - r.motion_start_t,
-                None => r.live.time() - r.motion_start_t,
-            },
+            t_motion_s: now - r.motion_start_t,
+            run: r.kind,
+            run_start_t: r.kind.map(|_| r.start_t),
+            t_run_s: now - r.start_t,
             live,
             twin,
             improvement_pct: Improvement {

@@ -196,7 +196,7 @@ const canvasStats = (page, sel) => page.evaluate((s) => {
   await check("ranges, marks and the default link come from GET /api/limits", async () => {
     const g = LIMITS.gains.kbd, stab = LIMITS.paper.kbd_stability_limit_approx;
     const s = await a.evaluate(() => ({
-      max: document.getElementById("kbd-slider").max, min: document.getElementById("kbd-slider").min,
+      max: document.getElementById("kbd-slider").dataset.max, min: document.getElementById("kbd-slider").dataset.min,
       zone: document.querySelector('.gain[data-gain="kbd"] .unstable-zone')?.textContent || "",
       marks: document.querySelector('.gain[data-gain="kbd"] .marks').textContent,
       dt: document.getElementById("step-dt").textContent, hint: document.getElementById("kbd-hint").textContent,
@@ -213,14 +213,14 @@ const canvasStats = (page, sel) => page.evaluate((s) => {
     console.log(`     Kbd ${s.min}…${s.max}, "${s.zone}", step unit "${s.dt}", hash ${s.hash}`);
   });
 
-  await check("invalid Kbd (5000) shows the server's error and changes nothing", async () => {
+  await check("invalid Kbd (5000) shows the range in the user's terms and changes nothing", async () => {
     const before = await getGains();
     allow4xx = true;
     await a.fill("#kbd", "5000");
     await a.press("#kbd", "Enter");
     await a.waitForSelector("#kbd-error:not([hidden])", { timeout: 3000 });
     const msg = (await a.textContent("#kbd-error")).trim();
-    if (!/out of range|must be/.test(msg) || !/1000/.test(msg)) throw new Error(`error text "${msg}" does not carry the server's message and range`);
+    if (!/^Kbd = 5000 1\/s is above the allowed 0–1000 1\/s$/.test(msg)) throw new Error(`error text "${msg}" does not say the value, unit and range`);
     if ((await a.getAttribute("#kbd", "aria-invalid")) !== "true") throw new Error("#kbd is not marked aria-invalid");
     await sleep(300);
     const after = await getGains();
@@ -229,13 +229,13 @@ const canvasStats = (page, sel) => page.evaluate((s) => {
     // Escape restores the server value and clears the error
     await a.press("#kbd", "Escape");
     if (!(await a.isHidden("#kbd-error"))) throw new Error("Escape did not clear the error");
-    console.log(`     server said: ${msg}`);
+    console.log(`     page said: ${msg}`);
   });
 
   await check("Kbd slider (keyboard) sets GET /api/gains to the slider value", async () => {
     await a.focus("#kbd-slider");
     for (let i = 0; i < 7; i++) await a.keyboard.press("ArrowRight");
-    const want = Number(await a.inputValue("#kbd-slider"));
+    const want = Number(await a.getAttribute("#kbd-slider", "data-value"));
     if (!(want > D.kbd)) throw new Error(`slider value ${want} did not move up from ${D.kbd}`);
     const g = await until(async () => { const x = await getGains(); return x.kbd === want ? x : null; }, 3000,
       `GET /api/gains kbd == ${want}`).catch(async (e) => { throw new Error(`${e.message}; server has ${JSON.stringify(await getGains())}`); });
@@ -257,6 +257,7 @@ const canvasStats = (page, sel) => page.evaluate((s) => {
 
   await check("URL hash round-trips the settings", async () => {
     const c = await openTab(`${BASE}#kp=31,32&kd=0.8,0.6&kbd=55&damping=1`, { tag: "hash" });
+    await c.click("#link-apply", { timeout: 3000 }); // the link asks before it changes the server
     const g = await until(async () => { const x = await getGains(); return x.kbd === 55 && x.kp[0] === 31 && x.kp[1] === 32 ? x : null; },
       3000, "the link's kp=31,32 kbd=55 on the server").catch(async (e) => { throw new Error(`${e.message}; server has ${JSON.stringify(await getGains())}`); });
     if ((await c.inputValue("#kp2")) !== "32") throw new Error(`#kp2 shows ${await c.inputValue("#kp2")}`);

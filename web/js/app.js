@@ -6,6 +6,7 @@ import { createControls } from "./controls.js";
 import { createMetricsView } from "./metrics_view.js";
 import { createRunPanel } from "./run_panel.js";
 import { createShare } from "./share.js";
+import { createLoopHealth } from "./loop_health.js";
 import { $, ok, showError } from "./util.js";
 
 const state = {
@@ -49,6 +50,7 @@ const run = createRunPanel(state, {
   showFaultMetrics: metrics.showFault,
   setControlsEnabled: controls.setEnabled,
 });
+const loopHealth = createLoopHealth($("loop-health"));
 const share = createShare(state, {
   gainsAccepted: (g) => setGains(g),
   configAccepted: (cfg, reset) => { setConfig(cfg); if (reset) controls.showResetNotice(); },
@@ -113,6 +115,7 @@ function handleEvent(ev) {
     case EVENT.RESET:
       stream.resolveHeld("reset");
       state.motionRunning = false; state.motionStartT = null; state.motionDuration = null;
+      state.motion = null; stream.setPath(null);
       metrics.clear();
       run.setFault(null);
       break;
@@ -166,6 +169,7 @@ function renderLoop(l) {
   $("lh-jitter").textContent = `${ok(j.p99) ? j.p99.toFixed(1) : "—"} / ${ok(j.max) ? j.max.toFixed(0) : "—"}`;
   $("lh-overruns").textContent = ok(l.overruns) ? String(l.overruns) : "—";
   $("lh-dropped").textContent = ok(l.dropped) ? String(l.dropped) : "—";
+  loopHealth.update(l, state.limits ? state.limits.dt : null);
 }
 
 function setRerun(url) {

@@ -4,14 +4,31 @@ import { AXIS, CanvasChart, FONT, FONT_SMALL, GRID, MUTED, decimalsFor, fmt, nic
 
 export { fmt };
 
+/** Longest a run is shown from its start before the window scrolls [s]. */
+export const RUN_WINDOW_S = 60;
+/** Samples a strip chart keeps: RUN_WINDOW_S at 500 Hz, with room for the lead-in. */
+const STRIP_CAPACITY = 32768;
+/** Shown before the run start [s]. */
+const RUN_LEAD_S = 1;
+const strips = new Set();
+
 /**
  * Strip chart: several series sharing one sim-time ring buffer.
- * opts: {series:[{name,key,color,scale,dash,width}], xLabel, yLabel, unit, window [s], capacity, minSpan}
+ * opts: {series:[{name,key,color,scale,dash,width}], xLabel, yLabel, unit, window [s], capacity, minSpan,
+ * peakLabel(value, t) (draws the run's peak of series 0)}.
+ * Without a run the chart shows the last `window` seconds. With a run (StripChart.setRunStart)
+ * it shows the run from its start, growing to RUN_WINDOW_S, then scrolls; the y-axis always
+ * includes the run's extremes, so the peak stays in range after it scrolled off.
  */
 export class StripChart extends CanvasChart {
   constructor(canvas, opts) {
-    super(canvas, opts);
+    super(canvas, { capacity: STRIP_CAPACITY, ...opts });
     this.window = opts.window || 20;
+    this.runStart = null;
+    this.runMin = new Float64Array(this.series.length).fill(Infinity);
+    this.runMax = new Float64Array(this.series.length).fill(-Infinity);
+    this.peak = { v: NaN, t: NaN }; // largest |value| of series 0 since the run start
+    strips.add(this);
     this.vals = this.series.map(() => new Float64Array(this.capacity));
     this.band = null;      // half-width in display units, drawn as ±band around 0
     this.markers = [];     // [{t, label, color}]
@@ -34,10 +51,55 @@ export class StripChart extends CanvasChart {
         const v = col ? col[i] : NaN;
         this.vals[s][h] = (v === null || v === undefined) ? NaN : v * ser.scale;
       }
+      if (this.runStart !== null && tcol[i] >= this.runStart) this.extend(h);
       this.head = (h + 1) % cap;
       if (this.count < cap) this.count++;
     }
     this.appended();
+  }
+
+  /** The run's extremes take in physical sample k. */
+  extend(k) {
+    for (let s = 0; s < this.series.length; s++) {
+      const y = this.vals[s][k];
+      if (!Number.isFinite(y)) continue;
+      if (y < this.runMin[s]) this.runMin[s] = y;
+      if (y > this.runMax[s]) this.runMax[s] = y;
+      if (s === 0 && !(Math.abs(y) <= Math.abs(this.peak.v))) { this.peak.v = y; this.peak.t = this.t[k]; }
+    }
+  }
+
+  /** Every strip chart shows the run that started at sim time `t` [s] (null: no run, the last `window` seconds). */
+  static setRunStart(t) { for (const c of strips) c.setRunStart(t); }
+
+  setRunStart(t) {
+    const rs = typeof t === "number" && Number.isFinite(t) ? t : null;
+    if (rs === this.runStart) return;
+    this.runStart = rs;
+    this.runMin.fill(Infinity); this.runMax.fill(-Infinity);
+    this.peak.v = NaN; this.peak.t = NaN;
+    if (rs !== null) for (let i = this.lowerBound(rs); i < this.count; i++) this.extend(this.idx(i));
+    this.invalidate();
+  }
+
+  clear() {
+    super.clear();
+    this.markers = []; this.band = null;
+    this.runStart = null;
+    this.runMin.fill(Infinity); this.runMax.fill(-Infinity);
+    this.peak.v = NaN; this.peak.t = NaN;
+  }
+
+  /** The time axis [x0, x1] [s]: the run from its start (growing to RUN_WINDOW_S), else the last `window` s. */
+  timeRange() {
+    const tLast = this.lastT(), rs = this.runStart;
+    if (rs !== null && tLast >= rs && tLast - rs <= RUN_WINDOW_S) {
+      const x0 = rs - RUN_LEAD_S;
+      return [x0, x0 + Math.max(this.window, tLast - x0)];
+    }
+    if (rs !== null && tLast >= rs) return [tLast - RUN_WINDOW_S, tLast];
+    const x1 = Math.max(this.window, tLast);
+    return [x1 - this.window, x1];
   }
 
   setBand(half) { if (half !== this.band) { this.band = half; this.invalidate(); } }
@@ -60,8 +122,7 @@ export class StripChart extends CanvasChart {
     const L = 62, R = 14, T = 30, B = 40;
     const pw = Math.max(10, W - L - R), ph = Math.max(10, H - T - B);
 
-    const tLast = this.lastT();
-    const x1 = Math.max(this.window, tLast), x0 = x1 - this.window;
+    const [x0, x1] = this.timeRange();
     const i0 = this.count ? Math.max(0, this.lowerBound(x0) - 1) : 0;
 
     // y range over the visible window
@@ -78,6 +139,11 @@ export class StripChart extends CanvasChart {
     if (this.band !== null && Number.isFinite(this.band)) {
       ymin = Math.min(ymin, -this.band); ymax = Math.max(ymax, this.band);
     }
+    // the run's extremes stay in range after they scrolled off
+    for (let s = 0; s < this.series.length; s++) {
+      if (!this.series[s].visible || !(this.runMin[s] <= this.runMax[s])) continue;
+      ymin = Math.min(ymin, this.runMin[s]); ymax = Math.max(ymax, this.runMax[s]);
+    }
     if (!Number.isFinite(ymin) || !Number.isFinite(ymax)) { ymin = -1; ymax = 1; }
     const minSpan = this.opts.minSpan || 1e-6;
     if (ymax - ymin < minSpan) { const c = (ymax + ymin) / 2; ymin = c - minSpan / 2; ymax = c + minSpan / 2; }
@@ -89,6 +155,9 @@ export class StripChart extends CanvasChart {
     const sx = pw / (x1 - x0), sy = ph / (ymax - ymin);
     const X = (t) => L + (t - x0) * sx;
     const Y = (v) => T + ph - (v - ymin) * sy;
+    const ds = this.canvas.dataset; // the axes, for tests
+    ds.x0 = String(x0); ds.x1 = String(x1); ds.ymin = String(ymin); ds.ymax = String(ymax);
+    if (Number.isFinite(this.peak.v)) { ds.peak = String(this.peak.v); ds.peakT = String(this.peak.t); } else { delete ds.peak; delete ds.peakT; }
 
     // grid + ticks
     ctx.font = FONT_SMALL; ctx.lineWidth = 1;
@@ -166,6 +235,28 @@ export class StripChart extends CanvasChart {
       }
       ctx.stroke();
       ctx.setLineDash([]);
+    }
+    // the run's peak of series 0: a dot where it is in view, a dashed level line once it scrolled off
+    if (this.opts.peakLabel && Number.isFinite(this.peak.v) && this.series[0].visible) {
+      const py = Y(this.peak.v), inView = this.peak.t >= x0 && this.peak.t <= x1;
+      const label = this.opts.peakLabel(this.peak.v, this.peak.t) + (inView ? "" : " (scrolled off)");
+      ctx.font = FONT_SMALL; ctx.textBaseline = this.peak.v >= 0 ? "bottom" : "top";
+      ctx.strokeStyle = this.series[0].color; ctx.fillStyle = this.series[0].color; ctx.lineWidth = 1;
+      let lx;
+      if (inView) {
+        const px = X(this.peak.t);
+        ctx.beginPath(); ctx.arc(px, py, 3.5, 0, 2 * Math.PI); ctx.stroke();
+        lx = Math.min(px + 6, L + pw - ctx.measureText(label).width - 4);
+      } else {
+        ctx.setLineDash([2, 4]);
+        ctx.beginPath(); ctx.moveTo(L, py); ctx.lineTo(L + pw, py); ctx.stroke(); ctx.setLineDash([]);
+        lx = L + 6;
+      }
+      const tw = ctx.measureText(label).width, ly = this.peak.v >= 0 ? py - 3 : py + 3;
+      ctx.fillStyle = "rgba(255,255,255,0.85)";
+      ctx.fillRect(lx - 2, this.peak.v >= 0 ? ly - 13 : ly, tw + 4, 13);
+      ctx.fillStyle = this.series[0].color; ctx.textAlign = "left";
+      ctx.fillText(label, lx, ly);
     }
     // band label over the traces, on a light backing so it stays readable
     if (this.band !== null && Number.isFinite(this.band) && this.band > 0 && this.opts.bandLabel) {

@@ -1,15 +1,54 @@
-// controls.js owns the Gains card and the Advanced (config) card: slider/number inputs with the server's ranges and marks, throttled PATCH /api/gains, PATCH /api/config, inline errors.
+// controls.js owns the Gains card and the Advanced (config) card: slider/number inputs with the server's ranges and marks, the Kbd unstable zone, throttled PATCH /api/gains, PATCH /api/config, inline errors in the user's terms.
 
 import { api, kbdStabilityLimit, paperValue, CONFIG_KEYS, GAINS_KEYS } from "./protocol.js";
 import { fmt } from "./chart.js";
+import { POSITIONS, makeScale, parseNumber } from "./slider_scale.js";
 import { $, round, showError } from "./util.js";
 
 const SEND_INTERVAL_MS = 50; // ~20 Hz while dragging
 
+/** "Kd1 = 25 N m s/rad is above the allowed 0–20", or null when `v` is inside `lim`. */
+export function rangeError(label, v, lim) {
+  if (!lim || (v >= lim.min && v <= lim.max)) return null;
+  const unit = lim.unit && lim.unit !== "-" ? ` ${lim.unit}` : "";
+  return `${label} = ${fmt(v, 6)}${unit} is ${v < lim.min ? "below" : "above"} the allowed ${lim.min}–${lim.max}${unit}`;
+}
+
+/** The server's rejection of `label` = `v`, in the user's terms. */
+function rejectionText(label, v, lim, r) {
+  const range = typeof v === "number" ? rangeError(label, v, lim) : null;
+  if (range) return range;
+  const why = r.data && typeof r.data.error === "string" ? r.data.error : r.error;
+  const unit = lim && lim.unit && lim.unit !== "-" ? ` ${lim.unit}` : "";
+  return typeof v === "number" ? `${label} = ${fmt(v, 6)}${unit} was not accepted: ${why}` : `${label}: ${why}`;
+}
+
+/** The label's own text ("Kd1" of "Kd1 [N m s/rad]"). */
+function labelOf(id, fallback) {
+  const l = document.querySelector(`label[for="${id}"]`);
+  const t = l && l.firstChild ? String(l.firstChild.textContent).trim() : "";
+  return t || fallback;
+}
+
+/** Where a gain slider's useful region ends: 4× the default, for Kbd at least 1.5× the stability limit. */
+function usefulEnd(field, lim, limits) {
+  const d = limits.defaults[field];
+  const def = Array.isArray(d) ? Math.max(...d) : d;
+  let u = typeof def === "number" && def > 0 ? 4 * def : lim.max;
+  const stab = field === "kbd" ? kbdStabilityLimit(limits) : null;
+  if (stab !== null) u = Math.max(u, 1.5 * stab);
+  // two significant digits, rounded up: 172.5 → 180
+  const m = Math.pow(10, Math.floor(Math.log10(u)) - 1);
+  return Math.ceil(u / m - 1e-9) * m;
+}
+
 /**
  * The controls of `state.gains` / `state.config`. The server's answers go back through
  * hooks.gainsAccepted(gains) and hooks.configAccepted(config, reset), which store them and call
- * applyGains / applyConfig. Returns { setupRanges, applyGains, applyConfig, setEnabled, showResetNotice }.
+ * applyGains / applyConfig. Returns { setupRanges, applyGains, applyConfig, setEnabled,
+ * showResetNotice, setUnstableZone }. `state.kbdZone` = {here, along} holds the Kbd stability
+ * limits [1/s] at the current posture and at the next motion's end posture (either null); a
+ * `kbd-zone` event on document says it changed.
  */
 export function createControls(state, hooks) {
   // ------------------------------------------------------------ gains
@@ -18,63 +57,118 @@ export function createControls(state, hooks) {
     $(`${field}1`) ? [{ id: `${field}1`, field, j: 0 }, { id: `${field}2`, field, j: 1 }] : [{ id: field, field, j: null }]
   )).map((c) => ({
     ...c, num: $(c.id), slider: $(`${c.id}-slider`), err: $(`${c.id}-error`), server: $(`${c.id}-server`),
+    label: labelOf(c.id, c.id), scale: null,
+    value: undefined,   // the value the control shows (the user's newest, else the server's)
+    wanted: undefined,  // a value the user chose that the server has not answered yet
     dragging: false, dirty: false, invalid: false, lastServer: undefined,
   }));
   const dampingBox = $("damping");
+  // typed values are parsed strictly here ("4o" is an error, not 4): a text field, not type=number
+  for (const c of GAIN_CTRLS) { c.num.type = "text"; c.num.inputMode = "decimal"; c.num.autocomplete = "off"; }
 
   const gainOf = (g, c) => (c.j === null ? g[c.field] : g[c.field][c.j]);
-  const niceStep = (span) => Math.pow(10, Math.floor(Math.log10(span / 1000)));
+  state.kbdZone = state.kbdZone || { here: null, along: null };
+  let zoneSet = false;
+
+  /** Slider position and read-outs for value `v` (a typed value keeps its exact position). */
+  function showOnSlider(c, v) {
+    if (!c.scale || typeof v !== "number" || !Number.isFinite(v)) return;
+    c.slider.value = String(c.scale.toPos(v));
+    c.slider.dataset.value = String(v);
+    const lim = state.limits && state.limits.gains[c.field];
+    c.slider.setAttribute("aria-valuetext", `${fmt(v, 6)} ${(lim && lim.unit) || ""}`.trim());
+  }
 
   function setupGainRanges() {
     const limits = state.limits;
     for (const c of GAIN_CTRLS) {
       const lim = limits.gains[c.field];
       if (!lim) continue;
-      const step = lim.step || niceStep(lim.max - lim.min);
-      for (const el of [c.slider, c.num]) { el.min = lim.min; el.max = lim.max; }
-      c.slider.step = step;
-      const wrap = c.slider.parentElement.querySelector(".marks");
-      wrap.textContent = "";
-      const span = lim.max - lim.min;
-      const addMark = (v, text, cls) => {
-        if (typeof v !== "number" || v < lim.min || v > lim.max) return;
-        const m = document.createElement("span");
-        const pct = ((v - lim.min) / span) * 100;
-        m.className = `mark ${cls}${pct > 75 ? " mark-end" : " mark-start"}`;
-        m.style.left = `${pct}%`;
-        m.textContent = text;
-        wrap.appendChild(m);
-      };
+      c.scale = makeScale(lim, usefulEnd(c.field, lim, limits));
+      c.slider.min = "0"; c.slider.max = String(POSITIONS); c.slider.step = "1";
+      c.slider.dataset.min = String(lim.min); c.slider.dataset.max = String(lim.max);
+      c.num.dataset.min = String(lim.min); c.num.dataset.max = String(lim.max);
+      c.slider.removeAttribute("list"); // a datalist tick snaps the thumb and hides the values around it
       const paper = c.field === "kbd" ? limits.paper.kbd_paper_literal : paperValue(lim, c.j ?? 0);
       const unit = lim.unit || "";
-      c.slider.title = `${lim.min}…${lim.max} ${unit}${typeof paper === "number" ? `, paper ${paper}` : ""}`;
-      if (c.field === "kbd") {
-        // the server's default (≈ the paper's 40 % result); the paper's own 300 comes from the paper block
-        const d = limits.defaults.kbd;
-        const def = typeof d === "number" ? d : paperValue(lim);
-        const literal = limits.paper.kbd_paper_literal;
-        const stab = kbdStabilityLimit(limits);
-        if (stab !== null && stab < lim.max) {
-          const zone = document.createElement("span");
-          zone.className = "unstable-zone";
-          zone.style.left = `${((Math.max(stab, lim.min) - lim.min) / span) * 100}%`;
-          zone.style.right = "0";
-          zone.textContent = `unstable ≳ ${stab}`;
-          wrap.appendChild(zone);
-          addMark(stab, "", "mark-limit");
-        }
-        if (typeof def === "number") addMark(def, `default ${def}`, "mark-default");
-        if (typeof literal === "number" && literal !== def) addMark(literal, `paper ${literal}`, "mark-paper");
-      } else if (paper !== null) {
-        addMark(paper, `paper ${paper}`, "mark-paper");
-      }
-      // native ticks too (datalist)
-      let dl = document.getElementById(`${c.id}-ticks`);
-      if (!dl) { dl = document.createElement("datalist"); dl.id = `${c.id}-ticks`; document.body.appendChild(dl); }
-      dl.textContent = "";
-      if (typeof paper === "number") { const o = document.createElement("option"); o.value = paper; o.label = "paper"; dl.appendChild(o); }
-      c.slider.setAttribute("list", dl.id);
+      c.slider.title = `${lim.min}…${lim.max} ${unit}; 80 % of the travel covers ${lim.min}…${fmt(c.scale.useful, 3)}. `
+        + `Arrow keys ±${c.scale.step} (Shift ±${fmt(c.scale.step / 10, 3)}), PageUp/PageDown ±${fmt(10 * c.scale.step, 3)}; type an exact value in the field`
+        + `${typeof paper === "number" ? `; paper ${paper}` : ""}`;
+      drawMarks(c);
+      if (c.value !== undefined) showOnSlider(c, c.value);
     }
+  }
+
+  function drawMarks(c) {
+    const limits = state.limits, lim = limits.gains[c.field];
+    const wrap = c.slider.parentElement.querySelector(".marks");
+    wrap.textContent = "";
+    const addMark = (v, text, cls) => {
+      if (typeof v !== "number" || v < lim.min || v > lim.max) return;
+      const m = document.createElement("span");
+      const pct = c.scale.frac(v) * 100;
+      m.className = `mark ${cls}${pct > 75 ? " mark-end" : " mark-start"}`;
+      m.style.left = `${pct}%`;
+      m.textContent = text;
+      wrap.appendChild(m);
+    };
+    // the end of the useful region: past it the scale is coarser
+    if (c.scale.useful < lim.max) addMark(c.scale.useful, "", "mark-split");
+    if (c.field === "kbd") {
+      // the server's default (≈ the paper's 40 % result); the paper's own 300 comes from the paper block
+      const d = limits.defaults.kbd;
+      const def = typeof d === "number" ? d : paperValue(lim);
+      const literal = limits.paper.kbd_paper_literal;
+      const { here, along } = state.kbdZone;
+      const lo = [here, along].filter((x) => typeof x === "number" && x < lim.max);
+      if (lo.length) {
+        const first = Math.min(...lo);
+        const zone = document.createElement("span");
+        zone.className = "unstable-zone";
+        zone.style.left = `${c.scale.frac(Math.max(first, lim.min)) * 100}%`;
+        zone.style.right = "0";
+        const parts = [];
+        if (typeof along === "number" && along !== here) parts.push(`≳ ${fmt(along, 4)} after the next motion`);
+        if (typeof here === "number") parts.push(`≳ ${fmt(here, 4)}${parts.length ? " here" : ""}`);
+        zone.textContent = `unstable ${parts.join(" · ")}`;
+        wrap.appendChild(zone);
+        for (const v of lo) addMark(v, "", "mark-limit");
+      }
+      if (typeof def === "number") addMark(def, `default ${def}`, "mark-default");
+      if (typeof literal === "number" && literal !== def) addMark(literal, `paper ${literal}`, "mark-paper");
+    } else {
+      const paper = paperValue(lim, c.j ?? 0);
+      if (paper !== null) addMark(paper, `paper ${paper}`, "mark-paper");
+    }
+  }
+
+  /**
+   * The Kbd stability limits [1/s]: `limitHere` at the posture the arm holds now, `limitAlong`
+   * at the end posture of the next motion (either may be null). Redraws the zone, the hint and
+   * (through the `kbd-zone` event) the warnings.
+   */
+  function setUnstableZone(limitHere, limitAlong) {
+    const num = (v) => (typeof v === "number" && Number.isFinite(v) ? v : null);
+    zoneSet = true;
+    state.kbdZone = { here: num(limitHere), along: num(limitAlong) };
+    const kbd = GAIN_CTRLS.find((c) => c.field === "kbd");
+    if (kbd && kbd.scale && state.limits) drawMarks(kbd);
+    updateKbdHint();
+    document.dispatchEvent(new CustomEvent("kbd-zone", { detail: state.kbdZone }));
+  }
+
+  function updateKbdHint() {
+    const hint = $("kbd-hint");
+    const { here, along } = state.kbdZone;
+    const literal = state.limits ? state.limits.paper.kbd_paper_literal : null;
+    const lims = [here, along].filter((x) => x !== null);
+    hint.hidden = lims.length === 0;
+    if (!lims.length) return;
+    const lo = Math.min(...lims);
+    const where = along !== null && along !== here
+      ? `stability limit ≈ ${fmt(along, 4)} at the next motion's end posture${here !== null ? `, ≈ ${fmt(here, 4)} here` : ""}`
+      : `stability limit ≈ ${fmt(lo, 4)}`;
+    hint.textContent = `1/s (SI${typeof literal === "number" && literal > lo ? `; the paper's ${literal} is past this plant's ${where}` : `; ${where}`})`;
   }
 
   function applyGains(g) {
@@ -85,9 +179,11 @@ export function createControls(state, hooks) {
       const keepInvalid = c.invalid && v === c.lastServer;
       const typing = c.dirty && document.activeElement === c.num;
       c.lastServer = v;
-      if (c.dragging || typing || keepInvalid) continue;
+      // a value the user chose and the server has not answered yet wins over older echoes
+      if (c.dragging || typing || keepInvalid || c.wanted !== undefined) continue;
+      c.value = v;
       c.num.value = String(v);
-      c.slider.value = String(v);
+      showOnSlider(c, v);
       if (c.invalid) { c.invalid = false; showError(c.err, c.num, ""); }
     }
     if (!dampingPending) dampingBox.checked = !!g.damping;
@@ -95,16 +191,19 @@ export function createControls(state, hooks) {
     $("kbd-ignored").hidden = !!g.damping;
   }
 
-  // throttled PATCH /api/gains: one request in flight, trailing send, pending fields merged
+  // throttled PATCH /api/gains: one request in flight, pending fields merged, and the trailing
+  // value always goes (the newest value of every control is sent after the last change)
   let pending = null;
   const pendingCtrls = new Set();
   let inflight = false, lastSend = 0, sendTimer = 0, dampingPending = false;
 
   function queueGain(c, value) {
+    c.value = value; c.wanted = value;
     pending = pending || {};
     if (c.j === null) pending[c.field] = value;
     else {
-      const arr = pending[c.field] || state.gains[c.field].slice();
+      const arr = pending[c.field] || GAIN_CTRLS.filter((x) => x.field === c.field)
+        .sort((a, b) => a.j - b.j).map((x) => (x.wanted !== undefined ? x.wanted : state.gains[c.field][x.j]));
       arr[c.j] = value;
       pending[c.field] = arr;
     }
@@ -128,6 +227,8 @@ export function createControls(state, hooks) {
     const r = await api.patchGains(body);
     inflight = false;
     if (hadDamping) dampingPending = false;
+    // controls changed again meanwhile stay "wanted": their newer value is in `pending`
+    for (const c of ctrls) if (!pendingCtrls.has(c)) c.wanted = undefined;
     if (r.ok && r.data) {
       for (const c of ctrls) { c.invalid = false; showError(c.err, c.num, ""); }
       if (hadDamping) showError($("damping-error"), null, "");
@@ -136,9 +237,11 @@ export function createControls(state, hooks) {
       const field = r.field ? String(r.field).replace(/\[.*$/, "") : null;
       let shown = false;
       const reject = (c) => {
-        c.invalid = true; showError(c.err, c.num, r.error);
+        if (pendingCtrls.has(c)) return;
+        const lim = state.limits && state.limits.gains[c.field];
+        c.invalid = true; showError(c.err, c.num, rejectionText(c.label, c.value, lim, r));
         // the number field keeps the rejected text to fix; the slider goes back to what the server runs
-        if (!c.dragging && c.lastServer !== undefined) c.slider.value = String(c.lastServer);
+        if (!c.dragging && c.lastServer !== undefined) { c.value = c.lastServer; showOnSlider(c, c.lastServer); }
       };
       for (const c of ctrls) {
         if (field && field !== c.field && field !== c.id) continue;
@@ -154,28 +257,46 @@ export function createControls(state, hooks) {
     if (!c.dirty) return;
     c.dirty = false;
     const raw = c.num.value.trim();
-    const v = Number(raw);
-    if (raw === "" || !Number.isFinite(v)) {
-      c.invalid = true; showError(c.err, c.num, "enter a number"); return;
-    }
-    c.slider.value = String(v); // the slider snaps visually; the typed value is what goes
+    const v = parseNumber(raw);
+    const lim = state.limits && state.limits.gains[c.field];
+    let msg = null;
+    if (raw === "") msg = `${c.label}: enter a number${lim ? ` (allowed ${lim.min}–${lim.max} ${lim.unit || ""})` : ""}`;
+    else if (!Number.isFinite(v)) msg = `${c.label}: "${raw}" is not a number${lim ? ` (allowed ${lim.min}–${lim.max} ${lim.unit || ""})` : ""}`;
+    else msg = rangeError(c.label, v, lim);
+    if (msg) { c.invalid = true; showError(c.err, c.num, msg.trim()); return; }
+    showOnSlider(c, v); // the slider shows where the exact typed value is; the typed value is what goes
     queueGain(c, v);
   }
 
   for (const c of GAIN_CTRLS) {
+    const fromSlider = () => (c.scale ? c.scale.fromPos(Number(c.slider.value)) : Number(c.slider.value));
     c.slider.addEventListener("pointerdown", () => { c.dragging = true; });
     c.slider.addEventListener("input", () => {
-      c.num.value = c.slider.value; c.dirty = false;
-      queueGain(c, Number(c.slider.value));
+      const v = fromSlider();
+      c.num.value = String(v); c.dirty = false;
+      c.slider.dataset.value = String(v);
+      queueGain(c, v);
     });
     const endDrag = () => {
       if (!c.dragging) return;
       c.dragging = false;
-      queueGain(c, Number(c.slider.value)); // the final value always goes
+      queueGain(c, c.value !== undefined ? c.value : fromSlider()); // the final value always goes
     };
     c.slider.addEventListener("change", endDrag);
     c.slider.addEventListener("pointerup", endDrag);
     c.slider.addEventListener("pointercancel", endDrag);
+    // keys step in value units (not slider positions): every press counts, Shift is fine
+    c.slider.addEventListener("keydown", (e) => {
+      if (!c.scale || e.altKey || e.ctrlKey || e.metaKey) return;
+      const from = c.value !== undefined ? c.value : c.lastServer;
+      if (typeof from !== "number") return;
+      const v = c.scale.key(from, e.key, e.shiftKey);
+      if (v === null) return;
+      e.preventDefault();
+      c.num.value = String(v);
+      showOnSlider(c, v);
+      queueGain(c, v);
+    });
     c.num.addEventListener("input", () => { c.dirty = true; });
     c.num.addEventListener("change", () => commitNumber(c));
     c.num.addEventListener("blur", () => commitNumber(c));
@@ -183,7 +304,7 @@ export function createControls(state, hooks) {
       if (e.key === "Enter") { c.dirty = true; commitNumber(c); }
       else if (e.key === "Escape") {
         c.dirty = false; c.invalid = false; showError(c.err, c.num, "");
-        if (c.lastServer !== undefined) { c.num.value = String(c.lastServer); c.slider.value = String(c.lastServer); }
+        if (c.lastServer !== undefined) { c.value = c.lastServer; c.num.value = String(c.lastServer); showOnSlider(c, c.lastServer); }
       }
     });
   }
@@ -203,7 +324,8 @@ export function createControls(state, hooks) {
     const el = $(c.id);
     const kind = el.tagName === "SELECT" ? "select" : el.type === "checkbox" ? "check"
       : "nullable" in el.dataset ? "nullable" : "number";
-    return { ...c, kind, el, err: $(`${c.id}-error`), invalid: false, dirty: false, lastServer: undefined };
+    if (kind === "number" || kind === "nullable") { el.type = "text"; el.inputMode = "decimal"; el.autocomplete = "off"; }
+    return { ...c, kind, el, err: $(`${c.id}-error`), label: labelOf(c.id, c.id.replace(/^cfg-/, "")), invalid: false, dirty: false, lastServer: undefined };
   });
 
   function setupConfigRanges() {
@@ -246,10 +368,14 @@ export function createControls(state, hooks) {
     else if (c.kind === "select") v = c.el.value;
     else {
       const raw = c.el.value.trim();
+      const lim = state.limits && state.limits.config[c.key];
+      const allowed = lim ? ` (allowed ${lim.min}–${lim.max}${lim.unit && lim.unit !== "-" ? ` ${lim.unit}` : ""})` : "";
       if (c.kind === "nullable" && raw === "") v = null;
       else {
-        v = Number(raw);
-        if (raw === "" || !Number.isFinite(v)) { c.invalid = true; showError(c.err, c.el, "enter a number"); return; }
+        v = parseNumber(raw);
+        const msg = raw === "" ? `${c.label}: enter a number${allowed}`
+          : !Number.isFinite(v) ? `${c.label}: "${raw}" is not a number${allowed}` : rangeError(c.label, v, lim);
+        if (msg) { c.invalid = true; showError(c.err, c.el, msg); return; }
       }
     }
     const body = {};
@@ -262,8 +388,8 @@ export function createControls(state, hooks) {
     } else if (c.kind === "check" || c.kind === "select") {
       // a select/checkbox can't hold a rejected value: show the server's value again, keep the message
       applyConfig(state.config);
-      showError(c.err, c.el, r.error);
-    } else { c.invalid = true; showError(c.err, c.el, r.error); }
+      showError(c.err, c.el, rejectionText(c.label, v, null, r));
+    } else { c.invalid = true; showError(c.err, c.el, rejectionText(c.label, v, state.limits && state.limits.config[c.key], r)); }
   }
 
   for (const c of CFG_CTRLS) {
@@ -277,14 +403,12 @@ export function createControls(state, hooks) {
 
   /** Ranges, marks and hints from `state.limits` (call whenever new limits arrive). */
   function setupRanges() {
+    // until someone (the linear analysis) says otherwise, the zone is the server's one constant
+    if (!zoneSet) state.kbdZone = { here: kbdStabilityLimit(state.limits), along: null };
     setupGainRanges();
     setupConfigRanges();
-    const stab = kbdStabilityLimit(state.limits), literal = state.limits.paper.kbd_paper_literal;
-    const hint = $("kbd-hint");
-    hint.hidden = stab === null;
-    if (stab !== null) {
-      hint.textContent = `1/s (SI${typeof literal === "number" && literal > stab ? `; the paper's ${literal} is past this plant's stability limit ≈ ${stab}` : `; stability limit ≈ ${stab}`})`;
-    }
+    updateKbdHint();
+    if (!zoneSet) document.dispatchEvent(new CustomEvent("kbd-zone", { detail: state.kbdZone }));
   }
 
   /** Inputs usable only while connected and the server's limits, gains and config are known. */
@@ -294,5 +418,5 @@ export function createControls(state, hooks) {
     for (const c of CFG_CTRLS) c.el.disabled = !on;
   }
 
-  return { setupRanges, applyGains, applyConfig, setEnabled, showResetNotice };
+  return { setupRanges, applyGains, applyConfig, setEnabled, showResetNotice, setUnstableZone };
 }

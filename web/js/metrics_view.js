@@ -1,8 +1,21 @@
-// metrics_view.js owns the "Is this gain better?" panel: the metrics table, headline, status badge, warnings list, and the band/settling markers on the base chart; "settled" is the server's run status.
+// metrics_view.js owns the "Is this gain better?" panel: the metrics table and its tooltips, headline (verdict.js), status badge, warnings list, and the band/settling/peak markers and run window of the base chart; "settled" is the server's run status.
 
-import { kbdStabilityLimit } from "./protocol.js";
-import { fmt } from "./chart.js";
+import { StripChart, fmt } from "./chart.js";
+import { instabilityText, verdict } from "./verdict.js";
 import { $, ok } from "./util.js";
+
+/** What each metric row means (its tooltip). */
+const DEFINITIONS = {
+  settling: "Settling time: from the start of the run (motion or kick) until the base last left the band of ±5 % of the run's peak |y_b|. "
+    + "\"Settled\" = stayed inside that band for the hold time after the motion ended; \"in band since …\" = inside, hold not yet over.",
+  peak: "Peak: the largest |y_b| since the start of the run (motion phase included).",
+  rms: "RMS after motion: root mean square of y_b from the end of the motion (t_m) on.",
+  freq: "Damped frequency: from the Schmitt-triggered upward zero crossings of y_b after the motion (2π·crossings/time).",
+  zeta: "ζ (log decrement): from the heights of the positive lobes of y_b above the band after the motion, counted from the first upward zero crossing after t_m.",
+  tipdev: "Max tip deviation: largest | ‖tip − centre‖ − R | during the circle (circle runs only).",
+  track: "Max tracking error: the largest |q_d − q| of either joint over the run [mrad].",
+  tau: "Max |τ|: the largest joint torque magnitude of either joint over the run.",
+};
 
 const mm = (v) => (typeof v === "number" ? v * 1000 : null);
 
@@ -35,7 +48,13 @@ function settleCell(r) {
 /** Returns { render(metricsMsg), showFault(), clear(), updateWarnings() }; `baseChart` gets the band and markers. */
 export function createMetricsView(state, baseChart) {
   const rows = {};
-  for (const tr of document.querySelectorAll("#metrics tbody tr")) rows[tr.dataset.metric] = tr.children;
+  for (const tr of document.querySelectorAll("#metrics tbody tr")) {
+    rows[tr.dataset.metric] = tr.children;
+    const d = DEFINITIONS[tr.dataset.metric];
+    if (d) { tr.children[0].title = d; tr.children[0].classList.add("has-tip"); }
+  }
+  baseChart.opts.peakLabel = (v, t) => `run peak ${fmt(v, 3)} mm at t = ${t.toFixed(2)} s`;
+  document.addEventListener("kbd-zone", () => updateWarnings());
 
   const markers = [];
   const markerPool = [
@@ -60,16 +79,21 @@ export function createMetricsView(state, baseChart) {
     const live = m.live || {}, twin = m.twin || {}, imp = m.improvement_pct || {};
     // After a fault the server restarts an empty run at rest: keep the diverged run on screen.
     if (state.fault && live.status !== "diverged") { showFault(); return; }
-    // before any motion (and after a reset) the server reports an empty "running" run
-    if (!m.motion) { clear(); return; }
+    // before any motion or kick (and after a reset) the server reports an empty "running" run
+    const kind = m.run || m.motion;
+    if (!kind) { clear(); return; }
     state.metrics = m;
     if (ok(m.motion_start_t)) state.motionStartT = m.motion_start_t;
+    const runStart = ok(m.run_start_t) ? m.run_start_t : ok(m.motion_start_t) ? m.motion_start_t : null;
+    state.runKind = kind; state.runStartT = runStart;
     const status = live.status || "—";
     const liveOk = isSettled(live), twinOk = isSettled(twin);
+    const unstable = instabilityText(live);
     const badge = $("metrics-status");
-    const since = ok(m.t_motion_s) ? ` · ${m.t_motion_s.toFixed(1)} s since start` : "";
-    badge.textContent = `${m.motion}: live ${statusWord(live)} · baseline ${statusWord(twin)}${since}`;
-    badge.className = `badge badge-${status === "diverged" ? "diverged" : liveOk ? "settled" : "running"}`;
+    const tr = ok(m.t_run_s) ? m.t_run_s : m.t_motion_s;
+    const since = ok(tr) ? ` · ${tr.toFixed(1)} s since the ${kind === "kick" ? "kick" : "start"}` : "";
+    badge.textContent = `${kind}: live ${unstable ? "unstable" : statusWord(live)} · baseline ${statusWord(twin)}${since}`;
+    badge.className = `badge badge-${status === "diverged" || unstable ? "diverged" : liveOk ? "settled" : "running"}`;
 
     const st = liveOk && twinOk ? (ok(imp.settling_time) ? imp.settling_time : pct(twin.settling_time_s, live.settling_time_s, false)) : null;
     setRow("settling", null, null, st);
@@ -84,39 +108,25 @@ export function createMetricsView(state, baseChart) {
     setRow("zeta", live.base_zeta_logdec, twin.base_zeta_logdec, pct(twin.base_zeta_logdec, live.base_zeta_logdec, true));
     setRow("tipdev", mm(live.max_tip_dev_from_circle_m), mm(twin.max_tip_dev_from_circle_m),
       pct(twin.max_tip_dev_from_circle_m, live.max_tip_dev_from_circle_m, false));
+    const trackOf = (r) => (Array.isArray(r.max_track_err_rad) ? Math.max(...r.max_track_err_rad) : null);
+    setRow("track", mm(trackOf(live)), mm(trackOf(twin)), pct(trackOf(twin), trackOf(live), false));
+    setRow("tau", live.max_abs_tau_Nm, twin.max_abs_tau_Nm, pct(twin.max_abs_tau_Nm, live.max_abs_tau_Nm, false));
 
     const h = $("headline");
-    const tm = ok(m.t_motion_s) ? m.t_motion_s : null;
-    if (status === "diverged") {
-      h.textContent = `Live run diverged${ok(live.diverged_at_s) ? ` ${fmt(live.diverged_at_s, 3)} s after the start` : ""} — no settling`;
-      h.className = "headline bad";
-    } else if (ok(st)) {
-      h.textContent = `${Math.abs(st).toFixed(0)} % ${st >= 0 ? "faster" : "slower"} settling than baseline`
-        + ` (${fmt(live.settling_time_s, 3)} s vs ${fmt(twin.settling_time_s, 3)} s)`;
-      h.className = `headline ${st >= 0 ? "good" : "bad"}`;
-    } else if (liveOk && !twinOk && tm !== null) {
-      // the baseline needs at least until now (if it is in the band, since then): a lower bound
-      const twinAtLeast = ok(twin.settling_time_s) ? twin.settling_time_s : tm;
-      const lb = twinAtLeast > 0 ? (100 * (twinAtLeast - live.settling_time_s)) / twinAtLeast : null;
-      h.textContent = `Settled in ${fmt(live.settling_time_s, 3)} s — baseline ${statusWord(twin) === "ringing" ? "still ringing" : statusWord(twin)}`
-        + (ok(lb) && lb > 0 ? ` (≥ ${lb.toFixed(0)} % faster so far)` : "");
-      h.className = "headline good";
-    } else if (twinOk && !liveOk) {
-      h.textContent = `Baseline settled in ${fmt(twin.settling_time_s, 3)} s — live ${statusWord(live) === "ringing" ? "still ringing" : statusWord(live)}`;
-      h.className = "headline bad";
-    } else {
-      const hold = state.limits && ok(state.limits.settled_hold_s) ? ` for ${fmt(state.limits.settled_hold_s, 3)} s` : "";
-      h.textContent = `Running — waiting for both runs to stay inside ±5 % of their peak${hold}…`;
-      h.className = "headline neutral";
-    }
+    const tm = ok(m.t_run_s) ? m.t_run_s : ok(m.t_motion_s) ? m.t_motion_s : null;
+    const hold = state.limits && ok(state.limits.settled_hold_s) ? ` for ${fmt(state.limits.settled_hold_s, 3)} s` : "";
+    const v = verdict(m, { settled: isSettled, status: statusWord, hold });
+    h.textContent = v.text;
+    h.className = `headline ${v.cls}`;
 
     // band + settling markers on the base chart (settling times are relative to the motion start)
     baseChart.setBand(ok(live.band_m) && live.band_m > 0 ? live.band_m * 1000 : null);
-    let t0 = state.motionStartT;
+    let t0 = runStart;
     if (t0 === null && tm !== null && Number.isFinite(state.lastT)) t0 = state.lastT - tm;
+    StripChart.setRunStart(t0);
     markers.length = 0;
     if (t0 !== null) {
-      markerPool[0].t = t0; markers.push(markerPool[0]);
+      markerPool[0].t = t0; markerPool[0].label = kind === "kick" ? "kick" : "motion start"; markers.push(markerPool[0]);
       if (liveOk) {
         markerPool[1].t = t0 + live.settling_time_s; markerPool[1].label = `live settled +${fmt(live.settling_time_s, 3)} s`;
         markers.push(markerPool[1]);
@@ -144,6 +154,8 @@ export function createMetricsView(state, baseChart) {
 
   function clear() {
     state.metrics = null;
+    state.runKind = null; state.runStartT = null;
+    StripChart.setRunStart(null);
     for (const key of Object.keys(rows)) setRow(key, null, null, null);
     rows.settling[1].classList.remove("pending"); rows.settling[2].classList.remove("pending");
     const badge = $("metrics-status");
@@ -162,10 +174,19 @@ export function createMetricsView(state, baseChart) {
     let clip = m && m.live && ok(m.live.clipped_fraction) ? m.live.clipped_fraction : null;
     if (clip === null && state.clippedSeen > 0 && state.samplesSeen > 0) clip = state.clippedSeen / state.samplesSeen;
     if (clip !== null && clip > 0) w.push(`torque limit clipping ${(clip * 100).toFixed(1)} % of samples`);
+    const unstable = m && m.live ? instabilityText(m.live) : null;
+    if (unstable) w.push(`The live run is ${unstable}: lower Kbd (or the gain you raised)`);
     const g = state.gains, cfg = state.config;
     if (g && cfg) {
-      const stab = kbdStabilityLimit(state.limits);
-      if (g.damping && stab !== null && g.kbd > stab && cfg.damping_sign !== "paper") w.push(`Kbd = ${g.kbd} 1/s is past the stability limit ≈ ${stab}: expect a growing oscillation`);
+      const zone = state.kbdZone || {};
+      const here = ok(zone.here) ? zone.here : null, along = ok(zone.along) ? zone.along : null;
+      if (g.damping && cfg.damping_sign !== "paper") {
+        if (here !== null && g.kbd > here) w.push(`Kbd = ${g.kbd} 1/s is past the stability limit ≈ ${fmt(here, 4)} here: expect a growing oscillation`);
+        if (along !== null && g.kbd > along && along !== here) w.push(`Kbd = ${g.kbd} 1/s is past the stability limit ≈ ${fmt(along, 4)} at the next motion's end posture: the next motion will end in a growing oscillation`);
+      }
+      for (const [key, name, what] of [["kp", "Kp", "no position feedback: the joint sags and does not track"], ["kd", "Kd", "no joint damping: expect the joint to ring"]]) {
+        (g[key] || []).forEach((v, j) => { if (v === 0) w.push(`${name}${j + 1} = 0: ${what}`); });
+      }
       if (cfg.tde === "raw") w.push("tde = raw (paper literal) is active: expect divergence within ~1 s");
       if (cfg.damping_sign === "paper" && g.damping) w.push("damping_sign = paper is active: active damping removes damping here (unstable past Kbd ≈ 68)");
       if (!g.damping) w.push("active damping is off: the live run equals the baseline, Kbd is ignored");

@@ -34,7 +34,7 @@ export const HELLO_KEYS = Object.freeze([
 
 /** Fields of a `metrics` frame (and `GET /api/metrics`) the page reads. */
 export const METRICS_KEYS = Object.freeze([
-  "type", "motion", "motion_start_t", "t_motion_s", "live", "twin", "improvement_pct",
+  "type", "motion", "motion_start_t", "t_motion_s", "run", "run_start_t", "t_run_s", "live", "twin", "improvement_pct",
 ]);
 
 /** Fields of a `loop` frame the page reads. */

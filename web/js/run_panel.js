@@ -1,8 +1,34 @@
-// run_panel.js owns the Run card and the fault banner: motion/reset/pause/step/kick buttons and their enabled state, the run status line, step/impulse ranges from the server's limits.
+// run_panel.js owns the Run card and the fault banner: motion/reset/pause/step/kick buttons and their enabled state, the run status line, step/impulse ranges from the server's limits, the settings a fault ran with and "reset to defaults".
 
-import { api, kbdStabilityLimit } from "./protocol.js";
+import { api, CONFIG_KEYS, GAINS_KEYS } from "./protocol.js";
 import { fmt } from "./chart.js";
-import { $, ok, showError } from "./util.js";
+import { $, ok, sameValue, showError } from "./util.js";
+
+const GAIN_LABELS = { kp: "Kp", kd: "Kd", kbd: "Kbd", mhat: "mhat" };
+
+/**
+ * The settings in `s` that differ from `limits.defaults`, each as "Kp1 = 500 N m/rad"; a Kbd past
+ * `kbdLimit` [1/s] says so.
+ */
+export function settingsDiff(s, limits, kbdLimit) {
+  const out = [];
+  if (!s || !limits) return out;
+  const d = limits.defaults;
+  for (const key of [...GAINS_KEYS, ...CONFIG_KEYS]) {
+    if (!(key in s) || sameValue(s[key], d[key])) continue;
+    const lim = limits.gains[key] || limits.config[key];
+    const unit = lim && lim.unit && lim.unit !== "-" ? ` ${lim.unit}` : "";
+    const name = GAIN_LABELS[key] || key;
+    const one = (v) => (v === null ? "off" : typeof v === "number" ? fmt(v, 6) : String(v));
+    if (Array.isArray(s[key])) {
+      s[key].forEach((v, j) => { if (!Array.isArray(d[key]) || v !== d[key][j]) out.push(`${name}${j + 1} = ${one(v)}${unit}`); });
+    } else {
+      const past = key === "kbd" && s.damping && ok(kbdLimit) && s.kbd > kbdLimit ? ` (past ≈ ${fmt(kbdLimit, 4)})` : "";
+      out.push(`${name} = ${one(s[key])}${typeof s[key] === "number" ? unit : ""}${past}`);
+    }
+  }
+  return out;
+}
 
 /**
  * hooks.setPath(motion) draws a motion's reference path; hooks.showFaultMetrics() puts the metrics
@@ -27,6 +53,22 @@ export function createRunPanel(state, hooks) {
   const doReset = async () => { await act(api.reset()); };
   $("btn-reset").addEventListener("click", doReset);
   $("fault-reset").addEventListener("click", doReset);
+  // the fault's cause may still be set after a plain Reset: offer the server's defaults
+  const resetDefaults = document.createElement("button");
+  resetDefaults.type = "button"; resetDefaults.id = "fault-reset-defaults"; resetDefaults.className = "btn btn-light";
+  resetDefaults.textContent = "Reset to defaults";
+  resetDefaults.title = "Every gain and config field back to the server's defaults, then Reset";
+  $("fault-reset").after(resetDefaults);
+  resetDefaults.addEventListener("click", async () => {
+    if (!state.limits) return;
+    const d = state.limits.defaults, gains = {}, config = {};
+    for (const k of GAINS_KEYS) if (k in d) gains[k] = d[k];
+    for (const k of CONFIG_KEYS) if (k in d) config[k] = d[k];
+    const r = await act(api.patchConfig(config));
+    if (!r.ok) return;
+    if (!(await act(api.patchGains(gains))).ok) return;
+    await act(api.reset());
+  });
   $("btn-pause").addEventListener("click", async () => {
     const r = await act(state.paused ? api.resume() : api.pause());
     if (r.ok && r.data && typeof r.data.paused === "boolean") { state.paused = r.data.paused; updateButtons(); }
@@ -68,13 +110,20 @@ export function createRunPanel(state, hooks) {
     else {
       parts.push(state.motion ? `motion: ${state.motion}${state.motionRunning ? " (moving)" : ""}` : "no motion yet");
       if (state.motionStartT !== null) parts.push(`started at t = ${state.motionStartT.toFixed(2)} s`);
+      const k = state.lastKick;
+      if (state.runKind === "kick" && k && ok(k.t) && !(state.motionStartT !== null && state.motionStartT > k.t)) {
+        parts.push(`kick ${fmt(k.impulse_ns, 3)} N s at t = ${k.t.toFixed(2)} s: comparing live vs baseline from there`);
+      }
       if (state.paused) parts.push("paused");
     }
     $("run-status").textContent = parts.join(" · ");
   }
 
+  /** A kick starts a comparison (the server restarts both metric runs there). */
   function showKick(ev) {
-    $("run-status").textContent = `kick ${fmt(ev.impulse_ns, 3)} N s at t = ${ok(ev.t) ? ev.t.toFixed(2) : "?"} s`;
+    state.lastKick = { impulse_ns: ev.impulse_ns, t: ev.t };
+    state.runKind = "kick"; state.runStartT = ok(ev.t) ? ev.t : null;
+    updateStatus();
   }
 
   function setFault(f) {
@@ -86,15 +135,15 @@ export function createRunPanel(state, hooks) {
       const into = Number.isFinite(f.t) && state.motionStartT !== null && f.t >= state.motionStartT
         ? ` (${(f.t - state.motionStartT).toFixed(3)} s into the ${state.motion || "motion"})` : "";
       // A fault carries every setting, flat (protocol.md: Fault = {t, reason, settings}).
-      const cfg = f.settings || {}, g = f.settings || {};
-      const culprits = [];
-      if (cfg.tde === "raw") culprits.push("tde = raw");
-      if (cfg.damping_sign === "paper") culprits.push("damping_sign = paper");
-      const stab = kbdStabilityLimit(state.limits);
-      if (g.damping && ok(g.kbd) && stab !== null && g.kbd > stab) culprits.push(`Kbd = ${g.kbd} 1/s > ≈${stab}`);
+      const zone = state.kbdZone || {};
+      const kbdLimit = [zone.here, zone.along].filter(ok).reduce((a, x) => Math.min(a, x), Infinity);
+      const diff = settingsDiff(f.settings, state.limits, Number.isFinite(kbdLimit) ? kbdLimit : null);
       hooks.showFaultMetrics();
-      $("fault-text").textContent = `Run diverged at t = ${t} s${into}: ${f.reason || "unknown reason"}`
-        + `${culprits.length ? ` [${culprits.join(", ")}]` : ""}. The plant was put back to rest and the charts keep the diverged run; Reset to run again.`;
+      $("fault-text").textContent = `Run diverged at t = ${t} s${into}: ${f.reason || "unknown reason"}. `
+        + (diff.length ? `It ran with ${diff.join(", ")} (all else at the defaults). ` : "It ran with the default settings. ")
+        + "The plant was put back to rest and the charts keep the diverged run. "
+        + (diff.length ? "Reset keeps these settings — the cause is still set and may diverge again; Reset to defaults clears them." : "Reset to run again.");
+      $("fault-reset-defaults").hidden = diff.length === 0;
       b.hidden = false;
     } else b.hidden = true;
     updateButtons();

@@ -1,7 +1,18 @@
-// share.js owns the shareable experiment: reading the URL hash once and PATCHing its settings, keeping the hash in step with the server's settings, the Copy-link button and the CSV download link.
+// share.js owns the shareable experiment: reading the URL hash once, showing how its settings differ from the running server's and PATCHing them only when the user says so, keeping the hash in step with the server's settings, the Copy-link button and the CSV download link.
 
 import { api, historyUrl, CONFIG_KEYS, GAINS_KEYS } from "./protocol.js";
 import { $, round, sameValue } from "./util.js";
+
+/** Config fields whose change rebuilds the plant or the filters, so the run restarts (Settings::needs_reset). */
+const RESETTING = new Set(["filter_hz", "filter_order", "base_stiffness", "base_mass", "base_damping", "friction_scale"]);
+
+/** A value as the diff shows it. */
+function show(v) {
+  if (Array.isArray(v)) return v.map(show).join(", ");
+  if (v === null) return "off";
+  if (typeof v === "boolean") return v ? "on" : "off";
+  return typeof v === "number" ? String(round(v)) : String(v);
+}
 
 const CSV_SECONDS = 60;
 
@@ -71,21 +82,82 @@ export function createShare(state, hooks) {
     if (location.hash !== h) history.replaceState(null, "", `${location.pathname}${location.search}${h}`);
   }
 
+  /** The link's settings that differ from the server's: [{group, key, now, link}]. */
+  function diffOf(parsed) {
+    const out = [];
+    for (const [group, cur] of [["gains", state.gains], ["config", state.config]]) {
+      for (const [key, v] of Object.entries(parsed[group])) {
+        if (!sameValue(round(cur[key]), Array.isArray(v) ? v.map(round) : round(v))) out.push({ group, key, now: cur[key], link: v });
+      }
+    }
+    return out;
+  }
+
+  async function applyParsed(parsed) {
+    const errs = [];
+    if (Object.keys(parsed.gains).length) {
+      const r = await api.patchGains(parsed.gains);
+      if (r.ok && r.data) hooks.gainsAccepted(r.data); else errs.push(`gains: ${r.error}`);
+    }
+    if (Object.keys(parsed.config).length) {
+      const r = await api.patchConfig(parsed.config);
+      if (r.ok && r.data) hooks.configAccepted(r.data.config || state.config, !!r.data.reset);
+      else errs.push(`config: ${r.error}`);
+    }
+    status.textContent = errs.length ? `Link settings not applied — ${errs.join("; ")}` : "Applied the settings from the link.";
+    status.classList.toggle("error", errs.length > 0);
+  }
+
+  /** Asks before the link's settings change the running server (other tabs and scripts share it). */
+  function askToApply(parsed, diff) {
+    const box = document.createElement("div");
+    box.id = "link-diff"; box.className = "link-diff"; box.setAttribute("role", "group");
+    box.setAttribute("aria-label", "Settings from the link");
+    const p = document.createElement("p");
+    p.textContent = "This link carries settings that differ from the running server's. Apply them?";
+    box.appendChild(p);
+    const table = document.createElement("table");
+    table.innerHTML = '<thead><tr><th scope="col">setting</th><th scope="col">server now</th><th scope="col">link</th></tr></thead>';
+    const body = document.createElement("tbody");
+    for (const d of diff) {
+      const tr = document.createElement("tr");
+      tr.dataset.key = d.key;
+      for (const text of [d.key + (RESETTING.has(d.key) ? " ⟲" : ""), show(d.now), show(d.link)]) {
+        const td = document.createElement("td"); td.textContent = text; tr.appendChild(td);
+      }
+      body.appendChild(tr);
+    }
+    table.appendChild(body);
+    box.appendChild(table);
+    if (diff.some((d) => RESETTING.has(d.key))) {
+      const n = document.createElement("p");
+      n.className = "hint";
+      n.textContent = "⟲ changes the plant or the filters: applying it resets the running experiment.";
+      box.appendChild(n);
+    }
+    const row = document.createElement("div");
+    row.className = "btn-row";
+    const yes = document.createElement("button");
+    yes.type = "button"; yes.id = "link-apply"; yes.className = "btn btn-primary"; yes.textContent = "Apply the link's settings";
+    const no = document.createElement("button");
+    no.type = "button"; no.id = "link-ignore"; no.className = "btn"; no.textContent = "Keep the server's";
+    row.append(yes, no);
+    box.appendChild(row);
+    status.after(box);
+    status.textContent = `The link would change ${diff.length} setting${diff.length === 1 ? "" : "s"}; nothing is applied until you choose.`;
+    return new Promise((resolve) => {
+      yes.addEventListener("click", () => { box.remove(); resolve(true); });
+      no.addEventListener("click", () => { box.remove(); resolve(false); });
+    });
+  }
+
   async function applyHashOnce() {
     const parsed = parseHash();
     if (parsed) {
-      const errs = [];
-      if (Object.keys(parsed.gains).length) {
-        const r = await api.patchGains(parsed.gains);
-        if (r.ok && r.data) hooks.gainsAccepted(r.data); else errs.push(`gains: ${r.error}`);
-      }
-      if (Object.keys(parsed.config).length) {
-        const r = await api.patchConfig(parsed.config);
-        if (r.ok && r.data) hooks.configAccepted(r.data.config || state.config, !!r.data.reset);
-        else errs.push(`config: ${r.error}`);
-      }
-      status.textContent = errs.length ? `Link settings not applied — ${errs.join("; ")}` : "Applied the settings from the link.";
-      status.classList.toggle("error", errs.length > 0);
+      const diff = diffOf(parsed);
+      if (!diff.length) status.textContent = "The link's settings are what the server runs.";
+      else if (await askToApply(parsed, diff)) await applyParsed(parsed);
+      else status.textContent = "Kept the server's settings; the link now shows them.";
     }
     state.hashApplied = true;
     onAccepted();

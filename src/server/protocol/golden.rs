@@ -8,7 +8,7 @@ use crate::live::{Event, Fault, LiveSample, LoopHealth, MetricsReport};
 use crate::settings::{FIELDS, Group, Settings};
 use serde_json::Value;
 
-use crate::live::{Improvement, Jitter};
+use crate::live::{Improvement, Jitter, RunKind};
 use crate::metrics::MetricsTracker;
 use serde_json::json;
 
@@ -27,6 +27,7 @@ fn sample(seq: u64) -> LiveSample {
         sigma_h12: 1.25,
         clipped: true,
         jitter_us: 12.5,
+        run: 2,
     }
 }
 
@@ -66,16 +67,31 @@ fn msg(e: &Event) -> Value {
 }
 
 #[test]
-fn history_csv_is_the_spec_csv_plus_the_twin() {
+fn history_csv_is_the_spec_csv_plus_the_twin_with_units_sample_number_and_run() {
+    // The spec's columns in its order, each with a unit, after seq, server time and run.
+    let names: Vec<&str> = HISTORY_HEADER
+        .split(',')
+        .map(|c| c.split(" [").next().unwrap())
+        .collect();
     assert_eq!(
-        HISTORY_HEADER,
-        format!("{},y_b_twin", crate::experiment::CSV_HEADER)
+        names.join(","),
+        format!(
+            "seq,server_time,run,{},y_b_twin",
+            crate::experiment::CSV_HEADER
+        )
+    );
+    assert!(
+        HISTORY_HEADER
+            .split(',')
+            .filter(|c| !matches!(*c, "seq" | "run"))
+            .all(|c| c.ends_with(']')),
+        "{HISTORY_HEADER}"
     );
     let mut out = String::new();
-    history_row(&sample(1), &mut out);
+    history_row(&sample(1000), &mut out);
     assert_eq!(
         out,
-        "0.5,0.001,-0.25,0.1,0.2,1,2,0.5,-0.5,0.15,0.25,0.4,0.3,NaN\n"
+        "1000,2,2,0.5,0.001,-0.25,0.1,0.2,1,2,0.5,-0.5,0.15,0.25,0.4,0.3,NaN\n"
     );
 }
 
@@ -194,6 +210,9 @@ fn metrics_and_loop_golden() {
         motion: Some(TrajectoryKind::Cubic),
         motion_start_t: Some(1.0),
         t_motion_s: 0.5,
+        run: Some(RunKind::Kick),
+        run_start_t: Some(1.25),
+        t_run_s: 0.25,
         live,
         twin: live,
         improvement_pct: Improvement {
@@ -211,12 +230,17 @@ fn metrics_and_loop_golden() {
             "live",
             "motion",
             "motion_start_t",
+            "run",
+            "run_start_t",
             "t_motion_s",
+            "t_run_s",
             "twin",
             "type"
         ]
     );
     assert_eq!(v["type"], "metrics");
+    assert_eq!(v["run"], "kick");
+    assert_eq!(v["run_start_t"], 1.25);
     assert_eq!(v["live"], serde_json::to_value(live).unwrap());
     assert_eq!(
         v["improvement_pct"],
@@ -379,6 +403,9 @@ fn web_protocol_js_keys_match_the_server() {
         motion: None,
         motion_start_t: None,
         t_motion_s: 0.0,
+        run: None,
+        run_start_t: None,
+        t_run_s: 0.0,
         live,
         twin: live,
         improvement_pct: Improvement {

@@ -107,12 +107,19 @@ pub fn samples_frame(missed: u64, columns_json: &str) -> String {
     format!("{{\"type\":\"samples\",\"missed\":{missed},{rest}")
 }
 
-/// The CSV header of `GET /api/history`: spec §9's columns plus the twin.
-pub const HISTORY_HEADER: &str =
-    "t,y_b,y_b_dot,q1,q2,q1_dot,q2_dot,tau1,tau2,q1_d,q2_d,tip_x,tip_y,y_b_twin";
+/// The CSV header of `GET /api/history`, each column with its unit: the sample number since the
+/// server started, the server's simulated time (sample number × DT: never goes back, the Rerun
+/// `sim_time` timeline), the run it belongs to (a new one at every restart of `t`), then spec
+/// §9's columns and the twin's base displacement.
+pub const HISTORY_HEADER: &str = "seq,server_time [s],run,t [s],y_b [m],y_b_dot [m/s],\
+q1 [rad],q2 [rad],q1_dot [rad/s],q2_dot [rad/s],tau1 [N m],tau2 [N m],q1_d [rad],q2_d [rad],\
+tip_x [m],tip_y [m],y_b_twin [m]";
 
 /// One CSV row of `GET /api/history` (with its newline).
 pub fn history_row(s: &LiveSample, out: &mut String) {
+    use std::fmt::Write;
+    let server_time = s.seq as f64 * crate::closed_loop::DT;
+    let _ = write!(out, "{},{server_time},{},", s.seq, s.run);
     let spec = [
         s.t, s.y_b, s.y_b_dot, s.q[0], s.q[1], s.q_dot[0], s.q_dot[1], s.tau[0], s.tau[1],
         s.q_d[0], s.q_d[1], s.tip[0], s.tip[1], s.y_b_twin,

@@ -1,0 +1,249 @@
+// truth.mjs owns the headless-Chromium checks that the dashboard tells the truth and tunes precisely (issue 13): typed input rejected in the user's terms, every key press counts, a drag reaches every Kbd in the useful region, a kick starts a comparison, the Kp1 = 5 verdict names its trade-off, the chart keeps the run's peak in view 30 s in, a shared link asks before it changes the server.
+//
+// usage: node tests/browser/truth.mjs BASE_URL OUT_DIR
+// One line per check; exits 1 at the first failure with the reason (screenshots failure-truth-*.png in OUT_DIR).
+
+import { chromium } from "playwright-core";
+import { mkdtempSync, mkdirSync, rmSync } from "node:fs";
+import { tmpdir } from "node:os";
+import { join } from "node:path";
+
+const BASE = (process.argv[2] || "").replace(/\/?$/, "/");
+const OUT = process.argv[3];
+if (!/^https?:\/\//.test(BASE) || !OUT) {
+  console.error("usage: node truth.mjs BASE_URL OUT_DIR");
+  process.exit(2);
+}
+mkdirSync(OUT, { recursive: true });
+const CHROMIUM = process.env.CHROMIUM || "/usr/bin/chromium";
+const TOTAL_BUDGET_MS = 130_000; // < NODE_TIMEOUT in tests/browser.rs; one cubic is watched for 30 s
+const started = Date.now();
+
+const sleep = (ms) => new Promise((r) => setTimeout(r, ms));
+
+async function api(method, path, body) {
+  const r = await fetch(BASE + path.replace(/^\//, ""), {
+    method,
+    headers: body === undefined ? {} : { "content-type": "application/json" },
+    body: body === undefined ? undefined : JSON.stringify(body),
+  });
+  const text = await r.text();
+  let data = null;
+  try { data = JSON.parse(text); } catch { data = text; }
+  if (!r.ok) throw new Error(`${method} ${path} → ${r.status} ${text}`);
+  return data;
+}
+const getGains = () => api("GET", "/api/gains");
+
+async function until(fn, ms, what) {
+  const end = Date.now() + ms;
+  let last;
+  for (;;) {
+    last = await fn();
+    if (last) return last;
+    if (Date.now() > end) throw new Error(`timed out after ${ms} ms waiting for ${what}`);
+    await sleep(100);
+  }
+}
+
+const consoleErrors = [];
+function watch(page, tag) {
+  page.on("pageerror", (e) => consoleErrors.push(`[${tag}] page error: ${e.message}`));
+  page.on("console", (m) => { if (m.type() === "error") consoleErrors.push(`[${tag}] console error: ${m.text()}`); });
+}
+
+let browser = null, userDataDir = null, n = 0;
+const pages = [];
+
+async function finish(code) {
+  try { if (browser) await browser.close(); } catch { /* gone */ }
+  if (userDataDir) rmSync(userDataDir, { recursive: true, force: true });
+  process.exit(code);
+}
+
+async function check(name, fn) {
+  n++;
+  const t0 = Date.now();
+  try {
+    await fn();
+    if (consoleErrors.length) throw new Error(`console errors:\n  ${consoleErrors.join("\n  ")}`);
+    console.log(`ok   ${n} - ${name} (${Date.now() - t0} ms)`);
+  } catch (e) {
+    console.log(`FAIL ${n} - ${name}: ${e && e.message ? e.message : e}`);
+    for (const [i, p] of pages.entries()) {
+      try { await p.screenshot({ path: join(OUT, `failure-truth-${n}-tab${i}.png`), fullPage: true }); } catch { /* closed */ }
+    }
+    await finish(1);
+  }
+}
+
+const watchdog = setTimeout(() => { console.log(`FAIL - the whole run exceeded ${TOTAL_BUDGET_MS / 1000} s`); finish(1); }, TOTAL_BUDGET_MS);
+
+async function openTab(url, { width = 1400, height = 900, tag = `tab${pages.length}` } = {}) {
+  const page = await browser.newPage();
+  await page.setViewportSize({ width, height });
+  watch(page, tag);
+  pages.push(page);
+  await page.goto(url);
+  await page.waitForFunction(() => document.getElementById("conn-pill")?.textContent === "connected", null, { timeout: 10_000 });
+  await page.waitForFunction(() => document.getElementById("kbd-server")?.textContent !== "—", null, { timeout: 5_000 });
+  return page;
+}
+async function closeTab(p) { await p.close(); pages.splice(pages.indexOf(p), 1); }
+
+const cellText = (page, metric, col) =>
+  page.textContent(`#metrics tr[data-metric="${metric}"] > :nth-child(${col})`).then((s) => (s || "").trim());
+
+(async () => {
+  console.log(`truth checks against ${BASE}`);
+  userDataDir = mkdtempSync(join(tmpdir(), "ad-chromium-"));
+  browser = await chromium.launchPersistentContext(userDataDir, {
+    executablePath: CHROMIUM, headless: true, viewport: { width: 1400, height: 900 },
+    args: ["--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
+      "--disable-background-networking", "--disable-component-update", "--disable-sync"],
+  });
+  for (const p of browser.pages()) await p.close();
+
+  const LIMITS = await api("GET", "/api/limits");
+  const D = LIMITS.defaults;
+  const DEFAULT_GAINS = { kp: D.kp, kd: D.kd, kbd: D.kbd, damping: D.damping };
+  const { kp: _kp, kd: _kd, kbd: _kbd, damping: _damping, ...DEFAULT_CONFIG } = D;
+  const defaults = async () => {
+    await api("PATCH", "/api/config", DEFAULT_CONFIG);
+    await api("PATCH", "/api/gains", DEFAULT_GAINS);
+    await api("POST", "/api/reset");
+  };
+  await defaults();
+
+  let a;
+  await check("typed input: \"4o\" and an out-of-range Kd1 are rejected in the user's terms, nothing is sent", async () => {
+    a = await openTab(BASE, { tag: "A" });
+    const before = await getGains();
+    await a.fill("#kd1", "4o");
+    await a.press("#kd1", "Enter");
+    await a.waitForSelector("#kd1-error:not([hidden])", { timeout: 2000 });
+    const m1 = (await a.textContent("#kd1-error")).trim();
+    if (!/Kd1: "4o" is not a number/.test(m1)) throw new Error(`"4o" error reads "${m1}"`);
+    await a.fill("#kd1", "25");
+    await a.press("#kd1", "Enter");
+    await a.waitForFunction(() => /Kd1 = 25 N m s\/rad is above the allowed 0–20/.test(document.getElementById("kd1-error").textContent), null, { timeout: 2000 })
+      .catch(async () => { throw new Error(`25 error reads "${await a.textContent("#kd1-error")}"`); });
+    await sleep(300);
+    const after = await getGains();
+    if (JSON.stringify(after) !== JSON.stringify(before)) throw new Error(`gains changed: ${JSON.stringify(before)} → ${JSON.stringify(after)}`);
+    await a.press("#kd1", "Escape");
+    console.log(`     "${m1}" / "${(await a.textContent("#kd1-error")) || "cleared by Escape"}"`);
+  });
+
+  await check("keyboard burst: Home then 40 × ArrowRight on Kbd (no delay) ends with the server at the slider's 40", async () => {
+    await a.focus("#kbd-slider");
+    await a.keyboard.press("Home");
+    for (let i = 0; i < 40; i++) await a.keyboard.press("ArrowRight");
+    const slider = Number(await a.getAttribute("#kbd-slider", "data-value"));
+    if (slider !== 40) throw new Error(`after Home + 40 × ArrowRight the slider is at ${slider}, not 40`);
+    const g = await until(async () => { const x = await getGains(); return x.kbd === slider ? x : null; }, 3000, `GET /api/gains kbd == ${slider}`)
+      .catch(async (e) => { throw new Error(`${e.message}; server has ${JSON.stringify(await getGains())}`); });
+    await sleep(500); // late echoes must not move it back
+    const field = Number(await a.inputValue("#kbd")), again = (await getGains()).kbd;
+    if (field !== 40 || again !== 40 || Number(await a.getAttribute("#kbd-slider", "data-value")) !== 40) {
+      throw new Error(`settled at field ${field}, server ${again}`);
+    }
+    // Shift is a tenth of a step
+    await a.keyboard.press("Shift+ArrowRight");
+    await until(async () => (await getGains()).kbd === 40.1, 3000, "Shift+ArrowRight → 40.1");
+    console.log(`     server kbd ${g.kbd} → 40.1 after Shift+ArrowRight`);
+  });
+
+  await check("a 1-px drag reaches every Kbd 0…150 (45 included): the useful region gets most of the travel", async () => {
+    const box = await a.locator("#kbd-slider").boundingBox();
+    const y = box.y + box.height / 2;
+    const seen = new Set();
+    await a.mouse.move(box.x + 1, y);
+    await a.mouse.down();
+    for (let x = box.x + 1; x <= box.x + box.width * 0.85; x += 1) {
+      await a.mouse.move(x, y);
+      seen.add(Number(await a.inputValue("#kbd")));
+    }
+    await a.mouse.up();
+    const missing = [];
+    for (let v = 1; v <= 150; v++) if (!seen.has(v)) missing.push(v);
+    if (missing.length) throw new Error(`a drag over ${box.width.toFixed(0)} px never showed Kbd ${missing.slice(0, 12).join(", ")}${missing.length > 12 ? "…" : ""}`);
+    const last = Number(await a.inputValue("#kbd"));
+    await until(async () => (await getGains()).kbd === last, 3000, `the server at the drag's last value ${last}`);
+    console.log(`     ${seen.size} distinct values over ${box.width.toFixed(0)} px, last ${last}`);
+    await api("PATCH", "/api/gains", DEFAULT_GAINS);
+  });
+
+  await check("a kick starts a comparison: badge, live and baseline metrics, the server's run = kick", async () => {
+    await api("POST", "/api/reset");
+    await a.waitForFunction(() => document.getElementById("metrics-status").textContent === "no run yet", null, { timeout: 3000 });
+    await sleep(500);
+    await a.click("#btn-kick");
+    await a.waitForFunction(() => /^kick: live/.test(document.getElementById("metrics-status").textContent), null, { timeout: 3000 })
+      .catch(async () => { throw new Error(`badge "${await a.textContent("#metrics-status")}"`); });
+    await until(async () => (await cellText(a, "peak", 2)) !== "—" && (await cellText(a, "peak", 3)) !== "—", 3000, "peak cells of the kick");
+    const m = await api("GET", "/api/metrics");
+    if (m.run !== "kick" || typeof m.run_start_t !== "number") throw new Error(`server metrics run ${m.run}, start ${m.run_start_t}`);
+    const status = await a.textContent("#run-status");
+    if (!/kick .* comparing/.test(status)) throw new Error(`run status "${status}"`);
+    console.log(`     badge "${await a.textContent("#metrics-status")}", peak live ${await cellText(a, "peak", 2)} mm vs ${await cellText(a, "peak", 3)} mm; "${status}"`);
+  });
+
+  await check("Kp1 = 5: the verdict is a trade-off (amber) naming the peak and the overshoot, not a green win", async () => {
+    await api("PATCH", "/api/gains", { kp: [5, D.kp[1]] });
+    await api("POST", "/api/reset");
+    await sleep(300);
+    await a.click("#btn-cubic");
+    const h = await until(async () => {
+      const x = await a.evaluate(() => ({ text: document.getElementById("headline").textContent, cls: document.getElementById("headline").className }));
+      return /settled|Settles|faster|slower|nstable/i.test(x.text) && !/Running/.test(x.text) ? x : null;
+    }, 20_000, "a verdict");
+    // the first verdict comes once the live run settled; it must name its costs
+    if (/\bgood\b/.test(h.cls)) throw new Error(`green verdict "${h.text}"`);
+    if (!/\btradeoff\b/.test(h.cls) || !/but/.test(h.text) || !/peak \+\d+ %/.test(h.text) || !/joint 1 overshoots \d+ %/.test(h.text)) {
+      throw new Error(`verdict "${h.text}" (${h.cls}) does not name the trade-off`);
+    }
+    for (const row of ["track", "tau"]) if ((await cellText(a, row, 2)) === "—") throw new Error(`table row ${row} empty`);
+    console.log(`     "${h.text}" (${h.cls}); max |τ| ${await cellText(a, "tau", 2)} vs ${await cellText(a, "tau", 3)} N m`);
+  });
+
+  await check("30 s into the cubic the base chart shows the run from its start and its peak", async () => {
+    const m = await until(async () => { const x = await api("GET", "/api/metrics"); return x.t_run_s >= 30 ? x : null; }, 30_000, "30 s into the run");
+    await sleep(300);
+    const d = await a.evaluate(() => ({ ...document.getElementById("chart-base").dataset }));
+    const x0 = Number(d.x0), x1 = Number(d.x1), ymin = Number(d.ymin), ymax = Number(d.ymax), peak = Number(d.peak), peakT = Number(d.peakT);
+    const t0 = m.run_start_t, serverPeak = m.live.peak_base_excursion_m * 1000;
+    if (!(x0 <= t0 && x1 >= t0 + 30)) throw new Error(`chart window ${x0}…${x1} s does not hold the run ${t0}…${t0 + 30} s`);
+    if (!(Math.abs(Math.abs(peak) - serverPeak) < 0.02 * serverPeak)) throw new Error(`chart peak ${peak} mm, server ${serverPeak} mm`);
+    if (!(peak >= ymin && peak <= ymax && peakT >= x0 && peakT <= x1)) throw new Error(`peak ${peak} mm at ${peakT} s outside the axes ${x0}…${x1} s × ${ymin}…${ymax} mm`);
+    console.log(`     window ${x0.toFixed(1)}…${x1.toFixed(1)} s (run from ${t0.toFixed(1)} s), y ${ymin}…${ymax} mm, peak ${peak.toFixed(2)} mm at ${peakT.toFixed(2)} s`);
+    await defaults();
+  });
+
+  await check("a shared link shows its difference and changes nothing until applied", async () => {
+    const before = await api("GET", "/api/config");
+    const c = await openTab(`${BASE}#kp=${D.kp.join(",")}&kd=${D.kd.join(",")}&kbd=60&damping=1&filter_hz=3`, { tag: "link" });
+    await c.waitForSelector("#link-diff", { timeout: 3000 });
+    const rows = await c.$$eval("#link-diff tbody tr", (trs) => trs.map((tr) => [...tr.children].map((td) => td.textContent)));
+    const keys = rows.map((r) => r[0].replace(/ ⟲$/, "")).sort().join(",");
+    if (keys !== "filter_hz,kbd") throw new Error(`diff rows ${JSON.stringify(rows)}`);
+    const kbdRow = rows.find((r) => r[0] === "kbd");
+    if (kbdRow[1] !== String(D.kbd) || kbdRow[2] !== "60") throw new Error(`kbd row ${JSON.stringify(kbdRow)}`);
+    await sleep(800);
+    const g = await getGains(), cfg = await api("GET", "/api/config");
+    if (g.kbd !== D.kbd || cfg.filter_hz !== before.filter_hz) throw new Error(`the link changed the server before asking: kbd ${g.kbd}, filter_hz ${cfg.filter_hz}`);
+    await c.click("#link-apply");
+    await until(async () => (await getGains()).kbd === 60 && (await api("GET", "/api/config")).filter_hz === 3, 3000, "the link's kbd 60 and filter_hz 3 after Apply");
+    if (await c.$("#link-diff")) throw new Error("the diff stayed after Apply");
+    console.log(`     diff ${JSON.stringify(rows)}; applied on click`);
+    await closeTab(c);
+    await defaults();
+  });
+
+  clearTimeout(watchdog);
+  console.log(`all ${n} checks passed in ${((Date.now() - started) / 1000).toFixed(1)} s`);
+  await finish(0);
+})().catch(async (e) => {
+  console.log(`FAIL - unexpected: ${e && e.stack ? e.stack : e}`);
+  await finish(1);
+});

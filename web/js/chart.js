@@ -236,6 +236,8 @@ export class StripChart extends CanvasChart {
       ctx.stroke();
       ctx.setLineDash([]);
     }
+    // a short (mini) chart draws the lines of markers, band and peak but not their labels
+    const compact = H < 240;
     // the run's peak of series 0: a dot where it is in view, a dashed level line once it scrolled off
     if (this.opts.peakLabel && Number.isFinite(this.peak.v) && this.series[0].visible) {
       const py = Y(this.peak.v), inView = this.peak.t >= x0 && this.peak.t <= x1;
@@ -253,13 +255,15 @@ export class StripChart extends CanvasChart {
         lx = L + 6;
       }
       const tw = ctx.measureText(label).width, ly = this.peak.v >= 0 ? py - 3 : py + 3;
-      ctx.fillStyle = "rgba(255,255,255,0.85)";
-      ctx.fillRect(lx - 2, this.peak.v >= 0 ? ly - 13 : ly, tw + 4, 13);
-      ctx.fillStyle = this.series[0].color; ctx.textAlign = "left";
-      ctx.fillText(label, lx, ly);
+      if (!compact) {
+        ctx.fillStyle = "rgba(255,255,255,0.85)";
+        ctx.fillRect(lx - 2, this.peak.v >= 0 ? ly - 13 : ly, tw + 4, 13);
+        ctx.fillStyle = this.series[0].color; ctx.textAlign = "left";
+        ctx.fillText(label, lx, ly);
+      }
     }
     // band label over the traces, on a light backing so it stays readable
-    if (this.band !== null && Number.isFinite(this.band) && this.band > 0 && this.opts.bandLabel) {
+    if (!compact && this.band !== null && Number.isFinite(this.band) && this.band > 0 && this.opts.bandLabel) {
       ctx.font = FONT_SMALL; ctx.textAlign = "right"; ctx.textBaseline = "bottom";
       const label = this.opts.bandLabel(this.band), lw = ctx.measureText(label).width, yt = Y(this.band);
       ctx.fillStyle = "rgba(255,255,255,0.85)"; ctx.fillRect(L + pw - 6 - lw, yt - 15, lw + 4, 13);
@@ -276,6 +280,7 @@ export class StripChart extends CanvasChart {
       const x = Math.round(X(m.t)) + 0.5;
       ctx.strokeStyle = m.color; ctx.lineWidth = 1.5; ctx.setLineDash([5, 3]);
       ctx.beginPath(); ctx.moveTo(x, T); ctx.lineTo(x, T + ph); ctx.stroke(); ctx.setLineDash([]);
+      if (compact) continue;
       const tw = ctx.measureText(m.label).width;
       const right = x + 4 + tw < L + pw;
       const lx = right ? x + 4 : x - 4 - tw, ly = T + 4 + 16 * labelRow++;

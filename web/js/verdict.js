@@ -23,11 +23,17 @@ function listText(parts) {
 /** What the live run pays for its settling compared with the baseline, as phrases ("peak +85 %"). */
 export function costs(live, twin) {
   const out = [];
-  const add = (name, w) => { if (ok(w) && w > WORSE_PCT) out.push(`${name} +${w.toFixed(0)} %`); };
-  add("peak", worsePct(live.peak_base_excursion_m, twin.peak_base_excursion_m));
-  add("RMS", worsePct(live.rms_base_after_motion_m, twin.rms_base_after_motion_m));
-  add("tracking error", worsePct(maxOf(live.max_track_err_rad), maxOf(twin.max_track_err_rad)));
-  add("max |τ|", worsePct(live.max_abs_tau_Nm, twin.max_abs_tau_Nm));
+  // past double, a factor reads better than "+11277 %"
+  const add = (name, a, b, scale, unit) => {
+    const w = worsePct(a, b);
+    if (!ok(w) || !(w > WORSE_PCT)) return;
+    const f = 1 + w / 100;
+    out.push(w > 100 ? `${name} ×${f < 10 ? f.toFixed(1) : f.toFixed(0)} (${fmt(a * scale, 3)} vs ${fmt(b * scale, 3)} ${unit})` : `${name} +${w.toFixed(0)} %`);
+  };
+  add("peak", live.peak_base_excursion_m, twin.peak_base_excursion_m, 1000, "mm");
+  add("RMS", live.rms_base_after_motion_m, twin.rms_base_after_motion_m, 1000, "mm");
+  add("tracking error", maxOf(live.max_track_err_rad), maxOf(twin.max_track_err_rad), 1000, "mrad");
+  add("max |τ|", live.max_abs_tau_Nm, twin.max_abs_tau_Nm, 1, "N m");
   const over = Array.isArray(live.overshoot_frac) ? live.overshoot_frac : [];
   over.forEach((o, j) => { if (ok(o) && o > OVERSHOOT_FRAC) out.push(`joint ${j + 1} overshoots ${(100 * o).toFixed(0)} %`); });
   return out;

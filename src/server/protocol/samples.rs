@@ -118,7 +118,8 @@ tip_x [m],tip_y [m],y_b_twin [m]";
 /// One CSV row of `GET /api/history` (with its newline).
 pub fn history_row(s: &LiveSample, out: &mut String) {
     use std::fmt::Write;
-    let server_time = s.seq as f64 * crate::closed_loop::DT;
+    // seq / rate rather than seq · DT: the division is correctly rounded, so 101710 prints 203.42
+    let server_time = s.seq as f64 / crate::closed_loop::TICKS_PER_SECOND as f64;
     let _ = write!(out, "{},{server_time},{},", s.seq, s.run);
     let spec = [
         s.t, s.y_b, s.y_b_dot, s.q[0], s.q[1], s.q_dot[0], s.q_dot[1], s.tau[0], s.tau[1],

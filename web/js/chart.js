@@ -25,6 +25,7 @@ export class StripChart extends CanvasChart {
     super(canvas, { capacity: STRIP_CAPACITY, ...opts });
     this.window = opts.window || 20;
     this.runStart = null;
+    this.runCovered = false;
     this.runMin = new Float64Array(this.series.length).fill(Infinity);
     this.runMax = new Float64Array(this.series.length).fill(-Infinity);
     this.peak = { v: NaN, t: NaN }; // largest |value| of series 0 since the run start
@@ -75,7 +76,7 @@ export class StripChart extends CanvasChart {
   setRunStart(t) {
     const rs = typeof t === "number" && Number.isFinite(t) ? t : null;
     if (rs === this.runStart) return;
-    this.runStart = rs;
+    this.runStart = rs; this.runCovered = false;
     this.runMin.fill(Infinity); this.runMax.fill(-Infinity);
     this.peak.v = NaN; this.peak.t = NaN;
     if (rs !== null) for (let i = this.lowerBound(rs); i < this.count; i++) this.extend(this.idx(i));
@@ -85,14 +86,24 @@ export class StripChart extends CanvasChart {
   clear() {
     super.clear();
     this.markers = []; this.band = null;
-    this.runStart = null;
+    this.runStart = null; this.runCovered = false;
     this.runMin.fill(Infinity); this.runMax.fill(-Infinity);
     this.peak.v = NaN; this.peak.t = NaN;
   }
 
   /** The time axis [x0, x1] [s]: the run from its start (growing to RUN_WINDOW_S), else the last `window` s. */
+  /** The buffer reaches back to the run start (a tab that joined late holds only the backfill). */
+  coversRunStart() {
+    // sticky: once the run start was in the buffer, the peak found since is the run's, even after
+    // the ring (≈ 65 s) dropped the start
+    if (!this.runCovered) this.runCovered = this.runStart !== null && this.count > 0 && this.t[this.idx(0)] <= this.runStart + 1e-9;
+    return this.runCovered;
+  }
+
   timeRange() {
-    const tLast = this.lastT(), rs = this.runStart;
+    const tLast = this.lastT();
+    // a late joiner shows the run from its first sample
+    const rs = this.runStart === null ? null : this.coversRunStart() ? this.runStart : Math.max(this.runStart, this.t[this.idx(0)] + RUN_LEAD_S);
     if (rs !== null && tLast >= rs && tLast - rs <= RUN_WINDOW_S) {
       const x0 = rs - RUN_LEAD_S;
       return [x0, x0 + Math.max(this.window, tLast - x0)];
@@ -157,7 +168,7 @@ export class StripChart extends CanvasChart {
     const Y = (v) => T + ph - (v - ymin) * sy;
     const ds = this.canvas.dataset; // the axes, for tests
     ds.x0 = String(x0); ds.x1 = String(x1); ds.ymin = String(ymin); ds.ymax = String(ymax);
-    if (Number.isFinite(this.peak.v)) { ds.peak = String(this.peak.v); ds.peakT = String(this.peak.t); } else { delete ds.peak; delete ds.peakT; }
+    if (Number.isFinite(this.peak.v) && this.coversRunStart()) { ds.peak = String(this.peak.v); ds.peakT = String(this.peak.t); } else { delete ds.peak; delete ds.peakT; }
 
     // grid + ticks
     ctx.font = FONT_SMALL; ctx.lineWidth = 1;
@@ -239,7 +250,7 @@ export class StripChart extends CanvasChart {
     // a short (mini) chart draws the lines of markers, band and peak but not their labels
     const compact = H < 240;
     // the run's peak of series 0: a dot where it is in view, a dashed level line once it scrolled off
-    if (this.opts.peakLabel && Number.isFinite(this.peak.v) && this.series[0].visible) {
+    if (this.opts.peakLabel && Number.isFinite(this.peak.v) && this.series[0].visible && this.coversRunStart()) {
       const py = Y(this.peak.v), inView = this.peak.t >= x0 && this.peak.t <= x1;
       const label = this.opts.peakLabel(this.peak.v, this.peak.t) + (inView ? "" : " (scrolled off)");
       ctx.font = FONT_SMALL; ctx.textBaseline = this.peak.v >= 0 ? "bottom" : "top";

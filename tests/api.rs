@@ -571,3 +571,28 @@ async fn openapi_documents_ranges_enums_and_error_statuses() {
     }
     srv.stop().await.unwrap();
 }
+
+/// A kick starts a comparison like a motion: the metrics say `run: "kick"` from the kick's time,
+/// with the twin started from the live state (both runs see the same impulse).
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_kick_starts_a_comparison() {
+    let srv = start();
+    let app = &srv.app;
+    let (s, _, _) = call(app, "POST", "/api/kick", Some(r#"{"impulse_ns": 0.2}"#)).await;
+    assert_eq!(s, StatusCode::OK);
+    let m = eventually(3.0, || async {
+        let (_, m, _) = call(app, "GET", "/api/metrics", None).await;
+        (m["run"] == "kick" && m["t_run_s"].as_f64().is_some_and(|t| t > 0.5)).then_some(m)
+    })
+    .await
+    .expect("metrics of the kick");
+    assert!(m["motion"].is_null(), "{m}");
+    let t0 = m["run_start_t"].as_f64().unwrap();
+    assert!(t0 > 0.0, "{m}");
+    let (live, twin) = (&m["live"], &m["twin"]);
+    let peak = |r: &Value| r["peak_base_excursion_m"].as_f64().unwrap();
+    // 0.2 N s on the base: a few mm, the same first swing for both (damping acts after it)
+    assert!(peak(live) > 1e-3 && peak(twin) > 1e-3, "{m}");
+    assert!((peak(live) - peak(twin)).abs() < 0.5 * peak(twin), "{m}");
+    assert_eq!(live["status"], "running", "{m}");
+}

@@ -286,3 +286,37 @@ fn sweep_varies_any_numeric_setting_and_echoes_all() {
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("--param"));
 }
+
+#[test]
+fn start_q_runs_the_return_cubic_and_is_checked() {
+    let out = run(&[
+        "simulate",
+        "--duration",
+        "3",
+        "--start-q",
+        "1,1",
+        "--csv",
+        "/dev/stdout",
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let m = last_json(&out);
+    assert_eq!(m["settings"]["start_q"], serde_json::json!([1.0, 1.0]));
+    // the first CSV row holds (1,1); the desired path ends at (0,0)
+    let text = String::from_utf8_lossy(&out.stdout);
+    let rows: Vec<Vec<f64>> = text
+        .lines()
+        .skip(1)
+        .filter(|l| !l.starts_with('{'))
+        .map(|l| l.split(',').map(|x| x.parse().unwrap()).collect())
+        .collect();
+    let (first, last) = (&rows[0], rows.last().unwrap());
+    assert_eq!((first[3], first[4]), (1.0, 1.0), "q at t = 0");
+    assert_eq!((last[9], last[10]), (0.0, 0.0), "q_d at the end");
+    let bad = run(&["simulate", "--start-q", "9,1"]);
+    assert_eq!(bad.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&bad.stderr).contains("±π"));
+}

@@ -121,11 +121,12 @@ async fn happy_paths() {
     let mut lines = csv.lines();
     assert_eq!(
         lines.next().unwrap(),
-        "t,y_b,y_b_dot,q1,q2,q1_dot,q2_dot,tau1,tau2,q1_d,q2_d,tip_x,tip_y,y_b_twin"
+        "seq,server_time [s],run,t [s],y_b [m],y_b_dot [m/s],q1 [rad],q2 [rad],q1_dot [rad/s],\
+q2_dot [rad/s],tau1 [N m],tau2 [N m],q1_d [rad],q2_d [rad],tip_x [m],tip_y [m],y_b_twin [m]"
     );
     let rows: Vec<&str> = lines.collect();
     assert!(!rows.is_empty() && rows.len() <= 500, "{} rows", rows.len());
-    assert!(rows.iter().all(|r| r.split(',').count() == 14));
+    assert!(rows.iter().all(|r| r.split(',').count() == 17));
 
     let (s, v, _) = call(app, "GET", "/api/history?seconds=1&format=json", None).await;
     assert_eq!(s, StatusCode::OK);
@@ -569,4 +570,29 @@ async fn openapi_documents_ranges_enums_and_error_statuses() {
         );
     }
     srv.stop().await.unwrap();
+}
+
+/// A kick starts a comparison like a motion: the metrics say `run: "kick"` from the kick's time,
+/// with the twin started from the live state (both runs see the same impulse).
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_kick_starts_a_comparison() {
+    let srv = start();
+    let app = &srv.app;
+    let (s, _, _) = call(app, "POST", "/api/kick", Some(r#"{"impulse_ns": 0.2}"#)).await;
+    assert_eq!(s, StatusCode::OK);
+    let m = eventually(3.0, || async {
+        let (_, m, _) = call(app, "GET", "/api/metrics", None).await;
+        (m["run"] == "kick" && m["t_run_s"].as_f64().is_some_and(|t| t > 0.5)).then_some(m)
+    })
+    .await
+    .expect("metrics of the kick");
+    assert!(m["motion"].is_null(), "{m}");
+    let t0 = m["run_start_t"].as_f64().unwrap();
+    assert!(t0 > 0.0, "{m}");
+    let (live, twin) = (&m["live"], &m["twin"]);
+    let peak = |r: &Value| r["peak_base_excursion_m"].as_f64().unwrap();
+    // 0.2 N s on the base: a few mm, the same first swing for both (damping acts after it)
+    assert!(peak(live) > 1e-3 && peak(twin) > 1e-3, "{m}");
+    assert!((peak(live) - peak(twin)).abs() < 0.5 * peak(twin), "{m}");
+    assert_eq!(live["status"], "running", "{m}");
 }

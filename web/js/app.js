@@ -7,6 +7,7 @@ import { createMetricsView } from "./metrics_view.js";
 import { createRunPanel } from "./run_panel.js";
 import { createShare } from "./share.js";
 import { createStability } from "./stability.js";
+import { createLoopHealth } from "./loop_health.js";
 import { $, ok, showError } from "./util.js";
 
 const state = {
@@ -50,6 +51,7 @@ const run = createRunPanel(state, {
   showFaultMetrics: metrics.showFault,
   setControlsEnabled: controls.setEnabled,
 });
+const loopHealth = createLoopHealth($("loop-health"));
 const share = createShare(state, {
   gainsAccepted: (g) => setGains(g),
   configAccepted: (cfg, reset) => { setConfig(cfg); if (reset) controls.showResetNotice(); },
@@ -150,6 +152,7 @@ function handleEvent(ev) {
     case EVENT.RESET:
       stream.resolveHeld("reset");
       state.motionRunning = false; state.motionStartT = null; state.motionDuration = null;
+      state.motion = null; stream.setPath(null);
       metrics.clear();
       run.setFault(null);
       break;
@@ -204,6 +207,7 @@ function renderLoop(l) {
   $("lh-jitter").textContent = `${ok(j.p99) ? j.p99.toFixed(1) : "—"} / ${ok(j.max) ? j.max.toFixed(0) : "—"}`;
   $("lh-overruns").textContent = ok(l.overruns) ? String(l.overruns) : "—";
   $("lh-dropped").textContent = ok(l.dropped) ? String(l.dropped) : "—";
+  loopHealth.update(l, state.limits ? state.limits.dt : null);
 }
 
 function setRerun(url) {

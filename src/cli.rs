@@ -424,7 +424,7 @@ impl SweepArgs {
 #[derive(Debug, Clone, Args)]
 pub struct AnalyzeArgs {
     /// Hold posture `Q1,Q2` [rad] the loop is linearised about (default: the cubic's end).
-    #[arg(long, value_parser = posture, default_value = "1,1")]
+    #[arg(long, value_parser = hold_posture, default_value = "1,1")]
     pub posture: [f64; 2],
     /// Root locus of Kbd: `FROM:TO:N` [1/s], N ≤ 400.
     #[arg(long, value_parser = locus)]
@@ -445,7 +445,7 @@ impl AnalyzeArgs {
     }
 }
 
-fn posture(s: &str) -> Result<[f64; 2], String> {
+fn hold_posture(s: &str) -> Result<[f64; 2], String> {
     crate::analysis::parse_posture(s)
 }
 

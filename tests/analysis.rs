@@ -142,6 +142,7 @@ fn raw_tde_is_predicted_unstable_at_kbd_zero() {
         trajectory: active_damping::control::TrajectoryKind::Cubic,
         duration: 5.0,
         settings: s,
+        start_q: None,
     }
     .run(|_| {});
     assert!(run.metrics.diverged_at_s.is_some(), "{:?}", run.metrics);

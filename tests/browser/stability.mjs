@@ -92,13 +92,16 @@ try {
   console.log(`ok M̂: limit ${limit0} → ${limit1}, zone left ${left0} → ${left1}`);
   await api("PATCH", "/api/config", { mhat: [0.028, 0.005] });
 
-  // 4. Kbd past the limit along the cubic: a warning before the motion
-  await api("PATCH", "/api/gains", { kbd: 110 });
+  // 4. at (1, 1) after a cubic, Kbd 100 is stable (limit ≈ 118.7) but past the limit where the
+  //    return cubic ends ((0, 0): ≈ 93.3): a warning before that motion
+  await api("POST", "/api/motion", { trajectory: "cubic" });
+  await until(async () => (await api("GET", "/api/analysis")).posture[0] === 1, 10000, "the hold posture (1, 1)");
+  await api("PATCH", "/api/gains", { kbd: 100 });
   const warn = await until(async () => {
     const hidden = await page.getAttribute("#run-warning", "hidden");
     const t = (await page.textContent("#run-warning")).trim();
     return hidden === null && /cubic/.test(t) ? t : null;
-  }, 10000, "a warning before the cubic at Kbd 110");
+  }, 10000, "a warning before the return cubic at Kbd 100");
   console.log(`ok warning: ${warn}`);
   await api("PATCH", "/api/gains", { kbd: 40 });
   await until(async () => (await page.getAttribute("#run-warning", "hidden")) !== null, 10000, "the warning to clear at Kbd 40");

@@ -74,8 +74,10 @@ export function createStability(state, hooks) {
     const ends = a.motion_ends || {};
     const endText = (k) => { const e = ends[k]; return e ? `${k} → (${fmtNum(e.posture[0])}, ${fmtNum(e.posture[1])}): ${ok(e.kbd_limit) ? fmtNum(e.kbd_limit, 1) : "none"}` : `${k} —`; };
     setText("st-ends", `${endText("cubic")} · ${endText("circle")}`);
+    // the slider's second mark: the limit where the next run of the current kind ends
     const traj = state.motion === "circle" ? "circle" : "cubic";
-    hooks.setUnstableZone(L.here, ok(L[traj]) ? L[traj] : null);
+    const next = ends[traj] && ok(ends[traj].kbd_limit) ? ends[traj].kbd_limit : null;
+    hooks.setUnstableZone(L.here, next);
     draw(a);
   }
 
@@ -100,13 +102,14 @@ export function createStability(state, hooks) {
     const Y = (im) => h - pad - (im / wMax) * (h - pad - 6);
     g.font = "11px system-ui, sans-serif";
     g.strokeStyle = "#d1d5db"; g.fillStyle = "#6b7280"; g.lineWidth = 1;
-    // ζ rays
-    for (const z of [0.05, 0.1, 0.2, 0.5]) {
+    // ζ rays, labelled where they leave the plot (labels that would crowd are skipped)
+    let lastLabelX = Infinity;
+    for (const z of [0.05, 0.2, 0.5]) {
       const ang = Math.acos(z);
       const L = 200;
       g.beginPath(); g.moveTo(X(0), Y(0)); g.lineTo(X(-L * Math.cos(ang)), Y(L * Math.sin(ang))); g.stroke();
-      const lx = -wMax * 0.95 / Math.tan(ang), ly = wMax * 0.95;
-      if (lx > xMin) g.fillText(`ζ ${z}`, X(lx) + 2, Y(ly) + 10);
+      const lx = X(-wMax * 0.9 / Math.tan(ang));
+      if (lx > X(xMin) && lastLabelX - lx > 36) { g.fillText(`ζ ${z}`, lx - 34, Y(wMax * 0.9)); lastLabelX = lx; }
     }
     // axes
     g.strokeStyle = "#9ca3af";

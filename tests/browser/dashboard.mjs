@@ -194,7 +194,8 @@ const canvasStats = (page, sel) => page.evaluate((s) => {
   });
 
   await check("ranges, marks and the default link come from GET /api/limits", async () => {
-    const g = LIMITS.gains.kbd, stab = LIMITS.paper.kbd_stability_limit_approx;
+    // the unstable zone is the live analysis' limit at the hold posture (GET /api/analysis)
+    const g = LIMITS.gains.kbd, stab = Number((await api("GET", "/api/analysis")).kbd_limit.toPrecision(4));
     const s = await a.evaluate(() => ({
       max: document.getElementById("kbd-slider").dataset.max, min: document.getElementById("kbd-slider").dataset.min,
       zone: document.querySelector('.gain[data-gain="kbd"] .unstable-zone')?.textContent || "",

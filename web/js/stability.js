@@ -118,7 +118,7 @@ export function createStability(state, hooks) {
     g.beginPath(); g.moveTo(X(0), Y(0)); g.lineTo(X(0), 6); g.stroke();
     g.lineWidth = 1; g.fillStyle = "#374151";
     g.fillText("Re s [1/s]", w - 70, h - 8);
-    g.save(); g.translate(10, 60); g.rotate(-Math.PI / 2); g.fillText("Im s [rad/s]", -40, 0); g.restore();
+    g.fillText("Im s [rad/s]", pad + 2, h - pad - 4 - (h - pad - 6));
     for (const re of [-60, -40, -20, 0]) g.fillText(String(re), X(re) - 8, h - pad + 12);
     for (const im of [20, 40]) g.fillText(String(im), 4, Y(im) + 4);
     // root locus, faint
@@ -151,10 +151,38 @@ export function createStability(state, hooks) {
       if (m.kind === "base") { g.strokeStyle = "#111827"; g.stroke(); }
     }
     g.fillStyle = "#6b7280";
-    if (off) g.fillText(`${off} faster mode${off > 1 ? "s" : ""} off-scale`, pad + 4, 14);
+    if (off) g.fillText(`${off} faster mode${off > 1 ? "s" : ""} off-scale`, pad + 4, 26);
+    drawBaseZoom(g, a, locus, w, h);
     canvas.dataset.poles = String((a.modes || []).length - off);
     const base = a.base_mode && a.base_mode.s;
     canvas.dataset.base = base ? `${base[0].toFixed(4)},${Math.abs(base[1]).toFixed(4)}` : "";
+  }
+
+  /** Inset: the base mode's neighbourhood, where Kbd moves it (its locus as a line). */
+  function drawBaseZoom(g, a, locus, w, h) {
+    const base = a.base_mode && a.base_mode.s;
+    if (!base) return;
+    const bw = Math.min(170, w * 0.38), bh = 92, x0 = w - bw - 8, y0 = 8;
+    const pts = locus.map((p) => p.base_mode && p.base_mode.s).filter(Boolean).map((s) => [s[0], Math.abs(s[1])]);
+    pts.push([base[0], Math.abs(base[1])]);
+    let reMin = Math.min(...pts.map((p) => p[0]), -0.05), reMax = Math.max(...pts.map((p) => p[0]), 0.05);
+    let imMin = Math.min(...pts.map((p) => p[1])), imMax = Math.max(...pts.map((p) => p[1]));
+    const padRe = (reMax - reMin) * 0.15 || 0.1, padIm = (imMax - imMin) * 0.15 || 0.1;
+    reMin -= padRe; reMax += padRe; imMin -= padIm; imMax += padIm;
+    const X = (re) => x0 + 4 + ((re - reMin) / (reMax - reMin)) * (bw - 8);
+    const Y = (im) => y0 + bh - 14 - ((im - imMin) / (imMax - imMin)) * (bh - 24);
+    g.fillStyle = "rgba(255,255,255,0.95)"; g.strokeStyle = "#9ca3af";
+    g.fillRect(x0, y0, bw, bh); g.strokeRect(x0, y0, bw, bh);
+    g.fillStyle = "#374151"; g.fillText("base mode (zoom)", x0 + 4, y0 + bh - 3);
+    if (reMax > 0) { g.strokeStyle = "#dc2626"; g.beginPath(); g.moveTo(X(0), y0 + 2); g.lineTo(X(0), y0 + bh - 14); g.stroke(); }
+    g.strokeStyle = "rgba(31,111,235,0.6)"; g.lineWidth = 2; g.beginPath();
+    pts.slice(0, -1).forEach((p, i) => (i ? g.lineTo(X(p[0]), Y(p[1])) : g.moveTo(X(p[0]), Y(p[1]))));
+    g.stroke(); g.lineWidth = 1;
+    g.fillStyle = a.base_mode.magnitude >= 1 ? "#dc2626" : "#1f6feb";
+    g.beginPath(); g.arc(X(base[0]), Y(Math.abs(base[1])), 4.5, 0, 2 * Math.PI); g.fill();
+    g.strokeStyle = "#111827"; g.stroke();
+    g.fillStyle = "#374151";
+    g.fillText(`ζ ${fmtNum(a.base_mode.zeta, 3)}`, x0 + 4, y0 + 12);
   }
 
   // --------------------------------------------------------------- what-if previews while dragging
@@ -173,6 +201,18 @@ export function createStability(state, hooks) {
     previewTimer = setTimeout(() => send(patch), wait);
   }
 
+  /** Every number of `patch` inside the server's range (an out-of-range value is the controls' to report). */
+  function inRange(patch) {
+    const lim = state.limits;
+    if (!lim) return false;
+    return Object.entries(patch).every(([k, v]) => {
+      const l = (lim.gains && lim.gains[k]) || (lim.config && lim.config[k]);
+      const vals = Array.isArray(v) ? v : [v];
+      if (!l || typeof l.min !== "number") return vals.every((x) => typeof x !== "number" || Number.isFinite(x));
+      return vals.every((x) => typeof x !== "number" || (x >= l.min && x <= l.max));
+    });
+  }
+
   /** A control moved: preview the analysis with its value (not applied by us). */
   function onInput(ev) {
     const t = ev.target;
@@ -182,7 +222,7 @@ export function createStability(state, hooks) {
     if (!f) return;
     requestAnimationFrame(() => {
       const patch = f.patch();
-      if (patch) schedule(patch);
+      if (patch && inRange(patch)) schedule(patch);
     });
   }
   document.addEventListener("input", onInput, true);

@@ -13,8 +13,8 @@ use crate::settings::Settings;
 pub const KBD_TOLERANCE: f64 = 0.05;
 /// Coarse-scan points over the Kbd range (denser at low Kbd, where the limits are).
 const SCAN_POINTS: usize = 48;
-/// Postures sampled along a trajectory for its minimum limit.
-pub const PATH_POSTURES: usize = 25;
+/// Postures sampled along a trajectory for its minimum limit (then refined around the lowest).
+pub const PATH_POSTURES: usize = 13;
 
 /// The smallest Kbd in [0, `kbd_max`] at which `lin` is unstable (ρ ≥ 1), to within
 /// [`KBD_TOLERANCE`] (the value returned is unstable, the one 0.05 below it stable); `None`
@@ -57,7 +57,7 @@ pub fn kbd_limit_over(
                 if modes::spectral_radius(&lin.matrix(below)) < 1.0 {
                     continue;
                 }
-                kbd_limit(&lin, below)
+                kbd_limit_below(&lin, below)
             }
             None => kbd_limit(&lin, kbd_max),
         };
@@ -70,13 +70,53 @@ pub fn kbd_limit_over(
     best
 }
 
-/// Postures a trajectory's reference passes through, evenly in time.
-pub fn path_postures(kind: TrajectoryKind, l: [f64; 2]) -> Vec<[f64; 2]> {
+/// The limit of a loop known to be unstable at `upper` [1/s]: step down by 10 % until stable,
+/// then bisect (a posture next to one already analysed has its limit close by).
+fn kbd_limit_below(lin: &LinearLoop, upper: f64) -> Option<f64> {
+    let unstable = |k: f64| modes::spectral_radius(&lin.matrix(k)) >= 1.0;
+    let mut hi = upper;
+    loop {
+        let lo = hi * 0.9;
+        if lo < 1.0 {
+            return Some(if unstable(0.0) {
+                0.0
+            } else {
+                bisect(&unstable, 0.0, hi)
+            });
+        }
+        if !unstable(lo) {
+            return Some(bisect(&unstable, lo, hi));
+        }
+        hi = lo;
+    }
+}
+
+/// The minimum limit along a trajectory: [`PATH_POSTURES`] postures evenly in time, then four
+/// more around the lowest (a quarter and a half step to each side). Returns the limit and its
+/// posture.
+pub fn kbd_limit_along(
+    settings: &Settings,
+    kind: TrajectoryKind,
+    l: [f64; 2],
+    kbd_max: f64,
+) -> Option<(f64, [f64; 2])> {
     let traj = Trajectory::of_kind(kind, l);
     let tf = traj.duration();
-    (0..PATH_POSTURES)
-        .map(|i| traj.eval(tf * i as f64 / (PATH_POSTURES - 1) as f64).q)
-        .collect()
+    let dt = tf / (PATH_POSTURES - 1) as f64;
+    let at = |t: f64| traj.eval(t.clamp(0.0, tf)).q;
+    let coarse = kbd_limit_over(
+        settings,
+        (0..PATH_POSTURES).map(|i| at(dt * i as f64)),
+        kbd_max,
+        None,
+    )?;
+    // The time of the lowest coarse posture, to refine around it.
+    let t_best = (0..PATH_POSTURES)
+        .map(|i| dt * i as f64)
+        .find(|t| at(*t) == coarse.1)
+        .unwrap_or(0.0);
+    let refine = [-0.5, -0.25, 0.25, 0.5].map(|f| at(t_best + f * dt));
+    kbd_limit_over(settings, refine, kbd_max, Some(coarse))
 }
 
 fn bisect(unstable: &impl Fn(f64) -> bool, mut lo: f64, mut hi: f64) -> f64 {

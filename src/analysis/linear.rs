@@ -33,14 +33,30 @@ impl LinearLoop {
     pub fn at(settings: &Settings, q: [f64; 2]) -> Self {
         let cl = ClosedLoop::holding(linear_config(settings), q);
         let gains = settings.gains();
-        let at = |kbd: f64| jacobian(&cl, &Gains { kbd, ..gains });
-        let a0 = at(0.0);
-        let b = at(1.0) - &a0;
+        let vars = cl.state_vars();
+        let a0 = jacobian(&cl, &Gains { kbd: 0.0, ..gains }, |_| true);
+        // Kbd multiplies the filtered base velocity, which only the base's states feed (y_b,
+        // ẏ_b, y_{k−1}, the base filter); every other column of ∂A/∂Kbd is zero, so only
+        // these are differentiated again (`the_model_is_affine_in_kbd` checks the whole matrix).
+        let feeds_kbd = |i: usize| {
+            matches!(
+                vars[i],
+                StateVar::BasePosition
+                    | StateVar::BaseVelocity
+                    | StateVar::BaseHistory
+                    | StateVar::BaseFilter
+            )
+        };
+        let a1 = jacobian(&cl, &Gains { kbd: 1.0, ..gains }, feeds_kbd);
+        let mut b = DMatrix::zeros(a0.nrows(), a0.ncols());
+        for i in (0..a0.ncols()).filter(|i| feeds_kbd(*i)) {
+            b.set_column(i, &(a1.column(i) - a0.column(i)));
+        }
         Self {
             posture: q,
             a0,
             b,
-            vars: cl.state_vars(),
+            vars,
         }
     }
 
@@ -64,13 +80,14 @@ pub fn linear_config(settings: &Settings) -> LoopConfig {
     config
 }
 
-/// Central-difference Jacobian of one tick of `cl` about its current state.
-pub fn jacobian(cl: &ClosedLoop, gains: &Gains) -> DMatrix<f64> {
+/// Central-difference Jacobian of one tick of `cl` about its current state; only the columns
+/// `column(i)` selects are computed (the others stay zero).
+pub fn jacobian(cl: &ClosedLoop, gains: &Gains, column: impl Fn(usize) -> bool) -> DMatrix<f64> {
     let x0 = cl.export_state();
     let n = x0.len();
     let mut j = DMatrix::zeros(n, n);
     let mut x = x0.clone();
-    for i in 0..n {
+    for i in (0..n).filter(|i| column(*i)) {
         let h = 1e-6 * x0[i].abs().max(1.0);
         x[i] = x0[i] + h;
         let plus = step(cl, &x, gains);
@@ -145,19 +162,31 @@ mod tests {
 
     #[test]
     fn the_model_is_affine_in_kbd() {
-        let s = Settings::default();
-        let q = [1.0, 1.0];
-        let lin = LinearLoop::at(&s, q);
-        let cl = ClosedLoop::holding(linear_config(&s), q);
-        let direct = jacobian(
-            &cl,
-            &Gains {
-                kbd: 77.0,
-                ..s.gains()
-            },
-        );
-        let diff = (direct - lin.matrix(77.0)).abs().max();
-        assert!(diff < 1e-6, "{diff}");
+        let patch = |v| crate::settings::SettingsPatch::from_json(&v, None).unwrap();
+        let d = Settings::default();
+        for s in [
+            d,
+            d.patched(&patch(
+                serde_json::json!({"h12_arg": "q", "damping_sign": "paper"}),
+            ))
+            .unwrap(),
+            d.patched(&patch(serde_json::json!({"tde": "raw", "filter_order": 6})))
+                .unwrap(),
+        ] {
+            let q = [1.0, 0.3];
+            let lin = LinearLoop::at(&s, q);
+            let cl = ClosedLoop::holding(linear_config(&s), q);
+            let direct = jacobian(
+                &cl,
+                &Gains {
+                    kbd: 77.0,
+                    ..s.gains()
+                },
+                |_| true,
+            );
+            let diff = (direct - lin.matrix(77.0)).abs().max();
+            assert!(diff < 1e-6, "{diff}");
+        }
     }
 
     #[test]

@@ -194,8 +194,7 @@ pub fn analyze(settings: &Settings, request: &Request) -> Analysis {
             crate::sim::PlantParams::default().l1,
             crate::sim::PlantParams::default().l2,
         ];
-        let path =
-            |kind| limit::kbd_limit_over(settings, limit::path_postures(kind, l), KBD.max, None);
+        let path = |kind| limit::kbd_limit_along(settings, kind, l, KBD.max);
         let cubic = path(TrajectoryKind::Cubic);
         let circle = path(TrajectoryKind::Circle);
         AlongPaths {

@@ -1,5 +1,6 @@
-//! Benchmarks (divan): one plant substep, one controller tick, and a whole 30 s closed-loop
-//! run, whose time gives the simulated-seconds-per-wall-second figure printed at the end.
+//! Benchmarks (divan): one plant substep (scalar and a 4-lane batch), one controller tick, and
+//! a whole 30 s closed-loop run; then simulated-seconds-per-wall-second figures printed at the
+//! end: the scalar run, a 4-lane lockstep batch, and a 400-run sweep on every core.
 
 use std::hint::black_box;
 use std::time::Instant;
@@ -9,23 +10,68 @@ use active_damping::control::{
     Controller, ControllerConfig, Gains, Measurement, Reference, TrajectoryKind,
 };
 use active_damping::experiment::Experiment;
-use active_damping::sim::{Plant, PlantParams, PlantState, SUBSTEPS};
+use active_damping::lockstep;
+use active_damping::sim::{
+    LANES, Plant, PlantBatch, PlantParams, PlantState, SUBSTEPS, StateBatch,
+};
+use active_damping::study::{self, Point};
 
 fn main() {
     divan::main();
-    // Side-by-side ratio in one process: simulated seconds per wall second of the closed loop.
+    // Side-by-side figures in one process: simulated seconds per wall second.
     let e = Experiment::default();
-    let runs = 5;
+    let runs = 8;
     let start = Instant::now();
     for _ in 0..runs {
         black_box(e.run(|_| {}));
     }
     let wall = start.elapsed().as_secs_f64();
     println!(
-        "closed loop (plant + twin-free controller, 10 RK4 substeps/tick): {:.0} simulated s per wall s ({} × {} s in {:.3} s)",
+        "scalar closed loop (one run, one core, 10 RK4 substeps/tick): {:.0} simulated s per wall s ({} × {} s in {:.3} s)",
         runs as f64 * e.duration / wall,
         runs,
         e.duration,
+        wall
+    );
+    // Four different runs (Kbd 0, 40, 80, 120) in one lane batch, one core.
+    let lanes: [Experiment; LANES] = std::array::from_fn(|l| {
+        let mut x = Experiment::default();
+        x.settings.gains.kbd = 40.0 * l as f64;
+        x
+    });
+    let batches = 2;
+    let start = Instant::now();
+    for _ in 0..batches {
+        black_box(lockstep::run(&lanes, |_, _| {}));
+    }
+    let wall = start.elapsed().as_secs_f64();
+    println!(
+        "batched closed loop ({LANES} lanes in lockstep, one core): {:.0} simulated s per wall s ({} × {LANES} × {} s in {:.3} s)",
+        (batches * LANES) as f64 * e.duration / wall,
+        batches,
+        e.duration,
+        wall
+    );
+    // The sweep: Kbd 0…150 in 400 values of 10 s, on every core.
+    let n = 400;
+    let points: Vec<Point> = (0..n)
+        .map(|i| {
+            let kbd = 150.0 * i as f64 / (n - 1) as f64;
+            let mut x = Experiment {
+                duration: 10.0,
+                ..Experiment::default()
+            };
+            x.settings.gains.kbd = kbd;
+            Point::new(i, vec![("kbd".into(), kbd)], x)
+        })
+        .collect();
+    let start = Instant::now();
+    black_box(study::run(&points, |_| {}));
+    let wall = start.elapsed().as_secs_f64();
+    println!(
+        "sweep (400 × 10 s, lane batches on {} threads): {:.0} simulated s per wall s ({:.3} s)",
+        rayon::current_num_threads(),
+        n as f64 * 10.0 / wall,
         wall
     );
 }
@@ -38,6 +84,21 @@ fn plant_substep(b: divan::Bencher) {
         v: [0.02, 1.0, -0.5].into(),
     };
     b.bench(|| p.rk4(black_box(&s), black_box([0.1, -0.05]), DT / SUBSTEPS as f64));
+}
+
+#[divan::bench]
+fn plant_substep_4_lanes(b: divan::Bencher) {
+    let p = PlantBatch::new(&[PlantParams::default(); LANES]);
+    let s = StateBatch::<LANES> {
+        x: [[0.01; LANES], [0.4, 0.5, 0.6, 0.7], [0.9; LANES]],
+        v: [[0.02; LANES], [1.0; LANES], [-0.5; LANES]],
+    };
+    let tau = [[0.1; LANES], [-0.05; LANES]];
+    b.bench(|| {
+        let mut st = black_box(s);
+        p.rk4(&mut st, black_box(&tau), DT / SUBSTEPS as f64);
+        st
+    });
 }
 
 #[divan::bench]

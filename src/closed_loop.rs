@@ -294,6 +294,18 @@ impl ClosedLoop {
     /// Runs one sample with `gains` and returns its row. After a divergence the loop stays
     /// stopped and returns the last row again with the divergence set.
     pub fn tick(&mut self, gains: &Gains) -> Sample {
+        let (sample, tau) = self.control(gains);
+        if let Some(tau) = tau {
+            self.advance(self.plant.step(&self.state, tau, DT));
+        }
+        sample
+    }
+
+    /// The first half of [`tick`](Self::tick): sensors and controller. Returns the row and the
+    /// torque to hold over the sample, or `None` when the loop has stopped (diverged); then the
+    /// caller integrates the plant (alone, or as one lane of a batch) and calls
+    /// [`advance`](Self::advance) with the new state.
+    pub fn control(&mut self, gains: &Gains) -> (Sample, Option<[f64; 2]>) {
         let t = self.time();
         let reference = self.motion.eval(t - self.motion.start_tick as f64 * DT);
         let m = self.sensors.read(self.state.q(), self.state.y(), DT);
@@ -315,16 +327,21 @@ impl ClosedLoop {
         };
         if let Some((_, why)) = self.diverged {
             sample.diverged = Some(why);
-            return sample;
+            return (sample, None);
         }
         if let Some(why) = check_divergence(s, out.tau) {
             self.diverged = Some((self.tick, why));
             sample.diverged = Some(why);
-            return sample;
+            return (sample, None);
         }
-        self.state = self.plant.step(&self.state, out.tau, DT);
+        (sample, Some(out.tau))
+    }
+
+    /// The second half of [`tick`](Self::tick): the plant state one sample after the row
+    /// [`control`](Self::control) returned a torque for.
+    pub fn advance(&mut self, state: PlantState) {
+        self.state = state;
         self.tick += 1;
-        sample
     }
 }
 

@@ -4,9 +4,10 @@
 use serde::Serialize;
 
 use crate::closed_loop::{ClosedLoop, DT, Sample};
-use crate::control::TrajectoryKind;
+use crate::control::{Gains, TrajectoryKind};
 use crate::metrics::{Metrics, MetricsTracker};
 use crate::settings::Settings;
+use crate::sim::PlantState;
 
 /// One headless run.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -70,23 +71,85 @@ impl Experiment {
     /// Runs the experiment, calling `on_sample` for every recorded row, and returns the report.
     /// A divergence stops the run at that sample (the row is passed with `diverged` set).
     pub fn run(&self, mut on_sample: impl FnMut(&Sample)) -> Report {
-        let mut cl = ClosedLoop::new(self.settings.loop_config(), self.trajectory);
-        let gains = self.settings.gains();
-        let t_m = cl.motion().duration();
-        let circle = (self.trajectory == TrajectoryKind::Circle).then_some(0.0);
-        let mut metrics = MetricsTracker::new(t_m, circle, DT);
-        for _ in 0..self.rows() {
-            let s = cl.tick(&gains);
-            on_sample(&s);
-            if s.diverged.is_some() {
-                metrics.diverged(s.t);
-                break;
-            }
-            metrics.push(&s.metrics_input(0.0));
+        let mut run = Run::new(self);
+        while !run.is_done() {
+            on_sample(&run.tick());
         }
+        run.report()
+    }
+}
+
+/// One experiment under way: its closed loop, gains, metrics and the rows still to record.
+/// [`Experiment::run`] drives it one tick at a time; `lockstep` drives several at once,
+/// integrating their plants as the lanes of one batch.
+#[derive(Debug, Clone)]
+pub struct Run {
+    cl: ClosedLoop,
+    gains: Gains,
+    metrics: MetricsTracker,
+    rows_left: u64,
+    echo: SettingsEcho,
+}
+
+impl Run {
+    /// The experiment at rest at tick 0.
+    pub fn new(e: &Experiment) -> Self {
+        let cl = ClosedLoop::new(e.settings.loop_config(), e.trajectory);
+        let t_m = cl.motion().duration();
+        let circle = (e.trajectory == TrajectoryKind::Circle).then_some(0.0);
+        Self {
+            cl,
+            gains: e.settings.gains(),
+            metrics: MetricsTracker::new(t_m, circle, DT),
+            rows_left: e.rows(),
+            echo: e.echo(),
+        }
+    }
+
+    /// True once every row is recorded or the run diverged.
+    pub fn is_done(&self) -> bool {
+        self.rows_left == 0
+    }
+
+    /// Records the next row (sensors and controller) and returns it with the torque to hold
+    /// over the sample, or `None` when this row was the last (the run is done).
+    pub fn control(&mut self) -> (Sample, Option<[f64; 2]>) {
+        let (s, tau) = self.cl.control(&self.gains);
+        self.rows_left -= 1;
+        if s.diverged.is_some() {
+            self.metrics.diverged(s.t);
+            self.rows_left = 0;
+        } else {
+            self.metrics.push(&s.metrics_input(0.0));
+        }
+        (s, if self.is_done() { None } else { tau })
+    }
+
+    /// The plant state the next sample integrates from.
+    pub fn state(&self) -> &PlantState {
+        self.cl.state()
+    }
+
+    /// Moves on to the plant state one sample later.
+    pub fn advance(&mut self, state: PlantState) {
+        self.cl.advance(state);
+    }
+
+    /// One whole tick with the scalar plant.
+    pub fn tick(&mut self) -> Sample {
+        let (s, tau) = self.control();
+        if let Some(tau) = tau {
+            let next = self.cl.plant().step(self.cl.state(), tau, DT);
+            self.cl.advance(next);
+        }
+        s
+    }
+
+    /// The report of the rows recorded so far (final once [`is_done`](Self::is_done)).
+    pub fn report(&self) -> Report {
         Report {
-            metrics: metrics.report(true),
-            settings: self.echo(),
+            metrics: self.metrics.report(true),
+            settings: self.echo,
         }
     }
 }

@@ -1,8 +1,9 @@
 //! active-damping: Lew & Moon (2001) active damping of a compliant-base 2R arm. Layers point
 //! one way: `sim` (plant) and `control` (controller) are pure and know nothing of each other;
 //! `closed_loop` joins them; `settings` is the one user-settable configuration; `metrics`,
-//! `experiment` and `sweep` run it headless; `live` is what the live loop reports; `telemetry`
-//! logs to Rerun; `server` owns the threads, channels and I/O; `cli` parses the command line.
+//! `experiment`, `lockstep` and `study` run it headless (one run, lane batches, studies);
+//! `live` is what the live loop reports; `telemetry` logs to Rerun; `server` owns the threads,
+//! channels and I/O; `cli` parses the command line.
 
 pub mod cli;
 pub mod closed_loop;
@@ -10,9 +11,10 @@ pub mod control;
 pub mod experiment;
 pub mod limits;
 pub mod live;
+pub mod lockstep;
 pub mod metrics;
 pub mod server;
 pub mod settings;
 pub mod sim;
-pub mod sweep;
+pub mod study;
 pub mod telemetry;

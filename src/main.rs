@@ -1,5 +1,5 @@
 //! The `active-damping` binary: parse the command line, set up tracing, the runtime and the
-//! token, and call into the library (`server::run`, `Experiment::run`, `sweep::run`).
+//! token, and call into the library (`server::run`, `Experiment::run`, `study`).
 
 use std::io::{BufWriter, IsTerminal, Write};
 use std::net::{IpAddr, SocketAddr};
@@ -10,10 +10,10 @@ use anyhow::Context;
 use clap::{CommandFactory, Parser, error::ErrorKind};
 use tokio::net::TcpListener;
 
-use active_damping::cli::{Cli, Command, ServeArgs, SimulateArgs, SweepArgs};
+use active_damping::cli::{Cli, Command, MergeArgs, ServeArgs, SimulateArgs, SweepArgs, TuneArgs};
 use active_damping::experiment::{CSV_HEADER, Experiment, csv_row};
 use active_damping::server::{self, ServerOptions};
-use active_damping::sweep;
+use active_damping::study;
 use active_damping::telemetry::RrdWriter;
 
 fn main() -> ExitCode {
@@ -25,6 +25,8 @@ fn main() -> ExitCode {
         Command::Serve(args) => serve(args),
         Command::Simulate(args) => simulate(args),
         Command::Sweep(args) => run_sweep(args),
+        Command::Merge(args) => merge(args),
+        Command::Tune(args) => tune(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
@@ -198,44 +200,53 @@ fn simulate(args: SimulateArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
-fn run_sweep(args: SweepArgs) -> anyhow::Result<()> {
-    let base = experiment(&args.experiment);
-    if let Err((flag, msg)) = args.validate(&base.settings) {
-        usage_error(flag, &msg);
-    }
-    let values = args.values();
-    let bar = if std::io::stderr().is_terminal() {
-        indicatif::ProgressBar::new(values.len() as u64)
+fn progress_bar(len: usize) -> indicatif::ProgressBar {
+    if std::io::stderr().is_terminal() {
+        indicatif::ProgressBar::new(len as u64)
     } else {
         indicatif::ProgressBar::hidden()
-    };
-    let param = args.param_name();
-    let points = sweep::run(
-        &base,
-        &values,
-        |e, v| Experiment {
-            settings: e
-                .settings
-                .with_number(&param, v)
-                .expect("every swept value was checked by validate"),
-            ..*e
-        },
-        || bar.inc(1),
-    );
-    bar.finish_and_clear();
-    let mut out = std::io::stdout().lock();
-    for p in &points {
-        writeln!(
-            out,
-            "{}",
-            serde_json::to_string(&sweep::Line::point(&param, p))?
-        )?;
     }
-    let summary = sweep::summarize(&points);
-    writeln!(
-        out,
-        "{}",
-        serde_json::to_string(&sweep::Line::summary(&param, &summary))?
-    )?;
+}
+
+fn run_sweep(args: SweepArgs) -> anyhow::Result<()> {
+    let base = experiment(&args.experiment);
+    let plan = args
+        .plan(base)
+        .unwrap_or_else(|(flag, msg)| usage_error(&flag, &msg));
+    let shard = args
+        .shard()
+        .unwrap_or_else(|(flag, msg)| usage_error(&flag, &msg));
+    let bar = progress_bar(shard.map_or(plan.runs(), |s| s.indices(plan.runs()).count()));
+    let mut out = BufWriter::new(std::io::stdout().lock());
+    plan.execute(shard, &mut out, &|n| bar.inc(n as u64))?;
+    bar.finish_and_clear();
+    out.flush()?;
+    Ok(())
+}
+
+fn merge(args: MergeArgs) -> anyhow::Result<()> {
+    let inputs = args
+        .files
+        .iter()
+        .map(|p| {
+            std::fs::read_to_string(p)
+                .map(|t| (p.display().to_string(), t))
+                .with_context(|| format!("reading {}", p.display()))
+        })
+        .collect::<anyhow::Result<Vec<_>>>()?;
+    let text = study::merge::merge(&inputs).map_err(|e| anyhow::anyhow!(e))?;
+    std::io::stdout().lock().write_all(text.as_bytes())?;
+    Ok(())
+}
+
+fn tune(args: TuneArgs) -> anyhow::Result<()> {
+    let base = experiment(&args.experiment);
+    let spec = args
+        .spec(&base)
+        .unwrap_or_else(|(flag, msg)| usage_error(&flag, &msg));
+    let result = study::tune::tune(&base, &spec, |round, best, value| {
+        eprintln!("round {round}: best {best:?} objective {value:?}");
+    });
+    println!("{}", serde_json::to_string(&result)?);
     Ok(())
 }

@@ -18,17 +18,20 @@
 //! h_2 =  β sin q2 q̇1²             + b_v2 q̇2 + τ_c2 tanh(q̇2/v_s)
 //! ```
 //! Rotors are armature (n²Jr on the diagonal only). Energy E = ½ ẊᵀMẊ + ½ k_b y² is conserved
-//! when c_b = b_v = τ_c = 0 and τ = 0. The 3×3 system is solved with nalgebra's closed-form
-//! (stack-only) inverse.
+//! when c_b = b_v = τ_c = 0 and τ = 0. The 3×3 system is solved in closed form (cofactors of
+//! the symmetric M, one division); the evaluation itself lives in `batch.rs`, written once for
+//! `L` lanes, and [`Plant`] is its one-lane case.
 
 use nalgebra::{Matrix3, Vector2, Vector3};
 
+use super::batch::{PlantBatch, StateBatch};
 use super::params::PlantParams;
 
 /// RK4 substeps per controller sample (spec §4: 10, i.e. h = 0.2 ms at 500 Hz).
 pub const SUBSTEPS: usize = 10;
 
-/// The sines and cosines of q1, q2 and q1 + q2 that M(q) and h share.
+/// The sines and cosines of q1, q2 and q1 + q2 that M(q) and h share; q1 + q2 from the
+/// angle-sum identities (two `sin_cos` instead of three).
 struct Trig {
     s1: f64,
     c1: f64,
@@ -42,14 +45,44 @@ impl Trig {
     fn new(q: [f64; 2]) -> Self {
         let (s1, c1) = q[0].sin_cos();
         let (s2, c2) = q[1].sin_cos();
-        let (s12, c12) = (q[0] + q[1]).sin_cos();
         Self {
             s1,
             c1,
             s2,
             c2,
-            s12,
-            c12,
+            s12: s1 * c2 + c1 * s2,
+            c12: c1 * c2 - s1 * s2,
+        }
+    }
+}
+
+/// The constants of M(q) derived from the parameters (the table at the top of this file).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(super) struct Derived {
+    pub m_yy: f64,
+    pub a1: f64,
+    pub a2: f64,
+    pub beta: f64,
+    pub a11: f64,
+    pub a12: f64,
+    pub a22: f64,
+}
+
+impl Derived {
+    pub fn of(p: &PlantParams) -> Self {
+        let armature = p.gear_ratio * p.gear_ratio * p.rotor_inertia;
+        Self {
+            m_yy: p.m_yy(),
+            a1: p.m1 * p.lc1 + p.m2 * p.l1,
+            a2: p.m2 * p.lc2,
+            beta: p.m2 * p.l1 * p.lc2,
+            a11: p.i1
+                + p.m1 * p.lc1 * p.lc1
+                + p.i2
+                + p.m2 * (p.l1 * p.l1 + p.lc2 * p.lc2)
+                + armature,
+            a12: p.i2 + p.m2 * p.lc2 * p.lc2,
+            a22: p.i2 + p.m2 * p.lc2 * p.lc2 + armature,
         }
     }
 }
@@ -93,7 +126,9 @@ impl PlantState {
     }
 }
 
-/// The plant model with its derived constants; `step` advances a [`PlantState`].
+/// The plant model with its derived constants; `step` advances a [`PlantState`]. The
+/// integration is the one-lane case of [`PlantBatch`], so a scalar run and a lane of a batched
+/// run are bit-identical.
 #[derive(Debug, Clone, Copy)]
 pub struct Plant {
     params: PlantParams,
@@ -104,26 +139,37 @@ pub struct Plant {
     a11: f64,
     a12: f64,
     a22: f64,
+    lane: PlantBatch<1>,
+}
+
+fn one_lane(s: &PlantState) -> StateBatch<1> {
+    StateBatch {
+        x: [[s.x[0]], [s.x[1]], [s.x[2]]],
+        v: [[s.v[0]], [s.v[1]], [s.v[2]]],
+    }
+}
+
+fn from_lane(b: &StateBatch<1>) -> PlantState {
+    PlantState {
+        x: Vector3::new(b.x[0][0], b.x[1][0], b.x[2][0]),
+        v: Vector3::new(b.v[0][0], b.v[1][0], b.v[2][0]),
+    }
 }
 
 impl Plant {
     /// Builds the model; the caller validates `params` first ([`PlantParams::validate`]).
     pub fn new(params: PlantParams) -> Self {
-        let p = params;
-        let armature = p.gear_ratio * p.gear_ratio * p.rotor_inertia;
+        let d = Derived::of(&params);
         Self {
             params,
-            m_yy: p.m_yy(),
-            a1: p.m1 * p.lc1 + p.m2 * p.l1,
-            a2: p.m2 * p.lc2,
-            beta: p.m2 * p.l1 * p.lc2,
-            a11: p.i1
-                + p.m1 * p.lc1 * p.lc1
-                + p.i2
-                + p.m2 * (p.l1 * p.l1 + p.lc2 * p.lc2)
-                + armature,
-            a12: p.i2 + p.m2 * p.lc2 * p.lc2,
-            a22: p.i2 + p.m2 * p.lc2 * p.lc2 + armature,
+            m_yy: d.m_yy,
+            a1: d.a1,
+            a2: d.a2,
+            beta: d.beta,
+            a11: d.a11,
+            a12: d.a12,
+            a22: d.a22,
+            lane: PlantBatch::new(&[params]),
         }
     }
 
@@ -176,19 +222,11 @@ impl Plant {
         Vector3::new(hy, h1, h2)
     }
 
-    /// Generalised accelerations Ẍ = M⁻¹([0, τ] − h).
+    /// Generalised accelerations Ẍ = M⁻¹([0, τ] − h) (closed-form symmetric 3×3 solve).
     pub fn acceleration(&self, s: &PlantState, tau: [f64; 2]) -> Vector3<f64> {
-        // One set of sines and cosines serves both M(q) and h.
-        let t = Trig::new(s.q());
-        let rhs = Vector3::new(0.0, tau[0], tau[1]) - self.bias_at(s, &t);
-        // nalgebra inverts a 3×3 in closed form (cofactors, i.e. Cramer's rule): half the cost
-        // of its generic Cholesky here, and M is well conditioned (SPD, κ < 100 on the workspace).
-        match self.mass_matrix_at(&t).try_inverse() {
-            Some(inv) => inv * rhs,
-            // M is SPD for every finite q; a non-finite q makes the state non-finite, which the
-            // closed loop reports as divergence.
-            None => Vector3::repeat(f64::NAN),
-        }
+        let b = one_lane(s);
+        let a = self.lane.acceleration(&b.x, &b.v, &[[tau[0]], [tau[1]]]);
+        Vector3::new(a[0][0], a[1][0], a[2][0])
     }
 
     /// Total mechanical energy ½ ẊᵀMẊ + ½ k_b y² [J].
@@ -199,30 +237,17 @@ impl Plant {
 
     /// One classical RK4 step of length `h` [s] with the torque `tau` [N m] held constant.
     pub fn rk4(&self, s: &PlantState, tau: [f64; 2], h: f64) -> PlantState {
-        let deriv = |st: &PlantState| (st.v, self.acceleration(st, tau));
-        let shift = |dx: &Vector3<f64>, dv: &Vector3<f64>, f: f64| PlantState {
-            x: s.x + dx * f,
-            v: s.v + dv * f,
-        };
-        let (k1x, k1v) = deriv(s);
-        let (k2x, k2v) = deriv(&shift(&k1x, &k1v, 0.5 * h));
-        let (k3x, k3v) = deriv(&shift(&k2x, &k2v, 0.5 * h));
-        let (k4x, k4v) = deriv(&shift(&k3x, &k3v, h));
-        PlantState {
-            x: s.x + (k1x + 2.0 * k2x + 2.0 * k3x + k4x) * (h / 6.0),
-            v: s.v + (k1v + 2.0 * k2v + 2.0 * k3v + k4v) * (h / 6.0),
-        }
+        let mut b = one_lane(s);
+        self.lane.rk4(&mut b, &[[tau[0]], [tau[1]]], h);
+        from_lane(&b)
     }
 
     /// Advances one controller sample of `dt` [s] with a zero-order-hold torque, in
     /// [`SUBSTEPS`] RK4 substeps.
     pub fn step(&self, s: &PlantState, tau: [f64; 2], dt: f64) -> PlantState {
-        let h = dt / SUBSTEPS as f64;
-        let mut st = *s;
-        for _ in 0..SUBSTEPS {
-            st = self.rk4(&st, tau, h);
-        }
-        st
+        let mut b = one_lane(s);
+        self.lane.step(&mut b, &[[tau[0]], [tau[1]]], dt);
+        from_lane(&b)
     }
 
     /// World-frame tip position (tip_x, tip_y) [m] for the state `s` (spec §1).
@@ -326,6 +351,135 @@ mod tests {
         let expected = (params.base_stiffness / params.m_yy()).sqrt();
         assert_abs_diff_eq!(omega, expected, epsilon = 2e-3 * expected);
         assert_abs_diff_eq!(expected, 2.851, epsilon = 1e-3);
+    }
+
+    /// The evaluation as it was before the angle-sum identities and the cofactor solve
+    /// (three `sin_cos`, nalgebra's generic inverse), kept to check the faster one against.
+    fn old_acceleration(p: &Plant, s: &PlantState, tau: [f64; 2]) -> Vector3<f64> {
+        let (q1, q2) = (s.x[1], s.x[2]);
+        let (s1, c1) = q1.sin_cos();
+        let (s2, c2) = q2.sin_cos();
+        let (s12, c12) = (q1 + q2).sin_cos();
+        let my1 = p.a1 * c1 + p.a2 * c12;
+        let my2 = p.a2 * c12;
+        let m11 = p.a11 + 2.0 * p.beta * c2;
+        let m12 = p.a12 + p.beta * c2;
+        let m = Matrix3::new(p.m_yy, my1, my2, my1, m11, m12, my2, m12, p.a22);
+        let pp = &p.params;
+        let (y, yd, q1d, q2d) = (s.x[0], s.v[0], s.v[1], s.v[2]);
+        let w12 = q1d + q2d;
+        let hy = -p.a1 * s1 * q1d * q1d - p.a2 * s12 * w12 * w12
+            + pp.base_stiffness * y
+            + pp.base_damping * yd;
+        let h1 = -p.beta * s2 * (2.0 * q1d * q2d + q2d * q2d)
+            + pp.viscous_friction[0] * q1d
+            + pp.coulomb_friction[0] * (q1d / pp.coulomb_smoothing).tanh();
+        let h2 = p.beta * s2 * q1d * q1d
+            + pp.viscous_friction[1] * q2d
+            + pp.coulomb_friction[1] * (q2d / pp.coulomb_smoothing).tanh();
+        let rhs = Vector3::new(0.0, tau[0], tau[1]) - Vector3::new(hy, h1, h2);
+        m.try_inverse().unwrap() * rhs
+    }
+
+    fn old_rk4(p: &Plant, s: &PlantState, tau: [f64; 2], h: f64) -> PlantState {
+        let deriv = |st: &PlantState| (st.v, old_acceleration(p, st, tau));
+        let shift = |dx: &Vector3<f64>, dv: &Vector3<f64>, f: f64| PlantState {
+            x: s.x + dx * f,
+            v: s.v + dv * f,
+        };
+        let (k1x, k1v) = deriv(s);
+        let (k2x, k2v) = deriv(&shift(&k1x, &k1v, 0.5 * h));
+        let (k3x, k3v) = deriv(&shift(&k2x, &k2v, 0.5 * h));
+        let (k4x, k4v) = deriv(&shift(&k3x, &k3v, h));
+        PlantState {
+            x: s.x + (k1x + 2.0 * k2x + 2.0 * k3x + k4x) * (h / 6.0),
+            v: s.v + (k1v + 2.0 * k2v + 2.0 * k3v + k4v) * (h / 6.0),
+        }
+    }
+
+    /// States over the workspace, slow and fast, on and off the Coulomb smoothing band.
+    fn test_states() -> Vec<PlantState> {
+        let mut out = Vec::new();
+        for (i, q1) in [-2.9, -1.0, 0.0, 0.4, 1.0, 2.2].into_iter().enumerate() {
+            for (j, q2) in [-3.0, -0.7, 0.0, 0.9, 1.0, 2.8].into_iter().enumerate() {
+                let k = (i * 6 + j) as f64;
+                out.push(PlantState {
+                    x: Vector3::new(0.02 * (k * 0.37).sin(), q1, q2),
+                    v: Vector3::new(
+                        0.1 * (k * 0.7).cos(),
+                        [0.0, 0.005, -0.03, 1.5, -8.0, 40.0][j],
+                        [0.0, -0.01, 0.02, -2.0, 6.0, -60.0][i],
+                    ),
+                });
+            }
+        }
+        out
+    }
+
+    #[test]
+    fn faster_evaluation_agrees_with_the_old_one() {
+        let p = Plant::new(PlantParams::default());
+        for s in test_states() {
+            for tau in [[0.0, 0.0], [0.3, -0.1], [-4.0, 2.5]] {
+                let a = p.acceleration(&s, tau);
+                let b = old_acceleration(&p, &s, tau);
+                let scale = b.amax().max(1.0);
+                assert!((a - b).amax() < 1e-12 * scale, "{s:?} {tau:?}: {a} vs {b}");
+                let h = 0.002 / SUBSTEPS as f64;
+                let (n, o) = (p.rk4(&s, tau, h), old_rk4(&p, &s, tau, h));
+                assert!((n.x - o.x).amax() < 1e-12, "{s:?}: {n:?} vs {o:?}");
+                assert!((n.v - o.v).amax() < 1e-12 * n.v.amax().max(1.0));
+            }
+        }
+    }
+
+    #[test]
+    fn evaluation_is_deterministic() {
+        let p = Plant::new(PlantParams::default());
+        let s = test_states()[17];
+        let a = p.step(&s, [0.2, -0.1], 0.002);
+        for _ in 0..3 {
+            assert_eq!(p.step(&s, [0.2, -0.1], 0.002), a);
+        }
+    }
+
+    #[test]
+    fn a_batch_lane_is_bit_identical_to_the_scalar_plant() {
+        // Four different plants, four different states, one batch.
+        let params: [PlantParams; 4] = std::array::from_fn(|l| PlantParams {
+            base_stiffness: 30.0 + 5.0 * l as f64,
+            base_mass: 3.0 + 0.5 * l as f64,
+            ..PlantParams::default().with_friction_scale(0.5 + 0.4 * l as f64)
+        });
+        let states = test_states();
+        let batch = PlantBatch::new(&params);
+        let mut b = StateBatch::<4>::default();
+        let taus = [[0.3, -0.2], [1.0, 0.0], [-2.0, 0.5], [0.0, 0.01]];
+        for l in 0..4 {
+            let s = states[5 * l + 3];
+            for i in 0..3 {
+                b.x[i][l] = s.x[i];
+                b.v[i][l] = s.v[i];
+            }
+        }
+        let tau_b = [
+            std::array::from_fn(|l| taus[l][0]),
+            std::array::from_fn(|l| taus[l][1]),
+        ];
+        for _ in 0..50 {
+            batch.step(&mut b, &tau_b, 0.002);
+        }
+        for l in 0..4 {
+            let p = Plant::new(params[l]);
+            let mut s = states[5 * l + 3];
+            for _ in 0..50 {
+                s = p.step(&s, taus[l], 0.002);
+            }
+            for i in 0..3 {
+                assert_eq!(b.x[i][l].to_bits(), s.x[i].to_bits(), "lane {l} x{i}");
+                assert_eq!(b.v[i][l].to_bits(), s.v[i].to_bits(), "lane {l} v{i}");
+            }
+        }
     }
 
     #[test]

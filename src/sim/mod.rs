@@ -1,8 +1,10 @@
 //! The plant: a base mass-spring-damper along y carrying a planar 2R arm (spec §1–4).
 //! Pure: no threads, clocks, I/O or allocation per step; every step takes `dt`.
 
+mod batch;
 mod dynamics;
 mod params;
 
+pub use batch::{LANES, PlantBatch, StateBatch};
 pub use dynamics::{Plant, PlantState, SUBSTEPS};
 pub use params::{ParamError, PlantParams};

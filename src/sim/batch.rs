@@ -1,0 +1,278 @@
+//! The equations of motion of `dynamics.rs`, evaluated for `L` independent plants stepped in
+//! lockstep (struct of arrays: one `[f64; L]` per quantity, so LLVM vectorises the arithmetic).
+//! The scalar [`Plant`](super::Plant) is the one-lane case of this code, so a lane of a batch and
+//! a scalar run of the same plant give bit-identical states. Pure: no allocation, no threads.
+//!
+//! Why not SIMD intrinsics (`wide::f64x4`): its vector sin/cos/exp round differently from the
+//! scalar libm, and the encoders' quantiser turns an ulp into a count now and then, so a batched
+//! run would no longer equal the scalar run. Here the transcendental functions stay libm's, one
+//! lane at a time, and everything else vectorises.
+//!
+//! Cost per RK4 substep and lane: two `sin_cos` (at the step's start; the later stages shift
+//! them by the angle-sum identities), eight tanh (the Coulomb terms), four cofactor solves.
+
+use super::dynamics::Derived;
+use super::params::PlantParams;
+
+/// Lanes per batch used by the sweeps (four f64 = one AVX2 register).
+pub const LANES: usize = 4;
+
+/// Generalised positions and velocities of `L` plants: `x[i][l]` is coordinate i (y, q1, q2)
+/// of lane l [m, rad, rad]; `v[i][l]` its rate [m/s, rad/s, rad/s].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StateBatch<const L: usize> {
+    /// Positions (y [m], q1 [rad], q2 [rad]) per lane.
+    pub x: [[f64; L]; 3],
+    /// Velocities (ẏ [m/s], q̇1 [rad/s], q̇2 [rad/s]) per lane.
+    pub v: [[f64; L]; 3],
+}
+
+impl<const L: usize> Default for StateBatch<L> {
+    fn default() -> Self {
+        Self {
+            x: [[0.0; L]; 3],
+            v: [[0.0; L]; 3],
+        }
+    }
+}
+
+/// The derived constants of `L` plants, one array per constant.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PlantBatch<const L: usize> {
+    m_yy: [f64; L],
+    a1: [f64; L],
+    a2: [f64; L],
+    beta: [f64; L],
+    a11: [f64; L],
+    a12: [f64; L],
+    a22: [f64; L],
+    k_b: [f64; L],
+    c_b: [f64; L],
+    b_v: [[f64; L]; 2],
+    tau_c: [[f64; L]; 2],
+    v_s: [f64; L],
+}
+
+type Lanes<const L: usize> = [f64; L];
+
+/// Shifts up to this size [rad] use the series; larger ones (only far outside the divergence
+/// limits) call libm. At 0.05 the series' remainder is below 1e-21.
+const SMALL_SHIFT: f64 = 0.05;
+
+/// tanh of the Coulomb term; ±1 past |x| = 20, where libm's tanh rounds to ±1 too (the
+/// difference from 1 is below 1e-17), so the result is libm's bit for bit, without the call.
+#[inline(always)]
+fn coulomb(x: f64) -> f64 {
+    if x.abs() > 20.0 {
+        1.0f64.copysign(x)
+    } else {
+        x.tanh()
+    }
+}
+
+/// (sin d, cos d − 1) by their Taylor series (|d| ≤ [`SMALL_SHIFT`]).
+#[inline(always)]
+fn small_sin_cosm1(d: f64) -> (f64, f64) {
+    let d2 = d * d;
+    let sin = d * (1.0 - d2 / 6.0 * (1.0 - d2 / 20.0 * (1.0 - d2 / 42.0 * (1.0 - d2 / 72.0))));
+    let cosm1 =
+        -d2 / 2.0 * (1.0 - d2 / 12.0 * (1.0 - d2 / 30.0 * (1.0 - d2 / 56.0 * (1.0 - d2 / 90.0))));
+    (sin, cosm1)
+}
+
+/// The sines and cosines of q1 and q2 of every lane (q1 + q2 follows from the angle-sum
+/// identities where it is used).
+#[derive(Debug, Clone, Copy)]
+struct Trig<const L: usize> {
+    s1: Lanes<L>,
+    c1: Lanes<L>,
+    s2: Lanes<L>,
+    c2: Lanes<L>,
+}
+
+impl<const L: usize> Trig<L> {
+    /// From libm at the positions `x`.
+    #[inline(always)]
+    fn new(x: &[Lanes<L>; 3]) -> Self {
+        let mut t = Self {
+            s1: [0.0; L],
+            c1: [0.0; L],
+            s2: [0.0; L],
+            c2: [0.0; L],
+        };
+        for l in 0..L {
+            (t.s1[l], t.c1[l]) = x[1][l].sin_cos();
+            (t.s2[l], t.c2[l]) = x[2][l].sin_cos();
+        }
+        t
+    }
+
+    /// At the stage positions `x_stage` = x + f·dx, from these values at x: sin(q + d) =
+    /// sin q + (sin q (cos d − 1) + cos q sin d), and likewise for cos, with d = f·dx.
+    #[inline(always)]
+    fn shifted(&self, x_stage: &[Lanes<L>; 3], dx: &[Lanes<L>; 3], f: f64) -> Self {
+        let mut t = *self;
+        let mut far = false;
+        for l in 0..L {
+            let d1 = dx[1][l] * f;
+            let d2 = dx[2][l] * f;
+            far |= !(d1.abs() <= SMALL_SHIFT && d2.abs() <= SMALL_SHIFT);
+            let (sd1, cm1) = small_sin_cosm1(d1);
+            let (sd2, cm2) = small_sin_cosm1(d2);
+            t.s1[l] = self.s1[l] + (self.s1[l] * cm1 + self.c1[l] * sd1);
+            t.c1[l] = self.c1[l] + (self.c1[l] * cm1 - self.s1[l] * sd1);
+            t.s2[l] = self.s2[l] + (self.s2[l] * cm2 + self.c2[l] * sd2);
+            t.c2[l] = self.c2[l] + (self.c2[l] * cm2 - self.s2[l] * sd2);
+        }
+        if far {
+            // Rare (a run far past its divergence limits, or non-finite): libm for those lanes.
+            for l in 0..L {
+                let (d1, d2) = (dx[1][l] * f, dx[2][l] * f);
+                if !(d1.abs() <= SMALL_SHIFT && d2.abs() <= SMALL_SHIFT) {
+                    (t.s1[l], t.c1[l]) = x_stage[1][l].sin_cos();
+                    (t.s2[l], t.c2[l]) = x_stage[2][l].sin_cos();
+                }
+            }
+        }
+        t
+    }
+}
+
+/// x + f·dx per lane (one RK4 stage shift).
+#[inline(always)]
+fn axpy<const L: usize>(x: &[Lanes<L>; 3], dx: &[Lanes<L>; 3], f: f64) -> [Lanes<L>; 3] {
+    std::array::from_fn(|i| std::array::from_fn(|l| x[i][l] + dx[i][l] * f))
+}
+
+impl<const L: usize> PlantBatch<L> {
+    /// The batch of the given plants; the caller validates each first.
+    pub fn new(params: &[PlantParams; L]) -> Self {
+        let d: [Derived; L] = std::array::from_fn(|l| Derived::of(&params[l]));
+        let per = |f: fn(&Derived) -> f64| -> Lanes<L> { std::array::from_fn(|l| f(&d[l])) };
+        let p = |f: fn(&PlantParams) -> f64| -> Lanes<L> { std::array::from_fn(|l| f(&params[l])) };
+        Self {
+            m_yy: per(|d| d.m_yy),
+            a1: per(|d| d.a1),
+            a2: per(|d| d.a2),
+            beta: per(|d| d.beta),
+            a11: per(|d| d.a11),
+            a12: per(|d| d.a12),
+            a22: per(|d| d.a22),
+            k_b: p(|p| p.base_stiffness),
+            c_b: p(|p| p.base_damping),
+            b_v: [p(|p| p.viscous_friction[0]), p(|p| p.viscous_friction[1])],
+            tau_c: [p(|p| p.coulomb_friction[0]), p(|p| p.coulomb_friction[1])],
+            v_s: p(|p| p.coulomb_smoothing),
+        }
+    }
+
+    /// Generalised accelerations Ẍ = M⁻¹([0, τ] − h) of every lane (the equations at the top
+    /// of `dynamics.rs`), with sines and cosines from libm.
+    #[inline(always)]
+    pub fn acceleration(
+        &self,
+        x: &[Lanes<L>; 3],
+        v: &[Lanes<L>; 3],
+        tau: &[Lanes<L>; 2],
+    ) -> [Lanes<L>; 3] {
+        self.acceleration_at(&Trig::new(x), x, v, tau)
+    }
+
+    /// Ẍ with the sines and cosines `t` of q1, q2 given. Per lane: one tanh pair and a
+    /// closed-form symmetric 3×3 solve (one division).
+    #[inline(always)]
+    fn acceleration_at(
+        &self,
+        t: &Trig<L>,
+        x: &[Lanes<L>; 3],
+        v: &[Lanes<L>; 3],
+        tau: &[Lanes<L>; 2],
+    ) -> [Lanes<L>; 3] {
+        let (s1, c1, s2, c2) = (&t.s1, &t.c1, &t.s2, &t.c2);
+        // The remaining transcendental calls, lane by lane (libm's, so every lane rounds like
+        // a scalar run).
+        let mut f1 = [0.0; L];
+        let mut f2 = [0.0; L];
+        for l in 0..L {
+            f1[l] = coulomb(v[1][l] / self.v_s[l]);
+            f2[l] = coulomb(v[2][l] / self.v_s[l]);
+        }
+        let mut out = [[0.0; L]; 3];
+        for l in 0..L {
+            let (yd, q1d, q2d) = (v[0][l], v[1][l], v[2][l]);
+            let s12 = s1[l] * c2[l] + c1[l] * s2[l];
+            let c12 = c1[l] * c2[l] - s1[l] * s2[l];
+            let (a1, a2, beta) = (self.a1[l], self.a2[l], self.beta[l]);
+            // M(q): m00 = M_yy and m22 = A22 are constant.
+            let m00 = self.m_yy[l];
+            let m01 = a1 * c1[l] + a2 * c12;
+            let m02 = a2 * c12;
+            let m11 = self.a11[l] + 2.0 * beta * c2[l];
+            let m12 = self.a12[l] + beta * c2[l];
+            let m22 = self.a22[l];
+            // rhs = [0, τ] − h.
+            let w12 = q1d + q2d;
+            let hy = -a1 * s1[l] * q1d * q1d - a2 * s12 * w12 * w12
+                + self.k_b[l] * x[0][l]
+                + self.c_b[l] * yd;
+            let h1 = -beta * s2[l] * (2.0 * q1d * q2d + q2d * q2d)
+                + self.b_v[0][l] * q1d
+                + self.tau_c[0][l] * f1[l];
+            let h2 = beta * s2[l] * q1d * q1d + self.b_v[1][l] * q2d + self.tau_c[1][l] * f2[l];
+            let (r0, r1, r2) = (-hy, tau[0][l] - h1, tau[1][l] - h2);
+            // Symmetric 3×3 by cofactors (Cramer): M is SPD with κ < 100 on the workspace. A
+            // singular M (only for non-finite q) gives non-finite accelerations, which the
+            // closed loop reports as divergence.
+            let c00 = m11 * m22 - m12 * m12;
+            let c01 = m02 * m12 - m01 * m22;
+            let c02 = m01 * m12 - m02 * m11;
+            let c11 = m00 * m22 - m02 * m02;
+            let c12 = m01 * m02 - m00 * m12;
+            let c22 = m00 * m11 - m01 * m01;
+            let inv_det = 1.0 / (m00 * c00 + m01 * c01 + m02 * c02);
+            out[0][l] = (c00 * r0 + c01 * r1 + c02 * r2) * inv_det;
+            out[1][l] = (c01 * r0 + c11 * r1 + c12 * r2) * inv_det;
+            out[2][l] = (c02 * r0 + c12 * r1 + c22 * r2) * inv_det;
+        }
+        out
+    }
+
+    /// One classical RK4 step of length `h` [s] of every lane, torques `tau[j][l]` [N m] held.
+    /// The sines and cosines are libm's at the step's start; the three later stages, whose
+    /// angles differ from it by at most h·|q̇| (≤ 0.02 rad inside the divergence limits), get
+    /// theirs from the angle-sum identities and a Taylor series of the small shift.
+    #[inline(always)]
+    pub fn rk4(&self, s: &mut StateBatch<L>, tau: &[Lanes<L>; 2], h: f64) {
+        let (x, v) = (s.x, s.v);
+        let t0 = Trig::new(&x);
+        let k1v = self.acceleration_at(&t0, &x, &v, tau);
+        let k1x = v;
+        let (x2, v2) = (axpy(&x, &k1x, 0.5 * h), axpy(&v, &k1v, 0.5 * h));
+        let k2v = self.acceleration_at(&t0.shifted(&x2, &k1x, 0.5 * h), &x2, &v2, tau);
+        let k2x = v2;
+        let (x3, v3) = (axpy(&x, &k2x, 0.5 * h), axpy(&v, &k2v, 0.5 * h));
+        let k3v = self.acceleration_at(&t0.shifted(&x3, &k2x, 0.5 * h), &x3, &v3, tau);
+        let k3x = v3;
+        let (x4, v4) = (axpy(&x, &k3x, h), axpy(&v, &k3v, h));
+        let k4v = self.acceleration_at(&t0.shifted(&x4, &k3x, h), &x4, &v4, tau);
+        let k4x = v4;
+        let w = h / 6.0;
+        for i in 0..3 {
+            for l in 0..L {
+                s.x[i][l] =
+                    x[i][l] + (k1x[i][l] + 2.0 * k2x[i][l] + 2.0 * k3x[i][l] + k4x[i][l]) * w;
+                s.v[i][l] =
+                    v[i][l] + (k1v[i][l] + 2.0 * k2v[i][l] + 2.0 * k3v[i][l] + k4v[i][l]) * w;
+            }
+        }
+    }
+
+    /// Advances every lane one controller sample of `dt` [s] with zero-order-hold torques, in
+    /// [`SUBSTEPS`](super::SUBSTEPS) RK4 substeps.
+    pub fn step(&self, s: &mut StateBatch<L>, tau: &[Lanes<L>; 2], dt: f64) {
+        let h = dt / super::SUBSTEPS as f64;
+        for _ in 0..super::SUBSTEPS {
+            self.rk4(s, tau, h);
+        }
+    }
+}

@@ -1,0 +1,316 @@
+//! The auto-tuner: the gains that minimise an objective (settling time, RMS base motion or peak
+//! base excursion) subject to torque / tip-deviation limits, a stable verdict and a margin below
+//! the Kbd stability limit, optionally robustly (p95 over Monte Carlo plants).
+//!
+//! Search: grid-and-refine, not a simplex. The settling time jumps wherever a lobe of the base
+//! oscillation crosses the 5 % band, so it is piecewise constant with cliffs: Nelder–Mead's
+//! and gradient methods' assumptions fail there, and they run one evaluation at a time. A grid
+//! evaluates a whole round at once on the lane-batched, parallel engine, sees the cliffs, and
+//! is deterministic. Round 0 is a coarse grid over the ranges; each next round is a grid of the
+//! same size around the best feasible point, spanning ± one step of the previous round.
+
+use serde::Serialize;
+
+use super::grid::{Axis, StudyError};
+use super::monte_carlo::MonteCarlo;
+use super::stability::{KbdLimit, Stability, kbd_limit};
+use super::summary::percentiles;
+use super::{Outcome, Point, run};
+use crate::experiment::{Experiment, Report};
+use crate::metrics::Status;
+
+/// What to minimise.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, clap::ValueEnum)]
+#[serde(rename_all = "snake_case")]
+pub enum Objective {
+    /// 5 % settling time [s] (a run must settle).
+    #[value(name = "settling_time")]
+    SettlingTime,
+    /// RMS base displacement after the motion [m].
+    #[value(name = "rms_base")]
+    RmsBase,
+    /// Peak base excursion [m].
+    Peak,
+}
+
+/// The tuner's inputs.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TuneSpec {
+    /// Ranges searched (`steps` = points per axis of each round, at least 3).
+    pub axes: Vec<Axis>,
+    /// What to minimise.
+    pub objective: Objective,
+    /// Largest allowed max |τ| [N m].
+    pub max_tau: Option<f64>,
+    /// Largest allowed max tip deviation from the circle [m] (circle runs).
+    pub max_tip_dev: Option<f64>,
+    /// Keep Kbd ≤ (1 − margin) × the stability limit, 0 ≤ margin < 1.
+    pub margin: f64,
+    /// Optimise the p95 over these Monte Carlo plants (runs, seed, spreads) instead of the
+    /// nominal plant.
+    pub robust: Option<MonteCarlo>,
+    /// Refinement rounds after the coarse grid.
+    pub rounds: usize,
+}
+
+/// The stability limit the tuner respected.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct LimitUsed {
+    /// The limit, if one was found in the search range of the limit sweep.
+    pub limit: Option<KbdLimit>,
+    /// The margin asked for.
+    pub margin: f64,
+    /// The highest Kbd allowed, (1 − margin) × limit [1/s].
+    pub kbd_max: Option<f64>,
+}
+
+/// The tuner's answer (the last stdout line of `tune`).
+#[derive(Debug, Clone, Serialize)]
+pub struct TuneResult {
+    /// Always true, so the line is easy to pick out.
+    pub tuned: bool,
+    /// What was minimised.
+    pub objective: Objective,
+    /// Whether robust (p95 over Monte Carlo plants).
+    pub robust_runs: Option<usize>,
+    /// The best values of the searched settings, `None` if no point was feasible.
+    pub best: Option<std::collections::BTreeMap<String, f64>>,
+    /// The objective there (the p95 when robust).
+    pub objective_value: Option<f64>,
+    /// The nominal run's metrics and full settings at the best point.
+    #[serde(flatten)]
+    pub report: Option<Report>,
+    /// The Kbd limit and margin.
+    pub limit: LimitUsed,
+    /// Simulation runs for the search (Monte Carlo samples counted one by one).
+    pub evaluations: usize,
+    /// Simulation runs of the limit sweep(s).
+    pub limit_evaluations: usize,
+    /// The answer in words.
+    pub explanation: String,
+}
+
+/// Points per axis of each round when the axis gives none.
+pub const DEFAULT_GRID: u32 = 9;
+
+impl TuneSpec {
+    /// Checks the spec against `base`.
+    pub fn validate(&self, base: &Experiment) -> Result<(), StudyError> {
+        super::grid::validate(&self.axes, &base.settings)?;
+        if self.axes.iter().any(|a| a.steps < 3) {
+            return Err(StudyError::new(
+                "--vary",
+                "each axis needs at least 3 points per round",
+            ));
+        }
+        if !(0.0..1.0).contains(&self.margin) {
+            return Err(StudyError::new("--margin", "allowed: 0 ≤ F < 1"));
+        }
+        if let Some(mc) = &self.robust {
+            mc.targets(&base.settings)?;
+        }
+        Ok(())
+    }
+}
+
+/// One evaluated candidate.
+#[derive(Debug, Clone)]
+struct Candidate {
+    values: Vec<(String, f64)>,
+    nominal: Outcome,
+    objective: Option<f64>,
+}
+
+fn objective_of(o: Objective, r: &Report) -> Option<f64> {
+    let m = &r.metrics;
+    match o {
+        Objective::SettlingTime => m.settling_time_s.filter(|_| m.status == Status::Settled),
+        Objective::RmsBase => m.rms_base_after_motion_m,
+        Objective::Peak => Some(m.peak_base_excursion_m),
+    }
+}
+
+fn within(spec: &TuneSpec, o: &Outcome) -> bool {
+    let m = &o.report.metrics;
+    o.stability != Stability::Diverged
+        && !o.stability.is_unstable()
+        && spec.max_tau.is_none_or(|t| m.max_abs_tau_nm <= t)
+        && spec
+            .max_tip_dev
+            .is_none_or(|t| m.max_tip_dev_from_circle_m.is_none_or(|d| d <= t))
+}
+
+/// Runs the tuner from `base`; `progress(round, best so far)` reports each round.
+pub fn tune(
+    base: &Experiment,
+    spec: &TuneSpec,
+    mut progress: impl FnMut(usize, Option<&[(String, f64)]>, Option<f64>),
+) -> TuneResult {
+    let varies_kbd = spec.axes.iter().any(|a| a.param == "kbd");
+    let mut limit_evaluations = 0;
+    let limit = if varies_kbd {
+        limit_evaluations +=
+            (super::stability::LIMIT_MAX / super::stability::LIMIT_STEP) as usize + 1;
+        kbd_limit(base)
+    } else {
+        None
+    };
+    let kbd_max = limit.map(|l| (1.0 - spec.margin) * l.kbd);
+    let mut axes: Vec<Axis> = spec.axes.clone();
+    if let Some(cap) = kbd_max {
+        for a in axes.iter_mut().filter(|a| a.param == "kbd") {
+            a.to = a.to.min(cap);
+            a.from = a.from.min(a.to);
+        }
+    }
+    let mut evaluations = 0;
+    let mut best: Option<Candidate> = None;
+    for round in 0..=spec.rounds {
+        let cands = evaluate(base, spec, &axes, &mut evaluations);
+        for c in cands {
+            let better = match (&best, c.objective) {
+                (_, None) => false,
+                (None, Some(_)) => true,
+                (Some(b), Some(v)) => v < b.objective.unwrap_or(f64::INFINITY),
+            };
+            if better {
+                best = Some(c);
+            }
+        }
+        progress(
+            round,
+            best.as_ref().map(|b| b.values.as_slice()),
+            best.as_ref().and_then(|b| b.objective),
+        );
+        let Some(b) = &best else { break };
+        // Next round: the same number of points around the best, ± one step of this round.
+        let lo_hi: Vec<(f64, f64)> = spec
+            .axes
+            .iter()
+            .map(|a| {
+                let (mut from, mut to) = (a.from, a.to);
+                if a.param == "kbd"
+                    && let Some(cap) = kbd_max
+                {
+                    to = to.min(cap);
+                    from = from.min(to);
+                }
+                (from, to)
+            })
+            .collect();
+        for (k, a) in axes.iter_mut().enumerate() {
+            let step = (a.to - a.from) / (a.steps - 1) as f64;
+            let centre = b.values[k].1;
+            a.from = (centre - step).max(lo_hi[k].0);
+            a.to = (centre + step).min(lo_hi[k].1);
+        }
+    }
+    let explanation = explain(spec, best.as_ref(), limit, kbd_max);
+    TuneResult {
+        tuned: true,
+        objective: spec.objective,
+        robust_runs: spec.robust.as_ref().map(|m| m.runs),
+        best: best.as_ref().map(|b| b.values.iter().cloned().collect()),
+        objective_value: best.as_ref().and_then(|b| b.objective),
+        report: best.as_ref().map(|b| b.nominal.report),
+        limit: LimitUsed {
+            limit,
+            margin: spec.margin,
+            kbd_max,
+        },
+        evaluations,
+        limit_evaluations,
+        explanation,
+    }
+}
+
+/// Evaluates every grid point of `axes`: the nominal run, and the Monte Carlo plants if robust.
+fn evaluate(
+    base: &Experiment,
+    spec: &TuneSpec,
+    axes: &[Axis],
+    evaluations: &mut usize,
+) -> Vec<Candidate> {
+    let n = super::grid::runs(axes);
+    let nominal: Vec<Point> = (0..n).map(|i| super::grid::point(base, axes, i)).collect();
+    let outcomes = run(&nominal, |_| {});
+    *evaluations += n;
+    let robust: Option<Vec<Vec<Outcome>>> = spec.robust.as_ref().map(|mc| {
+        let mut per = Vec::with_capacity(n);
+        for p in &nominal {
+            let targets = mc
+                .targets(&p.experiment.settings)
+                .expect("validated against the base; the search stays inside the ranges");
+            let pts: Vec<Point> = (0..mc.runs)
+                .map(|i| mc.point(&p.experiment, &targets, i))
+                .collect();
+            *evaluations += pts.len();
+            per.push(run(&pts, |_| {}));
+        }
+        per
+    });
+    outcomes
+        .into_iter()
+        .enumerate()
+        .map(|(i, o)| {
+            let objective = match &robust {
+                None => within(spec, &o)
+                    .then(|| objective_of(spec.objective, &o.report))
+                    .flatten(),
+                Some(per) => {
+                    let samples = &per[i];
+                    let all_ok = within(spec, &o) && samples.iter().all(|s| within(spec, s));
+                    let vals: Vec<Option<f64>> = samples
+                        .iter()
+                        .map(|s| objective_of(spec.objective, &s.report))
+                        .collect();
+                    all_ok.then(|| percentiles(&vals).p95).flatten()
+                }
+            };
+            Candidate {
+                values: nominal[i].vary.clone(),
+                nominal: o,
+                objective,
+            }
+        })
+        .collect()
+}
+
+fn explain(
+    spec: &TuneSpec,
+    best: Option<&Candidate>,
+    limit: Option<KbdLimit>,
+    kbd_max: Option<f64>,
+) -> String {
+    let Some(b) = best.filter(|b| b.objective.is_some()) else {
+        return "no point in the range met the constraints".into();
+    };
+    let v = b.objective.unwrap_or_default();
+    let gains = b
+        .values
+        .iter()
+        .map(|(k, x)| format!("{k} {x:.3}"))
+        .collect::<Vec<_>>()
+        .join(", ");
+    let what = match spec.objective {
+        Objective::SettlingTime => format!("settles in {v:.2} s"),
+        Objective::RmsBase => format!("RMS base motion {:.3} mm", v * 1e3),
+        Objective::Peak => format!("peak base excursion {:.3} mm", v * 1e3),
+    };
+    let what = if spec.robust.is_some() {
+        format!("{what} (p95 over the Monte Carlo plants)")
+    } else {
+        what
+    };
+    let kbd = b.values.iter().find(|(k, _)| k == "kbd").map(|x| x.1);
+    let margin = match (kbd, limit) {
+        (Some(k), Some(l)) => format!(
+            ", {:.0} % below the limit {:.0}{}",
+            100.0 * (1.0 - k / l.kbd),
+            l.kbd,
+            kbd_max.map_or(String::new(), |m| format!(" (allowed ≤ {m:.1})"))
+        ),
+        _ => String::new(),
+    };
+    format!("{gains}: {what}{margin}")
+}

@@ -1,0 +1,245 @@
+//! Studies from the command line: grids, Monte Carlo (seeded, byte-identical), shards and their
+//! merge (equal to the unsharded run), the honest stability limit, the tuner, and exit code 2
+//! naming the flag for bad study input.
+
+use std::process::{Command, Output};
+
+fn run(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_active-damping"))
+        .args(args)
+        .output()
+        .expect("binary runs")
+}
+
+fn ok(out: &Output) -> String {
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    String::from_utf8(out.stdout.clone()).unwrap()
+}
+
+fn lines(text: &str) -> Vec<serde_json::Value> {
+    text.lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect()
+}
+
+fn sorted(text: &str) -> Vec<&str> {
+    let mut v: Vec<&str> = text.lines().collect();
+    v.sort();
+    v
+}
+
+#[test]
+fn grid_runs_the_cartesian_product_in_order() {
+    let text = ok(&run(&[
+        "sweep",
+        "--vary",
+        "kbd=0:120:4",
+        "--vary",
+        "kp1=20:40:3",
+        "--duration",
+        "2.5",
+    ]));
+    let l = lines(&text);
+    assert_eq!(l.len(), 13);
+    for (i, line) in l[..12].iter().enumerate() {
+        assert_eq!(line["index"], i);
+        let kbd = [0.0, 40.0, 80.0, 120.0][i / 3];
+        let kp1 = [20.0, 30.0, 40.0][i % 3];
+        assert_eq!(line["vary"]["kbd"], kbd);
+        assert_eq!(line["vary"]["kp1"], kp1);
+        assert_eq!(line["settings"]["kbd"], kbd);
+        assert_eq!(line["settings"]["kp"][0], kp1);
+        assert!(line.get("param").is_none(), "only 1-D sweeps carry param");
+    }
+    let s = &l[12];
+    assert_eq!(s["summary"], true);
+    assert_eq!(s["study"]["kind"], "grid");
+    assert_eq!(s["study"]["runs"], 12);
+    assert_eq!(s["stability_limits"].as_array().unwrap().len(), 3);
+}
+
+#[test]
+fn monte_carlo_is_seeded_echoed_and_summarised() {
+    let args = |seed: &str| {
+        run(&[
+            "sweep",
+            "--monte-carlo",
+            "6",
+            "--spread",
+            "base_stiffness=0.2,base_mass=0.1,mhat=0.3,friction_scale=0.5",
+            "--seed",
+            seed,
+            "--duration",
+            "2.5",
+        ])
+    };
+    let a = ok(&args("3"));
+    assert_eq!(a, ok(&args("3")), "same seed, byte-identical output");
+    assert_ne!(a, ok(&args("4")));
+    let l = lines(&a);
+    assert_eq!(l.len(), 7);
+    for line in &l[..6] {
+        let k = line["settings"]["base_stiffness"].as_f64().unwrap();
+        assert!((0.8 * 38.67..=1.2 * 38.67).contains(&k), "{k}");
+        assert_eq!(line["vary"]["base_stiffness"], k, "the sample is echoed");
+        let m = line["settings"]["mhat"][0].as_f64().unwrap();
+        assert_eq!(line["vary"]["mhat1"], m);
+    }
+    let s = &l[6];
+    assert_eq!(s["study"]["kind"], "monte_carlo");
+    assert_eq!(s["study"]["monte_carlo"]["seed"], 3);
+    for key in [
+        "fraction_diverged",
+        "fraction_unstable",
+        "fraction_not_settled",
+    ] {
+        let f = s[key].as_f64().unwrap();
+        assert!((0.0..=1.0).contains(&f), "{key}");
+    }
+    let peak = &s["metrics"]["peak_base_excursion_m"];
+    let (p50, p95, worst) = (
+        peak["p50"].as_f64().unwrap(),
+        peak["p95"].as_f64().unwrap(),
+        peak["worst"].as_f64().unwrap(),
+    );
+    assert!(0.0 < p50 && p50 <= p95 && p95 <= worst);
+    let max = l[..6]
+        .iter()
+        .map(|x| x["peak_base_excursion_m"].as_f64().unwrap())
+        .fold(0.0, f64::max);
+    assert_eq!(worst, max);
+}
+
+fn shards_merge_to_the_unsharded_output(study: &[&str]) {
+    let dir =
+        std::env::temp_dir().join(format!("ad-shards-{}-{}", std::process::id(), study.len()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let whole = ok(&run(study));
+    let mut files = Vec::new();
+    for i in 0..4 {
+        let shard = format!("{i}/4");
+        let mut args = study.to_vec();
+        args.extend(["--shard", &shard]);
+        let text = ok(&run(&args));
+        let path = dir.join(format!("shard{i}.jsonl"));
+        std::fs::write(&path, text).unwrap();
+        files.push(path.display().to_string());
+    }
+    // Any order of files.
+    files.reverse();
+    let mut merge = vec!["merge"];
+    merge.extend(files.iter().map(|s| s.as_str()));
+    let merged = ok(&run(&merge));
+    assert_eq!(sorted(&merged), sorted(&whole));
+    assert_eq!(merged, whole, "even the order matches");
+    // A missing shard is refused.
+    let out = run(&merge[..4]);
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("missing"));
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn four_shards_merge_to_the_unsharded_grid() {
+    shards_merge_to_the_unsharded_output(&[
+        "sweep",
+        "--param",
+        "kbd",
+        "--from",
+        "0",
+        "--to",
+        "150",
+        "--steps",
+        "10",
+        "--duration",
+        "2",
+    ]);
+}
+
+#[test]
+fn four_shards_merge_to_the_unsharded_monte_carlo() {
+    shards_merge_to_the_unsharded_output(&[
+        "sweep",
+        "--monte-carlo",
+        "9",
+        "--spread",
+        "base_stiffness=0.2,mhat=0.3",
+        "--seed",
+        "11",
+        "--duration",
+        "2",
+    ]);
+}
+
+#[test]
+fn not_settling_is_not_instability() {
+    // The case: PD only needs 22.5 s to settle, longer than this 12 s run. The old
+    // summary called it the stability limit; it is merely "not settled".
+    let text = ok(&run(&[
+        "sweep",
+        "--param",
+        "kbd",
+        "--from",
+        "0",
+        "--to",
+        "40",
+        "--steps",
+        "2",
+        "--duration",
+        "12",
+    ]));
+    let l = lines(&text);
+    assert_eq!(l[0]["status"], "not_settled");
+    assert_eq!(l[0]["stability"], "stable");
+    let s = &l[2];
+    assert_eq!(s["first_not_settled"], 0.0);
+    assert!(s.get("stability_limit").is_none(), "{s}");
+}
+
+#[test]
+fn bad_study_input_exits_2_naming_the_flag() {
+    let cases: &[(&[&str], &str)] = &[
+        (&["sweep", "--vary", "kbd=0:1"], "--vary"),
+        (&["sweep", "--vary", "nope=0:1:2"], "--vary"),
+        (&["sweep", "--vary", "kbd=-5:1:2"], "--vary"),
+        (
+            &["sweep", "--vary", "kbd=0:1:2", "--vary", "kbd=0:1:2"],
+            "--vary",
+        ),
+        (&["sweep"], "--vary"),
+        (&["sweep", "--monte-carlo", "4"], "--spread"),
+        (
+            &["sweep", "--monte-carlo", "4", "--spread", "kbd=1.5"],
+            "--spread",
+        ),
+        (
+            &["sweep", "--monte-carlo", "4", "--spread", "base_mass=0.99"],
+            "--spread",
+        ),
+        (
+            &["sweep", "--monte-carlo", "0", "--spread", "kbd=0.1"],
+            "--monte-carlo",
+        ),
+        (
+            &["sweep", "--vary", "kbd=0:1:2", "--shard", "4/4"],
+            "--shard",
+        ),
+        (
+            &["tune", "--vary", "kbd=0:100", "--margin", "1.5"],
+            "--margin",
+        ),
+        (&["tune", "--vary", "kbd=0:100:2"], "--vary"),
+        (&["merge"], "FILES"),
+    ];
+    for (args, flag) in cases {
+        let out = run(args);
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{args:?}: {err}");
+        assert!(err.contains(flag), "{args:?}: does not name {flag}: {err}");
+        assert!(out.stdout.is_empty(), "{args:?} printed to stdout");
+    }
+}

@@ -462,7 +462,8 @@ pub struct MergeArgs {
 /// `tune` flags.
 #[derive(Debug, Clone, Args)]
 pub struct TuneArgs {
-    /// A searched range NAME=FROM:TO[:N] (N points per round, default 9); repeatable, e.g.
+    /// A searched range NAME=FROM:TO[:N] (N points in the coarse grid, default 33 for one axis,
+    /// 9 each for more); repeatable, e.g.
     /// `--vary kbd=0:200 --vary kp1=20:40:5`.
     #[arg(long, value_name = "NAME=FROM:TO[:N]", required = true)]
     pub vary: Vec<String>,
@@ -508,12 +509,16 @@ impl TuneArgs {
         use crate::study::grid::{Axis, StudyError};
         use crate::study::monte_carlo::{MonteCarlo, parse_spread};
         let err = |e: StudyError| (e.flag, e.message);
+        let default_points = match self.vary.len() {
+            1 => crate::study::tune::DEFAULT_GRID_1D,
+            _ => crate::study::tune::DEFAULT_GRID,
+        };
         let axes = self
             .vary
             .iter()
             .map(|s| {
                 let full = if s.matches(':').count() == 1 {
-                    format!("{s}:{}", crate::study::tune::DEFAULT_GRID)
+                    format!("{s}:{default_points}")
                 } else {
                     s.clone()
                 };

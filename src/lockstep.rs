@@ -3,6 +3,8 @@
 //! bit-identical to [`Experiment::run`] of the same experiment; only the plant arithmetic is
 //! shared. Pure and deterministic, like the scalar run.
 
+#![allow(clippy::needless_range_loop)] // lanes are indexed across several arrays at once
+
 use crate::closed_loop::{DT, Sample};
 use crate::experiment::{Experiment, Report, Run};
 use crate::sim::{PlantBatch, PlantState, StateBatch};

@@ -123,8 +123,10 @@ fn sweep_prints_one_line_per_value_and_a_summary() {
     let summary = &lines[3];
     assert_eq!(summary["summary"], true);
     assert_eq!(summary["best_value"], 40.0);
-    // PD-only needs 22.5 s to settle, longer than this 20 s run: it is the first failure.
-    assert_eq!(summary["stability_limit"], 0.0);
+    // PD-only needs 22.5 s to settle, longer than this 20 s run: the first not to settle, but
+    // stable (the stability limit is trace-judged, apart from settling).
+    assert_eq!(summary["first_not_settled"], 0.0);
+    assert!(summary.get("stability_limit").is_none(), "{summary}");
 }
 
 #[test]

@@ -243,3 +243,68 @@ fn bad_study_input_exits_2_naming_the_flag() {
         assert!(out.stdout.is_empty(), "{args:?} printed to stdout");
     }
 }
+
+#[test]
+fn tune_respects_the_margin_below_the_trace_limit() {
+    let text = ok(&run(&[
+        "tune",
+        "--vary",
+        "kbd=0:200:5",
+        "--rounds",
+        "1",
+        "--duration",
+        "6",
+        "--margin",
+        "0.2",
+    ]));
+    let r: serde_json::Value = serde_json::from_str(text.lines().last().unwrap()).unwrap();
+    assert_eq!(r["tuned"], true);
+    let limit = r["limit"]["limit"]["kbd"]
+        .as_f64()
+        .expect("a limit below 400");
+    assert_eq!(r["limit"]["limit"]["source"], "trace_sweep");
+    let kbd_max = r["limit"]["kbd_max"].as_f64().unwrap();
+    assert!((kbd_max - 0.8 * limit).abs() < 1e-9);
+    let best = r["best"]["kbd"].as_f64().unwrap();
+    assert!(best <= kbd_max + 1e-9, "{best} > {kbd_max}");
+    assert_eq!(
+        r["settings"]["kbd"], best,
+        "the settings echo is the best point's"
+    );
+    // Two rounds of five points, and the 201-value limit sweep.
+    assert_eq!(r["evaluations"], 10);
+    assert_eq!(r["limit_evaluations"], 201);
+    assert!(
+        r["explanation"]
+            .as_str()
+            .unwrap()
+            .contains("below the limit")
+    );
+}
+
+#[test]
+fn tune_without_kbd_needs_no_limit() {
+    let text = ok(&run(&[
+        "tune",
+        "--vary",
+        "kp1=20:40:3",
+        "--rounds",
+        "1",
+        "--duration",
+        "3",
+        "--objective",
+        "peak",
+        "--max-tau",
+        "20",
+    ]));
+    let r: serde_json::Value = serde_json::from_str(text.lines().last().unwrap()).unwrap();
+    let kp1 = r["best"]["kp1"].as_f64().unwrap();
+    assert!((20.0..=40.0).contains(&kp1));
+    assert!(r["limit"]["limit"].is_null());
+    assert_eq!(r["evaluations"], 6);
+    assert!(r["max_abs_tau_Nm"].as_f64().unwrap() <= 20.0);
+    assert_eq!(
+        r["objective_value"], r["peak_base_excursion_m"],
+        "the objective is the nominal run's peak"
+    );
+}

@@ -11,6 +11,9 @@
 //! Cost per RK4 substep and lane: two `sin_cos` (at the step's start; the later stages shift
 //! them by the angle-sum identities), eight tanh (the Coulomb terms), four cofactor solves.
 
+// Lane loops index several arrays by the same lane on purpose: that is what LLVM vectorises.
+#![allow(clippy::needless_range_loop)]
+
 use super::dynamics::Derived;
 use super::params::PlantParams;
 

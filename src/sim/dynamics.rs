@@ -444,6 +444,7 @@ mod tests {
     }
 
     #[test]
+    #[allow(clippy::needless_range_loop)]
     fn a_batch_lane_is_bit_identical_to_the_scalar_plant() {
         // Four different plants, four different states, one batch.
         let params: [PlantParams; 4] = std::array::from_fn(|l| PlantParams {

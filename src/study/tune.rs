@@ -6,8 +6,9 @@
 //! oscillation crosses the 5 % band, so it is piecewise constant with cliffs: Nelder–Mead's
 //! and gradient methods' assumptions fail there, and they run one evaluation at a time. A grid
 //! evaluates a whole round at once on the lane-batched, parallel engine, sees the cliffs, and
-//! is deterministic. Round 0 is a coarse grid over the ranges; each next round is a grid of the
-//! same size around the best feasible point, spanning ± one step of the previous round.
+//! is deterministic. Round 0 is a coarse grid over the ranges (33 points for one axis, 9 per
+//! axis otherwise); each next round is a grid of up to 9 points per axis around the best
+//! feasible point, spanning ± one step of the previous round.
 
 use serde::Serialize;
 
@@ -90,8 +91,13 @@ pub struct TuneResult {
     pub explanation: String,
 }
 
-/// Points per axis of each round when the axis gives none.
+/// Points of the coarse grid when the axis gives none: one axis (dense enough to see the
+/// settling time's cliffs, ≈ 3 % of the range apart) …
+pub const DEFAULT_GRID_1D: u32 = 33;
+/// … and per axis of a grid of two or more axes.
 pub const DEFAULT_GRID: u32 = 9;
+/// Points per axis of each refinement round.
+pub const REFINE_POINTS: u32 = 9;
 
 impl TuneSpec {
     /// Checks the spec against `base`.
@@ -203,6 +209,7 @@ pub fn tune(
             let centre = b.values[k].1;
             a.from = (centre - step).max(lo_hi[k].0);
             a.to = (centre + step).min(lo_hi[k].1);
+            a.steps = a.steps.min(REFINE_POINTS);
         }
     }
     let explanation = explain(spec, best.as_ref(), limit, kbd_max);

@@ -177,7 +177,7 @@ fn four_shards_merge_to_the_unsharded_monte_carlo() {
 
 #[test]
 fn not_settling_is_not_instability() {
-    // The case: PD only needs 22.5 s to settle, longer than this 12 s run. The old
+    // The case: PD only needs 22.5 s to settle, longer than this 20 s run. The old
     // summary called it the stability limit; it is merely "not settled".
     let text = ok(&run(&[
         "sweep",
@@ -190,7 +190,7 @@ fn not_settling_is_not_instability() {
         "--steps",
         "2",
         "--duration",
-        "12",
+        "20",
     ]));
     let l = lines(&text);
     assert_eq!(l[0]["status"], "not_settled");
@@ -256,6 +256,8 @@ fn tune_respects_the_margin_below_the_trace_limit() {
         "6",
         "--margin",
         "0.2",
+        "--objective",
+        "rms_base",
     ]));
     let r: serde_json::Value = serde_json::from_str(text.lines().last().unwrap()).unwrap();
     assert_eq!(r["tuned"], true);
@@ -307,4 +309,24 @@ fn tune_without_kbd_needs_no_limit() {
         r["objective_value"], r["peak_base_excursion_m"],
         "the objective is the nominal run's peak"
     );
+    // Robust: the p95 over four Monte Carlo plants per point, each plant one evaluation.
+    let text = ok(&run(&[
+        "tune",
+        "--vary",
+        "kp1=20:40:3",
+        "--rounds",
+        "0",
+        "--duration",
+        "3",
+        "--objective",
+        "peak",
+        "--robust",
+        "4",
+        "--seed",
+        "5",
+    ]));
+    let r: serde_json::Value = serde_json::from_str(text.lines().last().unwrap()).unwrap();
+    assert_eq!(r["robust_runs"], 4);
+    assert_eq!(r["evaluations"], 3 + 3 * 4);
+    assert!(r["objective_value"].as_f64().unwrap() > 0.0);
 }

@@ -122,9 +122,11 @@ impl Row {
         })
     }
 
-    /// The row of an outcome (through its line, so a run and a merge read the same fields).
+    /// The row of an outcome, read back from its printed text, so a run and a merge of its
+    /// shards summarise exactly the same numbers.
     pub fn of(o: &Outcome) -> Self {
-        let v = serde_json::to_value(RunLine::new(o, false)).expect("a run line serialises");
+        let v: Value =
+            serde_json::from_str(&RunLine::new(o, false).to_json()).expect("a run line is JSON");
         Self::from_line(&v).expect("a run line has every field the summary reads")
     }
 

@@ -155,7 +155,7 @@ pub fn summarize(study: &StudyInfo, shard: Option<Shard>, rows: &[Row]) -> Summa
     let one_axis =
         (study.kind == Kind::Grid && study.vary.len() == 1).then(|| &study.vary[0].param);
     let value = |r: &Row| one_axis.and_then(|p| r.value(p));
-    let count = |f: &dyn Fn(&Row) -> bool| rows.iter().filter(|r: &&&Row| f(**r)).count();
+    let count = |f: &dyn Fn(&Row) -> bool| rows.iter().filter(|r| f(r)).count();
     let n = rows.len();
     let mut s = Summary {
         summary: true,

@@ -78,6 +78,10 @@ pub struct ServeArgs {
     /// the live stream is decimated; `--rerun save=…` and `simulate --rrd` stay at 500 Hz.
     #[arg(long, default_value_t = crate::telemetry::DEFAULT_LIVE_RATE_HZ)]
     pub rerun_rate: u32,
+    /// The run notebook (SQLite) every motion run is recorded in: a PATH, `default` (the
+    /// user's data directory, e.g. ~/.local/share/active-damping/notebook.sqlite) or `none`.
+    #[arg(long, default_value = "default", value_parser = crate::notebook::DbTarget::parse)]
+    pub db: crate::notebook::DbTarget,
     /// Initial settings.
     #[command(flatten)]
     pub settings: SettingsArgs,
@@ -331,6 +335,34 @@ pub struct SimulateArgs {
     /// Write a Rerun recording (.rrd) of the run to this file.
     #[arg(long)]
     pub rrd: Option<PathBuf>,
+    /// Record the run in a run notebook too (as `serve` does): PATH, or no value for the
+    /// default one in the user's data directory.
+    #[arg(long, num_args = 0..=1, default_missing_value = "default", value_parser = crate::notebook::DbTarget::parse)]
+    pub db: Option<crate::notebook::DbTarget>,
+}
+
+/// The `active-damping simulate …` command line of a run: the trajectory, the duration and
+/// every setting as its flag (all of them, so a later change of a default cannot change what
+/// it reproduces). The run notebook's experiment card prints it; a test parses it back.
+pub fn simulate_command(trajectory: TrajectoryKind, duration: f64, settings: &Settings) -> String {
+    let traj = match trajectory {
+        TrajectoryKind::Cubic => "cubic",
+        TrajectoryKind::Circle => "circle",
+    };
+    // Whole ticks, inside the flag's range.
+    let ticks = (duration / crate::closed_loop::DT).round().max(1.0);
+    let duration = ((ticks * crate::closed_loop::DT) * 1e3).round() / 1e3;
+    let duration = duration.clamp(limits::DURATION.min, limits::DURATION.max);
+    let mut cmd = format!("active-damping simulate --trajectory {traj} --duration {duration}");
+    let v = settings.to_json();
+    for f in &FIELDS {
+        cmd.push_str(&format!(
+            " --{} {}",
+            f.name.replace('_', "-"),
+            cli_value(&v[f.name])
+        ));
+    }
+    cmd
 }
 
 /// `sweep` flags.
@@ -352,6 +384,10 @@ pub struct SweepArgs {
     /// The other experiment settings.
     #[command(flatten)]
     pub experiment: ExperimentArgs,
+    /// Record every swept run in a run notebook too (tagged `sweep` and `sweep:PARAM`, the
+    /// summary as its note): PATH, or no value for the default one.
+    #[arg(long, num_args = 0..=1, default_missing_value = "default", value_parser = crate::notebook::DbTarget::parse)]
+    pub db: Option<crate::notebook::DbTarget>,
 }
 
 impl SweepArgs {
@@ -430,6 +466,31 @@ mod tests {
         assert_eq!(s.base_mass, 5.0);
         assert!(!s.gains.damping);
         assert_eq!(s.gains.kbd, Settings::default().gains.kbd);
+    }
+
+    #[test]
+    fn the_simulate_command_parses_back_to_the_same_experiment() {
+        let s = Settings::default()
+            .with_number("kbd", 62.5)
+            .unwrap()
+            .with_number("base_mass", 5.0)
+            .unwrap();
+        let s = Settings {
+            gains: crate::control::Gains {
+                damping: false,
+                ..s.gains
+            },
+            ..s
+        };
+        let cmd = simulate_command(TrajectoryKind::Circle, 25.5021, &s);
+        let argv: Vec<&str> = cmd.split(' ').skip(1).collect();
+        let Some(Command::Simulate(a)) = parse(&argv).unwrap().command else {
+            panic!("simulate: {cmd}")
+        };
+        let e = a.experiment.experiment().unwrap();
+        assert_eq!(e.settings, s);
+        assert_eq!(e.trajectory, TrajectoryKind::Circle);
+        assert!((e.duration - 25.502).abs() < 1e-9, "{cmd}");
     }
 
     #[test]

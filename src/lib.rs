@@ -11,6 +11,7 @@ pub mod experiment;
 pub mod limits;
 pub mod live;
 pub mod metrics;
+pub mod notebook;
 pub mod server;
 pub mod settings;
 pub mod sim;

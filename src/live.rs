@@ -3,7 +3,7 @@
 //! the server's loop thread produces them, the server's hub and the `telemetry` sink consume
 //! them, and `server::protocol` turns them into wire messages.
 
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 use utoipa::ToSchema;
 
 use crate::closed_loop::Sample;
@@ -95,7 +95,7 @@ pub struct MetricsReport {
 }
 
 /// Improvements of the live loop over the twin [%].
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Improvement {
     /// Settling time.
     pub settling_time: Option<f64>,
@@ -103,6 +103,21 @@ pub struct Improvement {
     pub rms_base: Option<f64>,
     /// Peak base excursion.
     pub peak: Option<f64>,
+}
+
+impl Improvement {
+    /// The improvement of `live` over `twin` (the same figures the live loop reports).
+    pub fn of(live: &Metrics, twin: &Metrics) -> Self {
+        use crate::metrics::improvement_pct;
+        Self {
+            settling_time: improvement_pct(live.settling_time_s, twin.settling_time_s),
+            rms_base: improvement_pct(live.rms_base_after_motion_m, twin.rms_base_after_motion_m),
+            peak: improvement_pct(
+                Some(live.peak_base_excursion_m),
+                Some(twin.peak_base_excursion_m),
+            ),
+        }
+    }
 }
 
 /// Loop health.

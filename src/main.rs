@@ -12,6 +12,8 @@ use tokio::net::TcpListener;
 
 use active_damping::cli::{Cli, Command, ServeArgs, SimulateArgs, SweepArgs};
 use active_damping::experiment::{CSV_HEADER, Experiment, csv_row};
+use active_damping::notebook::Store;
+use active_damping::notebook::headless::HeadlessRecorder;
 use active_damping::server::{self, ServerOptions};
 use active_damping::sweep;
 use active_damping::telemetry::RrdWriter;
@@ -123,6 +125,7 @@ fn serve(args: ServeArgs) -> anyhow::Result<()> {
             allow_hosts: args.allow_hosts,
             rerun,
             settings,
+            db: args.db.path().map(|p| p.to_path_buf()),
         };
         let (done_tx, done_rx) = tokio::sync::oneshot::channel::<()>();
         let shutdown = async move {
@@ -168,9 +171,17 @@ fn simulate(args: SimulateArgs) -> anyhow::Result<()> {
         Some(path) => Some(RrdWriter::create(path, &exp)?),
         None => None,
     };
+    // Open the notebook first: a file we cannot write fails before the run, not after it.
+    let mut notebook = match args.db.as_ref().and_then(|d| d.path()) {
+        Some(path) => Some((Store::open(path)?, HeadlessRecorder::new(&exp))),
+        None => None,
+    };
     let mut line = String::with_capacity(256);
     let mut io_error = None;
     let report = exp.run(|s| {
+        if let Some((_, rec)) = notebook.as_mut() {
+            rec.push(s);
+        }
         if let Some(w) = csv.as_mut() {
             line.clear();
             csv_row(s, &mut line);
@@ -190,6 +201,11 @@ fn simulate(args: SimulateArgs) -> anyhow::Result<()> {
     }
     if let Some(r) = rrd {
         r.finish()?;
+    }
+    if let Some((mut store, rec)) = notebook {
+        let (record, trace) = rec.finish(&report);
+        let id = store.insert(&record, &trace)?;
+        eprintln!("recorded as run {id} in {}", store.path().display());
     }
     if let Some(t) = report.metrics.diverged_at_s {
         eprintln!("run diverged at t = {t:.3} s; metrics below cover the run up to then");
@@ -232,10 +248,53 @@ fn run_sweep(args: SweepArgs) -> anyhow::Result<()> {
         )?;
     }
     let summary = sweep::summarize(&points);
-    writeln!(
-        out,
-        "{}",
-        serde_json::to_string(&sweep::Line::summary(&param, &summary))?
-    )?;
+    let summary_line = serde_json::to_string(&sweep::Line::summary(&param, &summary))?;
+    writeln!(out, "{summary_line}")?;
+    if let Some(path) = args.db.as_ref().and_then(|d| d.path()) {
+        record_sweep(path, &base, &param, &values, &summary)?;
+    }
+    Ok(())
+}
+
+/// `sweep --db`: every swept run in the notebook (re-run with its trace and twin, in parallel),
+/// tagged `sweep` and `sweep:PARAM`, with the sweep's summary as the note.
+fn record_sweep(
+    path: &std::path::Path,
+    base: &Experiment,
+    param: &str,
+    values: &[f64],
+    summary: &sweep::SweepSummary,
+) -> anyhow::Result<()> {
+    use rayon::prelude::*;
+    let mut store = Store::open(path)?;
+    let runs: Vec<_> = values
+        .par_iter()
+        .map(|&v| {
+            let exp = Experiment {
+                settings: base
+                    .settings
+                    .with_number(param, v)
+                    .expect("every swept value was checked by validate"),
+                ..*base
+            };
+            active_damping::notebook::headless::record(&exp)
+        })
+        .collect();
+    let note = format!(
+        "sweep of {param} over {} values: best {} (settling {} s), stability limit {}",
+        summary.values,
+        summary.best_value.map_or("none".into(), |v| v.to_string()),
+        summary
+            .best_settling_time_s
+            .map_or("-".into(), |v| format!("{v:.2}")),
+        summary
+            .stability_limit
+            .map_or("none".into(), |v| v.to_string()),
+    );
+    let tags = vec!["sweep".to_string(), format!("sweep:{param}")];
+    for (_, record, trace) in &runs {
+        store.insert_annotated(record, trace, &note, &tags)?;
+    }
+    eprintln!("recorded {} runs in {}", runs.len(), store.path().display());
     Ok(())
 }

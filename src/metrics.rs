@@ -2,7 +2,7 @@
 //! can show them while it goes on. Pure; the only allocation is the bounded post-motion trace
 //! reserved up front.
 
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 use crate::control::{CIRCLE_CENTRE, CIRCLE_RADIUS};
 
@@ -12,7 +12,7 @@ pub const SETTLING_FRACTION: f64 = 0.05;
 pub const TRACE_SECONDS: f64 = 120.0;
 
 /// Overall state of a run.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Status {
     /// Still going; the settling time is "so far".
@@ -50,7 +50,7 @@ pub struct MetricsInput {
 }
 
 /// The metrics of spec §8/§9; `None` where a metric does not apply or is not available yet.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Metrics {
     /// Run status.
     pub status: Status,

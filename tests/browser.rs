@@ -234,3 +234,43 @@ fn post_motion(port: u16) {
     );
     assert_eq!(status, 200, "POST /api/motion");
 }
+
+/// The run-notebook panel (`tests/browser/runs.mjs`): a server whose notebook (a temp file)
+/// already holds three headless runs recorded with `simulate --db`.
+#[test]
+fn runs_panel_in_headless_chromium() {
+    let _turn = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    if !prerequisites_or_skip("runs_panel_in_headless_chromium") {
+        return;
+    }
+    let dir = tempfile::tempdir().expect("temp dir");
+    let db = dir.path().join("notebook.sqlite");
+    for kbd in ["20", "40", "80"] {
+        let out = Command::new(env!("CARGO_BIN_EXE_active-damping"))
+            .args(["simulate", "--kbd", kbd, "--db"])
+            .arg(&db)
+            .output()
+            .expect("simulate runs");
+        assert!(
+            out.status.success(),
+            "simulate --db: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+    }
+    let server = common::spawn_server(&["--rerun", "off", "--db", db.to_str().unwrap()]);
+    let out_dir = shots_dir();
+    std::fs::create_dir_all(&out_dir).expect("create target/browser-shots");
+    let out_dir = out_dir.to_string_lossy().into_owned();
+    let run = run_node("tests/browser/runs.mjs", &[&server.url, &out_dir]);
+    println!("{}", run.stdout);
+    assert!(
+        run.success,
+        "tests/browser/runs.mjs failed ({}, after {:.1} s) against {}\n--- node stdout ---\n{}\n--- node stderr ---\n{}\n(screenshots in {})",
+        run.status,
+        run.elapsed.as_secs_f64(),
+        server.url,
+        run.stdout,
+        run.stderr,
+        out_dir
+    );
+}

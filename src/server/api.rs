@@ -65,12 +65,14 @@ pub struct AppState {
     pub shutdown: watch::Receiver<bool>,
     /// Rerun mode and viewer URL, for `GET /api/rerun`.
     pub rerun: Arc<RerunInfo>,
+    /// The run notebook (`None`: `--db none`).
+    pub notebook: Option<Arc<crate::server::notebook::Notebook>>,
 }
 
 type ApiResult<T> = Result<Json<T>, ApiError>;
 
 /// Parses an optional JSON body (empty = `{}`).
-fn json_body(body: Result<Bytes, BytesRejection>) -> Result<Value, ApiError> {
+pub(crate) fn json_body(body: Result<Bytes, BytesRejection>) -> Result<Value, ApiError> {
     let bytes = body.map_err(|e| {
         if e.status() == StatusCode::PAYLOAD_TOO_LARGE {
             ApiError::TooLarge
@@ -134,6 +136,7 @@ pub fn app(state: AppState) -> Router {
         .route("/rerun", get(get_rerun))
         .route("/openapi.json", get(openapi))
         .route("/stream", get(ws::stream))
+        .merge(crate::server::runs::routes())
         .fallback(api_not_found);
     Router::new()
         .nest("/api", api)
@@ -244,6 +247,7 @@ struct ApiDoc;
 
 async fn openapi(State(app): State<AppState>) -> Json<utoipa::openapi::OpenApi> {
     let mut doc = ApiDoc::openapi();
+    doc.merge(crate::server::runs::RunsDoc::openapi());
     if app.access.token().is_some() {
         schema::require_token(&mut doc);
     }
@@ -394,7 +398,7 @@ async fn motion(
 }
 
 /// The body of a command without arguments: empty, `{}` or `null`.
-fn no_body(body: Result<Bytes, BytesRejection>) -> Result<(), ApiError> {
+pub(crate) fn no_body(body: Result<Bytes, BytesRejection>) -> Result<(), ApiError> {
     let v = json_body(body)?;
     if v.is_null() {
         return Ok(());

@@ -18,6 +18,8 @@ pub enum ApiError {
     BadRequest(FieldError),
     /// Well-formed but invalid (type, range, unknown field).
     Unprocessable(FieldError),
+    /// No such resource (e.g. a run id the notebook does not have).
+    NotFound(FieldError),
     /// Not allowed in the current state.
     Conflict(FieldError),
     /// Body too large.
@@ -52,6 +54,7 @@ impl IntoResponse for ApiError {
         let (status, body) = match self {
             Self::BadRequest(e) => (StatusCode::BAD_REQUEST, e),
             Self::Unprocessable(e) => (StatusCode::UNPROCESSABLE_ENTITY, e),
+            Self::NotFound(e) => (StatusCode::NOT_FOUND, e),
             Self::Conflict(e) => (StatusCode::CONFLICT, e),
             Self::TooLarge => (
                 StatusCode::PAYLOAD_TOO_LARGE,

@@ -117,6 +117,8 @@ pub struct Inputs {
     pub settings: Arc<SettingsIn>,
     /// Batches to the telemetry sink.
     pub sink: Option<SyncSender<Batch>>,
+    /// The run recorder of the notebook, if one is open.
+    pub notebook: Option<crate::server::notebook::RecordTap>,
 }
 
 /// Drains the rings every frame until `stop` says so, then once more (the loop has been
@@ -162,6 +164,9 @@ pub async fn run(hub: Arc<Hub>, mut inp: Inputs, mut stop: tokio::sync::watch::R
             }
         }
         publish(&hub, &inp.shared, &batch);
+        if let Some(tap) = inp.notebook.as_mut() {
+            tap.batch(&batch);
+        }
         if let Some(tx) = &inp.sink
             && (!batch.samples.is_empty() || !batch.events.is_empty())
             && let Err(TrySendError::Full(_)) = tx.try_send(batch)
@@ -171,6 +176,9 @@ pub async fn run(hub: Arc<Hub>, mut inp: Inputs, mut stop: tokio::sync::watch::R
         if stopping || *stop.borrow() {
             break;
         }
+    }
+    if let Some(tap) = inp.notebook.as_mut() {
+        tap.finish();
     }
 }
 

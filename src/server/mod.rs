@@ -17,6 +17,7 @@
 //! | latched state (triple buffer) | loop thread → hub task | fault, paused, resets; newest wins | n/a |
 //! | frames (`broadcast`, 256 ≈ 4.6 s) | hub task → WebSocket clients | serialised once, fan-out | a lagging client skips ahead, is told how many samples it missed, and gets a fresh `hello` |
 //! | batches (`sync_channel`, 64) | hub task → Rerun thread | bounded, `try_send` | batch dropped and counted |
+//! | finished runs (`sync_channel`, 16) | hub task (recorder) → notebook thread | bounded, `try_send` | run dropped, counted and announced |
 //! | close (`watch<bool>`) | `run` → WebSocket clients | flag | n/a |
 //! | hub stop (`watch<bool>`) | `Running::stop` → hub, after the loop is joined | flag | n/a |
 //!
@@ -34,8 +35,11 @@ pub mod assets;
 pub mod error;
 pub mod handoff;
 pub mod hub;
+pub mod notebook;
 pub mod protocol;
+pub mod recorder;
 pub mod rt;
+pub mod runs;
 pub mod schema;
 pub mod ws;
 
@@ -81,6 +85,9 @@ pub struct ServerOptions {
     pub rerun: telemetry::RerunOptions,
     /// Initial settings (default: the spec's).
     pub settings: Settings,
+    /// The run notebook's file (default: none, no notebook; the binary's `--db` defaults to
+    /// the user's data directory).
+    pub db: Option<std::path::PathBuf>,
 }
 
 /// A started server core: the loop thread, the hub task and the Rerun sink behind a router.
@@ -94,6 +101,7 @@ pub struct Running {
     loop_thread: std::thread::JoinHandle<()>,
     hub_task: tokio::task::JoinHandle<()>,
     sink: Option<telemetry::Sink>,
+    notebook_thread: Option<std::thread::JoinHandle<()>>,
 }
 
 /// Starts the loop thread, the hub and the Rerun sink (inside a tokio runtime).
@@ -108,6 +116,14 @@ pub fn start(opts: ServerOptions) -> anyhow::Result<Running> {
     let (hub_stop_tx, hub_stop_rx) = watch::channel(false);
     let shared = Arc::new(rt::Shared::default());
     let hub = hub::Hub::new();
+    let notebook = match &opts.db {
+        Some(path) => Some(notebook::start(path, opts.settings, hub.frames.clone())?),
+        None => None,
+    };
+    let (notebook, notebook_tap, notebook_thread) = match notebook {
+        Some(n) => (Some(n.notebook), Some(n.tap), Some(n.thread)),
+        None => (None, None, None),
+    };
 
     let sink = telemetry::start(&opts.rerun).context("starting the Rerun sink")?;
     let rerun_info = sink.as_ref().map_or_else(
@@ -135,6 +151,7 @@ pub fn start(opts: ServerOptions) -> anyhow::Result<Running> {
             latched: latched_out,
             settings: settings_in.clone(),
             sink: sink.as_ref().map(|s| s.batches.clone()),
+            notebook: notebook_tap,
         },
         hub_stop_rx,
     ));
@@ -147,6 +164,7 @@ pub fn start(opts: ServerOptions) -> anyhow::Result<Running> {
         history_permits: Arc::new(Semaphore::new(HISTORY_CONCURRENCY)),
         shutdown: close_rx,
         rerun: Arc::new(rerun_info),
+        notebook,
     };
     Ok(Running {
         app: api::app(state),
@@ -156,6 +174,7 @@ pub fn start(opts: ServerOptions) -> anyhow::Result<Running> {
         loop_thread,
         hub_task,
         sink,
+        notebook_thread,
     })
 }
 
@@ -169,6 +188,10 @@ impl Running {
         let _ = tokio::task::spawn_blocking(move || self.loop_thread.join()).await;
         let _ = self.hub_stop.send(true);
         let _ = self.hub_task.await;
+        // The hub has queued the run still going; the notebook thread writes it and ends.
+        if let Some(t) = self.notebook_thread {
+            let _ = tokio::task::spawn_blocking(move || t.join()).await;
+        }
         if let Some(s) = self.sink {
             tokio::task::spawn_blocking(move || s.finish())
                 .await
@@ -196,7 +219,11 @@ pub async fn run(
         .token
         .as_ref()
         .map_or(String::new(), |t| format!("?token={t}"));
+    let db = opts.db.clone();
     let running = start(opts)?;
+    if let Some(db) = db {
+        println!("Run notebook: {}", db.display());
+    }
     // Last start-up line, after any Rerun lines: the one URL a user needs.
     println!(
         "Dashboard: http://{}/{query}",

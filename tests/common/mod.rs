@@ -88,8 +88,8 @@ impl Drop for Server {
     }
 }
 
-/// Starts `active-damping serve --port 0 --rerun off ARGS` (a `--rerun` in ARGS replaces the
-/// default) and waits for its `Dashboard:` line; the one way every test starts the binary.
+/// Starts `active-damping serve --port 0 --rerun off --db none ARGS` (a `--rerun` or `--db` in
+/// ARGS replaces that default) and waits for its `Dashboard:` line; the one way every test starts the binary.
 pub fn spawn_server(args: &[&str]) -> Server {
     let mut child = Command::new(env!("CARGO_BIN_EXE_active-damping"))
         .args(["serve", "--port", "0"])
@@ -97,6 +97,12 @@ pub fn spawn_server(args: &[&str]) -> Server {
             &[][..]
         } else {
             &["--rerun", "off"][..]
+        })
+        // Tests never write into the user's real notebook: off unless a test names a file.
+        .args(if args.contains(&"--db") {
+            &[][..]
+        } else {
+            &["--db", "none"][..]
         })
         .args(args)
         .stdin(Stdio::null())

@@ -6,6 +6,7 @@ import { createControls } from "./controls.js";
 import { createMetricsView } from "./metrics_view.js";
 import { createRunPanel } from "./run_panel.js";
 import { createShare } from "./share.js";
+import { createRunsPanel } from "./runs.js";
 import { $, ok, showError } from "./util.js";
 
 const state = {
@@ -53,6 +54,8 @@ const share = createShare(state, {
   gainsAccepted: (g) => setGains(g),
   configAccepted: (cfg, reset) => { setConfig(cfg); if (reset) controls.showResetNotice(); },
 });
+
+const runs = createRunsPanel(state, { chart: stream.charts.base });
 
 // ---------------------------------------------------------------- state updates
 const LIMITS_MISSING = "The server's limits lack gains/config/defaults: the controls stay disabled.";
@@ -154,6 +157,7 @@ function onMessage(msg) {
     case MSG.EVENT: handleEvent(msg); break;
     case MSG.METRICS: metrics.render(msg); break;
     case MSG.LOOP: renderLoop(msg); break;
+    case MSG.NOTEBOOK: runs.onNotebook(msg); break;
     default: break;
   }
 }
@@ -195,7 +199,7 @@ function onConnState(s, delay) {
   pill.className = `pill pill-${s}`;
   $("loop-health").classList.toggle("stale", !state.connected);
   $("lh-conn").textContent = s === "connected" ? "connected" : s === "connecting" ? "connecting…" : "reconnecting…";
-  if (state.connected) refetchAll();
+  if (state.connected) { refetchAll(); runs.refresh(); }
   run.updateButtons();
 }
 

@@ -78,6 +78,7 @@ export class StripChart extends CanvasChart {
     if (this.band !== null && Number.isFinite(this.band)) {
       ymin = Math.min(ymin, -this.band); ymax = Math.max(ymax, this.band);
     }
+    if (this.overlays && this.overlays.length) [ymin, ymax] = this.overlayRange(x0, x1, ymin, ymax);
     if (!Number.isFinite(ymin) || !Number.isFinite(ymax)) { ymin = -1; ymax = 1; }
     const minSpan = this.opts.minSpan || 1e-6;
     if (ymax - ymin < minSpan) { const c = (ymax + ymin) / 2; ymin = c - minSpan / 2; ymax = c + minSpan / 2; }
@@ -167,6 +168,7 @@ export class StripChart extends CanvasChart {
       ctx.stroke();
       ctx.setLineDash([]);
     }
+    if (this.overlays && this.overlays.length) this.drawOverlays(ctx, X, Y, x0, x1, L, T, pw, ph);
     // band label over the traces, on a light backing so it stays readable
     if (this.band !== null && Number.isFinite(this.band) && this.band > 0 && this.opts.bandLabel) {
       ctx.font = FONT_SMALL; ctx.textAlign = "right"; ctx.textBaseline = "bottom";
@@ -229,6 +231,65 @@ export class StripChart extends CanvasChart {
     }
   }
 }
+
+// ---------------------------------------------------------------- overlays (recorded runs)
+Object.assign(StripChart.prototype, {
+  /**
+   * Lines of recorded runs over the live series: list = [{label, color, t: Float64Array [s since
+   * their motion start], v: Float64Array (display units)}]; `origin()` gives the sim time their
+   * t = 0 is drawn at (null: the window's start). An empty list removes them.
+   */
+  setOverlays(list, origin) {
+    this.overlays = list || [];
+    this.overlayOrigin = origin || (() => null);
+    this.invalidate();
+  },
+
+  overlayX0(x0) {
+    const o = this.overlayOrigin ? this.overlayOrigin() : null;
+    return Number.isFinite(o) ? o : x0;
+  },
+
+  /** The y range widened to the overlays' values inside [x0, x1]. */
+  overlayRange(x0, x1, ymin, ymax) {
+    const t0 = this.overlayX0(x0);
+    for (const o of this.overlays) {
+      for (let i = 0; i < o.t.length; i++) {
+        const t = t0 + o.t[i], v = o.v[i];
+        if (t < x0 || t > x1 || !Number.isFinite(v)) continue;
+        if (v < ymin) ymin = v;
+        if (v > ymax) ymax = v;
+      }
+    }
+    return [ymin, ymax];
+  },
+
+  /** Draw hook (inside the plot clip): each overlay as a thin line, and its legend bottom-left. */
+  drawOverlays(ctx, X, Y, x0, x1, L, T, pw, ph) {
+    const t0 = this.overlayX0(x0);
+    ctx.lineWidth = 1.3; ctx.lineJoin = "round";
+    for (const o of this.overlays) {
+      ctx.strokeStyle = o.color; ctx.setLineDash([]);
+      ctx.beginPath();
+      let pen = false;
+      for (let i = 0; i < o.t.length; i++) {
+        const t = t0 + o.t[i], v = o.v[i];
+        if (t < x0 - 1 || t > x1 + 1 || !Number.isFinite(v)) { pen = false; continue; }
+        if (pen) ctx.lineTo(X(t), Y(v)); else { ctx.moveTo(X(t), Y(v)); pen = true; }
+      }
+      ctx.stroke();
+    }
+    ctx.font = FONT_SMALL; ctx.textAlign = "left"; ctx.textBaseline = "middle";
+    this.overlays.forEach((o, k) => {
+      const y = T + ph - 12 - 15 * (this.overlays.length - 1 - k);
+      const w = ctx.measureText(o.label).width;
+      ctx.fillStyle = "rgba(255,255,255,0.85)"; ctx.fillRect(L + 4, y - 7, w + 30, 14);
+      ctx.strokeStyle = o.color; ctx.lineWidth = 2;
+      ctx.beginPath(); ctx.moveTo(L + 8, y); ctx.lineTo(L + 26, y); ctx.stroke();
+      ctx.fillStyle = o.color; ctx.fillText(o.label, L + 30, y);
+    });
+  },
+});
 
 /**
  * XY chart with equal aspect ratio: one data trace (x key, y key) plus an optional reference path.

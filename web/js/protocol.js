@@ -9,6 +9,7 @@ export const SAMPLE_KEYS = Object.freeze([
 /** Stream frame types. */
 export const MSG = Object.freeze({
   HELLO: "hello", SAMPLES: "samples", EVENT: "event", METRICS: "metrics", LOOP: "loop",
+  NOTEBOOK: "notebook",
 });
 
 /** `kind` of an `event` frame. */
@@ -35,6 +36,12 @@ export const HELLO_KEYS = Object.freeze([
 /** Fields of a `metrics` frame (and `GET /api/metrics`) the page reads. */
 export const METRICS_KEYS = Object.freeze([
   "type", "motion", "motion_start_t", "t_motion_s", "live", "twin", "improvement_pct",
+]);
+
+/** Fields of a recorded run (`GET /api/runs`; `GET /api/runs/{id}` adds `trace`). */
+export const RUN_KEYS = Object.freeze([
+  "id", "started_at", "source", "motion", "duration_s", "end", "settings", "settings_changed_at_s",
+  "start", "live", "twin", "improvement_pct", "fault", "note", "tags",
 ]);
 
 /** Fields of a `loop` frame the page reads. */
@@ -125,6 +132,11 @@ export const api = {
   /** The last `seconds` of samples as `{seq0, n, cols}` (the samples-frame shape; seq0 null when empty). */
   historyJson: (seconds) => request("GET", `/api/history?seconds=${seconds}&format=json`),
 };
+
+/** `path` with the page's token in the query, for links (a link cannot carry a header). */
+export function tokenUrl(path) {
+  return token ? `${path}${path.includes("?") ? "&" : "?"}token=${encodeURIComponent(token)}` : path;
+}
 
 /** CSV of the last `seconds` of history (a plain GET, so a link works). */
 export function historyUrl(seconds) {

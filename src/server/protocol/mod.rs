@@ -3,11 +3,12 @@
 //! `web/js/protocol.js`, pinned by the golden tests in `golden`). Handlers and the hub build
 //! these; none writes JSON by hand. `request`: errors and request bodies; `http`: answers;
 //! `limits`: the limits body; `samples`: sample columns, frames and CSV; `stream`: the other
-//! stream messages.
+//! stream messages; `runs`: the run notebook's messages.
 
 mod http;
 mod limits;
 mod request;
+mod runs;
 mod samples;
 mod stream;
 
@@ -17,5 +18,6 @@ mod golden;
 pub use http::*;
 pub use limits::*;
 pub use request::*;
+pub use runs::*;
 pub use samples::*;
 pub use stream::*;

@@ -96,6 +96,8 @@ pub enum StreamMsg {
     Metrics(MetricsReport),
     /// Loop health (1 Hz).
     Loop(LoopHealth),
+    /// The run notebook recorded a run, or could not.
+    Notebook(super::NotebookMsg),
 }
 
 impl StreamMsg {

@@ -1,0 +1,55 @@
+//! The notebook's schema, as versioned migrations (`rusqlite_migration`, tracked in SQLite's
+//! `user_version`). Append only: a released migration is never edited, so every older file
+//! upgrades step by step, and a file from a newer program is refused instead of damaged.
+
+use rusqlite_migration::{M, Migrations};
+
+/// Version 1: runs (the summary as JSON, with the columns the list filters on), their tags and
+/// their traces. Version 2: an index for the trajectory filter and the newest-first order.
+const STEPS: &[&str] = &[
+    "CREATE TABLE runs (
+        id INTEGER PRIMARY KEY AUTOINCREMENT,
+        started_at TEXT NOT NULL,
+        source TEXT NOT NULL,
+        motion TEXT NOT NULL,
+        record TEXT NOT NULL CHECK (json_valid(record)),
+        note TEXT NOT NULL DEFAULT ''
+    );
+    CREATE INDEX runs_started_at ON runs (started_at);
+    CREATE TABLE run_tags (
+        run_id INTEGER NOT NULL REFERENCES runs (id) ON DELETE CASCADE,
+        tag TEXT NOT NULL,
+        PRIMARY KEY (run_id, tag)
+    ) WITHOUT ROWID;
+    CREATE INDEX run_tags_tag ON run_tags (tag);
+    CREATE TABLE run_traces (
+        run_id INTEGER PRIMARY KEY REFERENCES runs (id) ON DELETE CASCADE,
+        columns TEXT NOT NULL,
+        rate_hz REAL NOT NULL,
+        data BLOB NOT NULL
+    );",
+    "CREATE INDEX runs_motion_started_at ON runs (motion, started_at);",
+];
+
+/// Every migration, oldest first.
+pub fn migrations() -> Migrations<'static> {
+    Migrations::new(STEPS.iter().map(|s| M::up(s)).collect())
+}
+
+/// The first `n` migrations (tests build older files with it).
+pub fn first(n: usize) -> Migrations<'static> {
+    Migrations::new(STEPS.iter().take(n).map(|s| M::up(s)).collect())
+}
+
+/// The schema version this program writes.
+pub fn latest_version() -> usize {
+    STEPS.len()
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn migrations_are_valid() {
+        super::migrations().validate().unwrap();
+    }
+}

@@ -1,0 +1,364 @@
+//! The run recorder: follows the batches the hub drains from the loop and cuts them into
+//! runs for the notebook. A run starts at a motion start and ends when the live loop and its
+//! twin have both settled and held, at the next motion or reset, at a fault, after
+//! `MAX_RUN_S`, or when the server stops; it then carries the settings at its start, the last
+//! metrics report, the fault and every tenth sample (50 Hz). Runs on the hub task (never the
+//! loop thread) and does no I/O: finished runs go to a callback.
+
+use crate::control::TrajectoryKind;
+use crate::live::{Batch, Event, LiveSample, MetricsReport};
+use crate::metrics::Status;
+use crate::notebook::record::{
+    EndReason, MAX_RUN_S, RunFault, RunRecord, Source, StartState, TRACE_EVERY, Trace, now_rfc3339,
+};
+use crate::settings::Settings;
+
+/// Slack on time comparisons between samples and events [s] (a fraction of a tick).
+const EPS: f64 = 1e-9;
+
+struct Recording {
+    started_at: String,
+    motion: TrajectoryKind,
+    start_seq: u64,
+    start_t: f64,
+    settings: Settings,
+    changed_at: Option<f64>,
+    start: Option<StartState>,
+    trace: Trace,
+    last_t: f64,
+    report: Option<MetricsReport>,
+    fault: Option<RunFault>,
+}
+
+impl Recording {
+    fn push(&mut self, s: &LiveSample) {
+        // Samples after a reset or a fault restart their run time: they are not this run's.
+        if s.seq < self.start_seq || s.t <= self.last_t {
+            return;
+        }
+        self.last_t = s.t;
+        if self.start.is_none() {
+            self.start = Some(StartState::of(s));
+        }
+        if (s.seq - self.start_seq).is_multiple_of(TRACE_EVERY) {
+            self.trace.rows.push(Trace::row(s.t - self.start_t, s));
+        }
+    }
+
+    fn matches(&self, m: &MetricsReport) -> bool {
+        m.motion == Some(self.motion)
+            && m.motion_start_t
+                .is_some_and(|t| (t - self.start_t).abs() < EPS)
+    }
+}
+
+/// Cuts the loop's batches into recorded runs.
+pub struct Recorder {
+    settings: Settings,
+    current: Option<Recording>,
+}
+
+impl Recorder {
+    /// A recorder whose loop starts with `settings`.
+    pub fn new(settings: Settings) -> Self {
+        Self {
+            settings,
+            current: None,
+        }
+    }
+
+    /// Takes one drained batch; `done` gets every run that ended in it.
+    pub fn batch(&mut self, batch: &Batch, done: &mut impl FnMut(RunRecord, Trace)) {
+        let samples = &batch.samples;
+        let mut i = 0;
+        // Feeds the current run the batch's samples while `before` holds for them.
+        let feed =
+            |cur: &mut Option<Recording>, i: &mut usize, before: &dyn Fn(&LiveSample) -> bool| {
+                while *i < samples.len() && before(&samples[*i]) {
+                    if let Some(r) = cur.as_mut() {
+                        r.push(&samples[*i]);
+                    }
+                    *i += 1;
+                }
+            };
+        for e in &batch.events {
+            match *e {
+                Event::MotionStart { motion, seq, t, .. } => {
+                    feed(&mut self.current, &mut i, &|s| s.seq < seq);
+                    self.end(EndReason::NextMotion, done);
+                    self.current = Some(Recording {
+                        started_at: now_rfc3339(),
+                        motion,
+                        start_seq: seq,
+                        start_t: t,
+                        settings: self.settings,
+                        changed_at: None,
+                        start: None,
+                        trace: Trace::default(),
+                        // The motion's first sample is at its start time.
+                        last_t: t - 1e-6,
+                        report: None,
+                        fault: None,
+                    });
+                }
+                Event::Reset { seq } => {
+                    feed(&mut self.current, &mut i, &|s| s.seq < seq);
+                    self.end(EndReason::Reset, done);
+                }
+                Event::Gains { settings, seq, t }
+                | Event::Config {
+                    settings, seq, t, ..
+                } => {
+                    feed(&mut self.current, &mut i, &|s| s.seq < seq);
+                    if let Some(r) = self.current.as_mut()
+                        && settings != r.settings
+                    {
+                        r.changed_at.get_or_insert(t - r.start_t);
+                    }
+                    self.settings = settings;
+                }
+                Event::Fault(f) => {
+                    // Up to the fault, while the run time increases (the samples after it
+                    // restart at rest).
+                    let prev = std::cell::Cell::new(f64::NEG_INFINITY);
+                    feed(&mut self.current, &mut i, &|s| {
+                        let ok = s.t <= f.t + EPS && s.t > prev.get();
+                        prev.set(s.t);
+                        ok
+                    });
+                    if let Some(r) = self.current.as_mut() {
+                        r.fault = Some(RunFault {
+                            t_s: f.t - r.start_t,
+                            reason: f.reason.to_string(),
+                        });
+                    }
+                    self.end(EndReason::Fault, done);
+                }
+                Event::Metrics(m) => {
+                    let Some(r) = self.current.as_ref() else {
+                        continue;
+                    };
+                    if !r.matches(&m) {
+                        continue;
+                    }
+                    let now = r.start_t + m.t_motion_s;
+                    feed(&mut self.current, &mut i, &|s| s.t <= now + EPS);
+                    if let Some(r) = self.current.as_mut() {
+                        r.report = Some(m);
+                    }
+                    let finished = |s: Status| s != Status::Running;
+                    if m.live.status == Status::Settled && finished(m.twin.status) {
+                        self.end(EndReason::Settled, done);
+                    } else if m.t_motion_s >= MAX_RUN_S {
+                        self.end(EndReason::TimeLimit, done);
+                    }
+                }
+                _ => {}
+            }
+        }
+        feed(&mut self.current, &mut i, &|_| true);
+    }
+
+    /// The server is stopping: a run still going is recorded as such.
+    pub fn finish(&mut self, done: &mut impl FnMut(RunRecord, Trace)) {
+        self.end(EndReason::Shutdown, done);
+    }
+
+    fn end(&mut self, why: EndReason, done: &mut impl FnMut(RunRecord, Trace)) {
+        let Some(r) = self.current.take() else {
+            return;
+        };
+        // A run shorter than one metrics report (250 ms) has nothing to compare yet.
+        let Some(m) = r.report else {
+            return;
+        };
+        let record = RunRecord {
+            started_at: r.started_at,
+            source: Source::Live,
+            motion: r.motion,
+            duration_s: m.t_motion_s,
+            end: why,
+            settings: r.settings,
+            settings_changed_at_s: r.changed_at,
+            start: r.start.unwrap_or(StartState::HOME),
+            live: m.live,
+            twin: m.twin,
+            improvement_pct: m.improvement_pct,
+            fault: r.fault,
+        };
+        done(record, r.trace);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::live::{Fault, Improvement};
+    use crate::metrics::MetricsTracker;
+
+    fn sample(seq: u64, t: f64) -> LiveSample {
+        LiveSample {
+            seq,
+            t,
+            y_b: 0.001 * t,
+            y_b_twin: 0.002 * t,
+            ..Default::default()
+        }
+    }
+
+    fn report(start_t: f64, t_motion: f64, live: Status, twin: Status) -> MetricsReport {
+        let m = MetricsTracker::new(2.0, None, 0.002).report(false);
+        MetricsReport {
+            motion: Some(TrajectoryKind::Cubic),
+            motion_start_t: Some(start_t),
+            t_motion_s: t_motion,
+            live: crate::metrics::Metrics { status: live, ..m },
+            twin: crate::metrics::Metrics { status: twin, ..m },
+            improvement_pct: Improvement::of(&m, &m),
+        }
+    }
+
+    fn samples(seqs: std::ops::Range<u64>, start_t: f64, seq0: u64) -> Vec<LiveSample> {
+        seqs.map(|k| sample(k, start_t + (k - seq0 + 1) as f64 * 0.002))
+            .collect()
+    }
+
+    #[test]
+    fn a_run_ends_when_both_settle_and_keeps_50_hz_rows() {
+        let mut rec = Recorder::new(Settings::default());
+        let mut out = Vec::new();
+        let mut done = |r, t| out.push((r, t));
+        // Samples before the motion are not recorded.
+        rec.batch(
+            &Batch {
+                samples: samples(0..100, 0.0, 0),
+                events: vec![Event::MotionStart {
+                    motion: TrajectoryKind::Cubic,
+                    seq: 100,
+                    t: 0.2,
+                    duration: 2.0,
+                }],
+            },
+            &mut done,
+        );
+        rec.batch(
+            &Batch {
+                samples: samples(100..600, 0.2, 100),
+                events: vec![Event::Metrics(report(
+                    0.2,
+                    0.5,
+                    Status::Settled,
+                    Status::Running,
+                ))],
+            },
+            &mut done,
+        );
+        rec.batch(
+            &Batch {
+                samples: samples(600..700, 0.2, 100),
+                events: vec![Event::Metrics(report(
+                    0.2,
+                    1.2,
+                    Status::Settled,
+                    Status::Settled,
+                ))],
+            },
+            &mut done,
+        );
+        // Later samples belong to no run.
+        rec.batch(
+            &Batch {
+                samples: samples(700..800, 0.2, 100),
+                events: vec![],
+            },
+            &mut done,
+        );
+        drop(done);
+        assert_eq!(out.len(), 1);
+        let (r, trace) = &out[0];
+        assert_eq!(r.end, EndReason::Settled);
+        assert_eq!(r.duration_s, 1.2);
+        // 600 samples up to t_motion 1.2 s → every tenth: 60 rows, the first at one tick in.
+        assert_eq!(trace.rows.len(), 60);
+        assert!((trace.rows[0][0] - 0.002).abs() < 1e-12);
+        assert!((trace.rows[1][0] - trace.rows[0][0] - 0.02).abs() < 1e-12);
+        assert_eq!(r.settings_changed_at_s, None);
+    }
+
+    #[test]
+    fn next_motion_reset_and_fault_end_a_run_and_settings_changes_are_noted() {
+        let mut rec = Recorder::new(Settings::default());
+        let mut out = Vec::new();
+        let mut done = |r: RunRecord, _t: Trace| out.push(r);
+        let start = |seq, t| Event::MotionStart {
+            motion: TrajectoryKind::Cubic,
+            seq,
+            t,
+            duration: 2.0,
+        };
+        let kbd60 = Settings::default().with_number("kbd", 60.0).unwrap();
+        rec.batch(
+            &Batch {
+                samples: samples(0..200, 0.0, 0),
+                events: vec![
+                    start(0, 0.0),
+                    Event::Metrics(report(0.0, 0.25, Status::Running, Status::Running)),
+                    Event::Gains {
+                        settings: kbd60,
+                        seq: 150,
+                        t: 0.3,
+                    },
+                    start(200, 0.4),
+                ],
+            },
+            &mut done,
+        );
+        rec.batch(
+            &Batch {
+                samples: samples(200..400, 0.4, 200),
+                events: vec![
+                    Event::Metrics(report(0.4, 0.25, Status::Running, Status::Running)),
+                    Event::Reset { seq: 400 },
+                ],
+            },
+            &mut done,
+        );
+        let fault = Fault {
+            t: 0.9,
+            reason: "|τ| exceeded 50 N m",
+            settings: kbd60,
+        };
+        rec.batch(
+            &Batch {
+                samples: samples(400..600, 0.0, 400),
+                events: vec![
+                    start(400, 0.0),
+                    Event::Metrics(report(0.0, 0.25, Status::Running, Status::Running)),
+                    Event::Fault(fault),
+                ],
+            },
+            &mut done,
+        );
+        // A motion with no metrics report yet is not recorded.
+        rec.batch(
+            &Batch {
+                samples: vec![],
+                events: vec![start(700, 0.0)],
+            },
+            &mut done,
+        );
+        rec.finish(&mut done);
+        drop(done);
+        let ends: Vec<_> = out.iter().map(|r| r.end).collect();
+        assert_eq!(
+            ends,
+            [EndReason::NextMotion, EndReason::Reset, EndReason::Fault]
+        );
+        assert!((out[0].settings_changed_at_s.unwrap() - 0.3).abs() < 1e-12);
+        assert_eq!(out[0].settings.gains.kbd, 40.0, "the settings at the start");
+        assert_eq!(out[1].settings.gains.kbd, 60.0);
+        assert_eq!(out[1].settings_changed_at_s, None);
+        let f = out[2].fault.as_ref().unwrap();
+        assert!((f.t_s - 0.9).abs() < 1e-12);
+    }
+}

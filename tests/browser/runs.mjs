@@ -1,0 +1,206 @@
+// runs.mjs owns the headless-Chromium checks of the run-notebook panel (web/js/runs.js) against a
+// running server whose notebook already holds three headless runs (Kbd 20, 40, 80; tests/browser.rs
+// records them with `simulate --db` first).
+//
+// usage: node tests/browser/runs.mjs BASE_URL OUT_DIR
+//
+// One line per check; exits 1 at the first failure with the reason (screenshot in OUT_DIR).
+
+import { chromium } from "playwright-core";
+import { mkdtempSync, mkdirSync, rmSync } from "node:fs";
+import { tmpdir } from "node:os";
+import { join } from "node:path";
+
+const BASE = (process.argv[2] || "").replace(/\/?$/, "/");
+const OUT = process.argv[3];
+if (!/^https?:\/\//.test(BASE) || !OUT) {
+  console.error("usage: node runs.mjs BASE_URL OUT_DIR");
+  process.exit(2);
+}
+mkdirSync(OUT, { recursive: true });
+const CHROMIUM = process.env.CHROMIUM || "/usr/bin/chromium";
+const TOTAL_BUDGET_MS = 90_000;
+const started = Date.now();
+const sleep = (ms) => new Promise((r) => setTimeout(r, ms));
+
+async function api(method, path, body) {
+  const r = await fetch(BASE + path.replace(/^\//, ""), {
+    method,
+    headers: body === undefined ? {} : { "content-type": "application/json" },
+    body: body === undefined ? undefined : JSON.stringify(body),
+  });
+  const text = await r.text();
+  let data = null;
+  try { data = JSON.parse(text); } catch { data = text; }
+  if (!r.ok) throw new Error(`${method} ${path} → ${r.status} ${text}`);
+  return data;
+}
+
+async function until(fn, ms, what) {
+  const end = Date.now() + ms;
+  for (;;) {
+    const v = await fn();
+    if (v) return v;
+    if (Date.now() > end) throw new Error(`timed out after ${ms} ms waiting for ${what}`);
+    await sleep(100);
+  }
+}
+
+const consoleErrors = [];
+let browser = null, userDataDir = null, page = null, n = 0;
+
+async function finish(code) {
+  try { if (browser) await browser.close(); } catch { /* gone */ }
+  if (userDataDir) rmSync(userDataDir, { recursive: true, force: true });
+  process.exit(code);
+}
+
+async function check(name, fn) {
+  n++;
+  const t0 = Date.now();
+  try {
+    await fn();
+    if (consoleErrors.length) throw new Error(`console errors:\n  ${consoleErrors.join("\n  ")}`);
+    console.log(`ok   ${n} - ${name} (${Date.now() - t0} ms)`);
+  } catch (e) {
+    console.log(`FAIL ${n} - ${name}: ${e && e.message ? e.message : e}`);
+    try { await page.screenshot({ path: join(OUT, `runs-failure-${n}.png`), fullPage: true }); } catch { /* closed */ }
+    await finish(1);
+  }
+}
+
+setTimeout(() => { console.log(`FAIL - the whole run exceeded ${TOTAL_BUDGET_MS / 1000} s`); finish(1); }, TOTAL_BUDGET_MS);
+
+/** Text of column `col` (1-based, as in the table) of every run row. */
+const column = (col) => page.$$eval(`#runs-table tbody tr[data-run] > :nth-child(${col})`, (tds) => tds.map((td) => td.textContent.trim()));
+const rowIds = () => page.$$eval("#runs-table tbody tr[data-run]", (trs) => trs.map((tr) => Number(tr.dataset.run)));
+/** 1-based column of the header whose text starts with `label`. */
+const columnOf = (label) => page.$$eval("#runs-table thead th", (ths, l) => ths.findIndex((th) => th.textContent.trim().startsWith(l)) + 1, label);
+
+/** Pixels of the base chart within ±30 per channel of `rgb`. */
+const pixelsOf = (rgb) => page.evaluate(([r, g, b]) => {
+  const c = document.getElementById("chart-base");
+  const d = c.getContext("2d").getImageData(0, 0, c.width, c.height).data;
+  let k = 0;
+  for (let i = 0; i < d.length; i += 4) {
+    if (d[i + 3] > 200 && Math.abs(d[i] - r) < 30 && Math.abs(d[i + 1] - g) < 30 && Math.abs(d[i + 2] - b) < 30) k++;
+  }
+  return k;
+}, rgb);
+
+(async () => {
+  console.log(`run-notebook checks against ${BASE}`);
+  userDataDir = mkdtempSync(join(tmpdir(), "ad-chromium-runs-"));
+  browser = await chromium.launchPersistentContext(userDataDir, {
+    executablePath: CHROMIUM,
+    headless: true,
+    args: ["--no-sandbox", "--disable-gpu", "--disable-dev-shm-usage"],
+    acceptDownloads: true,
+  });
+  page = await browser.newPage();
+  await page.setViewportSize({ width: 1400, height: 1000 });
+  page.on("pageerror", (e) => consoleErrors.push(`page error: ${e.message}`));
+  page.on("console", (m) => { if (m.type() === "error") consoleErrors.push(`console error: ${m.text()}`); });
+  const before = await api("GET", "/api/runs");
+  if (before.total !== 3) throw new Error(`expected the 3 prepared runs, the notebook has ${before.total}`);
+
+  await check("the table lists the recorded runs, newest first", async () => {
+    await page.goto(BASE);
+    await page.waitForFunction(() => document.getElementById("conn-pill")?.textContent === "connected", null, { timeout: 10_000 });
+    await page.waitForFunction(() => document.querySelectorAll("#runs-table tbody tr[data-run]").length === 3, null, { timeout: 10_000 });
+    const ids = await rowIds();
+    const want = before.runs.map((r) => r.id);
+    if (JSON.stringify(ids) !== JSON.stringify(want)) throw new Error(`rows ${ids}, server ${want}`);
+    if (!(ids[0] > ids[1] && ids[1] > ids[2])) throw new Error(`not newest first: ${ids}`);
+  });
+
+  await check("sorting by settling time orders the rows and the best value is highlighted", async () => {
+    const col = await columnOf("settling");
+    await page.click("#runs-table thead button:text-is('settling [s]')");
+    await until(async () => {
+      const v = (await column(col)).map(Number);
+      return v.length === 3 && v[0] <= v[1] && v[1] <= v[2] ? v : null;
+    }, 5000, "rows sorted by settling, shortest first");
+    const v = (await column(col)).map(Number);
+    const best = await page.$$eval(`#runs-table tbody tr[data-run] > :nth-child(${col}).best`, (tds) => tds.map((t) => t.textContent.trim()));
+    if (best.length !== 1 || Number(best[0]) !== v[0]) throw new Error(`best cell ${best}, values ${v}`);
+    // and back (largest first)
+    await page.click("#runs-table thead button:has-text('settling [s]')");
+    await until(async () => { const w = (await column(col)).map(Number); return w[0] >= w[2] ? w : null; }, 5000, "descending order");
+    // every metric column sorts: peak, ascending
+    const pcol = await columnOf("peak");
+    await page.click("#runs-table thead button:has-text('peak [mm]')");
+    await until(async () => { const w = (await column(pcol)).map(Number); return w[0] <= w[1] && w[1] <= w[2] ? w : null; }, 5000, "rows sorted by peak");
+    console.log(`     settling ${v.join(", ")} s`);
+  });
+
+  await check("the note is editable and saved on the server", async () => {
+    const id = (await rowIds())[0];
+    const input = page.locator(`#runs-table tr[data-run="${id}"] input.run-note`);
+    await input.fill("best so far");
+    await input.press("Enter");
+    await until(async () => (await api("GET", `/api/runs/${id}`)).note === "best so far", 5000, "the note on the server");
+  });
+
+  await check("two runs overlaid on the base chart in their own colours, with a swatch", async () => {
+    const red0 = await pixelsOf([214, 39, 40]), green0 = await pixelsOf([44, 160, 44]);
+    const boxes = page.locator("#runs-table input.run-overlay");
+    await boxes.nth(0).check();
+    await page.waitForSelector("#runs-table .swatch");
+    await boxes.nth(1).check();
+    await until(async () => (await page.$$("#runs-table .swatch")).length === 2, 5000, "two swatches");
+    await sleep(500);
+    const red = await pixelsOf([214, 39, 40]), green = await pixelsOf([44, 160, 44]);
+    if (red - red0 < 50 || green - green0 < 50) throw new Error(`overlay pixels: red ${red0}→${red}, green ${green0}→${green}`);
+    await page.screenshot({ path: join(OUT, "runs-1400.png"), fullPage: true });
+    console.log(`     overlay pixels red ${red}, green ${green} → ${join(OUT, "runs-1400.png")}`);
+  });
+
+  await check("apply restores the run's gains on the live loop", async () => {
+    await api("PATCH", "/api/gains", { kbd: 55 });
+    const runs = (await api("GET", "/api/runs")).runs;
+    const r = runs.find((x) => x.settings.kbd === 20);
+    await page.click(`#runs-table tr[data-run="${r.id}"] button.run-apply`);
+    await until(async () => (await api("GET", "/api/gains")).kbd === 20, 5000, "kbd back to 20");
+    await page.waitForFunction(() => /Applied the settings of run/.test(document.getElementById("runs-message").textContent), null, { timeout: 3000 });
+  });
+
+  await check("the card link downloads one self-contained HTML file with the plots and numbers", async () => {
+    const r = (await api("GET", "/api/runs")).runs[0];
+    const [download] = await Promise.all([
+      page.waitForEvent("download", { timeout: 10_000 }),
+      page.click(`#runs-table tr[data-run="${r.id}"] a.run-card`),
+    ]);
+    const file = join(OUT, `card-${r.id}.html`);
+    await download.saveAs(file);
+    const html = await (await import("node:fs")).promises.readFile(file, "utf8");
+    if (!html.startsWith("<!doctype html>")) throw new Error("not an HTML file");
+    if ((html.match(/<svg/g) || []).length < 2) throw new Error("no SVG plots");
+    if (/<script|<link|src=/.test(html)) throw new Error("external resources or scripts in the card");
+    if (!html.includes(r.live.settling_time_s.toFixed(2))) throw new Error(`no settling time ${r.live.settling_time_s}`);
+    // offline: the saved file renders with no network at all
+    const offline = await browser.newPage();
+    await offline.route("**/*", (route) => (route.request().url().startsWith("file:") ? route.continue() : route.abort()));
+    await offline.goto(`file://${file}`);
+    const svgs = await offline.$$eval("svg path", (ps) => ps.length);
+    await offline.screenshot({ path: join(OUT, "card.png"), fullPage: true });
+    await offline.close();
+    if (svgs < 4) throw new Error(`the offline card drew ${svgs} paths`);
+    console.log(`     ${file} (${html.length} bytes) → ${join(OUT, "card.png")}`);
+  });
+
+  await check("a live run that ends (here by a reset) appears in the table by itself", async () => {
+    await api("POST", "/api/motion", { trajectory: "cubic" });
+    await sleep(1200); // past the first metrics report
+    await api("POST", "/api/reset");
+    await page.waitForFunction(() => document.querySelectorAll("#runs-table tbody tr[data-run]").length === 4, null, { timeout: 10_000 });
+    const r = (await api("GET", "/api/runs")).runs[0];
+    if (r.source !== "live" || r.end !== "reset") throw new Error(`newest run: ${r.source} ${r.end}`);
+  });
+
+  console.log(`all ${n} checks passed in ${((Date.now() - started) / 1000).toFixed(1)} s`);
+  await finish(0);
+})().catch(async (e) => {
+  console.log(`FAIL - unexpected: ${e && e.stack ? e.stack : e}`);
+  await finish(1);
+});

@@ -1,0 +1,512 @@
+//! The run notebook against a real SQLite file in a temp dir (no mocks): the store's round
+//! trip, migrations of an existing file, user-only permissions, `simulate --db`, the API's
+//! errors, a read-only path at start-up, and the issue's "done when": a live cubic at Kbd 40
+//! recorded with its metrics, surviving `kill -9` of the server and a restart, its card, and
+//! `apply` restoring its gains.
+
+use std::io::{Read, Write};
+use std::net::TcpStream;
+use std::path::Path;
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+use active_damping::experiment::Experiment;
+use active_damping::notebook::headless::HeadlessRecorder;
+use active_damping::notebook::{self, ListQuery, Store, migrations};
+use active_damping::server::{self, ServerOptions};
+use serde_json::{Value, json};
+
+mod common;
+
+fn headless(kbd: f64, duration: f64) -> (notebook::RunRecord, notebook::Trace) {
+    let exp = Experiment {
+        duration,
+        settings: active_damping::settings::Settings::default()
+            .with_number("kbd", kbd)
+            .unwrap(),
+        ..Default::default()
+    };
+    let mut rec = HeadlessRecorder::new(&exp);
+    let report = exp.run(|s| rec.push(s));
+    rec.finish(&report)
+}
+
+#[cfg(unix)]
+fn mode(p: &Path) -> u32 {
+    use std::os::unix::fs::PermissionsExt;
+    std::fs::metadata(p).unwrap().permissions().mode() & 0o777
+}
+
+#[test]
+fn store_round_trip_sort_filter_annotate_delete_and_permissions() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("sub/notebook.sqlite");
+    let mut store = Store::open(&path).unwrap();
+    #[cfg(unix)]
+    {
+        assert_eq!(mode(&path), 0o600, "the database file is user-only");
+        assert_eq!(
+            mode(path.parent().unwrap()),
+            0o700,
+            "so is the directory it made"
+        );
+    }
+    let mut ids = Vec::new();
+    for kbd in [20.0, 40.0, 80.0] {
+        let (r, t) = headless(kbd, 6.0);
+        ids.push(store.insert(&r, &t).unwrap());
+    }
+    #[cfg(unix)]
+    assert_eq!(
+        mode(&path.with_extension("sqlite-wal")),
+        0o600,
+        "and its WAL"
+    );
+    let (r, t) = headless(40.0, 6.0);
+    let back = store.get(ids[1], true).unwrap().unwrap();
+    assert_eq!(back.record.settings, r.settings);
+    assert_eq!(back.record.live, r.live, "metrics round-trip exactly");
+    assert_eq!(back.record.twin, r.twin);
+    assert_eq!(
+        back.trace.unwrap().to_blob(),
+        t.to_blob(),
+        "traces bit for bit"
+    );
+    assert!(store.get(999, false).unwrap().is_none());
+
+    // Newest first by default; any metric sorts; pages.
+    let page = store.list(&ListQuery::default()).unwrap();
+    assert_eq!(page.total, 3);
+    assert_eq!(
+        page.runs.iter().map(|r| r.id).collect::<Vec<_>>(),
+        [ids[2], ids[1], ids[0]]
+    );
+    let by_peak = ListQuery {
+        sort: notebook::sort_of("live.peak_base_excursion_m", false).unwrap(),
+        ..Default::default()
+    };
+    let peaks: Vec<f64> = store
+        .list(&by_peak)
+        .unwrap()
+        .runs
+        .iter()
+        .map(|r| r.record.live.peak_base_excursion_m)
+        .collect();
+    assert!(peaks.windows(2).all(|w| w[0] <= w[1]), "{peaks:?}");
+    let by_kbd = ListQuery {
+        sort: notebook::sort_of("settings.kbd", true).unwrap(),
+        limit: 2,
+        offset: 1,
+        ..Default::default()
+    };
+    let kbds: Vec<f64> = store
+        .list(&by_kbd)
+        .unwrap()
+        .runs
+        .iter()
+        .map(|r| r.record.settings.gains.kbd)
+        .collect();
+    assert_eq!(kbds, [40.0, 20.0]);
+    assert!(notebook::sort_of("live; DROP TABLE runs", true).is_none());
+    assert!(notebook::sort_keys().contains(&"settings.kp[1]".to_string()));
+
+    // Note and tags; the tag filter.
+    let tags = vec!["best".to_string(), "paper".to_string()];
+    let a = store
+        .annotate(ids[1], Some("the paper's 40 %"), Some(&tags))
+        .unwrap()
+        .unwrap();
+    assert_eq!(
+        (a.note.as_str(), a.tags.clone()),
+        ("the paper's 40 %", tags)
+    );
+    let tagged = store
+        .list(&ListQuery {
+            tag: Some("paper".into()),
+            ..Default::default()
+        })
+        .unwrap();
+    assert_eq!(
+        tagged.runs.iter().map(|r| r.id).collect::<Vec<_>>(),
+        [ids[1]]
+    );
+    let circles = store
+        .list(&ListQuery {
+            trajectory: Some(active_damping::control::TrajectoryKind::Circle),
+            ..Default::default()
+        })
+        .unwrap();
+    assert_eq!(circles.total, 0);
+    assert!(store.annotate(999, Some("x"), None).unwrap().is_none());
+
+    assert!(store.delete(ids[0]).unwrap());
+    assert!(!store.delete(ids[0]).unwrap());
+    assert_eq!(store.list(&ListQuery::default()).unwrap().total, 2);
+    let traces: i64 = store
+        .connection()
+        .query_row("SELECT COUNT(*) FROM run_traces", [], |r| r.get(0))
+        .unwrap();
+    assert_eq!(traces, 2, "a deleted run takes its trace along");
+    assert_eq!(store.integrity_check().unwrap(), "ok");
+
+    // Reopening finds everything.
+    drop(store);
+    let store = Store::open(&path).unwrap();
+    assert_eq!(store.list(&ListQuery::default()).unwrap().total, 2);
+}
+
+#[test]
+fn migrations_upgrade_an_existing_older_file_and_refuse_a_newer_one() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("v1.sqlite");
+    let (r, _) = headless(40.0, 3.0);
+    {
+        let mut c = rusqlite::Connection::open(&path).unwrap();
+        migrations::first(1).to_latest(&mut c).unwrap();
+        c.execute(
+            "INSERT INTO runs (started_at, source, motion, record, note) VALUES (?1, 'simulate', 'cubic', ?2, 'old')",
+            rusqlite::params![r.started_at, serde_json::to_string(&r).unwrap()],
+        )
+        .unwrap();
+        let v: i64 = c
+            .query_row("PRAGMA user_version", [], |r| r.get(0))
+            .unwrap();
+        assert_eq!(v, 1);
+    }
+    let store = Store::open(&path).unwrap();
+    let v: i64 = store
+        .connection()
+        .query_row("PRAGMA user_version", [], |r| r.get(0))
+        .unwrap();
+    assert_eq!(v as usize, migrations::latest_version());
+    let index: i64 = store
+        .connection()
+        .query_row(
+            "SELECT COUNT(*) FROM sqlite_master WHERE type = 'index' AND name = 'runs_motion_started_at'",
+            [],
+            |r| r.get(0),
+        )
+        .unwrap();
+    assert_eq!(index, 1);
+    let page = store.list(&ListQuery::default()).unwrap();
+    assert_eq!(page.total, 1);
+    assert_eq!(page.runs[0].note, "old");
+    assert_eq!(page.runs[0].record, r);
+    drop(store);
+
+    // A file from a newer program is refused with a clear error, not touched.
+    {
+        let c = rusqlite::Connection::open(&path).unwrap();
+        c.pragma_update(None, "user_version", 99).unwrap();
+    }
+    let e = Store::open(&path)
+        .err()
+        .expect("a newer schema is refused")
+        .to_string();
+    assert!(e.contains("schema"), "{e}");
+}
+
+#[test]
+fn a_path_the_server_cannot_write_is_one_clear_error_at_start_up() {
+    let dir = tempfile::tempdir().unwrap();
+    // As root permission bits do not apply; sysfs refuses new files even to root.
+    let root = unsafe { libc::geteuid() } == 0;
+    let path = if root {
+        std::path::PathBuf::from("/sys/active-damping-test/notebook.sqlite")
+    } else {
+        use std::os::unix::fs::PermissionsExt;
+        let ro = dir.path().join("ro");
+        std::fs::create_dir(&ro).unwrap();
+        std::fs::set_permissions(&ro, std::fs::Permissions::from_mode(0o500)).unwrap();
+        ro.join("notebook.sqlite")
+    };
+    let t0 = Instant::now();
+    let out = Command::new(env!("CARGO_BIN_EXE_active-damping"))
+        .args(["serve", "--port", "0", "--rerun", "off", "--db"])
+        .arg(&path)
+        .stdin(Stdio::null())
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        stderr.contains("run notebook") && stderr.contains(&path.display().to_string()),
+        "{stderr}"
+    );
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        !stdout.contains("Dashboard:"),
+        "it does not start serving: {stdout}"
+    );
+    assert!(t0.elapsed() < Duration::from_secs(20));
+    if !root {
+        // An existing file made read-only.
+        let f = dir.path().join("ro-file.sqlite");
+        drop(Store::open(&f).unwrap());
+        use std::os::unix::fs::PermissionsExt;
+        std::fs::set_permissions(&f, std::fs::Permissions::from_mode(0o400)).unwrap();
+        let e = Store::open(&f).err().unwrap().to_string();
+        assert!(e.contains("read-only"), "{e}");
+    }
+}
+
+#[test]
+fn simulate_db_records_the_headless_run_the_same_way() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("nb.sqlite");
+    let out = Command::new(env!("CARGO_BIN_EXE_active-damping"))
+        .args(["simulate", "--kbd", "40", "--db"])
+        .arg(&path)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let report: Value =
+        serde_json::from_str(String::from_utf8_lossy(&out.stdout).lines().last().unwrap()).unwrap();
+    let store = Store::open(&path).unwrap();
+    let page = store.list(&ListQuery::default()).unwrap();
+    assert_eq!(page.total, 1);
+    let run = store.get(page.runs[0].id, true).unwrap().unwrap();
+    let r = &run.record;
+    assert_eq!(r.source, notebook::Source::Simulate);
+    assert_eq!(
+        Some(r.live.settling_time_s.unwrap()),
+        report["settling_time_s"].as_f64(),
+        "the notebook has the numbers simulate printed"
+    );
+    assert!((r.live.settling_time_s.unwrap() - 13.66).abs() < 0.02);
+    assert!(
+        (r.twin.settling_time_s.unwrap() - 22.54).abs() < 0.02,
+        "the twin is Kbd's damping off"
+    );
+    assert!((r.improvement_pct.settling_time.unwrap() - 39.4).abs() < 0.5);
+    assert_eq!(run.trace.unwrap().rows.len(), 1501, "30 s at 50 Hz");
+}
+
+// ---------------------------------------------------------------- the server
+
+fn start_with(db: Option<&Path>) -> server::Running {
+    server::start(ServerOptions {
+        db: db.map(Path::to_path_buf),
+        ..Default::default()
+    })
+    .unwrap()
+}
+
+#[tokio::test]
+async fn api_bad_ids_are_404_json_bad_notes_422_and_no_db_is_503() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("nb.sqlite");
+    {
+        let mut s = Store::open(&path).unwrap();
+        let (r, t) = headless(40.0, 4.0);
+        s.insert(&r, &t).unwrap();
+    }
+    let running = start_with(Some(&path));
+    let app = &running.app;
+    for p in [
+        "/api/runs/999",
+        "/api/runs/abc",
+        "/api/runs/-1",
+        "/api/runs/999/card",
+        "/api/runs/0/csv",
+    ] {
+        let (st, v, _) = common::call(app, "GET", p, None).await;
+        assert_eq!(st, 404, "{p}");
+        assert_eq!(v["field"], "id", "{p}: {v}");
+    }
+    let (st, _, _) = common::call(app, "POST", "/api/runs/999/apply", None).await;
+    assert_eq!(st, 404);
+    let (st, _, _) = common::call(app, "DELETE", "/api/runs/999", None).await;
+    assert_eq!(st, 404);
+    let (st, v, _) = common::call(app, "GET", "/api/runs", None).await;
+    assert_eq!(st, 200);
+    assert_eq!(v["total"], 1);
+    assert_eq!(v["notebook"]["path"], path.display().to_string());
+    let id = v["runs"][0]["id"].as_i64().unwrap();
+    for (body, field) in [
+        (json!({"note": "x".repeat(2001)}), "note"),
+        (json!({"note": "bell\u{7}"}), "note"),
+        (json!({"tags": ["has space"]}), "tags[0]"),
+        (json!({"tags": vec!["a"; 17]}), "tags"),
+        (json!({"tags": "a"}), "tags"),
+        (json!({"colour": "red"}), "colour"),
+    ] {
+        let (st, v, _) = common::call(
+            app,
+            "PATCH",
+            &format!("/api/runs/{id}"),
+            Some(&body.to_string()),
+        )
+        .await;
+        assert_eq!(st, 422, "{body}");
+        assert_eq!(v["field"], field, "{body}: {v}");
+    }
+    let (st, v, _) = common::call(
+        app,
+        "PATCH",
+        &format!("/api/runs/{id}"),
+        Some(r#"{"note":"ok","tags":["b","a","a"]}"#),
+    )
+    .await;
+    assert_eq!(st, 200, "{v}");
+    assert_eq!(v["tags"], json!(["a", "b"]));
+    for q in [
+        "sort=bogus",
+        "order=up",
+        "limit=0",
+        "limit=501",
+        "offset=-1",
+        "trajectory=line",
+        "colour=red",
+    ] {
+        let (st, v, _) = common::call(app, "GET", &format!("/api/runs?{q}"), None).await;
+        assert_eq!(st, 400, "{q}: {v}");
+    }
+    let (st, v, _) = common::call(
+        app,
+        "GET",
+        "/api/runs?sort=live.settling_time_s&order=asc&tag=a",
+        None,
+    )
+    .await;
+    assert_eq!(st, 200, "{v}");
+    assert_eq!(v["total"], 1, "{v}");
+    let (st, _, csv) = common::call(app, "GET", &format!("/api/runs/{id}/csv"), None).await;
+    assert_eq!(st, 200);
+    assert!(csv.starts_with("t,y_b,y_b_twin,q1,q2,q1_d,q2_d,tau1,tau2,tip_x,tip_y\n"));
+    assert_eq!(csv.lines().count(), 1 + 201);
+    running.stop().await.unwrap();
+
+    let off = start_with(None);
+    for (m, p) in [
+        ("GET", "/api/runs"),
+        ("GET", "/api/runs/1"),
+        ("POST", "/api/runs/1/apply"),
+        ("GET", "/api/runs/1/card"),
+    ] {
+        let (st, v, _) = common::call(&off.app, m, p, None).await;
+        assert_eq!(st, 503, "{p}");
+        assert!(v["error"].as_str().unwrap().contains("--db none"), "{v}");
+    }
+    off.stop().await.unwrap();
+}
+
+/// A GET/POST/PATCH to a spawned server: (status, body).
+fn http(port: u16, method: &str, path: &str, body: &str) -> (u16, String) {
+    let mut s = TcpStream::connect(("127.0.0.1", port)).unwrap();
+    s.set_read_timeout(Some(Duration::from_secs(10))).unwrap();
+    write!(
+        s,
+        "{method} {path} HTTP/1.1\r\nHost: 127.0.0.1:{port}\r\nContent-Type: application/json\r\nContent-Length: {}\r\nConnection: close\r\n\r\n{body}",
+        body.len()
+    )
+    .unwrap();
+    let mut resp = Vec::new();
+    let _ = s.read_to_end(&mut resp);
+    let resp = String::from_utf8_lossy(&resp).to_string();
+    let status = common::status_of(&resp);
+    let body = resp
+        .split_once("\r\n\r\n")
+        .map_or("", |(_, b)| b)
+        .to_string();
+    (status, body)
+}
+
+fn get_json(port: u16, path: &str) -> Value {
+    let (st, body) = http(port, "GET", path, "");
+    assert_eq!(st, 200, "GET {path}: {body}");
+    serde_json::from_str(&body).unwrap_or_else(|e| panic!("GET {path}: {e}: {body}"))
+}
+
+/// The issue's "done when", against the real binary (≈ 30 s: the twin settles 22.5 s in).
+#[test]
+fn done_when_a_live_cubic_at_kbd_40_is_recorded_survives_kill_9_and_applies() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("notebook.sqlite");
+    let db = path.to_str().unwrap();
+    let mut server = common::spawn_server(&["--db", db, "--kbd", "40"]);
+    assert!(
+        server
+            .lines
+            .iter()
+            .any(|l| l == &format!("Run notebook: {db}")),
+        "{:?}",
+        server.lines
+    );
+    let port = server.port;
+    let (st, body) = http(port, "POST", "/api/motion", r#"{"trajectory":"cubic"}"#);
+    assert_eq!(st, 200, "{body}");
+    let deadline = Instant::now() + Duration::from_secs(60);
+    let run = loop {
+        let v = get_json(port, "/api/runs");
+        if v["total"] == 1 {
+            break v["runs"][0].clone();
+        }
+        assert!(
+            Instant::now() < deadline,
+            "no run recorded within 60 s: {v}"
+        );
+        std::thread::sleep(Duration::from_millis(500));
+    };
+    let live = run["live"]["settling_time_s"].as_f64().unwrap();
+    let twin = run["twin"]["settling_time_s"].as_f64().unwrap();
+    println!(
+        "recorded: live {live} s, twin {twin} s, improvement {} %",
+        run["improvement_pct"]["settling_time"]
+    );
+    assert!((live - 13.7).abs() < 0.1, "live settling {live}");
+    assert!((twin - 22.5).abs() < 0.1, "twin settling {twin}");
+    assert_eq!(run["end"], "settled");
+    assert_eq!(run["settings"]["kbd"], 40.0);
+    assert_eq!(run["motion"], "cubic");
+    let id = run["id"].as_i64().unwrap();
+
+    // The card: one file, the plot, the numbers, the command.
+    let (st, card) = http(port, "GET", &format!("/api/runs/{id}/card"), "");
+    assert_eq!(st, 200);
+    assert!(card.contains("<svg") && card.contains("y_b baseline"));
+    assert!(card.contains(&format!("{live:.2}")) && card.contains(&format!("{twin:.2}")));
+    assert!(card.contains("active-damping simulate --trajectory cubic"));
+    assert!(!card.contains("<script") && !card.contains("src=") && !card.contains("<link"));
+
+    // kill -9 during the next run (the cubic back), then the file is intact.
+    let (st, _) = http(port, "POST", "/api/motion", r#"{"trajectory":"cubic"}"#);
+    assert_eq!(st, 200);
+    std::thread::sleep(Duration::from_millis(1500));
+    // SIGKILL: no shutdown code runs.
+    server.child.kill().unwrap();
+    server.child.wait().unwrap();
+    {
+        let c = rusqlite::Connection::open(&path).unwrap();
+        let ok: String = c
+            .query_row("PRAGMA integrity_check", [], |r| r.get(0))
+            .unwrap();
+        assert_eq!(ok, "ok");
+        let n: i64 = c
+            .query_row("SELECT COUNT(*) FROM runs", [], |r| r.get(0))
+            .unwrap();
+        let t: i64 = c
+            .query_row("SELECT COUNT(*) FROM run_traces", [], |r| r.get(0))
+            .unwrap();
+        assert_eq!(
+            (n, t),
+            (1, 1),
+            "the interrupted run left nothing half-written"
+        );
+    }
+    let server = common::spawn_server(&["--db", db, "--kbd", "70"]);
+    let port = server.port;
+    let v = get_json(port, "/api/runs");
+    assert_eq!(v["total"], 1, "a restart lists the earlier run: {v}");
+    assert_eq!(v["runs"][0]["id"], id);
+    assert_eq!(get_json(port, "/api/gains")["kbd"], 70.0);
+    let (st, body) = http(port, "POST", &format!("/api/runs/{id}/apply"), "");
+    assert_eq!(st, 200, "{body}");
+    let g = get_json(port, "/api/gains");
+    assert_eq!(g["kbd"], 40.0, "apply restored the run's gains: {g}");
+    assert_eq!(g["kp"], run["settings"]["kp"]);
+}

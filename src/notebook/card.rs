@@ -323,9 +323,9 @@ code, pre {{ background: #f6f6f6; padding: 2px 4px; }} pre {{ padding: 8px; whit
         env!("CARGO_PKG_VERSION"),
     );
     if !run.note.is_empty() || !run.tags.is_empty() {
-        let _ = write!(
+        let _ = writeln!(
             h,
-            "<p><b>Note:</b> {}<br><b>Tags:</b> {}</p>\n",
+            "<p><b>Note:</b> {}<br><b>Tags:</b> {}</p>",
             esc(&run.note).replace('\n', "<br>"),
             esc(&run.tags.join(", "))
         );

@@ -273,7 +273,6 @@ mod tests {
             },
             &mut done,
         );
-        drop(done);
         assert_eq!(out.len(), 1);
         let (r, trace) = &out[0];
         assert_eq!(r.end, EndReason::Settled);
@@ -348,7 +347,6 @@ mod tests {
             &mut done,
         );
         rec.finish(&mut done);
-        drop(done);
         let ends: Vec<_> = out.iter().map(|r| r.end).collect();
         assert_eq!(
             ends,

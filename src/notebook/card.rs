@@ -8,6 +8,7 @@ use std::fmt::Write;
 use super::record::{Source, Trace};
 use super::store::StoredRun;
 use crate::cli::simulate_command;
+use crate::live::Improvement;
 use crate::metrics::Metrics;
 use crate::settings::{FIELDS, Settings};
 
@@ -51,6 +52,21 @@ struct MetricRow {
     get: fn(&Metrics) -> Option<f64>,
     scale: f64,
     digits: usize,
+    improvement: fn(&Improvement) -> Option<f64>,
+}
+
+fn none(_: &Improvement) -> Option<f64> {
+    None
+}
+
+/// A setting's value as the command line spells it (pairs `a, b`, strings bare).
+fn shown(v: &serde_json::Value) -> String {
+    match v {
+        serde_json::Value::String(s) => s.clone(),
+        serde_json::Value::Array(a) => a.iter().map(shown).collect::<Vec<_>>().join(", "),
+        serde_json::Value::Null => "off".into(),
+        other => other.to_string(),
+    }
 }
 
 const METRIC_ROWS: &[MetricRow] = &[
@@ -60,6 +76,7 @@ const METRIC_ROWS: &[MetricRow] = &[
         get: |m| m.settling_time_s,
         scale: 1.0,
         digits: 2,
+        improvement: |i| i.settling_time,
     },
     MetricRow {
         name: "peak base excursion",
@@ -67,6 +84,7 @@ const METRIC_ROWS: &[MetricRow] = &[
         get: |m| Some(m.peak_base_excursion_m),
         scale: 1e3,
         digits: 2,
+        improvement: |i| i.peak,
     },
     MetricRow {
         name: "RMS base after motion",
@@ -74,6 +92,7 @@ const METRIC_ROWS: &[MetricRow] = &[
         get: |m| m.rms_base_after_motion_m,
         scale: 1e3,
         digits: 3,
+        improvement: |i| i.rms_base,
     },
     MetricRow {
         name: "damped frequency",
@@ -81,6 +100,7 @@ const METRIC_ROWS: &[MetricRow] = &[
         get: |m| m.base_damped_freq_rad_s,
         scale: 1.0,
         digits: 3,
+        improvement: none,
     },
     MetricRow {
         name: "ζ (log decrement)",
@@ -88,6 +108,7 @@ const METRIC_ROWS: &[MetricRow] = &[
         get: |m| m.base_zeta_logdec,
         scale: 1.0,
         digits: 4,
+        improvement: none,
     },
     MetricRow {
         name: "RMS tracking error q1",
@@ -95,6 +116,7 @@ const METRIC_ROWS: &[MetricRow] = &[
         get: |m| Some(m.rms_track_err_rad[0]),
         scale: 1e3,
         digits: 2,
+        improvement: none,
     },
     MetricRow {
         name: "RMS tracking error q2",
@@ -102,6 +124,7 @@ const METRIC_ROWS: &[MetricRow] = &[
         get: |m| Some(m.rms_track_err_rad[1]),
         scale: 1e3,
         digits: 2,
+        improvement: none,
     },
     MetricRow {
         name: "max |τ|",
@@ -109,6 +132,7 @@ const METRIC_ROWS: &[MetricRow] = &[
         get: |m| Some(m.max_abs_tau_nm),
         scale: 1.0,
         digits: 3,
+        improvement: none,
     },
     MetricRow {
         name: "max tip deviation (circle)",
@@ -116,6 +140,7 @@ const METRIC_ROWS: &[MetricRow] = &[
         get: |m| m.max_tip_dev_from_circle_m,
         scale: 1e3,
         digits: 2,
+        improvement: none,
     },
 ];
 
@@ -341,12 +366,10 @@ code, pre {{ background: #f6f6f6; padding: 2px 4px; }} pre {{ padding: 8px; whit
     h.push_str("<h2>Metrics</h2>\n<table><tr><th>metric</th><th>live (damping as set)</th><th>baseline (damping off)</th><th>improvement</th></tr>\n");
     for m in METRIC_ROWS {
         let (lv, tv) = ((m.get)(&r.live), (m.get)(&r.twin));
-        let imp = match (lv, tv) {
-            (Some(a), Some(b)) if b != 0.0 && a.is_finite() && b.is_finite() => {
-                format!("{:.1} %", 100.0 * (b - a) / b)
-            }
-            _ => "—".into(),
-        };
+        // The improvement the server defines (lower is better): settling, peak, RMS only.
+        let imp = (m.improvement)(&r.improvement_pct)
+            .filter(|x| x.is_finite())
+            .map_or_else(String::new, |x| format!("{x:.1} %"));
         let unit = if m.unit.is_empty() {
             String::new()
         } else {
@@ -462,8 +485,8 @@ code, pre {{ background: #f6f6f6; padding: 2px 4px; }} pre {{ padding: 8px; whit
             "<tr><td>{}{}</td><td>{}{mark}</td><td>{}</td></tr>",
             f.name,
             esc(&unit),
-            esc(&v[f.name].to_string()),
-            esc(&d[f.name].to_string())
+            esc(&shown(&v[f.name])),
+            esc(&shown(&d[f.name]))
         );
     }
     h.push_str("</table>\n<h2>Reproduce headless</h2>\n");

@@ -273,11 +273,13 @@ async fn annotate(
 }
 
 /// Delete a run with its trace.
-#[utoipa::path(delete, path = "/api/runs/{id}", params(schema::RunIdParam), responses((status = 200, body = schema::RunDeletedSchema), (status = 404, description = "No such run.", body = FieldError), (status = 503, description = "The notebook is off (--db none) or busy.", body = FieldError), (status = 500, description = "The database failed (logged).", body = FieldError)))]
+#[utoipa::path(delete, path = "/api/runs/{id}", params(schema::RunIdParam), request_body = Option<schema::NoBodySchema>, responses((status = 200, body = schema::RunDeletedSchema), (status = 400, description = "Malformed JSON or an unreadable body.", body = FieldError), (status = 422, description = "The body is not empty, `{}` or `null`.", body = FieldError), (status = 404, description = "No such run.", body = FieldError), (status = 503, description = "The notebook is off (--db none) or busy.", body = FieldError), (status = 500, description = "The database failed (logged).", body = FieldError)))]
 async fn remove(
     State(app): State<AppState>,
     Path(id): Path<String>,
+    body: Result<Bytes, BytesRejection>,
 ) -> Result<Json<RunDeleted>, ApiError> {
+    crate::server::api::no_body(body)?;
     let nb = notebook(&app)?;
     let n = run_id(&id)?;
     if !run_store(nb, move |s| s.delete(n)).await? {

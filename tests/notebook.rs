@@ -297,7 +297,7 @@ fn start_with(db: Option<&Path>) -> server::Running {
 }
 
 #[tokio::test]
-async fn api_bad_ids_are_404_json_bad_notes_422_and_no_db_is_503() {
+async fn api_bad_ids_are_404_json_bad_notes_422_and_no_db_is_404() {
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("nb.sqlite");
     {
@@ -389,7 +389,8 @@ async fn api_bad_ids_are_404_json_bad_notes_422_and_no_db_is_503() {
         ("GET", "/api/runs/1/card"),
     ] {
         let (st, v, _) = common::call(&off.app, m, p, None).await;
-        assert_eq!(st, 503, "{p}");
+        assert_eq!(st, 404, "{p}");
+        assert_eq!(v["field"], "db", "{p}: {v}");
         assert!(v["error"].as_str().unwrap().contains("--db none"), "{v}");
     }
     off.stop().await.unwrap();

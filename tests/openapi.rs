@@ -83,7 +83,22 @@ fn schemathesis(server_args: &[&str], extra_args: &[&str], name: &str) {
         eprintln!("warning: {version}, the pinned version is {SCHEMATHESIS_VERSION}");
     }
     let _turn = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
-    let srv = common::spawn_server(server_args);
+    // The run notebook's routes are fuzzed against a real notebook file holding a few runs.
+    let db_dir = tempfile::tempdir().unwrap();
+    let db = db_dir.path().join("notebook.sqlite");
+    for kbd in ["20", "40", "80"] {
+        let ok = Command::new(env!("CARGO_BIN_EXE_active-damping"))
+            .args(["simulate", "--duration", "3", "--kbd", kbd, "--db"])
+            .arg(&db)
+            .stdout(Stdio::null())
+            .status()
+            .unwrap()
+            .success();
+        assert!(ok, "simulate --db");
+    }
+    let mut server_args = server_args.to_vec();
+    server_args.extend(["--db", db.to_str().unwrap()]);
+    let srv = common::spawn_server(&server_args);
     let port = srv.port;
 
     // `/api/stream` is a WebSocket upgrade: a schema-valid request (the handshake headers the

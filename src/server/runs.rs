@@ -1,7 +1,7 @@
 //! The `/api/runs` handlers: list (filter, sort, page), one run with its trace, note and tags,
 //! delete, CSV, the experiment card, and `apply` (a run's settings back onto the live loop,
 //! through the same hand-off as the settings PATCH handlers). The database work runs on a
-//! blocking thread (`server::notebook`); with `--db none` every route answers 503.
+//! blocking thread (`server::notebook`); with `--db none` every route answers 404 naming `db`.
 
 use std::collections::BTreeMap;
 use std::sync::{Arc, LazyLock};
@@ -63,7 +63,13 @@ pub struct RunsDoc;
 const OFF: &str = "the run notebook is off (the server was started with --db none)";
 
 fn notebook(app: &AppState) -> Result<&Arc<Notebook>, ApiError> {
-    app.notebook.as_ref().ok_or(ApiError::Unavailable(OFF))
+    app.notebook.as_ref().ok_or_else(|| {
+        ApiError::NotFound(FieldError::new(
+            "db",
+            OFF,
+            "start the server with --db PATH (or the default notebook) to record runs",
+        ))
+    })
 }
 
 fn not_found(id: &str) -> ApiError {
@@ -198,7 +204,7 @@ async fn info(State(app): State<AppState>) -> Json<NotebookInfo> {
 }
 
 /// Recorded runs, newest first (or sorted by any metric), with filters and pages.
-#[utoipa::path(get, path = "/api/runs", params(schema::RunListParams), responses((status = 200, body = schema::RunListSchema), (status = 400, description = "A parameter is unknown, out of range or not one of the options.", body = FieldError), (status = 503, description = "The notebook is off (--db none) or busy.", body = FieldError), (status = 500, description = "The database failed (logged).", body = FieldError)))]
+#[utoipa::path(get, path = "/api/runs", params(schema::RunListParams), responses((status = 200, body = schema::RunListSchema), (status = 400, description = "A parameter is unknown, out of range or not one of the options.", body = FieldError), (status = 404, description = "The notebook is off (--db none; `field` is `db`).", body = FieldError), (status = 503, description = "The notebook is busy; try again.", body = FieldError), (status = 500, description = "The database failed (logged).", body = FieldError)))]
 async fn list(
     State(app): State<AppState>,
     q: Result<Query<BTreeMap<String, String>>, axum::extract::rejection::QueryRejection>,
@@ -220,7 +226,7 @@ async fn list(
 }
 
 /// One run with its 50 Hz trace.
-#[utoipa::path(get, path = "/api/runs/{id}", params(schema::RunIdParam), responses((status = 200, body = schema::RunSchema), (status = 404, description = "No such run.", body = FieldError), (status = 503, description = "The notebook is off (--db none) or busy.", body = FieldError), (status = 500, description = "The database failed (logged).", body = FieldError)))]
+#[utoipa::path(get, path = "/api/runs/{id}", params(schema::RunIdParam), responses((status = 200, body = schema::RunSchema), (status = 404, description = "No such run, or the notebook is off (--db none; `field` is `db`).", body = FieldError), (status = 503, description = "The notebook is busy; try again.", body = FieldError), (status = 500, description = "The database failed (logged).", body = FieldError)))]
 async fn one(
     State(app): State<AppState>,
     Path(id): Path<String>,
@@ -229,7 +235,7 @@ async fn one(
 }
 
 /// Set a run's note and/or tags (`{"note": "…", "tags": ["…"]}`).
-#[utoipa::path(patch, path = "/api/runs/{id}", params(schema::RunIdParam), request_body = schema::RunPatchSchema, responses((status = 200, body = schema::RunSchema), (status = 400, description = "Malformed JSON or an unreadable body.", body = FieldError), (status = 404, description = "No such run.", body = FieldError), (status = 422, description = "No field, an unknown field, or a note or tag that is too long or has characters that are not allowed.", body = FieldError), (status = 503, description = "The notebook is off (--db none) or busy.", body = FieldError), (status = 500, description = "The database failed (logged).", body = FieldError)))]
+#[utoipa::path(patch, path = "/api/runs/{id}", params(schema::RunIdParam), request_body = schema::RunPatchSchema, responses((status = 200, body = schema::RunSchema), (status = 400, description = "Malformed JSON or an unreadable body.", body = FieldError), (status = 404, description = "No such run, or the notebook is off (--db none; `field` is `db`).", body = FieldError), (status = 422, description = "No field, an unknown field, or a note or tag that is too long or has characters that are not allowed.", body = FieldError), (status = 503, description = "The notebook is busy; try again.", body = FieldError), (status = 500, description = "The database failed (logged).", body = FieldError)))]
 async fn annotate(
     State(app): State<AppState>,
     Path(id): Path<String>,
@@ -273,7 +279,7 @@ async fn annotate(
 }
 
 /// Delete a run with its trace.
-#[utoipa::path(delete, path = "/api/runs/{id}", params(schema::RunIdParam), request_body = Option<schema::NoBodySchema>, responses((status = 200, body = schema::RunDeletedSchema), (status = 400, description = "Malformed JSON or an unreadable body.", body = FieldError), (status = 422, description = "The body is not empty, `{}` or `null`.", body = FieldError), (status = 404, description = "No such run.", body = FieldError), (status = 503, description = "The notebook is off (--db none) or busy.", body = FieldError), (status = 500, description = "The database failed (logged).", body = FieldError)))]
+#[utoipa::path(delete, path = "/api/runs/{id}", params(schema::RunIdParam), request_body = Option<schema::NoBodySchema>, responses((status = 200, body = schema::RunDeletedSchema), (status = 400, description = "Malformed JSON or an unreadable body.", body = FieldError), (status = 422, description = "The body is not empty, `{}` or `null`.", body = FieldError), (status = 404, description = "No such run, or the notebook is off (--db none; `field` is `db`).", body = FieldError), (status = 503, description = "The notebook is busy; try again.", body = FieldError), (status = 500, description = "The database failed (logged).", body = FieldError)))]
 async fn remove(
     State(app): State<AppState>,
     Path(id): Path<String>,
@@ -307,7 +313,7 @@ fn with_headers(
 }
 
 /// The run's 50 Hz trace as CSV (`t,y_b,y_b_twin,q1,q2,q1_d,q2_d,tau1,tau2,tip_x,tip_y`).
-#[utoipa::path(get, path = "/api/runs/{id}/csv", params(schema::RunIdParam), responses((status = 200, description = "CSV: t [s since the motion start], y_b, y_b_twin [m], q1, q2, q1_d, q2_d [rad], tau1, tau2 [N m], tip_x, tip_y [m] at 50 Hz", content_type = "text/csv"), (status = 404, description = "No such run.", body = FieldError), (status = 503, description = "The notebook is off (--db none) or busy.", body = FieldError), (status = 500, description = "The database failed (logged).", body = FieldError)))]
+#[utoipa::path(get, path = "/api/runs/{id}/csv", params(schema::RunIdParam), responses((status = 200, description = "CSV: t [s since the motion start], y_b, y_b_twin [m], q1, q2, q1_d, q2_d [rad], tau1, tau2 [N m], tip_x, tip_y [m] at 50 Hz", content_type = "text/csv"), (status = 404, description = "No such run, or the notebook is off (--db none; `field` is `db`).", body = FieldError), (status = 503, description = "The notebook is busy; try again.", body = FieldError), (status = 500, description = "The database failed (logged).", body = FieldError)))]
 async fn csv(State(app): State<AppState>, Path(id): Path<String>) -> Result<Response, ApiError> {
     let run = fetch(&app, &id, true).await?;
     let body = run.trace.unwrap_or_default().csv();
@@ -324,7 +330,7 @@ const CARD_CSP: &str =
 
 /// The run's experiment card: one self-contained HTML file (settings, metrics, inline SVG
 /// plots, the headless command that reproduces it).
-#[utoipa::path(get, path = "/api/runs/{id}/card", params(schema::RunIdParam), responses((status = 200, description = "A self-contained HTML page", content_type = "text/html"), (status = 404, description = "No such run.", body = FieldError), (status = 503, description = "The notebook is off (--db none) or busy.", body = FieldError), (status = 500, description = "The database failed (logged).", body = FieldError)))]
+#[utoipa::path(get, path = "/api/runs/{id}/card", params(schema::RunIdParam), responses((status = 200, description = "A self-contained HTML page", content_type = "text/html"), (status = 404, description = "No such run, or the notebook is off (--db none; `field` is `db`).", body = FieldError), (status = 503, description = "The notebook is busy; try again.", body = FieldError), (status = 500, description = "The database failed (logged).", body = FieldError)))]
 async fn card_html(
     State(app): State<AppState>,
     Path(id): Path<String>,
@@ -346,7 +352,7 @@ async fn card_html(
 }
 
 /// Restore the run's settings on the live loop (every setting; a filter or plant change resets the run).
-#[utoipa::path(post, path = "/api/runs/{id}/apply", params(schema::RunIdParam), request_body = Option<schema::NoBodySchema>, responses((status = 200, body = schema::RunAppliedSchema), (status = 400, description = "Malformed JSON or an unreadable body.", body = FieldError), (status = 404, description = "No such run.", body = FieldError), (status = 422, description = "The body is not empty, `{}` or `null`.", body = FieldError), (status = 503, description = "The notebook is off (--db none) or busy.", body = FieldError), (status = 500, description = "The database failed (logged).", body = FieldError)))]
+#[utoipa::path(post, path = "/api/runs/{id}/apply", params(schema::RunIdParam), request_body = Option<schema::NoBodySchema>, responses((status = 200, body = schema::RunAppliedSchema), (status = 400, description = "Malformed JSON or an unreadable body.", body = FieldError), (status = 404, description = "No such run, or the notebook is off (--db none; `field` is `db`).", body = FieldError), (status = 422, description = "The body is not empty, `{}` or `null`.", body = FieldError), (status = 503, description = "The notebook is busy; try again.", body = FieldError), (status = 500, description = "The database failed (logged).", body = FieldError)))]
 async fn apply(
     State(app): State<AppState>,
     Path(id): Path<String>,

@@ -449,8 +449,7 @@ fn run_object(with_trace: bool) -> ObjectBuilder {
             .property(
                 "trace",
                 any_object("The 50 Hz trace as columns: rate_hz and t [s], y_b, y_b_twin [m], q1, q2, q1_d, q2_d [rad], tau1, tau2 [N m], tip_x, tip_y [m]"),
-            )
-            .required("trace");
+            );
     }
     b
 }
@@ -471,7 +470,7 @@ named_schema!(
 named_schema!(
     RunSchema,
     "Run",
-    "One recorded run (GET /api/runs/{id} adds its trace).",
+    "One recorded run; `trace` only in GET /api/runs/{id} (PATCH answers without it).",
     run_object(true)
 );
 named_schema!(

@@ -5,7 +5,8 @@
 //! Files: `rt` (the 500 Hz loop thread), `hub` (drains the loop's rings, fans out),
 //! `api` (router, middleware, handlers), `ws` (the stream), `protocol` (every wire message),
 //! `error` (`ApiError`), `assets` (the embedded dashboard), `schema` (OpenAPI schemas of the
-//! settings views, generated from the settings table).
+//! settings views, generated from the settings table), `recorder` (cuts the hub's batches into
+//! runs), `notebook` (the run notebook's database thread and handle), `runs` (`/api/runs`).
 //!
 //! | channel | from → to | kind | when full |
 //! |---|---|---|---|

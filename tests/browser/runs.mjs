@@ -198,6 +198,14 @@ const pixelsOf = (rgb) => page.evaluate(([r, g, b]) => {
     if (r.source !== "live" || r.end !== "reset") throw new Error(`newest run: ${r.source} ${r.end}`);
   });
 
+  await check("420 px wide: the table scrolls inside its panel, the page does not overflow", async () => {
+    await page.setViewportSize({ width: 420, height: 900 });
+    await sleep(500);
+    const overflow = await page.evaluate(() => document.documentElement.scrollWidth - window.innerWidth);
+    await page.screenshot({ path: join(OUT, "runs-420.png"), fullPage: true });
+    if (overflow > 1) throw new Error(`page is ${overflow} px wider than the 420 px viewport`);
+  });
+
   console.log(`all ${n} checks passed in ${((Date.now() - started) / 1000).toFixed(1)} s`);
   await finish(0);
 })().catch(async (e) => {

@@ -125,7 +125,7 @@ fn serve(args: ServeArgs) -> anyhow::Result<()> {
             allow_hosts: args.allow_hosts,
             rerun,
             settings,
-            db: args.db.path().map(|p| p.to_path_buf()),
+            db: notebook_path(&args.db).map(|p| p.to_path_buf()),
         };
         let (done_tx, done_rx) = tokio::sync::oneshot::channel::<()>();
         let shutdown = async move {
@@ -172,7 +172,7 @@ fn simulate(args: SimulateArgs) -> anyhow::Result<()> {
         None => None,
     };
     // Open the notebook first: a file we cannot write fails before the run, not after it.
-    let mut notebook = match args.db.as_ref().and_then(|d| d.path()) {
+    let mut notebook = match args.db.as_ref().and_then(notebook_path) {
         Some(path) => Some((Store::open(path)?, HeadlessRecorder::new(&exp))),
         None => None,
     };
@@ -250,7 +250,7 @@ fn run_sweep(args: SweepArgs) -> anyhow::Result<()> {
     let summary = sweep::summarize(&points);
     let summary_line = serde_json::to_string(&sweep::Line::summary(&param, &summary))?;
     writeln!(out, "{summary_line}")?;
-    if let Some(path) = args.db.as_ref().and_then(|d| d.path()) {
+    if let Some(path) = args.db.as_ref().and_then(notebook_path) {
         record_sweep(path, &base, &param, &values, &summary)?;
     }
     Ok(())
@@ -297,4 +297,14 @@ fn record_sweep(
     }
     eprintln!("recorded {} runs in {}", runs.len(), store.path().display());
     Ok(())
+}
+
+/// The notebook file of `--db`; says so when `default` has no home directory to live in.
+fn notebook_path(db: &active_damping::notebook::DbTarget) -> Option<&std::path::Path> {
+    if *db == active_damping::notebook::DbTarget::NoHome {
+        eprintln!(
+            "warning: no home directory for the default run notebook; runs are not recorded (pass --db PATH)"
+        );
+    }
+    db.path()
 }

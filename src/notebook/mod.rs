@@ -44,6 +44,8 @@ pub enum DbTarget {
     Off,
     /// This file.
     File(PathBuf),
+    /// `default`, but the platform has no home directory: off (the binary says so).
+    NoHome,
 }
 
 impl DbTarget {
@@ -52,9 +54,7 @@ impl DbTarget {
         match value.trim() {
             "" => Err("empty; allowed: none | default | PATH".into()),
             "none" => Ok(Self::Off),
-            "default" => default_path()
-                .map(Self::File)
-                .ok_or_else(|| "no home directory for the default notebook; pass --db PATH".into()),
+            "default" => Ok(default_path().map_or(Self::NoHome, Self::File)),
             p => Ok(Self::File(PathBuf::from(p))),
         }
     }
@@ -62,7 +62,7 @@ impl DbTarget {
     /// The file, if any.
     pub fn path(&self) -> Option<&std::path::Path> {
         match self {
-            Self::Off => None,
+            Self::Off | Self::NoHome => None,
             Self::File(p) => Some(p),
         }
     }

@@ -562,3 +562,32 @@ fn sweep_db_records_every_swept_run_with_the_summary() {
         );
     }
 }
+
+#[test]
+fn a_run_going_on_at_sigterm_is_recorded_as_shutdown() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("nb.sqlite");
+    let mut server = common::spawn_server(&["--db", path.to_str().unwrap()]);
+    let (st, _) = http(
+        server.port,
+        "POST",
+        "/api/motion",
+        r#"{"trajectory":"circle"}"#,
+    );
+    assert_eq!(st, 200);
+    std::thread::sleep(Duration::from_millis(1500));
+    // SAFETY: a signal to our own child process.
+    assert_eq!(
+        unsafe { libc::kill(server.child.id() as i32, libc::SIGTERM) },
+        0
+    );
+    let status = server.child.wait().unwrap();
+    assert!(status.success(), "{status:?}");
+    let store = Store::open(&path).unwrap();
+    let page = store.list(&ListQuery::default()).unwrap();
+    assert_eq!(page.total, 1);
+    let r = &page.runs[0].record;
+    assert_eq!(r.end, notebook::EndReason::Shutdown);
+    assert_eq!(r.motion, active_damping::control::TrajectoryKind::Circle);
+    assert!(r.duration_s > 1.0 && r.duration_s < 3.0, "{}", r.duration_s);
+}

@@ -14,6 +14,7 @@ pub mod limits;
 pub mod live;
 pub mod lockstep;
 pub mod metrics;
+pub mod notebook;
 pub mod server;
 pub mod settings;
 pub mod sim;

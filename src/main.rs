@@ -14,6 +14,8 @@ use active_damping::cli::{
     AnalyzeArgs, Cli, Command, MergeArgs, ServeArgs, SimulateArgs, SweepArgs, TuneArgs,
 };
 use active_damping::experiment::{CSV_HEADER, Experiment, csv_row};
+use active_damping::notebook::Store;
+use active_damping::notebook::headless::HeadlessRecorder;
 use active_damping::server::{self, ServerOptions};
 use active_damping::study;
 use active_damping::telemetry::RrdWriter;
@@ -128,6 +130,7 @@ fn serve(args: ServeArgs) -> anyhow::Result<()> {
             allow_hosts: args.allow_hosts,
             rerun,
             settings,
+            db: notebook_path(&args.db).map(|p| p.to_path_buf()),
         };
         let (done_tx, done_rx) = tokio::sync::oneshot::channel::<()>();
         let shutdown = async move {
@@ -173,9 +176,17 @@ fn simulate(args: SimulateArgs) -> anyhow::Result<()> {
         Some(path) => Some(RrdWriter::create(path, &exp)?),
         None => None,
     };
+    // Open the notebook first: a file we cannot write fails before the run, not after it.
+    let mut notebook = match args.db.as_ref().and_then(notebook_path) {
+        Some(path) => Some((Store::open(path)?, HeadlessRecorder::new(&exp))),
+        None => None,
+    };
     let mut line = String::with_capacity(256);
     let mut io_error = None;
     let report = exp.run(|s| {
+        if let Some((_, rec)) = notebook.as_mut() {
+            rec.push(s);
+        }
         if let Some(w) = csv.as_mut() {
             line.clear();
             csv_row(s, &mut line);
@@ -195,6 +206,11 @@ fn simulate(args: SimulateArgs) -> anyhow::Result<()> {
     }
     if let Some(r) = rrd {
         r.finish()?;
+    }
+    if let Some((mut store, rec)) = notebook {
+        let (record, trace) = rec.finish(&report);
+        let id = store.insert(&record, &trace)?;
+        eprintln!("recorded as run {id} in {}", store.path().display());
     }
     if let Some(t) = report.metrics.diverged_at_s {
         eprintln!("run diverged at t = {t:.3} s; metrics below cover the run up to then");
@@ -262,4 +278,14 @@ fn analyze(args: AnalyzeArgs) -> anyhow::Result<()> {
     let report = active_damping::analysis::Report { analysis, settings };
     println!("{}", serde_json::to_string(&report)?);
     Ok(())
+}
+
+/// The notebook file of `--db`; says so when `default` has no home directory to live in.
+fn notebook_path(db: &active_damping::notebook::DbTarget) -> Option<&std::path::Path> {
+    if *db == active_damping::notebook::DbTarget::NoHome {
+        eprintln!(
+            "warning: no home directory for the default run notebook; runs are not recorded (pass --db PATH)"
+        );
+    }
+    db.path()
 }

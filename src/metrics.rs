@@ -2,7 +2,7 @@
 //! can show them while it goes on. Pure; the only allocation is the bounded post-motion trace
 //! reserved up front.
 
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 use crate::control::{CIRCLE_CENTRE, CIRCLE_RADIUS};
 
@@ -22,7 +22,7 @@ pub const GROWING_RATIO: f64 = 1.05;
 pub const MIN_MOVE_RAD: f64 = 1e-3;
 
 /// Overall state of a run.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Status {
     /// Still going; the settling time is "so far".
@@ -43,7 +43,7 @@ pub const SETTLED_HOLD_S: f64 = 3.0;
 /// A run that ends in an oscillation that does not die out: its newest
 /// [`OSCILLATION_LOBES`] positive lobes above the band keep (or grow) their height and the
 /// newest is recent. Not a settling failure by a slow decay: an instability.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct SustainedOscillation {
     /// The lobes grow (newest/oldest > [`GROWING_RATIO`]); else they hold their height.
     pub growing: bool,
@@ -75,7 +75,7 @@ pub struct MetricsInput {
 }
 
 /// The metrics of spec §8/§9; `None` where a metric does not apply or is not available yet.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Metrics {
     /// Run status.
     pub status: Status,

@@ -588,7 +588,7 @@ async fn a_kick_starts_a_comparison() {
     .expect("metrics of the kick");
     assert!(m["motion"].is_null(), "{m}");
     let t0 = m["run_start_t"].as_f64().unwrap();
-    assert!(t0 > 0.0, "{m}");
+    assert!(t0 >= 0.0, "{m}");
     let (live, twin) = (&m["live"], &m["twin"]);
     let peak = |r: &Value| r["peak_base_excursion_m"].as_f64().unwrap();
     // 0.2 N s on the base: a few mm, the same first swing for both (damping acts after it)

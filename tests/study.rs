@@ -266,7 +266,10 @@ fn tune_respects_the_margin_below_the_linear_limit_at_the_end_posture() {
         .expect("a limit below 400");
     // The linear analysis at the cubic's end posture (1, 1), as `analyze` reports it.
     assert_eq!(r["limit"]["limit"]["source"], "linear_analysis");
-    assert_eq!(r["limit"]["limit"]["posture"], serde_json::json!([1.0, 1.0]));
+    assert_eq!(
+        r["limit"]["limit"]["posture"],
+        serde_json::json!([1.0, 1.0])
+    );
     let analysis: serde_json::Value =
         serde_json::from_str(ok(&run(&["analyze"])).lines().last().unwrap()).unwrap();
     assert_eq!(r["limit"]["limit"]["kbd"], analysis["kbd_limit"]);

@@ -6,7 +6,8 @@
 //! `analysis` (the live stability analysis, on the blocking pool),
 //! `api` (router, middleware, handlers), `ws` (the stream), `protocol` (every wire message),
 //! `error` (`ApiError`), `assets` (the embedded dashboard), `schema` (OpenAPI schemas of the
-//! settings views, generated from the settings table).
+//! settings views, generated from the settings table), `recorder` (cuts the hub's batches into
+//! runs), `notebook` (the run notebook's database thread and handle), `runs` (`/api/runs`).
 //!
 //! | channel | from → to | kind | when full |
 //! |---|---|---|---|
@@ -19,6 +20,7 @@
 //! | frames (`broadcast`, 256 ≈ 4.6 s) | hub task → WebSocket clients | serialised once, fan-out | a lagging client skips ahead, is told how many samples it missed, and gets a fresh `hello` |
 //! | batches (`sync_channel`, 64) | hub task → Rerun thread | bounded, `try_send` | batch dropped and counted |
 //! | analysis (`Mutex` cache + hub frames) | analysis task (blocking pool) → handlers, WebSocket clients | latest only; recomputed when settings or hold posture change | n/a |
+//! | finished runs (`sync_channel`, 16) | hub task (recorder) → notebook thread | bounded, `try_send` | run dropped, counted and announced |
 //! | close (`watch<bool>`) | `run` → WebSocket clients, analysis task | flag | n/a |
 //! | hub stop (`watch<bool>`) | `Running::stop` → hub, after the loop is joined | flag | n/a |
 //!
@@ -37,8 +39,11 @@ pub mod assets;
 pub mod error;
 pub mod handoff;
 pub mod hub;
+pub mod notebook;
 pub mod protocol;
+pub mod recorder;
 pub mod rt;
+pub mod runs;
 pub mod schema;
 pub mod ws;
 
@@ -84,6 +89,9 @@ pub struct ServerOptions {
     pub rerun: telemetry::RerunOptions,
     /// Initial settings (default: the spec's).
     pub settings: Settings,
+    /// The run notebook's file (default: none, no notebook; the binary's `--db` defaults to
+    /// the user's data directory).
+    pub db: Option<std::path::PathBuf>,
 }
 
 /// A started server core: the loop thread, the hub task and the Rerun sink behind a router.
@@ -97,6 +105,7 @@ pub struct Running {
     loop_thread: std::thread::JoinHandle<()>,
     hub_task: tokio::task::JoinHandle<()>,
     sink: Option<telemetry::Sink>,
+    notebook_thread: Option<std::thread::JoinHandle<()>>,
 }
 
 /// Starts the loop thread, the hub and the Rerun sink (inside a tokio runtime).
@@ -111,6 +120,14 @@ pub fn start(opts: ServerOptions) -> anyhow::Result<Running> {
     let (hub_stop_tx, hub_stop_rx) = watch::channel(false);
     let shared = Arc::new(rt::Shared::default());
     let hub = hub::Hub::new();
+    let notebook = match &opts.db {
+        Some(path) => Some(notebook::start(path, opts.settings, hub.frames.clone())?),
+        None => None,
+    };
+    let (notebook, notebook_tap, notebook_thread) = match notebook {
+        Some(n) => (Some(n.notebook), Some(n.tap), Some(n.thread)),
+        None => (None, None, None),
+    };
 
     let sink = telemetry::start(&opts.rerun).context("starting the Rerun sink")?;
     let rerun_info = sink.as_ref().map_or_else(
@@ -138,6 +155,7 @@ pub fn start(opts: ServerOptions) -> anyhow::Result<Running> {
             latched: latched_out,
             settings: settings_in.clone(),
             sink: sink.as_ref().map(|s| s.batches.clone()),
+            notebook: notebook_tap,
         },
         hub_stop_rx,
     ));
@@ -158,6 +176,7 @@ pub fn start(opts: ServerOptions) -> anyhow::Result<Running> {
         history_permits: Arc::new(Semaphore::new(HISTORY_CONCURRENCY)),
         shutdown: close_rx,
         rerun: Arc::new(rerun_info),
+        notebook,
     };
     Ok(Running {
         app: api::app(state),
@@ -167,6 +186,7 @@ pub fn start(opts: ServerOptions) -> anyhow::Result<Running> {
         loop_thread,
         hub_task,
         sink,
+        notebook_thread,
     })
 }
 
@@ -180,6 +200,10 @@ impl Running {
         let _ = tokio::task::spawn_blocking(move || self.loop_thread.join()).await;
         let _ = self.hub_stop.send(true);
         let _ = self.hub_task.await;
+        // The hub has queued the run still going; the notebook thread writes it and ends.
+        if let Some(t) = self.notebook_thread {
+            let _ = tokio::task::spawn_blocking(move || t.join()).await;
+        }
         if let Some(s) = self.sink {
             tokio::task::spawn_blocking(move || s.finish())
                 .await
@@ -207,7 +231,11 @@ pub async fn run(
         .token
         .as_ref()
         .map_or(String::new(), |t| format!("?token={t}"));
+    let db = opts.db.clone();
     let running = start(opts)?;
+    if let Some(db) = db {
+        println!("Run notebook: {}", db.display());
+    }
     // Last start-up line, after any Rerun lines: the one URL a user needs.
     println!(
         "Dashboard: http://{}/{query}",

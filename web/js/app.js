@@ -8,6 +8,7 @@ import { createRunPanel } from "./run_panel.js";
 import { createShare } from "./share.js";
 import { createStability } from "./stability.js";
 import { createLoopHealth } from "./loop_health.js";
+import { createRunsPanel } from "./runs.js";
 import { $, ok, showError } from "./util.js";
 
 const state = {
@@ -92,6 +93,7 @@ function updateRunWarning() {
   el.textContent = [...new Set(w)].join(" ");
   el.hidden = w.length === 0;
 }
+const runs = createRunsPanel(state, { chart: stream.charts.base });
 
 // ---------------------------------------------------------------- state updates
 const LIMITS_MISSING = "The server's limits lack gains/config/defaults: the controls stay disabled.";
@@ -195,6 +197,7 @@ function onMessage(msg) {
     case MSG.METRICS: metrics.render(msg); stability.measured(msg); break;
     case MSG.ANALYSIS: stability.onAnalysis(msg); break;
     case MSG.LOOP: renderLoop(msg); break;
+    case MSG.NOTEBOOK: runs.onNotebook(msg); break;
     default: break;
   }
 }
@@ -238,7 +241,7 @@ function onConnState(s, delay) {
   pill.className = `pill pill-${s}`;
   $("loop-health").classList.toggle("stale", !state.connected);
   $("lh-conn").textContent = s === "connected" ? "connected" : s === "connecting" ? "connecting…" : "reconnecting…";
-  if (state.connected) refetchAll();
+  if (state.connected) { refetchAll(); runs.refresh(); }
   run.updateButtons();
 }
 

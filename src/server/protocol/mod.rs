@@ -2,13 +2,14 @@
 //! `Serialize` type in this module (documented in `docs/protocol.md`, mirrored in
 //! `web/js/protocol.js`, pinned by the golden tests in `golden`). Handlers and the hub build
 //! these; none writes JSON by hand. `request`: errors and request bodies; `http`: answers;
-//! `limits`: the limits body; `analysis`: the stability analysis; `samples`: sample columns, frames and CSV; `stream`: the other
-//! stream messages.
+//! `limits`: the limits body; `analysis`: the stability analysis; `samples`: sample columns,
+//! frames and CSV; `stream`: the other stream messages; `runs`: the run notebook's messages.
 
 mod analysis;
 mod http;
 mod limits;
 mod request;
+mod runs;
 mod samples;
 mod stream;
 
@@ -19,5 +20,6 @@ pub use analysis::*;
 pub use http::*;
 pub use limits::*;
 pub use request::*;
+pub use runs::*;
 pub use samples::*;
 pub use stream::*;

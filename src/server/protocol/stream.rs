@@ -101,6 +101,8 @@ pub enum StreamMsg {
     /// The stability analysis of the current settings at the current hold posture, after
     /// either changed.
     Analysis(Box<super::AnalysisBody>),
+    /// The run notebook recorded a run, or could not.
+    Notebook(super::NotebookMsg),
 }
 
 impl StreamMsg {

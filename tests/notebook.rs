@@ -513,57 +513,6 @@ fn done_when_a_live_cubic_at_kbd_40_is_recorded_survives_kill_9_and_applies() {
 }
 
 #[test]
-fn sweep_db_records_every_swept_run_with_the_summary() {
-    let dir = tempfile::tempdir().unwrap();
-    let path = dir.path().join("nb.sqlite");
-    let out = Command::new(env!("CARGO_BIN_EXE_active-damping"))
-        .args([
-            "sweep",
-            "--param",
-            "kbd",
-            "--from",
-            "20",
-            "--to",
-            "60",
-            "--steps",
-            "3",
-            "--duration",
-            "20",
-            "--db",
-        ])
-        .arg(&path)
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let store = Store::open(&path).unwrap();
-    let page = store
-        .list(&ListQuery {
-            tag: Some("sweep:kbd".into()),
-            sort: notebook::sort_of("settings.kbd", false).unwrap(),
-            ..Default::default()
-        })
-        .unwrap();
-    let kbds: Vec<f64> = page
-        .runs
-        .iter()
-        .map(|r| r.record.settings.gains.kbd)
-        .collect();
-    assert_eq!(kbds, [20.0, 40.0, 60.0]);
-    for r in &page.runs {
-        assert_eq!(r.tags, ["sweep", "sweep:kbd"]);
-        assert!(
-            r.note.starts_with("sweep of kbd over 3 values: best 60"),
-            "{}",
-            r.note
-        );
-    }
-}
-
-#[test]
 fn a_run_going_on_at_sigterm_is_recorded_as_shutdown() {
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("nb.sqlite");

@@ -628,7 +628,7 @@ async fn get_analysis(State(app): State<AppState>) -> Json<protocol::AnalysisBod
 
 /// A what-if: the analysis of the current settings with a patch and/or at another posture,
 /// without applying anything.
-#[utoipa::path(post, path = "/api/analysis", request_body = schema::AnalysisRequestSchema, responses((status = 200, body = schema::AnalysisSchema), (status = 400, description = "Malformed JSON or an unreadable body.", body = FieldError), (status = 422, description = "An unknown field, or a setting, posture or locus out of range; nothing changed.", body = FieldError), (status = 429, description = "Too many what-ifs at once; retry.", body = FieldError)))]
+#[utoipa::path(post, path = "/api/analysis", request_body = Option<schema::AnalysisRequestSchema>, responses((status = 200, body = schema::AnalysisSchema), (status = 400, description = "Malformed JSON or an unreadable body.", body = FieldError), (status = 422, description = "An unknown field, or a setting, posture or locus out of range; nothing changed.", body = FieldError), (status = 429, description = "Too many what-ifs at once; retry.", body = FieldError)))]
 async fn post_analysis(
     State(app): State<AppState>,
     body: Result<Bytes, BytesRejection>,

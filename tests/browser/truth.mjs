@@ -190,7 +190,9 @@ const cellText = (page, metric, col) =>
   });
 
   await check("Kp1 = 5: the verdict is a trade-off (amber) naming the peak and the overshoot, not a green win", async () => {
-    await api("PATCH", "/api/gains", { kp: [5, D.kp[1]] });
+    // Kbd too: a drag in an earlier check may still land its trailing value
+    await sleep(300);
+    await api("PATCH", "/api/gains", { kp: [5, D.kp[1]], kd: D.kd, kbd: D.kbd });
     await api("POST", "/api/reset");
     await sleep(300);
     await a.click("#btn-cubic");

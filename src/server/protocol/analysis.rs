@@ -23,7 +23,12 @@ pub fn parse_analysis_request(
     current: &Settings,
     hold: [f64; 2],
 ) -> Result<(Settings, Request), FieldError> {
-    let obj = object(body)?;
+    let empty = serde_json::Map::new();
+    let obj = if body.is_null() {
+        &empty
+    } else {
+        object(body)?
+    };
     if let Some(k) = obj
         .keys()
         .find(|k| !ANALYSIS_REQUEST_KEYS.contains(&k.as_str()))
@@ -35,11 +40,11 @@ pub fn parse_analysis_request(
         ));
     }
     let settings = match obj.get("settings") {
-        None | Some(Value::Null) => *current,
+        None => *current,
         Some(v) => current.patched(&SettingsPatch::from_json(v, None)?)?,
     };
     let posture = match obj.get("posture") {
-        None | Some(Value::Null) => hold,
+        None => hold,
         Some(v) => {
             let bad =
                 |msg: String| FieldError::new("posture", msg, "[q1, q2] in rad, each in [-2π, 2π]");
@@ -69,10 +74,11 @@ pub fn parse_analysis_request(
                     .filter(|x| (KBD.min..=KBD.max).contains(x))
                     .ok_or_else(|| bad(&format!("locus.{k} must be a number in the Kbd range")))
             };
+            // A whole number, also when written as 264.0.
             let n = m
                 .get("n")
-                .and_then(Value::as_u64)
-                .filter(|n| (1..=MAX_LOCUS_POINTS as u64).contains(n))
+                .and_then(Value::as_f64)
+                .filter(|n| n.fract() == 0.0 && (1.0..=MAX_LOCUS_POINTS as f64).contains(n))
                 .ok_or_else(|| bad("locus.n must be a whole number in range"))?;
             Some(Locus::Grid(LocusGrid {
                 from: kbd("from")?,
@@ -83,7 +89,7 @@ pub fn parse_analysis_request(
         Some(_) => return Err(FieldError::new("locus", "not a locus", locus_allowed)),
     };
     let along_paths = match obj.get("along_paths") {
-        None | Some(Value::Null) => true,
+        None => true,
         Some(Value::Bool(b)) => *b,
         Some(_) => {
             return Err(FieldError::new(

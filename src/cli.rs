@@ -92,6 +92,10 @@ pub struct ServeArgs {
     /// user's data directory, e.g. ~/.local/share/active-damping/notebook.sqlite) or `none`.
     #[arg(long, default_value = "default", value_parser = crate::notebook::DbTarget::parse)]
     pub db: crate::notebook::DbTarget,
+    /// Threads of the sweep-job pool (`POST /api/sweeps`), 1…256; they run below every normal
+    /// thread's priority (SCHED_IDLE). Default: every core but one, at least one.
+    #[arg(long, value_parser = clap::value_parser!(u16).range(1..=256))]
+    pub sweep_threads: Option<u16>,
     /// Initial settings.
     #[command(flatten)]
     pub settings: SettingsArgs,

@@ -131,6 +131,7 @@ fn serve(args: ServeArgs) -> anyhow::Result<()> {
             rerun,
             settings,
             db: notebook_path(&args.db).map(|p| p.to_path_buf()),
+            sweep_threads: args.sweep_threads.map(usize::from),
         };
         let (done_tx, done_rx) = tokio::sync::oneshot::channel::<()>();
         let shutdown = async move {

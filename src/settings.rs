@@ -425,20 +425,22 @@ impl Settings {
     }
 }
 
+/// Every name a sweep may vary: the numeric settings, and each joint of a pair (`kp1`, `kp2`).
+pub fn numeric_names() -> Vec<String> {
+    FIELDS
+        .iter()
+        .filter(|f| f.domain.limit().is_some())
+        .flat_map(|f| match f.domain {
+            Domain::Pair(_) => vec![format!("{}1", f.name), format!("{}2", f.name)],
+            _ => vec![f.name.to_string()],
+        })
+        .collect()
+}
+
 /// The field and pair element a sweep name refers to.
 pub fn numeric_target(name: &str) -> Result<(&'static Field, Option<usize>), SettingsError> {
     let name = name.replace('-', "_");
-    let numeric = || {
-        FIELDS
-            .iter()
-            .filter(|f| f.domain.limit().is_some())
-            .flat_map(|f| match f.domain {
-                Domain::Pair(_) => vec![format!("{}1", f.name), format!("{}2", f.name)],
-                _ => vec![f.name.to_string()],
-            })
-            .collect::<Vec<_>>()
-            .join(", ")
-    };
+    let numeric = || numeric_names().join(", ");
     if let Some(f) = field_named(&name)
         && !matches!(f.domain, Domain::Pair(_))
         && f.domain.limit().is_some()

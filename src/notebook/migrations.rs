@@ -6,6 +6,7 @@ use rusqlite_migration::{M, Migrations};
 
 /// Version 1: runs (the summary as JSON, with the columns the list filters on), their tags and
 /// their traces. Version 2: an index for the trajectory filter and the newest-first order.
+/// Version 3: studies (sweep, Monte Carlo and tune jobs) with their runs in brief.
 const STEPS: &[&str] = &[
     "CREATE TABLE runs (
         id INTEGER PRIMARY KEY AUTOINCREMENT,
@@ -29,6 +30,17 @@ const STEPS: &[&str] = &[
         data BLOB NOT NULL
     );",
     "CREATE INDEX runs_motion_started_at ON runs (motion, started_at);",
+    "CREATE TABLE studies (
+        id INTEGER PRIMARY KEY AUTOINCREMENT,
+        started_at TEXT NOT NULL,
+        source TEXT NOT NULL,
+        kind TEXT NOT NULL,
+        runs INTEGER NOT NULL,
+        request TEXT NOT NULL CHECK (json_valid(request)),
+        answer TEXT NOT NULL CHECK (json_valid(answer)),
+        results TEXT NOT NULL CHECK (json_valid(results))
+    );
+    CREATE INDEX studies_started_at ON studies (started_at);",
 ];
 
 /// Every migration, oldest first.

@@ -5,13 +5,14 @@
 //!
 //! Files: `record` (what a run is), `store` (the file: open, insert, list, annotate, delete),
 //! `migrations` (the schema), `card` (the self-contained HTML card), `headless` (recording a
-//! `simulate` run).
+//! `simulate` run), `studies` (sweep, Monte Carlo and tune jobs).
 
 pub mod card;
 pub mod headless;
 pub mod migrations;
 pub mod record;
 pub mod store;
+pub mod studies;
 
 use std::path::PathBuf;
 
@@ -19,6 +20,7 @@ use serde_json::Value;
 
 pub use record::{EndReason, RunFault, RunRecord, Source, StartState, Trace};
 pub use store::{ListQuery, Page, Sort, Store, StoreError, StoredRun};
+pub use studies::{StoredStudy, StudyRecord, StudySource};
 
 /// File name of the notebook in the user's data directory.
 pub const FILE_NAME: &str = "notebook.sqlite";

@@ -204,6 +204,11 @@ impl Store {
         &self.conn
     }
 
+    /// The connection, for transactions of the notebook's other tables.
+    pub(super) fn connection_mut(&mut self) -> &mut Connection {
+        &mut self.conn
+    }
+
     /// Stores a run with its trace in one transaction; returns its id.
     pub fn insert(&mut self, record: &RunRecord, trace: &Trace) -> Result<i64, StoreError> {
         self.insert_annotated(record, trace, "", &[])

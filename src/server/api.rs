@@ -69,6 +69,8 @@ pub struct AppState {
     pub rerun: Arc<RerunInfo>,
     /// The run notebook (`None`: `--db none`).
     pub notebook: Option<Arc<crate::server::notebook::Notebook>>,
+    /// Sweep and tune jobs.
+    pub jobs: Arc<crate::server::jobs::Jobs>,
 }
 
 type ApiResult<T> = Result<Json<T>, ApiError>;
@@ -140,6 +142,7 @@ pub fn app(state: AppState) -> Router {
         .route("/openapi.json", get(openapi))
         .route("/stream", get(ws::stream))
         .merge(crate::server::runs::routes())
+        .merge(crate::server::sweeps::routes())
         .fallback(api_not_found);
     Router::new()
         .nest("/api", api)
@@ -255,6 +258,7 @@ struct ApiDoc;
 async fn openapi(State(app): State<AppState>) -> Json<utoipa::openapi::OpenApi> {
     let mut doc = ApiDoc::openapi();
     doc.merge(crate::server::runs::RunsDoc::openapi());
+    doc.merge(crate::server::sweeps::SweepsDoc::openapi());
     if app.access.token().is_some() {
         schema::require_token(&mut doc);
     }

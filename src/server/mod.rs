@@ -39,12 +39,14 @@ pub mod assets;
 pub mod error;
 pub mod handoff;
 pub mod hub;
+pub mod jobs;
 pub mod notebook;
 pub mod protocol;
 pub mod recorder;
 pub mod rt;
 pub mod runs;
 pub mod schema;
+pub mod sweeps;
 pub mod ws;
 
 use std::future::Future;
@@ -92,6 +94,8 @@ pub struct ServerOptions {
     /// The run notebook's file (default: none, no notebook; the binary's `--db` defaults to
     /// the user's data directory).
     pub db: Option<std::path::PathBuf>,
+    /// Threads of the sweep-job pool (`None`: every core but one, at least one).
+    pub sweep_threads: Option<usize>,
 }
 
 /// A started server core: the loop thread, the hub task and the Rerun sink behind a router.
@@ -106,6 +110,7 @@ pub struct Running {
     hub_task: tokio::task::JoinHandle<()>,
     sink: Option<telemetry::Sink>,
     notebook_thread: Option<std::thread::JoinHandle<()>>,
+    jobs: Arc<jobs::Jobs>,
 }
 
 /// Starts the loop thread, the hub and the Rerun sink (inside a tokio runtime).
@@ -166,7 +171,15 @@ pub fn start(opts: ServerOptions) -> anyhow::Result<Running> {
         hub.clone(),
         close_rx.clone(),
     ));
+    let jobs = jobs::Jobs::new(
+        opts.sweep_threads.unwrap_or_else(jobs::default_threads),
+        hub.frames.clone(),
+        notebook.clone(),
+    );
+    jobs.start_worker()
+        .context("starting the sweep-job worker")?;
     let state = AppState {
+        jobs: jobs.clone(),
         analyst,
         settings: settings_in,
         commands: cmd_tx,
@@ -187,6 +200,7 @@ pub fn start(opts: ServerOptions) -> anyhow::Result<Running> {
         hub_task,
         sink,
         notebook_thread,
+        jobs,
     })
 }
 
@@ -196,6 +210,8 @@ impl Running {
     /// Rerun stream or file could not be completed.
     pub async fn stop(self) -> anyhow::Result<()> {
         let _ = self.close.send(true);
+        // A running job stops within one lock-step batch; its thread is not waited for.
+        self.jobs.stop();
         self.shared.stop.store(true, Ordering::Relaxed);
         let _ = tokio::task::spawn_blocking(move || self.loop_thread.join()).await;
         let _ = self.hub_stop.send(true);

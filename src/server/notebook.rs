@@ -100,6 +100,19 @@ impl Notebook {
     }
 }
 
+impl Notebook {
+    /// Stores a finished study from a blocking thread (the sweep-job worker): waits for the
+    /// handlers' connection, then writes in one transaction.
+    pub fn record_study(
+        &self,
+        record: &crate::notebook::StudyRecord,
+        results: &serde_json::Value,
+    ) -> Result<i64, StoreError> {
+        let mut s = self.store.lock().unwrap_or_else(|e| e.into_inner());
+        s.insert_study(record, results)
+    }
+}
+
 /// The hub's side: the recorder and the queue to the database thread.
 pub struct RecordTap {
     recorder: Recorder,

@@ -936,3 +936,8 @@ named_schema!(
             ObjectBuilder::new().schema_type(Type::Boolean)
         )
 );
+
+// ---- Sweep jobs and recorded studies (`/api/sweeps`, `/api/studies`) ----
+
+mod sweeps;
+pub use sweeps::*;

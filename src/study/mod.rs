@@ -71,15 +71,31 @@ pub struct Outcome {
 /// Runs `points` in lockstep batches of [`LANES`], the batches in parallel; `progress(n)` is
 /// called from worker threads as each batch of `n` runs finishes. Results in `points` order.
 pub fn run(points: &[Point], progress: impl Fn(usize) + Sync) -> Vec<Outcome> {
-    let batches: Vec<Vec<Outcome>> = points
+    run_cancellable(points, progress, &|| false).expect("never cancelled")
+}
+
+/// [`run`], but a batch not yet started when `cancelled()` turns true is skipped and the
+/// whole call answers `None` (a server job's cancel takes effect within one batch).
+pub fn run_cancellable(
+    points: &[Point],
+    progress: impl Fn(usize) + Sync,
+    cancelled: &(dyn Fn() -> bool + Sync),
+) -> Option<Vec<Outcome>> {
+    let batches: Vec<Option<Vec<Outcome>>> = points
         .par_chunks(LANES)
         .map(|chunk| {
+            if cancelled() {
+                return None;
+            }
             let out = run_batch(chunk);
             progress(chunk.len());
-            out
+            Some(out)
         })
         .collect();
-    batches.into_iter().flatten().collect()
+    batches
+        .into_iter()
+        .collect::<Option<Vec<_>>>()
+        .map(|b| b.into_iter().flatten().collect())
 }
 
 /// End of the motion of `e` [s] (the closed loop starts its trajectory from rest at tick 0).

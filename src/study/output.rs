@@ -55,6 +55,33 @@ impl<'a> RunLine<'a> {
     }
 }
 
+/// One run in brief: its index, varied values, verdict and metrics (no settings echo) — a
+/// server job's result row and what the run notebook stores of a study's runs.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct ResultRow {
+    /// Position in the study.
+    pub index: usize,
+    /// The varied (grid) or sampled (Monte Carlo) settings and their values.
+    pub vary: std::collections::BTreeMap<String, f64>,
+    /// The trace-based stability verdict.
+    pub stability: Stability,
+    /// The run's metrics.
+    #[serde(flatten)]
+    pub metrics: crate::metrics::Metrics,
+}
+
+impl ResultRow {
+    /// The row of an outcome.
+    pub fn of(o: &Outcome) -> Self {
+        Self {
+            index: o.index,
+            vary: o.vary.iter().cloned().collect(),
+            stability: o.stability,
+            metrics: o.report.metrics,
+        }
+    }
+}
+
 /// What the summary needs from one run line.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Row {

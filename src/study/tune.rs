@@ -16,12 +16,12 @@ use super::grid::{Axis, StudyError};
 use super::monte_carlo::MonteCarlo;
 use super::stability::{KbdLimit, Stability, kbd_limit};
 use super::summary::percentiles;
-use super::{Outcome, Point, run};
+use super::{Outcome, Point, run_cancellable};
 use crate::experiment::{Experiment, Report};
 use crate::metrics::Status;
 
 /// What to minimise.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, clap::ValueEnum)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, serde::Deserialize, clap::ValueEnum)]
 #[serde(rename_all = "snake_case")]
 pub enum Objective {
     /// 5 % settling time [s] (a run must settle).
@@ -150,8 +150,33 @@ fn within(spec: &TuneSpec, o: &Outcome) -> bool {
 pub fn tune(
     base: &Experiment,
     spec: &TuneSpec,
-    mut progress: impl FnMut(usize, Option<&[(String, f64)]>, Option<f64>),
+    progress: impl FnMut(usize, Option<&[(String, f64)]>, Option<f64>),
 ) -> TuneResult {
+    tune_cancellable(base, spec, progress, &|| false).expect("never cancelled")
+}
+
+/// Simulation runs the tuner makes at most: every round a full grid, each point once plus
+/// its Monte Carlo plants when robust (rounds after the first have at most
+/// [`REFINE_POINTS`] per axis).
+pub fn max_evaluations(spec: &TuneSpec) -> usize {
+    let per_point = 1 + spec.robust.as_ref().map_or(0, |m| m.runs);
+    let first = super::grid::runs(&spec.axes);
+    let refine: usize = spec
+        .axes
+        .iter()
+        .map(|a| a.steps.min(REFINE_POINTS) as usize)
+        .product();
+    (first + spec.rounds * refine) * per_point
+}
+
+/// [`tune`], stopping with `None` as soon as `cancelled()` is true (checked between
+/// lock-step batches).
+pub fn tune_cancellable(
+    base: &Experiment,
+    spec: &TuneSpec,
+    mut progress: impl FnMut(usize, Option<&[(String, f64)]>, Option<f64>),
+    cancelled: &(dyn Fn() -> bool + Sync),
+) -> Option<TuneResult> {
     let varies_kbd = spec.axes.iter().any(|a| a.param == "kbd");
     let limit_evaluations = 0;
     // The linear analysis costs no simulation runs.
@@ -167,7 +192,7 @@ pub fn tune(
     let mut evaluations = 0;
     let mut best: Option<Candidate> = None;
     for round in 0..=spec.rounds {
-        let cands = evaluate(base, spec, &axes, &mut evaluations);
+        let cands = evaluate(base, spec, &axes, &mut evaluations, cancelled)?;
         for c in cands {
             let better = match (&best, c.objective) {
                 (_, None) => false,
@@ -208,7 +233,7 @@ pub fn tune(
         }
     }
     let explanation = explain(spec, best.as_ref(), limit, kbd_max);
-    TuneResult {
+    Some(TuneResult {
         tuned: true,
         objective: spec.objective,
         robust_runs: spec.robust.as_ref().map(|m| m.runs),
@@ -223,7 +248,7 @@ pub fn tune(
         evaluations,
         limit_evaluations,
         explanation,
-    }
+    })
 }
 
 /// Evaluates every grid point of `axes`: the nominal run, and the Monte Carlo plants if robust.
@@ -232,26 +257,30 @@ fn evaluate(
     spec: &TuneSpec,
     axes: &[Axis],
     evaluations: &mut usize,
-) -> Vec<Candidate> {
+    cancelled: &(dyn Fn() -> bool + Sync),
+) -> Option<Vec<Candidate>> {
     let n = super::grid::runs(axes);
     let nominal: Vec<Point> = (0..n).map(|i| super::grid::point(base, axes, i)).collect();
-    let outcomes = run(&nominal, |_| {});
+    let outcomes = run_cancellable(&nominal, |_| {}, cancelled)?;
     *evaluations += n;
-    let robust: Option<Vec<Vec<Outcome>>> = spec.robust.as_ref().map(|mc| {
-        let mut per = Vec::with_capacity(n);
-        for p in &nominal {
-            let targets = mc
-                .targets(&p.experiment.settings)
-                .expect("validated against the base; the search stays inside the ranges");
-            let pts: Vec<Point> = (0..mc.runs)
-                .map(|i| mc.point(&p.experiment, &targets, i))
-                .collect();
-            *evaluations += pts.len();
-            per.push(run(&pts, |_| {}));
+    let robust: Option<Vec<Vec<Outcome>>> = match spec.robust.as_ref() {
+        None => None,
+        Some(mc) => {
+            let mut per = Vec::with_capacity(n);
+            for p in &nominal {
+                let targets = mc
+                    .targets(&p.experiment.settings)
+                    .expect("validated against the base; the search stays inside the ranges");
+                let pts: Vec<Point> = (0..mc.runs)
+                    .map(|i| mc.point(&p.experiment, &targets, i))
+                    .collect();
+                *evaluations += pts.len();
+                per.push(run_cancellable(&pts, |_| {}, cancelled)?);
+            }
+            Some(per)
         }
-        per
-    });
-    outcomes
+    };
+    let candidates = outcomes
         .into_iter()
         .enumerate()
         .map(|(i, o)| {
@@ -275,7 +304,8 @@ fn evaluate(
                 objective,
             }
         })
-        .collect()
+        .collect();
+    Some(candidates)
 }
 
 fn explain(

@@ -3,7 +3,8 @@
 //! `web/js/protocol.js`, pinned by the golden tests in `golden`). Handlers and the hub build
 //! these; none writes JSON by hand. `request`: errors and request bodies; `http`: answers;
 //! `limits`: the limits body; `analysis`: the stability analysis; `samples`: sample columns,
-//! frames and CSV; `stream`: the other stream messages; `runs`: the run notebook's messages.
+//! frames and CSV; `stream`: the other stream messages; `runs`: the run notebook's messages; `sweeps`: sweep
+//! jobs and recorded studies.
 
 mod analysis;
 mod http;
@@ -12,6 +13,7 @@ mod request;
 mod runs;
 mod samples;
 mod stream;
+mod sweeps;
 
 #[cfg(test)]
 mod golden;
@@ -23,3 +25,4 @@ pub use request::*;
 pub use runs::*;
 pub use samples::*;
 pub use stream::*;
+pub use sweeps::*;

@@ -103,6 +103,8 @@ pub enum StreamMsg {
     Analysis(Box<super::AnalysisBody>),
     /// The run notebook recorded a run, or could not.
     Notebook(super::NotebookMsg),
+    /// A sweep job's progress.
+    Sweep(super::SweepProgress),
 }
 
 impl StreamMsg {

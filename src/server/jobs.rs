@@ -1,0 +1,453 @@
+//! Sweep and tune jobs: the table of jobs the server holds (one running, at most
+//! [`MAX_QUEUED`] waiting, the last [`KEEP_FINISHED`] finished ones kept), the worker thread
+//! that runs them one at a time on a pool of its own below the loop's priority (`SCHED_IDLE`,
+//! else nice 19; `cores − 1` threads by default), their progress on the stream, and their
+//! record in the run notebook. The 500 Hz loop never touches any of it.
+
+use std::collections::VecDeque;
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::{Arc, Condvar, Mutex, MutexGuard};
+use std::time::{Duration, Instant};
+
+use tokio::sync::broadcast;
+
+use crate::notebook::{StudyRecord, StudySource};
+use crate::server::hub::Frame;
+use crate::server::notebook::Notebook;
+use crate::server::protocol::{
+    JobKind, JobSpec, JobStatus, Progress, StreamMsg, SweepJobBody, SweepListItem, SweepProgress,
+    SweepResult, Work,
+};
+use crate::sim::LANES;
+use crate::study::output::Row;
+use crate::study::stability::KbdLimit;
+use crate::study::summary::{Summary, summarize};
+use crate::study::tune::{TuneResult, tune_cancellable};
+use crate::study::{Point, run_cancellable};
+
+/// Jobs that may wait behind the running one; more get 429.
+pub const MAX_QUEUED: usize = 4;
+/// Finished jobs kept in memory (oldest forgotten first; the notebook keeps them all).
+pub const KEEP_FINISHED: usize = 8;
+/// Least time between two progress messages of one job.
+pub const PROGRESS_EVERY: Duration = Duration::from_millis(250);
+
+/// The default size of the job pool: every core but one (the loop's), at least one.
+pub fn default_threads() -> usize {
+    std::thread::available_parallelism()
+        .map(|n| n.get().saturating_sub(1))
+        .unwrap_or(1)
+        .max(1)
+}
+
+/// What a job has done so far.
+#[derive(Debug, Default)]
+struct Outcome {
+    status: Option<JobStatus>,
+    done: usize,
+    total: usize,
+    started: Option<Instant>,
+    finished: Option<Instant>,
+    results: Vec<SweepResult>,
+    summary: Option<Summary>,
+    tune: Option<TuneResult>,
+    error: Option<String>,
+    notebook_id: Option<i64>,
+}
+
+/// One job.
+pub struct Job {
+    /// Its id, from 1.
+    pub id: u64,
+    /// What it runs.
+    pub spec: JobSpec,
+    /// When it was posted (RFC 3339).
+    pub created_at: String,
+    /// The linear Kbd limit for the base at the motion's end posture.
+    pub kbd_limit: Option<KbdLimit>,
+    cancel: AtomicBool,
+    state: Mutex<Outcome>,
+}
+
+impl Job {
+    fn state(&self) -> MutexGuard<'_, Outcome> {
+        self.state.lock().unwrap_or_else(|e| e.into_inner())
+    }
+
+    fn status(&self) -> JobStatus {
+        self.state().status.unwrap_or(JobStatus::Queued)
+    }
+
+    fn cancelled(&self) -> bool {
+        self.cancel.load(Ordering::Relaxed)
+    }
+
+    /// The job's answer, with the results from `since` on.
+    pub fn body(&self, since: usize) -> SweepJobBody {
+        let s = self.state();
+        let from = since.min(s.results.len());
+        SweepJobBody {
+            id: self.id,
+            kind: self.spec.kind(),
+            status: s.status.unwrap_or(JobStatus::Queued),
+            progress: Progress {
+                done: s.done,
+                total: s.total,
+            },
+            created_at: self.created_at.clone(),
+            elapsed_s: s.started.map(|t0| {
+                s.finished
+                    .unwrap_or_else(Instant::now)
+                    .duration_since(t0)
+                    .as_secs_f64()
+            }),
+            request: self.spec.echo.clone(),
+            kbd_limit: self.kbd_limit,
+            results_from: from,
+            results: s.results[from..].to_vec(),
+            summary: s.summary.clone(),
+            tune: s.tune.clone(),
+            error: s.error.clone(),
+            notebook_id: s.notebook_id,
+        }
+    }
+
+    fn list_item(&self) -> SweepListItem {
+        let s = self.state();
+        SweepListItem {
+            id: self.id,
+            kind: self.spec.kind(),
+            status: s.status.unwrap_or(JobStatus::Queued),
+            progress: Progress {
+                done: s.done,
+                total: s.total,
+            },
+            created_at: self.created_at.clone(),
+        }
+    }
+
+    fn progress_msg(&self) -> StreamMsg {
+        let s = self.state();
+        StreamMsg::Sweep(SweepProgress {
+            id: self.id,
+            kind: self.spec.kind(),
+            status: s.status.unwrap_or(JobStatus::Queued),
+            progress: Progress {
+                done: s.done,
+                total: s.total,
+            },
+            results: s.results.len(),
+        })
+    }
+}
+
+/// Why a job was not admitted.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Refused {
+    /// [`MAX_QUEUED`] jobs already wait.
+    QueueFull,
+    /// The server is stopping.
+    Stopping,
+}
+
+#[derive(Default)]
+struct Table {
+    /// Every job held, oldest first.
+    jobs: VecDeque<Arc<Job>>,
+    /// Ids waiting to run, in order.
+    queue: VecDeque<u64>,
+    stopping: bool,
+}
+
+/// The jobs and the worker's wake-up.
+pub struct Jobs {
+    table: Mutex<Table>,
+    wake: Condvar,
+    next_id: AtomicU64,
+    /// Threads of the job pool.
+    pub threads: usize,
+    frames: broadcast::Sender<Frame>,
+    notebook: Option<Arc<Notebook>>,
+}
+
+impl Jobs {
+    /// The job table; [`Jobs::start_worker`] starts running what is posted.
+    pub fn new(
+        threads: usize,
+        frames: broadcast::Sender<Frame>,
+        notebook: Option<Arc<Notebook>>,
+    ) -> Arc<Self> {
+        Arc::new(Self {
+            table: Mutex::new(Table::default()),
+            wake: Condvar::new(),
+            next_id: AtomicU64::new(1),
+            threads: threads.max(1),
+            frames,
+            notebook,
+        })
+    }
+
+    fn table(&self) -> MutexGuard<'_, Table> {
+        self.table.lock().unwrap_or_else(|e| e.into_inner())
+    }
+
+    /// Queues a job; the worker takes it when the running one is done.
+    pub fn submit(&self, spec: JobSpec, kbd_limit: Option<KbdLimit>) -> Result<Arc<Job>, Refused> {
+        let mut t = self.table();
+        if t.stopping {
+            return Err(Refused::Stopping);
+        }
+        if t.queue.len() >= MAX_QUEUED {
+            return Err(Refused::QueueFull);
+        }
+        let total = spec.total();
+        let job = Arc::new(Job {
+            id: self.next_id.fetch_add(1, Ordering::Relaxed),
+            spec,
+            created_at: crate::notebook::record::now_rfc3339(),
+            kbd_limit,
+            cancel: AtomicBool::new(false),
+            state: Mutex::new(Outcome {
+                status: Some(JobStatus::Queued),
+                total,
+                ..Default::default()
+            }),
+        });
+        t.queue.push_back(job.id);
+        t.jobs.push_back(job.clone());
+        // Forget the oldest finished jobs beyond the budget (queued and running ones stay).
+        while t.jobs.iter().filter(|j| j.status().is_final()).count() > KEEP_FINISHED {
+            if let Some(i) = t.jobs.iter().position(|j| j.status().is_final()) {
+                t.jobs.remove(i);
+            }
+        }
+        drop(t);
+        self.wake.notify_all();
+        self.announce(&job);
+        Ok(job)
+    }
+
+    /// The job `id`, if held.
+    pub fn get(&self, id: u64) -> Option<Arc<Job>> {
+        self.table().jobs.iter().find(|j| j.id == id).cloned()
+    }
+
+    /// Every job held, newest first.
+    pub fn list(&self) -> Vec<SweepListItem> {
+        self.table()
+            .jobs
+            .iter()
+            .rev()
+            .map(|j| j.list_item())
+            .collect()
+    }
+
+    /// Cancels job `id` (queued: at once; running: within one lock-step batch). `None`: no
+    /// such job.
+    pub fn cancel(&self, id: u64) -> Option<Arc<Job>> {
+        let mut t = self.table();
+        let job = t.jobs.iter().find(|j| j.id == id).cloned()?;
+        job.cancel.store(true, Ordering::Relaxed);
+        if let Some(i) = t.queue.iter().position(|&q| q == id) {
+            t.queue.remove(i);
+            let mut s = job.state();
+            s.status = Some(JobStatus::Cancelled);
+            s.finished = Some(Instant::now());
+            drop(s);
+            drop(t);
+            self.announce(&job);
+        }
+        Some(job)
+    }
+
+    /// Stops the worker: cancels everything queued or running.
+    pub fn stop(&self) {
+        let mut t = self.table();
+        t.stopping = true;
+        let ids: Vec<u64> = t.queue.drain(..).collect();
+        for j in t.jobs.iter() {
+            j.cancel.store(true, Ordering::Relaxed);
+            if ids.contains(&j.id) {
+                j.state().status = Some(JobStatus::Cancelled);
+            }
+        }
+        drop(t);
+        self.wake.notify_all();
+    }
+
+    fn announce(&self, job: &Job) {
+        // Nobody listening is fine.
+        let _ = self
+            .frames
+            .send(Frame::Text(job.progress_msg().to_text().into()));
+    }
+
+    /// Starts the worker thread and its pool.
+    pub fn start_worker(self: &Arc<Self>) -> std::io::Result<std::thread::JoinHandle<()>> {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(self.threads)
+            .thread_name(|i| format!("sweep-{i}"))
+            .start_handler(|_| below_the_loop())
+            .build()
+            .map_err(std::io::Error::other)?;
+        let jobs = self.clone();
+        std::thread::Builder::new()
+            .name("sweep-jobs".into())
+            .spawn(move || {
+                below_the_loop();
+                while let Some(job) = jobs.next() {
+                    jobs.execute(&job, &pool);
+                }
+            })
+    }
+
+    /// Waits for the next queued job; `None` once stopping.
+    fn next(&self) -> Option<Arc<Job>> {
+        let mut t = self.table();
+        loop {
+            if t.stopping {
+                return None;
+            }
+            if let Some(id) = t.queue.pop_front() {
+                let job = t.jobs.iter().find(|j| j.id == id).cloned();
+                if let Some(j) = job {
+                    let mut s = j.state();
+                    s.status = Some(JobStatus::Running);
+                    s.started = Some(Instant::now());
+                    drop(s);
+                    return Some(j);
+                }
+                continue;
+            }
+            t = self.wake.wait(t).unwrap_or_else(|e| e.into_inner());
+        }
+    }
+
+    fn execute(&self, job: &Arc<Job>, pool: &rayon::ThreadPool) {
+        self.announce(job);
+        let cancelled = || job.cancelled();
+        let finished = match &job.spec.work {
+            Work::Study(plan) => self.run_study(job, plan, pool, &cancelled),
+            Work::Tune(spec) => {
+                let base = job.spec.base;
+                let first = crate::study::grid::runs(&spec.axes);
+                let per_point = 1 + spec.robust.as_ref().map_or(0, |m| m.runs);
+                let refine = crate::study::tune::max_evaluations(spec) / per_point - first;
+                let refine = refine.checked_div(spec.rounds).unwrap_or(0);
+                let r = pool.install(|| {
+                    tune_cancellable(
+                        &base,
+                        spec,
+                        |round, _, _| {
+                            job.state().done = (first + round * refine) * per_point;
+                            self.announce(job);
+                        },
+                        &cancelled,
+                    )
+                });
+                r.map(|t| {
+                    let mut s = job.state();
+                    s.done = t.evaluations;
+                    s.total = t.evaluations;
+                    s.tune = Some(t);
+                })
+            }
+        };
+        let mut s = job.state();
+        s.finished = Some(Instant::now());
+        s.status = Some(match finished {
+            Some(()) => JobStatus::Done,
+            None => JobStatus::Cancelled,
+        });
+        let done = s.status == Some(JobStatus::Done);
+        drop(s);
+        if done && let Some(nb) = &self.notebook {
+            let (record, results) = study_record(&job.body(0));
+            match nb.record_study(&record, &results) {
+                Ok(id) => job.state().notebook_id = Some(id),
+                Err(e) => {
+                    tracing::warn!("run notebook: could not record sweep job {}: {e}", job.id)
+                }
+            }
+        }
+        self.announce(job);
+    }
+
+    /// Runs a grid or Monte Carlo in chunks (so results and progress arrive as it goes and a
+    /// cancel stops it within a chunk), then summarises it.
+    fn run_study(
+        &self,
+        job: &Arc<Job>,
+        plan: &crate::study::plan::Plan,
+        pool: &rayon::ThreadPool,
+        cancelled: &(dyn Fn() -> bool + Sync),
+    ) -> Option<()> {
+        let chunk = self.threads * LANES * 2;
+        let n = plan.runs();
+        let mut rows = Vec::with_capacity(n);
+        let mut last = Instant::now();
+        for start in (0..n).step_by(chunk) {
+            let points: Vec<Point> = (start..(start + chunk).min(n))
+                .map(|i| plan.point(i))
+                .collect();
+            let outcomes = pool.install(|| run_cancellable(&points, |_| {}, cancelled))?;
+            let mut s = job.state();
+            for o in &outcomes {
+                rows.push(Row::of(o));
+                s.results.push(SweepResult::of(o));
+            }
+            s.done = s.results.len();
+            drop(s);
+            if last.elapsed() >= PROGRESS_EVERY {
+                last = Instant::now();
+                self.announce(job);
+            }
+        }
+        job.state().summary = Some(summarize(&plan.info(), None, &rows));
+        Some(())
+    }
+}
+
+/// Puts the calling thread below every normal thread: `SCHED_IDLE` (runs only on a core
+/// nothing else wants), else the lowest nice value. Best effort: a failure is logged once.
+fn below_the_loop() {
+    #[cfg(target_os = "linux")]
+    // SAFETY: plain syscalls on the calling thread (pid 0), with a valid parameter struct.
+    unsafe {
+        let param = libc::sched_param { sched_priority: 0 };
+        if libc::sched_setscheduler(0, libc::SCHED_IDLE, &param) != 0
+            && libc::setpriority(libc::PRIO_PROCESS, 0, 19) != 0
+        {
+            tracing::warn!("sweep jobs: could not lower the pool's priority");
+        }
+    }
+}
+
+fn json<T: serde::Serialize>(v: &T) -> serde_json::Value {
+    serde_json::to_value(v).unwrap_or(serde_json::Value::Null)
+}
+
+/// What the notebook stores of a finished job: the record and its runs.
+fn study_record(body: &SweepJobBody) -> (StudyRecord, serde_json::Value) {
+    let answer = match (&body.summary, &body.tune) {
+        (Some(s), _) => json(s),
+        (None, Some(t)) => json(t),
+        (None, None) => serde_json::Value::Null,
+    };
+    (
+        StudyRecord {
+            started_at: body.created_at.clone(),
+            source: StudySource::Server,
+            kind: match body.kind {
+                JobKind::Grid => "grid",
+                JobKind::MonteCarlo => "monte_carlo",
+                JobKind::Tune => "tune",
+            }
+            .into(),
+            runs: body.progress.done,
+            request: json(&body.request),
+            answer,
+        },
+        json(&body.results),
+    )
+}

@@ -1,0 +1,369 @@
+//! Sweep and tune jobs over HTTP and the stream: a grid job's results equal the headless runs
+//! of the same settings, its summary marks the stability limit; Monte Carlo is seeded; the
+//! tuner keeps its margin; bad jobs are 422 naming the field and queue nothing; the queue is
+//! bounded (429) and DELETE cancels; finished jobs land in the notebook's studies; the stream
+//! carries `sweep` progress; the loop keeps ticking meanwhile.
+
+mod common;
+
+use std::path::Path;
+use std::time::Duration;
+
+use active_damping::experiment::Experiment;
+use active_damping::server::{self, ServerOptions};
+use active_damping::settings::Settings;
+use axum::Router;
+use axum::http::StatusCode;
+use common::call;
+use futures_util::StreamExt;
+use serde_json::{Value, json};
+use tokio_tungstenite::tungstenite::Message;
+
+fn start_with(db: Option<&Path>) -> server::Running {
+    server::start(ServerOptions {
+        db: db.map(Path::to_path_buf),
+        sweep_threads: Some(2),
+        ..Default::default()
+    })
+    .unwrap()
+}
+
+async fn post(app: &Router, body: &Value) -> (StatusCode, Value) {
+    let (s, v, _) = call(app, "POST", "/api/sweeps", Some(&body.to_string())).await;
+    (s, v)
+}
+
+/// Polls the job until it is final; its whole body.
+async fn finished(app: &Router, id: u64, secs: u64) -> Value {
+    let deadline = tokio::time::Instant::now() + Duration::from_secs(secs);
+    loop {
+        let (s, v, _) = call(app, "GET", &format!("/api/sweeps/{id}"), None).await;
+        assert_eq!(s, StatusCode::OK, "{v}");
+        if ["done", "cancelled", "failed"].contains(&v["status"].as_str().unwrap()) {
+            return v;
+        }
+        assert!(
+            tokio::time::Instant::now() < deadline,
+            "job {id} not finished in {secs} s: {}",
+            v["progress"]
+        );
+        tokio::time::sleep(Duration::from_millis(100)).await;
+    }
+}
+
+fn close(a: f64, b: f64) -> bool {
+    (a - b).abs() <= 1e-9 * a.abs().max(b.abs()).max(1e-12)
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_grid_job_matches_headless_runs_and_marks_the_limit() {
+    let srv = start_with(None);
+    let app = &srv.app;
+    let (_, l0, _) = call(app, "GET", "/api/loop", None).await;
+    let body =
+        json!({"vary": [{"param": "kbd", "from": 0, "to": 150, "steps": 16}], "duration": 20});
+    let (s, created) = post(app, &body).await;
+    assert_eq!(s, StatusCode::ACCEPTED, "{created}");
+    assert_eq!(created["kind"], "grid");
+    assert_eq!(created["total"], 16);
+    let id = created["id"].as_u64().unwrap();
+
+    // Partial reads: `since` skips what the client has.
+    let v = finished(app, id, 300).await;
+    assert_eq!(v["status"], "done", "{v}");
+    assert_eq!(v["progress"], json!({"done": 16, "total": 16}));
+    let results = v["results"].as_array().unwrap();
+    assert_eq!(results.len(), 16);
+    let (_, tail, _) = call(app, "GET", &format!("/api/sweeps/{id}?since=10"), None).await;
+    assert_eq!(tail["results_from"], 10);
+    assert_eq!(tail["results"].as_array().unwrap()[..], results[10..]);
+
+    // Each result is the headless run of the same settings, to 1e-9.
+    for r in results
+        .iter()
+        .filter(|r| [0.0, 40.0, 130.0].contains(&r["vary"]["kbd"].as_f64().unwrap()))
+    {
+        let kbd = r["vary"]["kbd"].as_f64().unwrap();
+        let exp = Experiment {
+            duration: 20.0,
+            settings: Settings::default().with_number("kbd", kbd).unwrap(),
+            ..Default::default()
+        };
+        let m = serde_json::to_value(exp.run(|_| {}).metrics).unwrap();
+        for key in [
+            "peak_base_excursion_m",
+            "settling_time_s",
+            "rms_base_after_motion_m",
+            "max_abs_tau_Nm",
+        ] {
+            match (m[key].as_f64(), r[key].as_f64()) {
+                (Some(a), Some(b)) => {
+                    assert!(close(a, b), "kbd {kbd} {key}: headless {a}, job {b}")
+                }
+                (a, b) => assert_eq!(a, b, "kbd {kbd} {key}"),
+            }
+        }
+        assert_eq!(m["status"], r["status"], "kbd {kbd}");
+    }
+
+    // The summary's trace-judged limit sits just past the linear limit at the cubic's end.
+    let linear = v["kbd_limit"]["kbd"].as_f64().unwrap();
+    assert!((linear - 118.66).abs() < 0.5, "{linear}");
+    let limit = v["summary"]["stability_limit"]
+        .as_f64()
+        .expect("a limit in 0…150");
+    assert!(
+        (linear..linear + 20.0).contains(&limit),
+        "trace {limit} vs linear {linear}"
+    );
+    assert_eq!(
+        v["summary"]["best"]["vary"]["kbd"]
+            .as_f64()
+            .map(|k| k < limit),
+        Some(true)
+    );
+
+    // The loop kept ticking and the job is listed.
+    let (_, l1, _) = call(app, "GET", "/api/loop", None).await;
+    assert!(l1["ticks"].as_u64() > l0["ticks"].as_u64(), "{l0} → {l1}");
+    let (_, list, _) = call(app, "GET", "/api/sweeps", None).await;
+    assert_eq!(list["jobs"][0]["id"], id);
+    assert_eq!(list["threads"], 2);
+    srv.stop().await.unwrap();
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn bad_jobs_are_422_naming_the_field_and_queue_nothing() {
+    let srv = start_with(None);
+    let app = &srv.app;
+    let axis = json!({"param": "kbd", "from": 0, "to": 100, "steps": 4});
+    let cases = [
+        (json!({"vary": [axis], "colour": 1}), "colour"),
+        (
+            json!({"vary": [{"param": "nope", "from": 0, "to": 1, "steps": 2}]}),
+            "vary",
+        ),
+        (
+            json!({"vary": [{"param": "kbd", "from": 0, "to": 5000, "steps": 2}]}),
+            "vary",
+        ),
+        (
+            json!({"vary": [{"param": "kbd", "from": 0, "to": 100}]}),
+            "vary[0].steps",
+        ),
+        (
+            json!({"vary": [{"param": "kbd", "from": 0, "to": 100, "steps": 2.5}]}),
+            "vary[0].steps",
+        ),
+        (json!({"vary": [axis, axis]}), "vary"),
+        (json!({"vary": []}), "vary"),
+        (json!({"vary": [axis], "duration": 1e9}), "duration"),
+        (
+            json!({"vary": [{"param": "kbd", "from": 0, "to": 100, "steps": 9000}], "duration": 100}),
+            "duration",
+        ),
+        (
+            json!({"vary": [{"param": "kbd", "from": 0, "to": 100, "steps": 200}, {"param": "kp1", "from": 10, "to": 40, "steps": 200}], "duration": 1}),
+            "vary",
+        ),
+        (json!({"monte_carlo": 10}), "spread"),
+        (
+            json!({"monte_carlo": 10, "spread": {"base_stiffness": 1.5}}),
+            "spread",
+        ),
+        (
+            json!({"monte_carlo": 0, "spread": {"base_stiffness": 0.1}}),
+            "monte_carlo",
+        ),
+        (json!({"vary": [axis], "seed": 3}), "seed"),
+        (
+            json!({"vary": [axis], "monte_carlo": 4, "spread": {"mhat": 0.1}}),
+            "vary",
+        ),
+        (
+            json!({"vary": [axis], "trajectory": "zigzag"}),
+            "trajectory",
+        ),
+        (json!({"vary": [axis], "start_q": [9, 0]}), "start_q"),
+        (
+            json!({"vary": [axis], "settings": {"kd": [99, 1]}}),
+            "kd[0]",
+        ),
+        (
+            json!({"vary": [axis], "tune": {"margin": 1.5}}),
+            "tune.margin",
+        ),
+        (
+            json!({"vary": [axis], "tune": {"objective": "fastest"}}),
+            "tune.objective",
+        ),
+        (json!({"tune": {}}), "vary"),
+        (json!({}), "vary"),
+    ];
+    for (body, field) in cases {
+        let (s, v) = post(app, &body).await;
+        assert_eq!(s, StatusCode::UNPROCESSABLE_ENTITY, "{body}: {v}");
+        assert_eq!(v["field"], field, "{body}: {v}");
+        assert!(
+            v["allowed"].as_str().is_some_and(|a| !a.is_empty()),
+            "{body}: {v}"
+        );
+    }
+    let (s, _, _) = call(app, "POST", "/api/sweeps", Some("{nope")).await;
+    assert_eq!(s, StatusCode::BAD_REQUEST);
+    let (_, list, _) = call(app, "GET", "/api/sweeps", None).await;
+    assert_eq!(list["jobs"], json!([]), "nothing queued");
+    for path in ["/api/sweeps/0", "/api/sweeps/99", "/api/sweeps/x"] {
+        let (s, v, _) = call(app, "GET", path, None).await;
+        assert_eq!(
+            (s, v["field"].clone()),
+            (StatusCode::NOT_FOUND, json!("id")),
+            "{path}"
+        );
+    }
+    let (s, v, _) = call(app, "GET", "/api/studies", None).await;
+    assert_eq!(
+        (s, v["field"].clone()),
+        (StatusCode::NOT_FOUND, json!("db"))
+    );
+    srv.stop().await.unwrap();
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_queue_is_bounded_and_delete_cancels() {
+    let srv = start_with(None);
+    let app = &srv.app;
+    // Long enough to still run while the rest is posted and cancelled.
+    let long =
+        json!({"vary": [{"param": "kbd", "from": 0, "to": 100, "steps": 2000}], "duration": 200});
+    let mut ids = Vec::new();
+    for _ in 0..5 {
+        let (s, v) = post(app, &long).await;
+        assert_eq!(s, StatusCode::ACCEPTED, "{v}");
+        ids.push(v["id"].as_u64().unwrap());
+    }
+    // One running (or about to) + four queued: the next is refused.
+    let (s, v) = post(app, &long).await;
+    assert_eq!(s, StatusCode::TOO_MANY_REQUESTS, "{v}");
+    for &id in ids.iter().rev() {
+        let (s, v, _) = call(app, "DELETE", &format!("/api/sweeps/{id}"), None).await;
+        assert_eq!(s, StatusCode::OK, "{v}");
+    }
+    for &id in &ids {
+        let v = finished(app, id, 30).await;
+        assert_eq!(v["status"], "cancelled", "{v}");
+        assert!(v["summary"].is_null());
+        let done = v["progress"]["done"].as_u64().unwrap();
+        assert!(done < 2000, "cancelled before the end: {done}");
+    }
+    srv.stop().await.unwrap();
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn monte_carlo_is_seeded_tune_keeps_its_margin_and_both_land_in_the_notebook() {
+    let dir = tempfile::tempdir().unwrap();
+    let db = dir.path().join("nb.sqlite");
+    let srv = start_with(Some(&db));
+    let app = &srv.app;
+    let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
+    let addr = listener.local_addr().unwrap();
+    let served = srv.app.clone();
+    tokio::spawn(async move { axum::serve(listener, served).await });
+    let (mut ws, _) = tokio_tungstenite::connect_async(format!("ws://{addr}/api/stream"))
+        .await
+        .unwrap();
+
+    let mc = json!({"monte_carlo": 8, "spread": {"base_stiffness": 0.2, "mhat": 0.3}, "seed": 7, "duration": 15});
+    let (s, a) = post(app, &mc).await;
+    assert_eq!(s, StatusCode::ACCEPTED, "{a}");
+    assert_eq!(a["kind"], "monte_carlo");
+    let (_, b) = post(app, &mc).await;
+    let a = finished(app, a["id"].as_u64().unwrap(), 300).await;
+    let b = finished(app, b["id"].as_u64().unwrap(), 300).await;
+    assert_eq!(a["status"], "done", "{a}");
+    let sorted = |v: &Value| {
+        let mut r = v["results"].as_array().unwrap().clone();
+        r.sort_by_key(|x| x["index"].as_u64());
+        r
+    };
+    assert_eq!(
+        sorted(&a),
+        sorted(&b),
+        "same seed, same samples and results"
+    );
+    let k = Settings::default().base_stiffness;
+    for r in sorted(&a) {
+        let ks = r["vary"]["base_stiffness"].as_f64().unwrap();
+        assert!((0.8 * k..=1.2 * k).contains(&ks), "{ks}");
+        assert!(
+            r["vary"]["mhat1"].is_number() && r["vary"]["mhat2"].is_number(),
+            "{r}"
+        );
+    }
+    let summary = &a["summary"];
+    assert!(summary["fraction_not_settled"].is_number(), "{summary}");
+    assert!(
+        summary["metrics"]["settling_time_s"]["p95"].is_number()
+            || summary["metrics"]["settling_time_s"]["p95"].is_null()
+    );
+
+    let tune = json!({"vary": [{"param": "kbd", "from": 0, "to": 200, "steps": 9}], "tune": {"rounds": 1, "margin": 0.2}, "duration": 30});
+    let (s, t) = post(app, &tune).await;
+    assert_eq!(s, StatusCode::ACCEPTED, "{t}");
+    assert_eq!(t["kind"], "tune");
+    let t = finished(app, t["id"].as_u64().unwrap(), 300).await;
+    assert_eq!(t["status"], "done", "{t}");
+    let answer = &t["tune"];
+    let limit = answer["limit"]["limit"]["kbd"].as_f64().unwrap();
+    let best = answer["best"]["kbd"].as_f64().unwrap();
+    assert!(best <= 0.8 * limit + 1e-9, "best {best}, limit {limit}");
+    assert!(
+        answer["explanation"]
+            .as_str()
+            .unwrap()
+            .contains("below the limit"),
+        "{answer}"
+    );
+    assert_eq!(t["progress"]["done"], answer["evaluations"]);
+
+    // The stream carried progress for the jobs.
+    let id = t["id"].as_u64().unwrap();
+    let mut seen = std::collections::BTreeSet::new();
+    let deadline = tokio::time::Instant::now() + Duration::from_secs(10);
+    while !seen.contains(&(id, "done".to_string())) {
+        let Ok(Some(Ok(msg))) = tokio::time::timeout_at(deadline, ws.next()).await else {
+            panic!("no `sweep` done message for job {id}; saw {seen:?}");
+        };
+        if let Message::Text(txt) = msg {
+            let v: Value = serde_json::from_str(&txt).unwrap();
+            if v["type"] == "sweep" {
+                seen.insert((
+                    v["id"].as_u64().unwrap(),
+                    v["status"].as_str().unwrap().to_string(),
+                ));
+            }
+        }
+    }
+    assert!(seen.iter().any(|(_, s)| s == "running"), "{seen:?}");
+
+    // All three are studies in the notebook, with their runs.
+    let nb_id = |v: &Value| v["notebook_id"].as_i64().expect("recorded");
+    let (s, list, _) = call(app, "GET", "/api/studies", None).await;
+    assert_eq!(s, StatusCode::OK, "{list}");
+    assert_eq!(list["total"], 3);
+    assert_eq!(list["studies"][0]["id"].as_i64(), Some(nb_id(&t)));
+    assert_eq!(list["studies"][0]["kind"], "tune");
+    let (_, one, _) = call(app, "GET", &format!("/api/studies/{}", nb_id(&a)), None).await;
+    assert_eq!(one["kind"], "monte_carlo");
+    assert_eq!(one["source"], "server");
+    assert_eq!(one["results"].as_array().unwrap().len(), 8);
+    assert_eq!(one["answer"]["summary"], true);
+    let (s, _, _) = call(app, "DELETE", &format!("/api/studies/{}", nb_id(&b)), None).await;
+    assert_eq!(s, StatusCode::OK);
+    let (s, v, _) = call(app, "GET", &format!("/api/studies/{}", nb_id(&b)), None).await;
+    assert_eq!(
+        (s, v["field"].clone()),
+        (StatusCode::NOT_FOUND, json!("id"))
+    );
+    srv.stop().await.unwrap();
+}

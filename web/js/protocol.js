@@ -11,6 +11,7 @@ export const MSG = Object.freeze({
   HELLO: "hello", SAMPLES: "samples", EVENT: "event", METRICS: "metrics", LOOP: "loop",
   ANALYSIS: "analysis",
   NOTEBOOK: "notebook",
+  SWEEP: "sweep",
 });
 
 /** Fields of an `analysis` frame (and `GET/POST /api/analysis`) the page reads, besides `type`. */
@@ -50,6 +51,15 @@ export const RUN_KEYS = Object.freeze([
   "id", "started_at", "source", "motion", "duration_s", "end", "settings", "settings_changed_at_s",
   "start", "live", "twin", "improvement_pct", "fault", "note", "tags",
 ]);
+
+/** Fields of `GET /api/sweeps/{id}` (a sweep or tune job). */
+export const SWEEP_JOB_KEYS = Object.freeze([
+  "id", "kind", "status", "progress", "created_at", "elapsed_s", "request", "kbd_limit",
+  "results_from", "results", "summary", "tune", "error", "notebook_id",
+]);
+
+/** Fields of a `sweep` frame (a job's progress), besides `type`. */
+export const SWEEP_PROGRESS_KEYS = Object.freeze(["id", "kind", "status", "progress", "results"]);
 
 /** Fields of a `loop` frame the page reads. */
 export const LOOP_KEYS = Object.freeze([

@@ -444,6 +444,7 @@ fn web_protocol_js_keys_match_the_server() {
         msg(&Event::Reset { seq: 0 })["type"].clone(),
         json!("samples"),
         serde_json::to_value(StreamMsg::Notebook(notebook_msg())).unwrap()["type"].clone(),
+        serde_json::to_value(StreamMsg::Sweep(sweep_progress())).unwrap()["type"].clone(),
     ];
     let mut types: Vec<String> = types
         .iter()
@@ -661,4 +662,78 @@ fn run_notebook_messages_golden() {
     let mut run_keys = keys(&listed);
     run_keys.retain(|k| k != "trace");
     assert_eq!(sorted(js_list(&js, "RUN_KEYS")), run_keys, "RUN_KEYS");
+}
+
+fn sweep_progress() -> SweepProgress {
+    SweepProgress {
+        id: 2,
+        kind: JobKind::Grid,
+        status: JobStatus::Running,
+        progress: Progress { done: 8, total: 16 },
+        results: 8,
+    }
+}
+
+#[test]
+fn sweep_messages() {
+    assert_eq!(
+        serde_json::to_value(StreamMsg::Sweep(sweep_progress())).unwrap(),
+        json!({"type": "sweep", "id": 2, "kind": "grid", "status": "running",
+               "progress": {"done": 8, "total": 16}, "results": 8})
+    );
+    assert_eq!(
+        serde_json::to_value(SweepCreated {
+            id: 2,
+            kind: JobKind::Tune,
+            status: JobStatus::Queued,
+            total: 45
+        })
+        .unwrap(),
+        json!({"id": 2, "kind": "tune", "status": "queued", "total": 45})
+    );
+    let spec = parse_sweep_request(
+        &json!({"vary": [{"param": "kbd", "from": 0, "to": 100, "steps": 3}], "duration": 5}),
+        &Settings::default(),
+    )
+    .unwrap();
+    let echo = serde_json::to_value(&spec.echo).unwrap();
+    assert_eq!(echo["kind"], "grid");
+    assert_eq!(
+        echo["vary"],
+        json!([{"param": "kbd", "from": 0.0, "to": 100.0, "steps": 3}])
+    );
+    assert_eq!(echo["duration"], 5.0);
+    assert_eq!(echo["trajectory"], "cubic");
+    assert_eq!(echo["settings"], default_settings_json());
+    let body = SweepJobBody {
+        id: 2,
+        kind: JobKind::Grid,
+        status: JobStatus::Done,
+        progress: Progress { done: 3, total: 3 },
+        created_at: "2026-12-14T10:00:00Z".into(),
+        elapsed_s: Some(1.5),
+        request: spec.echo,
+        kbd_limit: None,
+        results_from: 0,
+        results: vec![],
+        summary: None,
+        tune: None,
+        error: None,
+        notebook_id: None,
+    };
+    let js = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/web/js/protocol.js"))
+        .unwrap();
+    assert_eq!(
+        sorted(js_list(&js, "SWEEP_JOB_KEYS")),
+        keys(&serde_json::to_value(body).unwrap()),
+        "SWEEP_JOB_KEYS"
+    );
+    let mut progress_keys =
+        keys(&serde_json::to_value(StreamMsg::Sweep(sweep_progress())).unwrap());
+    progress_keys.retain(|k| k != "type");
+    assert_eq!(
+        sorted(js_list(&js, "SWEEP_PROGRESS_KEYS")),
+        progress_keys,
+        "SWEEP_PROGRESS_KEYS"
+    );
 }

@@ -438,6 +438,10 @@ pub struct SweepArgs {
     /// Run only slice I of N (0 ≤ I < N): runs whose index is I mod N; `merge` joins the slices.
     #[arg(long, value_name = "I/N")]
     pub shard: Option<String>,
+    /// Record the study in a run notebook too (as server jobs are): PATH, or no value for the
+    /// default one in the user's data directory.
+    #[arg(long, num_args = 0..=1, default_missing_value = "default", value_parser = crate::notebook::DbTarget::parse)]
+    pub db: Option<crate::notebook::DbTarget>,
     /// The other experiment settings.
     #[command(flatten)]
     pub experiment: ExperimentArgs,
@@ -559,6 +563,10 @@ pub struct TuneArgs {
     /// Refinement rounds after the coarse grid, 0 ≤ rounds ≤ 20.
     #[arg(long, default_value_t = 4, value_parser = clap::value_parser!(u32).range(0..=20))]
     pub rounds: u32,
+    /// Record the study in a run notebook too (as server jobs are): PATH, or no value for the
+    /// default one in the user's data directory.
+    #[arg(long, num_args = 0..=1, default_missing_value = "default", value_parser = crate::notebook::DbTarget::parse)]
+    pub db: Option<crate::notebook::DbTarget>,
     /// The other experiment settings.
     #[command(flatten)]
     pub experiment: ExperimentArgs,

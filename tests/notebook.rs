@@ -286,6 +286,64 @@ fn simulate_db_records_the_headless_run_the_same_way() {
     assert_eq!(run.trace.unwrap().rows.len(), 1501, "30 s at 50 Hz");
 }
 
+#[test]
+fn sweep_and_tune_db_record_their_studies() {
+    let dir = tempfile::tempdir().unwrap();
+    let db = dir.path().join("nb.sqlite");
+    let run = |args: &[&str]| {
+        let out = Command::new(env!("CARGO_BIN_EXE_active-damping"))
+            .args(args)
+            .arg("--db")
+            .arg(&db)
+            .output()
+            .unwrap();
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        String::from_utf8(out.stdout).unwrap()
+    };
+    let lines = run(&["sweep", "--vary", "kbd=0:100:3", "--duration", "4"]);
+    let summary: Value = serde_json::from_str(lines.lines().last().unwrap()).unwrap();
+    let tuned = run(&[
+        "tune",
+        "--vary",
+        "kbd=0:100:3",
+        "--rounds",
+        "0",
+        "--duration",
+        "4",
+    ]);
+    let tuned: Value = serde_json::from_str(tuned.lines().last().unwrap()).unwrap();
+    let store = notebook::Store::open(&db).unwrap();
+    let (list, total) = store.list_studies(10, 0).unwrap();
+    assert_eq!(total, 2);
+    let (tune, sweep) = (&list[0], &list[1]);
+    assert_eq!(
+        (tune.record.kind.as_str(), sweep.record.kind.as_str()),
+        ("tune", "grid")
+    );
+    assert_eq!(sweep.record.answer, summary, "the summary line as printed");
+    assert_eq!(tune.record.answer, tuned, "the tuner's line as printed");
+    assert!(
+        sweep.record.request["command"]
+            .as_str()
+            .unwrap()
+            .contains("kbd=0:100:3")
+    );
+    assert_eq!(sweep.record.request["settings"]["kbd"], 40.0);
+    let full = store.get_study(sweep.id).unwrap().unwrap();
+    let rows = full.results.unwrap();
+    assert_eq!(rows.as_array().unwrap().len(), 3);
+    for (i, r) in rows.as_array().unwrap().iter().enumerate() {
+        let line: Value = serde_json::from_str(lines.lines().nth(i).unwrap()).unwrap();
+        assert_eq!(r["vary"], line["vary"]);
+        assert_eq!(r["settling_time_s"], line["settling_time_s"]);
+        assert_eq!(r["stability"], line["stability"]);
+    }
+}
+
 // ---------------------------------------------------------------- the server
 
 fn start_with(db: Option<&Path>) -> server::Running {

@@ -100,12 +100,25 @@ impl Plan {
         out: &mut dyn Write,
         progress: &(dyn Fn(usize) + Sync),
     ) -> std::io::Result<Summary> {
+        self.execute_with(shard, out, progress, &mut |_| {})
+    }
+
+    /// [`Plan::execute`], also handing each finished run to `each` (in index order), e.g. to
+    /// record the study in a run notebook.
+    pub fn execute_with(
+        &self,
+        shard: Option<Shard>,
+        out: &mut dyn Write,
+        progress: &(dyn Fn(usize) + Sync),
+        each: &mut dyn FnMut(&super::Outcome),
+    ) -> std::io::Result<Summary> {
         let all = Shard { index: 0, count: 1 };
         let indices: Vec<usize> = shard.unwrap_or(all).indices(self.runs()).collect();
         let mut rows = Vec::with_capacity(indices.len());
         for block in indices.chunks(BLOCK) {
             let points: Vec<Point> = block.iter().map(|&i| self.point(i)).collect();
             for o in run(&points, progress) {
+                each(&o);
                 writeln!(out, "{}", RunLine::new(&o, self.one_axis()).to_json())?;
                 rows.push(Row::of(&o));
             }

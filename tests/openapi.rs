@@ -125,7 +125,10 @@ fn schemathesis(server_args: &[&str], extra_args: &[&str], name: &str) {
     let log = dir.join("output.txt");
     let out = std::fs::File::create(&log).unwrap();
     let url = format!("http://127.0.0.1:{port}/api/openapi.json");
+    let config = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/schemathesis.toml");
     let mut args = vec![
+        "--config-file",
+        config,
         "run",
         &url,
         "--checks",

@@ -296,7 +296,22 @@ impl Jobs {
             .spawn(move || {
                 below_the_loop();
                 while let Some(job) = jobs.next() {
-                    jobs.execute(&job, &pool);
+                    // A panic is a bug; it fails this job, not the worker or the jobs after it.
+                    let run = std::panic::AssertUnwindSafe(|| jobs.execute(&job, &pool));
+                    if let Err(e) = std::panic::catch_unwind(run) {
+                        let why = e
+                            .downcast_ref::<&str>()
+                            .map(|s| s.to_string())
+                            .or_else(|| e.downcast_ref::<String>().cloned())
+                            .unwrap_or_else(|| "the job panicked".into());
+                        tracing::error!("sweep job {} failed: {why}", job.id);
+                        let mut s = job.state();
+                        s.status = Some(JobStatus::Failed);
+                        s.error = Some(format!("internal error: {why}"));
+                        s.finished = Some(Instant::now());
+                        drop(s);
+                        jobs.announce(&job);
+                    }
                 }
             })
     }

@@ -31,6 +31,8 @@ pub const JOB_DURATION: Limit = Limit {
     unit: "s",
     step: 1.0,
 };
+/// Largest seed (2⁵³ − 1: every whole number up to it is exact in JSON's doubles).
+pub const MAX_SEED: u64 = (1 << 53) - 1;
 /// Most axes of a grid job.
 pub const MAX_AXES: usize = 3;
 /// Refinement rounds a tune job may ask for.
@@ -180,7 +182,7 @@ fn allowed_of(field: &str) -> String {
         "spread" => {
             "an object {\"setting\": F} of relative spreads 0 ≤ F < 1, e.g. {\"base_stiffness\": 0.2, \"mhat\": 0.3}".into()
         }
-        "seed" => "a whole number 0…2^53".into(),
+        "seed" => format!("a whole number 0…{MAX_SEED}"),
         "tune.margin" => "0 ≤ margin < 1".into(),
         _ => String::new(),
     }
@@ -448,7 +450,7 @@ pub fn parse_sweep_request(body: &Value, current: &Settings) -> Result<JobSpec, 
             )?;
             let seed = match obj.get("seed") {
                 None => 0,
-                Some(s) => whole(s, "seed", 0, 1 << 53, &allowed_of("seed"))?,
+                Some(s) => whole(s, "seed", 0, MAX_SEED, &allowed_of("seed"))?,
             };
             Some(MonteCarlo { runs, seed, spread })
         }

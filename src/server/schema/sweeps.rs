@@ -8,7 +8,9 @@ use utoipa::openapi::schema::{AdditionalProperties, ArrayBuilder, ObjectBuilder,
 use utoipa::{IntoParams, PartialSchema, ToSchema};
 
 use super::{any_object, closed, integer_from, nullable, number, object_builder, pair, string_of};
-use crate::server::protocol::{JOB_DURATION, MAX_AXES, MAX_JOB_RUNS, MAX_ROUNDS, trajectory_names};
+use crate::server::protocol::{
+    JOB_DURATION, MAX_AXES, MAX_JOB_RUNS, MAX_ROUNDS, MAX_SEED, trajectory_names,
+};
 use crate::study::grid::MAX_STEPS;
 use std::borrow::Cow;
 use utoipa::openapi::{RefOr, Schema};
@@ -33,6 +35,20 @@ fn positive_or_null(description: &str) -> ObjectBuilder {
     nullable(&[Type::Number])
         .exclusive_minimum(Some(0.0))
         .description(Some(description))
+}
+
+/// The settings a spread may name (a pair spreads both joints).
+fn spreadable() -> Vec<&'static str> {
+    crate::settings::FIELDS
+        .iter()
+        .filter(|f| {
+            matches!(
+                f.domain,
+                crate::settings::Domain::Number(_) | crate::settings::Domain::Pair(_)
+            )
+        })
+        .map(|f| f.name)
+        .collect()
 }
 
 fn axis() -> ObjectBuilder {
@@ -90,6 +106,7 @@ named_schema!(
             ObjectBuilder::new()
                 .schema_type(Type::Object)
                 .min_properties(Some(1))
+                .property_names(Some(string_of(spreadable())))
                 .additional_properties(Some(AdditionalProperties::RefOr(RefOr::T(Schema::from(
                     fraction("Relative half-width F: uniform in nominal × [1 − F, 1 + F]"),
                 )))))
@@ -97,7 +114,7 @@ named_schema!(
         )
         .property(
             "seed",
-            bounded_integer(0.0, 9_007_199_254_740_992.0, "Seed of the Monte Carlo samples (default 0)"),
+            bounded_integer(0.0, MAX_SEED as f64, "Seed of the Monte Carlo samples (default 0)"),
         )
         .property("duration", number(Type::Number, &JOB_DURATION).description(Some("Run length [s], default 20")))
         .property("trajectory", string_of(trajectory_names()).description(Some("Default cubic")))

@@ -53,6 +53,9 @@ struct Outcome {
     tune: Option<TuneResult>,
     error: Option<String>,
     notebook_id: Option<i64>,
+    /// The linear Kbd limit for the base at the motion's end posture (computed when the job
+    /// starts, on the job's thread).
+    kbd_limit: Option<KbdLimit>,
 }
 
 /// One job.
@@ -63,8 +66,6 @@ pub struct Job {
     pub spec: JobSpec,
     /// When it was posted (RFC 3339).
     pub created_at: String,
-    /// The linear Kbd limit for the base at the motion's end posture.
-    pub kbd_limit: Option<KbdLimit>,
     cancel: AtomicBool,
     state: Mutex<Outcome>,
 }
@@ -102,7 +103,7 @@ impl Job {
                     .as_secs_f64()
             }),
             request: self.spec.echo.clone(),
-            kbd_limit: self.kbd_limit,
+            kbd_limit: s.kbd_limit,
             results_from: from,
             results: s.results[from..].to_vec(),
             summary: s.summary.clone(),
@@ -192,7 +193,7 @@ impl Jobs {
     }
 
     /// Queues a job; the worker takes it when the running one is done.
-    pub fn submit(&self, spec: JobSpec, kbd_limit: Option<KbdLimit>) -> Result<Arc<Job>, Refused> {
+    pub fn submit(&self, spec: JobSpec) -> Result<Arc<Job>, Refused> {
         let mut t = self.table();
         if t.stopping {
             return Err(Refused::Stopping);
@@ -205,7 +206,6 @@ impl Jobs {
             id: self.next_id.fetch_add(1, Ordering::Relaxed),
             spec,
             created_at: crate::notebook::record::now_rfc3339(),
-            kbd_limit,
             cancel: AtomicBool::new(false),
             state: Mutex::new(Outcome {
                 status: Some(JobStatus::Queued),
@@ -340,6 +340,8 @@ impl Jobs {
 
     fn execute(&self, job: &Arc<Job>, pool: &rayon::ThreadPool) {
         self.announce(job);
+        // The linear analysis (tens of ms), here at the job's priority, not per request.
+        job.state().kbd_limit = crate::study::stability::kbd_limit(&job.spec.base);
         let cancelled = || job.cancelled();
         let finished = match &job.spec.work {
             Work::Study(plan) => self.run_study(job, plan, pool, &cancelled),

@@ -72,12 +72,7 @@ async fn create(
     let v = json_body(body)?;
     let spec =
         protocol::parse_sweep_request(&v, &app.settings.get()).map_err(ApiError::Unprocessable)?;
-    let base = spec.base;
-    // The linear analysis, off the async workers (tens of ms).
-    let kbd_limit = tokio::task::spawn_blocking(move || crate::study::stability::kbd_limit(&base))
-        .await
-        .map_err(|e| ApiError::Internal(format!("stability analysis task: {e}")))?;
-    let job = app.jobs.submit(spec, kbd_limit).map_err(|r| match r {
+    let job = app.jobs.submit(spec).map_err(|r| match r {
         Refused::QueueFull => ApiError::TooMany(5),
         Refused::Stopping => ApiError::Unavailable("the server is stopping"),
     })?;

@@ -581,7 +581,8 @@ pub struct SweepJobBody {
     /// The request, normalised.
     pub request: SweepRequestEcho,
     /// The Kbd stability limit of the linear analysis for the base settings at the motion's
-    /// end posture (what a Kbd axis is marked with), if one exists in the Kbd range.
+    /// end posture (what a Kbd axis is marked with), if one exists in the Kbd range; `null`
+    /// until the job starts.
     pub kbd_limit: Option<KbdLimit>,
     /// Index in the job's result list of the first result in `results` (`?since=`).
     pub results_from: usize,

@@ -1,7 +1,9 @@
 //! The 500 Hz loop's lateness with and without a sweep job running, side by side in one run:
 //! two fresh in-process servers (Rerun off, no notebook), each watched for SECONDS; the second
 //! runs a long grid job (`POST /api/sweeps`) the whole time. Prints both `/api/loop` figures
-//! and the job's throughput.
+//! and the job's throughput, and — when `cyclictest` (Debian `rt-tests`) is on PATH — the
+//! machine's own wake-up floor measured beside each phase (`cyclictest -p 10 -i 2000 -m`, the
+//! loop's priority and period).
 //!
 //! `cargo run --release --no-default-features --example sweep_load -- [SECONDS] [--threads N]`
 //! (`--threads`: the job pool's size, default every core but one).
@@ -33,6 +35,37 @@ struct Phase {
     name: &'static str,
     health: Value,
     job: Option<(f64, f64)>,
+    cyclictest: Option<String>,
+}
+
+/// `cyclictest` for `seconds` beside the phase; its summary line (min / avg / max µs).
+fn cyclictest(seconds: u64) -> Option<std::process::Child> {
+    std::process::Command::new("cyclictest")
+        .args(["-p", "10", "-i", "2000", "-m", "-q", "-D"])
+        .arg(format!("{seconds}"))
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .ok()
+}
+
+fn summary_of(child: std::process::Child) -> Option<String> {
+    let out = child.wait_with_output().ok()?;
+    let text = String::from_utf8_lossy(&out.stdout);
+    let line = text.lines().rev().find(|l| l.contains("Max:"))?;
+    let field = |k: &str| {
+        line.split(k)
+            .nth(1)?
+            .split_whitespace()
+            .next()
+            .map(str::to_string)
+    };
+    Some(format!(
+        "{} / {} / {}",
+        field("Min:")?,
+        field("Avg:")?,
+        field("Max:")?
+    ))
 }
 
 async fn phase(seconds: u64, threads: Option<usize>, with_job: bool) -> anyhow::Result<Phase> {
@@ -49,6 +82,7 @@ async fn phase(seconds: u64, threads: Option<usize>, with_job: bool) -> anyhow::
         job = created["id"].as_u64();
         anyhow::ensure!(job.is_some(), "the job was refused: {created}");
     }
+    let floor = cyclictest(seconds);
     let t0 = Instant::now();
     let stop = t0 + Duration::from_secs(seconds);
     while Instant::now() < stop {
@@ -98,9 +132,9 @@ async fn main() -> anyhow::Result<()> {
         std::thread::available_parallelism().map_or(0, |n| n.get())
     );
     println!(
-        "| phase | ticks | overruns | lateness p50 / p99 / max [µs] | real-time factor | job runs | job sim-s/s |"
+        "| phase | ticks | overruns | lateness p50 / p99 / max [µs] | real-time factor | job runs | job sim-s/s | cyclictest min / avg / max [µs] |"
     );
-    println!("|---|---|---|---|---|---|---|");
+    println!("|---|---|---|---|---|---|---|---|");
     for with_job in [false, true] {
         let p = phase(seconds, threads, with_job).await?;
         let h = &p.health;
@@ -109,7 +143,7 @@ async fn main() -> anyhow::Result<()> {
             (format!("{n:.0}"), format!("{r:.0}"))
         });
         println!(
-            "| {} | {} | {} | {:.1} / {:.1} / {:.0} | {:.4} | {runs} | {rate} |",
+            "| {} | {} | {} | {:.1} / {:.1} / {:.0} | {:.4} | {runs} | {rate} | {} |",
             p.name,
             h["ticks"],
             h["overruns"],
@@ -117,6 +151,7 @@ async fn main() -> anyhow::Result<()> {
             j["p99"].as_f64().unwrap_or(f64::NAN),
             j["max"].as_f64().unwrap_or(f64::NAN),
             h["realtime_factor"].as_f64().unwrap_or(f64::NAN),
+            p.cyclictest.as_deref().unwrap_or("—"),
         );
     }
     Ok(())

@@ -308,22 +308,16 @@ fn duration(s: &str) -> Result<f64, String> {
     limits::DURATION.check(x)
 }
 
+/// Parses a posture `Q1,Q2` [rad] (`--start-q`, `analyze --posture`), checked by
+/// [`limits::check_posture`].
 fn posture(s: &str) -> Result<[f64; 2], String> {
-    const ALLOWED: &str = "two angles q1,q2 in rad, each within ±π";
-    let v: Vec<f64> = s
-        .split(',')
-        .map(|x| x.trim().parse::<f64>())
-        .collect::<Result<_, _>>()
-        .map_err(|_| format!("not two numbers; allowed: {ALLOWED}"))?;
-    match v[..] {
-        [a, b]
-            if [a, b]
-                .iter()
-                .all(|x| x.is_finite() && x.abs() <= std::f64::consts::PI) =>
-        {
-            Ok([a, b])
-        }
-        _ => Err(format!("out of range; allowed: {ALLOWED}")),
+    let v: Result<Vec<f64>, _> = s.split(',').map(|x| x.trim().parse::<f64>()).collect();
+    match v.as_deref() {
+        Ok(&[a, b]) => limits::check_posture([a, b]),
+        _ => Err(format!(
+            "not two numbers; allowed: {}",
+            limits::POSTURE_ALLOWED
+        )),
     }
 }
 
@@ -625,8 +619,9 @@ impl TuneArgs {
 /// `analyze` flags.
 #[derive(Debug, Clone, Args)]
 pub struct AnalyzeArgs {
-    /// Hold posture `Q1,Q2` [rad] the loop is linearised about (default: the cubic's end).
-    #[arg(long, value_parser = hold_posture, default_value = "1,1")]
+    /// Hold posture `Q1,Q2` [rad] the loop is linearised about, each within ±π (default: the
+    /// cubic's end).
+    #[arg(long, value_parser = posture, default_value = "1,1")]
     pub posture: [f64; 2],
     /// Root locus of Kbd: `FROM:TO:N` [1/s], N ≤ 400.
     #[arg(long, value_parser = locus)]
@@ -645,10 +640,6 @@ impl AnalyzeArgs {
             along_paths: true,
         }
     }
-}
-
-fn hold_posture(s: &str) -> Result<[f64; 2], String> {
-    crate::analysis::parse_posture(s)
 }
 
 fn locus(s: &str) -> Result<crate::analysis::LocusGrid, String> {

@@ -82,6 +82,32 @@ limit!(FRICTION_SCALE, "friction_scale", 0.0, 10.0, "-", 0.05);
 limit!(DURATION, "duration", 0.002, 3600.0, "s", 1.0);
 limit!(IMPULSE, "impulse_ns", -5.0, 5.0, "N s", 0.01);
 limit!(STEP_TICKS, "ticks", 1.0, 5000.0, "-", 1.0);
+limit!(
+    JOINT_ANGLE,
+    "q",
+    -std::f64::consts::PI,
+    std::f64::consts::PI,
+    "rad",
+    0.001
+);
+
+/// The allowed posture, in words. The model has no joint stops (docs/model.md names none) and
+/// its dynamics repeat every turn, so one turn, ±π, names every posture once; a wider range
+/// would only add aliases (and `--start-q` motions that wind up a turn).
+pub const POSTURE_ALLOWED: &str = "two angles q1,q2 in rad, each within ±π";
+
+/// Checks a posture q = (q1, q2) [rad] (`--start-q`, `analyze --posture`, the API's
+/// `posture`): both angles finite and within [`JOINT_ANGLE`]; the error names the angle.
+pub fn check_posture(q: [f64; 2]) -> Result<[f64; 2], String> {
+    match q.iter().position(|v| !JOINT_ANGLE.contains(*v)) {
+        None => Ok(q),
+        Some(j) => Err(format!(
+            "q{} = {} is out of range; allowed: {POSTURE_ALLOWED}",
+            j + 1,
+            q[j]
+        )),
+    }
+}
 
 /// The paper's Kbd [1/s]: past this plant's stability limit (spec §10), kept as a reference.
 pub const KBD_PAPER_LITERAL: f64 = 300.0;
@@ -101,5 +127,14 @@ mod tests {
         assert!(KBD.check(-1.0).is_err());
         let msg = KBD.check(1e9).unwrap_err();
         assert!(msg.contains("kbd") && msg.contains("1000"), "{msg}");
+    }
+
+    #[test]
+    fn a_posture_is_one_turn() {
+        let pi = std::f64::consts::PI;
+        assert_eq!(check_posture([pi, -pi]), Ok([pi, -pi]));
+        assert!(check_posture([0.0, f64::NAN]).is_err());
+        let msg = check_posture([1.0, 3.2]).unwrap_err();
+        assert!(msg.contains("q2 = 3.2") && msg.contains("±π"), "{msg}");
     }
 }

@@ -70,10 +70,12 @@ async fn get_follows_the_settings_and_post_changes_nothing() {
 async fn bad_what_ifs_are_422_naming_the_field() {
     let srv = start();
     let app = &srv.app;
-    let cases: [(&str, &str); 9] = [
+    let cases: [(&str, &str); 10] = [
         (r#"{"posture": [1.0]}"#, "posture"),
         (r#"{"posture": [1.0, "a"]}"#, "posture"),
         (r#"{"posture": [100.0, 0.0]}"#, "posture"),
+        // one turn, as `--start-q` and `analyze --posture` (limits::check_posture)
+        (r#"{"posture": [0.0, 3.2]}"#, "posture"),
         (r#"{"locus": {"from": 0, "to": 100, "n": 0}}"#, "locus"),
         (r#"{"locus": {"from": -1, "to": 100, "n": 5}}"#, "locus"),
         (r#"{"locus": "everything"}"#, "locus"),

@@ -318,7 +318,14 @@ fn start_q_runs_the_return_cubic_and_is_checked() {
     let (first, last) = (&rows[0], rows.last().unwrap());
     assert_eq!((first[3], first[4]), (1.0, 1.0), "q at t = 0");
     assert_eq!((last[9], last[10]), (0.0, 0.0), "q_d at the end");
-    let bad = run(&["simulate", "--start-q", "9,1"]);
-    assert_eq!(bad.status.code(), Some(2));
-    assert!(String::from_utf8_lossy(&bad.stderr).contains("±π"));
+    // One posture range for `--start-q` and `analyze --posture`; the message names the flag.
+    for (cmd, flag, q) in [
+        ("simulate", "--start-q", "9,1"),
+        ("analyze", "--posture", "1,3.2"),
+    ] {
+        let bad = run(&[cmd, flag, q]);
+        assert_eq!(bad.status.code(), Some(2), "{cmd} {flag} {q}");
+        let stderr = String::from_utf8_lossy(&bad.stderr);
+        assert!(stderr.contains(flag) && stderr.contains("±π"), "{stderr}");
+    }
 }

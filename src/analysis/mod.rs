@@ -19,36 +19,6 @@ use crate::settings::Settings;
 /// The default posture: the end of the paper's cubic, (1, 1) rad.
 pub const DEFAULT_POSTURE: [f64; 2] = [1.0, 1.0];
 
-/// Range of a posture angle [rad]: beyond one turn a posture repeats.
-pub const POSTURE_RANGE: (f64, f64) = (-std::f64::consts::TAU, std::f64::consts::TAU);
-
-/// Checks a posture: both angles finite and within [`POSTURE_RANGE`].
-pub fn check_posture(q: [f64; 2]) -> Result<[f64; 2], String> {
-    for (j, v) in q.iter().enumerate() {
-        if !(v.is_finite() && (POSTURE_RANGE.0..=POSTURE_RANGE.1).contains(v)) {
-            return Err(format!(
-                "q{} = {v} is outside the allowed range [-2π, 2π] rad",
-                j + 1
-            ));
-        }
-    }
-    Ok(q)
-}
-
-/// Parses `Q1,Q2` [rad].
-pub fn parse_posture(s: &str) -> Result<[f64; 2], String> {
-    let parts: Vec<&str> = s.split(',').collect();
-    let [a, b] = parts[..] else {
-        return Err("expected Q1,Q2 in rad, e.g. 1,1".into());
-    };
-    let num = |v: &str| -> Result<f64, String> {
-        v.trim()
-            .parse()
-            .map_err(|_| format!("{v:?} is not a number"))
-    };
-    check_posture([num(a)?, num(b)?])
-}
-
 /// The report `analyze` prints and `/api/analysis` serves: the analysis and the settings it
 /// was made for.
 #[derive(Debug, Clone, PartialEq, Serialize)]

@@ -6,7 +6,7 @@ use serde_json::Value;
 
 use super::request::{FieldError, object};
 use crate::analysis::{self, Locus, LocusGrid, MAX_LOCUS_POINTS, Request};
-use crate::limits::KBD;
+use crate::limits::{self, KBD};
 use crate::settings::{Settings, SettingsPatch};
 
 /// The answer of `/api/analysis` and the stream's `analysis` message body.
@@ -46,14 +46,13 @@ pub fn parse_analysis_request(
     let posture = match obj.get("posture") {
         None => hold,
         Some(v) => {
-            let bad =
-                |msg: String| FieldError::new("posture", msg, "[q1, q2] in rad, each in [-2π, 2π]");
+            let bad = |msg: String| FieldError::new("posture", msg, limits::POSTURE_ALLOWED);
             let arr = v
                 .as_array()
                 .filter(|a| a.len() == 2)
                 .ok_or_else(|| bad("expected an array of two numbers".into()))?;
             let num = |x: &Value| x.as_f64().ok_or_else(|| bad("expected numbers".into()));
-            analysis::check_posture([num(&arr[0])?, num(&arr[1])?]).map_err(bad)?
+            limits::check_posture([num(&arr[0])?, num(&arr[1])?]).map_err(bad)?
         }
     };
     let locus_allowed = format!(

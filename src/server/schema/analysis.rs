@@ -134,8 +134,8 @@ named_schema!(
                 .items(
                     ObjectBuilder::new()
                         .schema_type(Type::Number)
-                        .minimum(Some(crate::analysis::POSTURE_RANGE.0))
-                        .maximum(Some(crate::analysis::POSTURE_RANGE.1))
+                        .minimum(Some(limits::JOINT_ANGLE.min))
+                        .maximum(Some(limits::JOINT_ANGLE.max))
                 )
                 .min_items(Some(2))
                 .max_items(Some(2))

@@ -159,12 +159,11 @@ pub fn analyze(settings: &Settings, request: &Request) -> Analysis {
         Some(l) if gains.damping && gains.kbd > 0.0 => Some(l / gains.kbd),
         _ => None,
     };
+    // The link lengths of the loop analysed (the trajectories' inverse kinematics use them).
+    let plant = settings.loop_config().plant;
+    let links = [plant.l1, plant.l2];
     let kbd_limit_along = request.along_paths.then(|| {
-        let l = [
-            crate::sim::PlantParams::default().l1,
-            crate::sim::PlantParams::default().l2,
-        ];
-        let path = |kind| limit::kbd_limit_along(settings, kind, l, KBD.max);
+        let path = |kind| limit::kbd_limit_along(settings, kind, links, KBD.max);
         let cubic = path(TrajectoryKind::Cubic);
         let circle = path(TrajectoryKind::Circle);
         AlongPaths {
@@ -175,9 +174,8 @@ pub fn analyze(settings: &Settings, request: &Request) -> Analysis {
         }
     });
     let motion_ends = request.along_paths.then(|| {
-        let p = crate::sim::PlantParams::default();
         let end = |kind| {
-            let traj = crate::closed_loop::next_trajectory(kind, request.posture, [p.l1, p.l2]);
+            let traj = crate::closed_loop::next_trajectory(kind, request.posture, links);
             let posture = traj.eval(traj.duration()).q;
             let same = (posture[0] - request.posture[0]).abs() < 1e-9
                 && (posture[1] - request.posture[1]).abs() < 1e-9;

@@ -154,7 +154,7 @@ pub const LIMIT_MAX: f64 = 400.0;
 /// sampled loop at the posture its motion ends and holds in (a run past it ends in a sustained
 /// or growing oscillation); `None` if stable over the whole Kbd range.
 pub fn kbd_limit(base: &crate::experiment::Experiment) -> Option<KbdLimit> {
-    let p = crate::sim::PlantParams::default();
+    let p = base.settings.loop_config().plant;
     let hold = base.start_q.unwrap_or_else(|| {
         crate::control::Trajectory::of_kind(base.trajectory, [p.l1, p.l2])
             .eval(0.0)

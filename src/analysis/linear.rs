@@ -18,8 +18,6 @@ encoders unquantised; Coulomb friction omitted (its tanh is not smooth at small 
 /// law as a factor of the filtered base velocity, which is zero at the equilibrium).
 #[derive(Debug, Clone)]
 pub struct LinearLoop {
-    /// The hold posture q [rad].
-    pub posture: [f64; 2],
     /// One-tick state transition at Kbd = 0.
     pub a0: DMatrix<f64>,
     /// ∂A/∂Kbd [s].
@@ -52,12 +50,7 @@ impl LinearLoop {
         for i in (0..a0.ncols()).filter(|i| feeds_kbd(*i)) {
             b.set_column(i, &(a1.column(i) - a0.column(i)));
         }
-        Self {
-            posture: q,
-            a0,
-            b,
-            vars,
-        }
+        Self { a0, b, vars }
     }
 
     /// The one-tick transition at `kbd` [1/s].

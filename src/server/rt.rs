@@ -21,7 +21,7 @@ use crate::control::{Gains, TrajectoryKind};
 use crate::live::{
     Event, Fault, Improvement, Jitter, LiveSample, LoopHealth, MetricsReport, RunKind,
 };
-use crate::metrics::{MetricsTracker, SETTLED_HOLD_S, improvement_pct};
+use crate::metrics::{MetricsTracker, SETTLED_HOLD_S};
 use crate::server::handoff::SettingsOut;
 use crate::settings::Settings;
 
@@ -565,17 +565,7 @@ impl Loop {
             t_run_s: now - r.start_t,
             live,
             twin,
-            improvement_pct: Improvement {
-                settling_time: improvement_pct(live.settling_time_s, twin.settling_time_s),
-                rms_base: improvement_pct(
-                    live.rms_base_after_motion_m,
-                    twin.rms_base_after_motion_m,
-                ),
-                peak: improvement_pct(
-                    Some(live.peak_base_excursion_m),
-                    Some(twin.peak_base_excursion_m),
-                ),
-            },
+            improvement_pct: Improvement::of(&live, &twin),
         };
         self.emit(Event::Metrics(report));
     }

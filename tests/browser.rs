@@ -137,57 +137,51 @@ fn shots_dir() -> PathBuf {
     manifest_dir().join("target/browser-shots")
 }
 
-#[test]
-fn dashboard_in_headless_chromium() {
-    let _turn = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
-    if !prerequisites_or_skip("dashboard_in_headless_chromium") {
-        return;
-    }
-    let server = common::spawn_server(&["--rerun", "off"]);
+/// This test's turn (the browser tests take turns), if the prerequisites are there; `None`:
+/// skip (see [`prerequisites_or_skip`]).
+fn turn(test: &str) -> Option<std::sync::MutexGuard<'static, ()>> {
+    let turn = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    prerequisites_or_skip(test).then_some(turn)
+}
+
+/// Runs `tests/browser/<script> <url> <screenshot dir>` and asserts it passed, showing its
+/// output (with `cargo test -- --nocapture`, and in the failure message).
+fn run_script(script: &str, url: &str) {
     let out_dir = shots_dir();
     std::fs::create_dir_all(&out_dir).expect("create target/browser-shots");
     let out_dir = out_dir.to_string_lossy().into_owned();
-    let run = run_node("tests/browser/dashboard.mjs", &[&server.url, &out_dir]);
-    // Shown with `cargo test -- --nocapture`, and on failure below.
+    let path = format!("tests/browser/{script}");
+    let run = run_node(&path, &[url, &out_dir]);
     println!("{}", run.stdout);
     assert!(
         run.success,
-        "tests/browser/dashboard.mjs failed ({}, after {:.1} s) against {}\n--- node stdout ---\n{}\n--- node stderr ---\n{}\n(screenshots in {})",
+        "{path} failed ({}, after {:.1} s) against {url}\n--- node stdout ---\n{}\n--- node stderr ---\n{}\n(screenshots in {out_dir})",
         run.status,
         run.elapsed.as_secs_f64(),
-        server.url,
         run.stdout,
         run.stderr,
-        out_dir
     );
-    drop(server);
+}
+
+/// Runs `script` against a fresh server (Rerun off), in `test`'s turn.
+fn against_a_server(test: &str, script: &str) {
+    let Some(_turn) = turn(test) else {
+        return;
+    };
+    let server = common::spawn_server(&["--rerun", "off"]);
+    run_script(script, &server.url);
+}
+
+#[test]
+fn dashboard_in_headless_chromium() {
+    against_a_server("dashboard_in_headless_chromium", "dashboard.mjs");
 }
 
 /// The dashboard tells the truth and tunes precisely (issue 13): typed input, keyboard burst,
 /// drag resolution, kick comparison, the Kp1 = 5 verdict, the chart 30 s in, the shared link.
 #[test]
 fn dashboard_tells_the_truth() {
-    let _turn = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
-    if !prerequisites_or_skip("dashboard_tells_the_truth") {
-        return;
-    }
-    let server = common::spawn_server(&["--rerun", "off"]);
-    let out_dir = shots_dir();
-    std::fs::create_dir_all(&out_dir).expect("create target/browser-shots");
-    let out_dir = out_dir.to_string_lossy().into_owned();
-    let run = run_node("tests/browser/truth.mjs", &[&server.url, &out_dir]);
-    println!("{}", run.stdout);
-    assert!(
-        run.success,
-        "tests/browser/truth.mjs failed ({}, after {:.1} s) against {}\n--- node stdout ---\n{}\n--- node stderr ---\n{}\n(screenshots in {})",
-        run.status,
-        run.elapsed.as_secs_f64(),
-        server.url,
-        run.stdout,
-        run.stderr,
-        out_dir
-    );
-    drop(server);
+    against_a_server("dashboard_tells_the_truth", "truth.mjs");
 }
 
 /// A free loopback port (bound, then released for the server to take).
@@ -200,13 +194,14 @@ fn free_port() -> u16 {
 }
 
 /// The Rerun web viewer served by `serve --rerun web` opens, connects to our gRPC server and
-/// draws (software rendering), while a cubic runs.
+/// draws (software rendering), while a cubic runs. Needs the `rerun` feature (a binary without
+/// it refuses `--rerun web`).
 #[test]
+#[cfg_attr(not(feature = "rerun"), ignore = "needs the `rerun` feature")]
 fn rerun_web_viewer_page_loads() {
-    let _turn = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
-    if !prerequisites_or_skip("rerun_web_viewer_page_loads") {
+    let Some(_turn) = turn("rerun_web_viewer_page_loads") else {
         return;
-    }
+    };
     let (grpc, web) = (free_port().to_string(), free_port().to_string());
     let server = common::spawn_server(&[
         "--rerun",
@@ -236,19 +231,7 @@ fn rerun_web_viewer_page_loads() {
         .parse()
         .unwrap();
     post_motion(port);
-    let out_dir = shots_dir();
-    std::fs::create_dir_all(&out_dir).expect("create target/browser-shots");
-    let out_dir = out_dir.to_string_lossy().into_owned();
-    let run = run_node("tests/browser/rerun_viewer.mjs", &[&viewer_url, &out_dir]);
-    println!("{}", run.stdout);
-    assert!(
-        run.success,
-        "tests/browser/rerun_viewer.mjs failed ({}, after {:.1} s) against {viewer_url}\n--- node stdout ---\n{}\n--- node stderr ---\n{}",
-        run.status,
-        run.elapsed.as_secs_f64(),
-        run.stdout,
-        run.stderr
-    );
+    run_script("rerun_viewer.mjs", &viewer_url);
 }
 
 fn post_motion(port: u16) {
@@ -266,34 +249,16 @@ fn post_motion(port: u16) {
 /// that follows M̂, a warning before a motion past the limit (tests/browser/stability.mjs).
 #[test]
 fn stability_panel_in_headless_chromium() {
-    let _turn = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
-    if !prerequisites_or_skip("stability_panel_in_headless_chromium") {
-        return;
-    }
-    let server = common::spawn_server(&["--rerun", "off"]);
-    let out_dir = shots_dir();
-    std::fs::create_dir_all(&out_dir).expect("create target/browser-shots");
-    let out_dir = out_dir.to_string_lossy().into_owned();
-    let run = run_node("tests/browser/stability.mjs", &[&server.url, &out_dir]);
-    println!("{}", run.stdout);
-    assert!(
-        run.success,
-        "tests/browser/stability.mjs failed ({}, after {:.1} s)\n--- stdout ---\n{}\n--- stderr ---\n{}",
-        run.status,
-        run.elapsed.as_secs_f64(),
-        run.stdout,
-        run.stderr
-    );
+    against_a_server("stability_panel_in_headless_chromium", "stability.mjs");
 }
 
 /// The run-notebook panel (`tests/browser/runs.mjs`): a server whose notebook (a temp file)
 /// already holds three headless runs recorded with `simulate --db`.
 #[test]
 fn runs_panel_in_headless_chromium() {
-    let _turn = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
-    if !prerequisites_or_skip("runs_panel_in_headless_chromium") {
+    let Some(_turn) = turn("runs_panel_in_headless_chromium") else {
         return;
-    }
+    };
     let dir = tempfile::tempdir().expect("temp dir");
     let db = dir.path().join("notebook.sqlite");
     for kbd in ["20", "40", "80"] {
@@ -309,19 +274,5 @@ fn runs_panel_in_headless_chromium() {
         );
     }
     let server = common::spawn_server(&["--rerun", "off", "--db", db.to_str().unwrap()]);
-    let out_dir = shots_dir();
-    std::fs::create_dir_all(&out_dir).expect("create target/browser-shots");
-    let out_dir = out_dir.to_string_lossy().into_owned();
-    let run = run_node("tests/browser/runs.mjs", &[&server.url, &out_dir]);
-    println!("{}", run.stdout);
-    assert!(
-        run.success,
-        "tests/browser/runs.mjs failed ({}, after {:.1} s) against {}\n--- node stdout ---\n{}\n--- node stderr ---\n{}\n(screenshots in {})",
-        run.status,
-        run.elapsed.as_secs_f64(),
-        server.url,
-        run.stdout,
-        run.stderr,
-        out_dir
-    );
+    run_script("runs.mjs", &server.url);
 }

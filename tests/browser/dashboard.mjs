@@ -7,115 +7,24 @@
 // One line per check; exits 1 at the first failure with the reason. Needs /usr/bin/chromium
 // (or $CHROMIUM) and `npm ci` in tests/browser. Selectors: see web/index.html.
 
-import { chromium } from "playwright-core";
-import { mkdtempSync, mkdirSync, rmSync } from "node:fs";
-import { tmpdir } from "node:os";
 import { join } from "node:path";
+import { Checks, CHROMIUM_ARGS, apiAt, cellText, cliArgs, launchPersistent, openTab as open, screenshotTabs, sleep, until } from "./lib.mjs";
 
-const BASE = (process.argv[2] || "").replace(/\/?$/, "/");
-const OUT = process.argv[3];
-if (!/^https?:\/\//.test(BASE) || !OUT) {
-  console.error("usage: node dashboard.mjs BASE_URL OUT_DIR");
-  process.exit(2);
-}
-mkdirSync(OUT, { recursive: true });
-const CHROMIUM = process.env.CHROMIUM || "/usr/bin/chromium";
+const { url: BASE, out: OUT } = cliArgs("dashboard.mjs");
 const TOTAL_BUDGET_MS = 130_000; // < NODE_TIMEOUT in tests/browser.rs (150 s); the cubic alone needs ≈ 30 s to settle
-const started = Date.now();
 
 // ------------------------------------------------------------------ helpers
-const sleep = (ms) => new Promise((r) => setTimeout(r, ms));
-
-async function api(method, path, body) {
-  const r = await fetch(BASE + path.replace(/^\//, ""), {
-    method,
-    headers: body === undefined ? {} : { "content-type": "application/json" },
-    body: body === undefined ? undefined : JSON.stringify(body),
-  });
-  const text = await r.text();
-  let data = null;
-  try { data = JSON.parse(text); } catch { data = text; }
-  if (!r.ok) throw new Error(`${method} ${path} → ${r.status} ${text}`);
-  return data;
-}
+const api = apiAt(BASE);
 const getGains = () => api("GET", "/api/gains");
 
-/** Polls `fn` (async, returns truthy when done) every 100 ms until `ms` elapse; returns the last value. */
-async function until(fn, ms, what) {
-  const end = Date.now() + ms;
-  let last;
-  for (;;) {
-    last = await fn();
-    if (last) return last;
-    if (Date.now() > end) throw new Error(`timed out after ${ms} ms waiting for ${what}`);
-    await sleep(100);
-  }
-}
-
-const consoleErrors = [];
-let allow4xx = false; // set while a check provokes a 4xx on purpose
-
-function watch(page, tag) {
-  page.on("pageerror", (e) => consoleErrors.push(`[${tag}] page error: ${e.message}`));
-  page.on("console", (m) => {
-    if (m.type() !== "error") return;
-    const text = m.text();
-    if (allow4xx && /Failed to load resource: the server responded with a status of 4\d\d/.test(text)) return;
-    consoleErrors.push(`[${tag}] console error: ${text}`);
-  });
-}
-
-function assertNoConsoleErrors() {
-  if (consoleErrors.length) throw new Error(`console errors:\n  ${consoleErrors.join("\n  ")}`);
-}
-
 let browser = null; // the persistent BrowserContext
-let userDataDir = null;
 const pages = [];
-let n = 0;
-
-async function finish(code) {
-  try { if (browser) await browser.close(); } catch { /* already gone */ }
-  if (userDataDir) rmSync(userDataDir, { recursive: true, force: true });
-  process.exit(code);
-}
-
-async function check(name, fn) {
-  n++;
-  const t0 = Date.now();
-  try {
-    await fn();
-    assertNoConsoleErrors();
-    console.log(`ok   ${n} - ${name} (${Date.now() - t0} ms)`);
-  } catch (e) {
-    console.log(`FAIL ${n} - ${name}: ${e && e.message ? e.message : e}`);
-    for (const [i, p] of pages.entries()) {
-      try { await p.screenshot({ path: join(OUT, `failure-${n}-tab${i}.png`), fullPage: true }); } catch { /* closed */ }
-    }
-    if (pages.length) console.log(`     screenshots of the open tabs: ${join(OUT, `failure-${n}-tab*.png`)}`);
-    await finish(1);
-  }
-}
-
-const watchdog = setTimeout(() => {
-  console.log(`FAIL - the whole run exceeded ${TOTAL_BUDGET_MS / 1000} s`);
-  finish(1);
-}, TOTAL_BUDGET_MS);
-
-async function openTab(url, { width = 1400, height = 900, tag = `tab${pages.length}` } = {}) {
-  const page = await browser.newPage();
-  await page.setViewportSize({ width, height });
-  watch(page, tag);
-  pages.push(page);
-  await page.goto(url);
-  await page.waitForFunction(() => document.getElementById("conn-pill")?.textContent === "connected", null, { timeout: 10_000 });
-  // the first hello has been applied when the server read-outs are filled in
-  await page.waitForFunction(() => document.getElementById("kbd-server")?.textContent !== "—", null, { timeout: 5_000 });
-  return page;
-}
-
-const cellText = (page, metric, col) =>
-  page.textContent(`#metrics tr[data-metric="${metric}"] > :nth-child(${col})`).then((s) => (s || "").trim());
+const checks = new Checks({ budgetMs: TOTAL_BUDGET_MS, onFail: (n) => screenshotTabs(pages, OUT, `failure-${n}`) });
+const check = (name, fn) => checks.check(name, fn);
+const watch = (page, tag) => checks.watch(page, tag);
+/** Set while a check provokes a 4xx on purpose. */
+const allow4xx = (on) => { checks.ignore = on ? /Failed to load resource: the server responded with a status of 4\d\d/ : null; };
+const openTab = (url, opts) => open(browser, checks, pages, url, opts);
 
 /** Cheap fingerprint of a canvas: [pixels that differ from the background, checksum]. */
 const canvasStats = (page, sel) => page.evaluate((s) => {
@@ -132,19 +41,12 @@ const canvasStats = (page, sel) => page.evaluate((s) => {
 }, sel);
 
 // ------------------------------------------------------------------ run
-(async () => {
+checks.run(async () => {
   console.log(`dashboard checks against ${BASE}`);
-  userDataDir = mkdtempSync(join(tmpdir(), "ad-chromium-"));
-  // Playwright passes the fresh profile as --user-data-dir=<userDataDir>; all tabs share this one context.
-  browser = await chromium.launchPersistentContext(userDataDir, {
-    executablePath: CHROMIUM,
-    headless: true,
-    viewport: { width: 1400, height: 900 },
-    args: [
-      "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
-      "--disable-background-networking", "--disable-component-update", "--disable-sync",
-    ],
-  });
+  // Playwright passes the fresh profile as --user-data-dir; all tabs share this one context.
+  const launched = await launchPersistent("ad-chromium-", { viewport: { width: 1400, height: 900 }, args: CHROMIUM_ARGS });
+  browser = launched.ctx;
+  checks.close = launched.close;
   for (const p of browser.pages()) await p.close(); // the persistent context opens with one blank tab
 
   // a known starting point (the server may have been used before): the server's own defaults
@@ -161,7 +63,7 @@ const canvasStats = (page, sel) => page.evaluate((s) => {
     const p = await browser.newPage();
     watch(p, "nolimits");
     pages.push(p);
-    allow4xx = true; // the mocked 503s below
+    allow4xx(true); // the mocked 503s below
     // a stream that opens but never says hello, and REST reads that fail
     await p.routeWebSocket(/\/api\/stream/, () => { /* never connect to the server */ });
     await p.route(/\/api\/(limits|gains|config|state|rerun)$/, (r) => r.fulfill({ status: 503, body: "not yet" }));
@@ -177,10 +79,10 @@ const canvasStats = (page, sel) => page.evaluate((s) => {
     if (!s.kbdDisabled || !s.slider || !s.cubic) throw new Error(`controls enabled without limits: ${JSON.stringify(s)}`);
     if (s.kbd !== "" || s.cfg !== "" || s.marks !== "") throw new Error(`built-in values shown without the server: ${JSON.stringify(s)}`);
     if (!/waiting for the server/.test(s.status)) throw new Error(`run status "${s.status}"`);
-    allow4xx = false;
+    allow4xx(false);
     await p.close();
     pages.splice(pages.indexOf(p), 1);
-    consoleErrors.length = 0; // the mocked 503s log resource errors
+    checks.errors.length = 0; // the mocked 503s log resource errors
   });
 
   let a;
@@ -216,7 +118,7 @@ const canvasStats = (page, sel) => page.evaluate((s) => {
 
   await check("invalid Kbd (5000) shows the range in the user's terms and changes nothing", async () => {
     const before = await getGains();
-    allow4xx = true;
+    allow4xx(true);
     await a.fill("#kbd", "5000");
     await a.press("#kbd", "Enter");
     await a.waitForSelector("#kbd-error:not([hidden])", { timeout: 3000 });
@@ -226,7 +128,7 @@ const canvasStats = (page, sel) => page.evaluate((s) => {
     await sleep(300);
     const after = await getGains();
     if (JSON.stringify(after) !== JSON.stringify(before)) throw new Error(`gains changed: ${JSON.stringify(before)} → ${JSON.stringify(after)}`);
-    allow4xx = false;
+    allow4xx(false);
     // Escape restores the server value and clears the error
     await a.press("#kbd", "Escape");
     if (!(await a.isHidden("#kbd-error"))) throw new Error("Escape did not clear the error");
@@ -356,11 +258,4 @@ const canvasStats = (page, sel) => page.evaluate((s) => {
     if (overflow > 1) throw new Error(`page is ${overflow} px wider than the 420 px viewport`);
     console.log(`     → ${join(OUT, "dashboard-420.png")}`);
   });
-
-  clearTimeout(watchdog);
-  console.log(`all ${n} checks passed in ${((Date.now() - started) / 1000).toFixed(1)} s`);
-  await finish(0);
-})().catch(async (e) => {
-  console.log(`FAIL - unexpected: ${e && e.stack ? e.stack : e}`);
-  await finish(1);
 });

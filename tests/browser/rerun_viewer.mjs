@@ -6,21 +6,12 @@
 //   OUT_DIR    where rerun-viewer.png (and failure-rerun.png) go
 // Exits 1 with the reason when the viewer did not come up (canvas + recording stream open) within 40 s.
 
-import { chromium } from "playwright-core";
-import { mkdtempSync, mkdirSync, rmSync, writeFileSync } from "node:fs";
-import { tmpdir } from "node:os";
+import { writeFileSync } from "node:fs";
 import { join } from "node:path";
+import { CHROMIUM_ARGS, cliArgs, launchPersistent, sleep } from "./lib.mjs";
 
-const URL_ = process.argv[2];
-const OUT = process.argv[3];
-if (!/^https?:\/\//.test(URL_ || "") || !OUT) {
-  console.error("usage: node rerun_viewer.mjs VIEWER_URL OUT_DIR");
-  process.exit(2);
-}
-mkdirSync(OUT, { recursive: true });
-const CHROMIUM = process.env.CHROMIUM || "/usr/bin/chromium";
+const { url: URL_, out: OUT } = cliArgs("rerun_viewer.mjs", { name: "VIEWER_URL", base: false });
 const WAIT_MS = 40_000;
-const sleep = (ms) => new Promise((r) => setTimeout(r, ms));
 
 // What the viewer's loading screen / egui says when it cannot start or connect.
 const ERROR_TEXT = /(error|failed|panicked|unsupported|not supported|could not|couldn't)/i;
@@ -37,27 +28,20 @@ async function screenshot(page, path) {
   writeFileSync(path, Buffer.from(data, "base64"));
 }
 
-const userDataDir = mkdtempSync(join(tmpdir(), "ad-chromium-rerun-"));
 let ctx = null;
+let close = async () => {};
 async function finish(code) {
-  try { if (ctx) await ctx.close(); } catch { /* gone */ }
-  rmSync(userDataDir, { recursive: true, force: true });
+  await close();
   process.exit(code);
 }
 const watchdog = setTimeout(() => { console.log("FAIL - rerun viewer check exceeded 110 s"); finish(1); }, 110_000);
 
 (async () => {
-  ctx = await chromium.launchPersistentContext(userDataDir, {
-    executablePath: CHROMIUM,
-    headless: true,
+  ({ ctx, close } = await launchPersistent("ad-chromium-rerun-", {
     viewport: { width: 1400, height: 900 },
-    args: [
-      "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
-      "--disable-background-networking", "--disable-component-update", "--disable-sync",
-      // the viewer needs WebGL (or WebGPU); without a GPU that is SwiftShader
-      "--use-angle=swiftshader", "--enable-unsafe-swiftshader",
-    ],
-  });
+    // the viewer needs WebGL (or WebGPU); without a GPU that is SwiftShader
+    args: [...CHROMIUM_ARGS, "--use-angle=swiftshader", "--enable-unsafe-swiftshader"],
+  }));
   // a fresh tab: the persistent context's initial about:blank tab may never get a frame to capture
   const page = await ctx.newPage();
   for (const p of ctx.pages()) if (p !== page) await p.close();

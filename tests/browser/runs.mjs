@@ -6,70 +6,19 @@
 //
 // One line per check; exits 1 at the first failure with the reason (screenshot in OUT_DIR).
 
-import { chromium } from "playwright-core";
-import { mkdtempSync, mkdirSync, rmSync } from "node:fs";
-import { tmpdir } from "node:os";
 import { join } from "node:path";
+import { Checks, apiAt, cliArgs, launchPersistent, sleep, until } from "./lib.mjs";
 
-const BASE = (process.argv[2] || "").replace(/\/?$/, "/");
-const OUT = process.argv[3];
-if (!/^https?:\/\//.test(BASE) || !OUT) {
-  console.error("usage: node runs.mjs BASE_URL OUT_DIR");
-  process.exit(2);
-}
-mkdirSync(OUT, { recursive: true });
-const CHROMIUM = process.env.CHROMIUM || "/usr/bin/chromium";
+const { url: BASE, out: OUT } = cliArgs("runs.mjs");
 const TOTAL_BUDGET_MS = 90_000;
-const started = Date.now();
-const sleep = (ms) => new Promise((r) => setTimeout(r, ms));
+const api = apiAt(BASE);
 
-async function api(method, path, body) {
-  const r = await fetch(BASE + path.replace(/^\//, ""), {
-    method,
-    headers: body === undefined ? {} : { "content-type": "application/json" },
-    body: body === undefined ? undefined : JSON.stringify(body),
-  });
-  const text = await r.text();
-  let data = null;
-  try { data = JSON.parse(text); } catch { data = text; }
-  if (!r.ok) throw new Error(`${method} ${path} → ${r.status} ${text}`);
-  return data;
-}
-
-async function until(fn, ms, what) {
-  const end = Date.now() + ms;
-  for (;;) {
-    const v = await fn();
-    if (v) return v;
-    if (Date.now() > end) throw new Error(`timed out after ${ms} ms waiting for ${what}`);
-    await sleep(100);
-  }
-}
-
-const consoleErrors = [];
-let browser = null, userDataDir = null, page = null, n = 0;
-
-async function finish(code) {
-  try { if (browser) await browser.close(); } catch { /* gone */ }
-  if (userDataDir) rmSync(userDataDir, { recursive: true, force: true });
-  process.exit(code);
-}
-
-async function check(name, fn) {
-  n++;
-  const t0 = Date.now();
-  try {
-    await fn();
-    if (consoleErrors.length) throw new Error(`console errors:\n  ${consoleErrors.join("\n  ")}`);
-    console.log(`ok   ${n} - ${name} (${Date.now() - t0} ms)`);
-  } catch (e) {
-    console.log(`FAIL ${n} - ${name}: ${e && e.message ? e.message : e}`);
-    try { await page.screenshot({ path: join(OUT, `runs-failure-${n}.png`), fullPage: true }); } catch { /* closed */ }
-    await finish(1);
-  }
-}
-
-setTimeout(() => { console.log(`FAIL - the whole run exceeded ${TOTAL_BUDGET_MS / 1000} s`); finish(1); }, TOTAL_BUDGET_MS);
+let browser = null, page = null;
+const checks = new Checks({
+  budgetMs: TOTAL_BUDGET_MS,
+  onFail: (n) => page.screenshot({ path: join(OUT, `runs-failure-${n}.png`), fullPage: true }),
+});
+const check = (name, fn) => checks.check(name, fn);
 
 /** Text of column `col` (1-based, as in the table) of every run row. */
 const column = (col) => page.$$eval(`#runs-table tbody tr[data-run] > :nth-child(${col})`, (tds) => tds.map((td) => td.textContent.trim()));
@@ -88,19 +37,17 @@ const pixelsOf = (rgb) => page.evaluate(([r, g, b]) => {
   return k;
 }, rgb);
 
-(async () => {
+checks.run(async () => {
   console.log(`run-notebook checks against ${BASE}`);
-  userDataDir = mkdtempSync(join(tmpdir(), "ad-chromium-runs-"));
-  browser = await chromium.launchPersistentContext(userDataDir, {
-    executablePath: CHROMIUM,
-    headless: true,
+  const launched = await launchPersistent("ad-chromium-runs-", {
     args: ["--no-sandbox", "--disable-gpu", "--disable-dev-shm-usage"],
     acceptDownloads: true,
   });
+  browser = launched.ctx;
+  checks.close = launched.close;
   page = await browser.newPage();
   await page.setViewportSize({ width: 1400, height: 1000 });
-  page.on("pageerror", (e) => consoleErrors.push(`page error: ${e.message}`));
-  page.on("console", (m) => { if (m.type() === "error") consoleErrors.push(`console error: ${m.text()}`); });
+  checks.watch(page);
   const before = await api("GET", "/api/runs");
   if (before.total !== 3) throw new Error(`expected the 3 prepared runs, the notebook has ${before.total}`);
 
@@ -205,10 +152,4 @@ const pixelsOf = (rgb) => page.evaluate(([r, g, b]) => {
     await page.screenshot({ path: join(OUT, "runs-420.png"), fullPage: true });
     if (overflow > 1) throw new Error(`page is ${overflow} px wider than the 420 px viewport`);
   });
-
-  console.log(`all ${n} checks passed in ${((Date.now() - started) / 1000).toFixed(1)} s`);
-  await finish(0);
-})().catch(async (e) => {
-  console.log(`FAIL - unexpected: ${e && e.stack ? e.stack : e}`);
-  await finish(1);
 });

@@ -3,105 +3,27 @@
 // usage: node tests/browser/truth.mjs BASE_URL OUT_DIR
 // One line per check; exits 1 at the first failure with the reason (screenshots failure-truth-*.png in OUT_DIR).
 
-import { chromium } from "playwright-core";
-import { mkdtempSync, mkdirSync, rmSync } from "node:fs";
-import { tmpdir } from "node:os";
 import { join } from "node:path";
+import { Checks, CHROMIUM_ARGS, apiAt, cellText, cliArgs, launchPersistent, openTab as open, screenshotTabs, sleep, until } from "./lib.mjs";
 
-const BASE = (process.argv[2] || "").replace(/\/?$/, "/");
-const OUT = process.argv[3];
-if (!/^https?:\/\//.test(BASE) || !OUT) {
-  console.error("usage: node truth.mjs BASE_URL OUT_DIR");
-  process.exit(2);
-}
-mkdirSync(OUT, { recursive: true });
-const CHROMIUM = process.env.CHROMIUM || "/usr/bin/chromium";
+const { url: BASE, out: OUT } = cliArgs("truth.mjs");
 const TOTAL_BUDGET_MS = 130_000; // < NODE_TIMEOUT in tests/browser.rs; one cubic is watched for 30 s
-const started = Date.now();
 
-const sleep = (ms) => new Promise((r) => setTimeout(r, ms));
-
-async function api(method, path, body) {
-  const r = await fetch(BASE + path.replace(/^\//, ""), {
-    method,
-    headers: body === undefined ? {} : { "content-type": "application/json" },
-    body: body === undefined ? undefined : JSON.stringify(body),
-  });
-  const text = await r.text();
-  let data = null;
-  try { data = JSON.parse(text); } catch { data = text; }
-  if (!r.ok) throw new Error(`${method} ${path} → ${r.status} ${text}`);
-  return data;
-}
+const api = apiAt(BASE);
 const getGains = () => api("GET", "/api/gains");
 
-async function until(fn, ms, what) {
-  const end = Date.now() + ms;
-  let last;
-  for (;;) {
-    last = await fn();
-    if (last) return last;
-    if (Date.now() > end) throw new Error(`timed out after ${ms} ms waiting for ${what}`);
-    await sleep(100);
-  }
-}
-
-const consoleErrors = [];
-function watch(page, tag) {
-  page.on("pageerror", (e) => consoleErrors.push(`[${tag}] page error: ${e.message}`));
-  page.on("console", (m) => { if (m.type() === "error") consoleErrors.push(`[${tag}] console error: ${m.text()}`); });
-}
-
-let browser = null, userDataDir = null, n = 0;
+let browser = null;
 const pages = [];
-
-async function finish(code) {
-  try { if (browser) await browser.close(); } catch { /* gone */ }
-  if (userDataDir) rmSync(userDataDir, { recursive: true, force: true });
-  process.exit(code);
-}
-
-async function check(name, fn) {
-  n++;
-  const t0 = Date.now();
-  try {
-    await fn();
-    if (consoleErrors.length) throw new Error(`console errors:\n  ${consoleErrors.join("\n  ")}`);
-    console.log(`ok   ${n} - ${name} (${Date.now() - t0} ms)`);
-  } catch (e) {
-    console.log(`FAIL ${n} - ${name}: ${e && e.message ? e.message : e}`);
-    for (const [i, p] of pages.entries()) {
-      try { await p.screenshot({ path: join(OUT, `failure-truth-${n}-tab${i}.png`), fullPage: true }); } catch { /* closed */ }
-    }
-    await finish(1);
-  }
-}
-
-const watchdog = setTimeout(() => { console.log(`FAIL - the whole run exceeded ${TOTAL_BUDGET_MS / 1000} s`); finish(1); }, TOTAL_BUDGET_MS);
-
-async function openTab(url, { width = 1400, height = 900, tag = `tab${pages.length}` } = {}) {
-  const page = await browser.newPage();
-  await page.setViewportSize({ width, height });
-  watch(page, tag);
-  pages.push(page);
-  await page.goto(url);
-  await page.waitForFunction(() => document.getElementById("conn-pill")?.textContent === "connected", null, { timeout: 10_000 });
-  await page.waitForFunction(() => document.getElementById("kbd-server")?.textContent !== "—", null, { timeout: 5_000 });
-  return page;
-}
+const checks = new Checks({ budgetMs: TOTAL_BUDGET_MS, onFail: (n) => screenshotTabs(pages, OUT, `failure-truth-${n}`) });
+const check = (name, fn) => checks.check(name, fn);
+const openTab = (url, opts) => open(browser, checks, pages, url, opts);
 async function closeTab(p) { await p.close(); pages.splice(pages.indexOf(p), 1); }
 
-const cellText = (page, metric, col) =>
-  page.textContent(`#metrics tr[data-metric="${metric}"] > :nth-child(${col})`).then((s) => (s || "").trim());
-
-(async () => {
+checks.run(async () => {
   console.log(`truth checks against ${BASE}`);
-  userDataDir = mkdtempSync(join(tmpdir(), "ad-chromium-"));
-  browser = await chromium.launchPersistentContext(userDataDir, {
-    executablePath: CHROMIUM, headless: true, viewport: { width: 1400, height: 900 },
-    args: ["--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
-      "--disable-background-networking", "--disable-component-update", "--disable-sync"],
-  });
+  const launched = await launchPersistent("ad-chromium-", { viewport: { width: 1400, height: 900 }, args: CHROMIUM_ARGS });
+  browser = launched.ctx;
+  checks.close = launched.close;
   for (const p of browser.pages()) await p.close();
 
   const LIMITS = await api("GET", "/api/limits");
@@ -241,11 +163,4 @@ const cellText = (page, metric, col) =>
     await closeTab(c);
     await defaults();
   });
-
-  clearTimeout(watchdog);
-  console.log(`all ${n} checks passed in ${((Date.now() - started) / 1000).toFixed(1)} s`);
-  await finish(0);
-})().catch(async (e) => {
-  console.log(`FAIL - unexpected: ${e && e.stack ? e.stack : e}`);
-  await finish(1);
 });

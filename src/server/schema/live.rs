@@ -2,12 +2,12 @@
 
 use std::borrow::Cow;
 
-use utoipa::openapi::path::{Parameter, ParameterBuilder, ParameterIn};
+use utoipa::openapi::RefOr;
+use utoipa::openapi::path::{Parameter, ParameterIn};
 use utoipa::openapi::schema::{ObjectBuilder, Schema, Type};
-use utoipa::openapi::{RefOr, Required};
 use utoipa::{IntoParams, PartialSchema, ToSchema};
 
-use super::{closed, integer_from, string_of};
+use super::{closed, integer_from, query_param, string_of};
 use crate::server::hub::HISTORY_SECONDS;
 
 named_schema!(
@@ -38,24 +38,16 @@ impl IntoParams for HistoryParams {
             .enum_values(Some(["csv", "json"]))
             .default(Some("csv".into()));
         vec![
-            ParameterBuilder::new()
-                .name("seconds")
-                .parameter_in(ParameterIn::Query)
-                .required(Required::False)
-                .description(Some(format!(
-                    "How far back [s]: 0 < seconds ≤ {HISTORY_SECONDS}, default 60"
-                )))
-                .schema(Some(seconds))
-                .build(),
-            ParameterBuilder::new()
-                .name("format")
-                .parameter_in(ParameterIn::Query)
-                .required(Required::False)
-                .description(Some(
-                    "csv (default) or json (the stream's columnar samples shape)",
-                ))
-                .schema(Some(format))
-                .build(),
+            query_param(
+                "seconds",
+                format!("How far back [s]: 0 < seconds ≤ {HISTORY_SECONDS}, default 60"),
+                seconds,
+            ),
+            query_param(
+                "format",
+                "csv (default) or json (the stream's columnar samples shape)",
+                format,
+            ),
         ]
     }
 }

@@ -4,6 +4,8 @@
 //! generated from `/api/openapi.json` knows exactly what the server accepts. Nothing here
 //! handles a request.
 
+use utoipa::openapi::Required;
+use utoipa::openapi::path::{Parameter, ParameterBuilder, ParameterIn};
 use utoipa::openapi::schema::{ObjectBuilder, Type};
 
 /// A `$ty` schema named `$name`, described by `$doc`, built by `$body`.
@@ -77,4 +79,15 @@ fn string_of(options: impl IntoIterator<Item = impl Into<serde_json::Value>>) ->
     ObjectBuilder::new()
         .schema_type(Type::String)
         .enum_values(Some(options))
+}
+
+/// An optional query parameter `name` of `schema`.
+fn query_param(name: &str, description: impl Into<String>, schema: ObjectBuilder) -> Parameter {
+    ParameterBuilder::new()
+        .name(name)
+        .parameter_in(ParameterIn::Query)
+        .required(Required::False)
+        .description(Some(description))
+        .schema(Some(schema))
+        .build()
 }

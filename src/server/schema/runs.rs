@@ -8,7 +8,7 @@ use utoipa::openapi::schema::{ArrayBuilder, ObjectBuilder, Schema, SchemaType, T
 use utoipa::openapi::{Ref, RefOr, Required};
 use utoipa::{IntoParams, PartialSchema, ToSchema};
 
-use super::{closed, integer_from, number, string_of};
+use super::{closed, integer_from, number, query_param, string_of};
 use crate::limits::Limit;
 use crate::server::protocol::trajectory_names;
 
@@ -220,42 +220,58 @@ pub struct RunListParams;
 
 impl IntoParams for RunListParams {
     fn into_params(_: impl Fn() -> Option<ParameterIn>) -> Vec<Parameter> {
-        let q = |name: &str, description: String, schema: ObjectBuilder| {
-            ParameterBuilder::new()
-                .name(name)
-                .parameter_in(ParameterIn::Query)
-                .required(Required::False)
-                .description(Some(description))
-                .schema(Some(schema))
-                .build()
-        };
         let max_page = crate::notebook::store::MAX_PAGE;
         vec![
-            q("trajectory", "Only runs of this trajectory".into(), string_of(trajectory_names())),
-            q(
+            query_param(
+                "trajectory",
+                "Only runs of this trajectory",
+                string_of(trajectory_names()),
+            ),
+            query_param(
                 "tag",
-                "Only runs with this tag".into(),
+                "Only runs with this tag",
                 ObjectBuilder::new()
                     .schema_type(Type::String)
                     .min_length(Some(1))
                     .max_length(Some(crate::notebook::MAX_TAG_CHARS))
                     .pattern(Some("^[A-Za-z0-9_.:+=-]+$")),
             ),
-            q(
+            query_param(
                 "sort",
-                "Sort key: started_at (default), duration_s, or any live., twin., improvement_pct. or settings. value".into(),
+                "Sort key: started_at (default), duration_s, or any live., twin., improvement_pct. or settings. value",
                 string_of(crate::server::runs::SORT_KEYS.iter().cloned()),
             ),
-            q("order", "asc or desc (default)".into(), string_of(["asc", "desc"])),
-            q(
+            query_param("order", "asc or desc (default)", string_of(["asc", "desc"])),
+            query_param(
                 "limit",
-                format!("Page size, 1 ≤ limit ≤ {max_page}, default {}", crate::notebook::store::DEFAULT_PAGE),
-                number(Type::Integer, &Limit { name: "limit", min: 1.0, max: max_page as f64, unit: "runs", step: 1.0 }),
+                format!(
+                    "Page size, 1 ≤ limit ≤ {max_page}, default {}",
+                    crate::notebook::store::DEFAULT_PAGE
+                ),
+                number(
+                    Type::Integer,
+                    &Limit {
+                        name: "limit",
+                        min: 1.0,
+                        max: max_page as f64,
+                        unit: "runs",
+                        step: 1.0,
+                    },
+                ),
             ),
-            q(
+            query_param(
                 "offset",
-                "Runs skipped (default 0)".into(),
-                number(Type::Integer, &Limit { name: "offset", min: 0.0, max: crate::server::runs::MAX_OFFSET as f64, unit: "runs", step: 1.0 }),
+                "Runs skipped (default 0)",
+                number(
+                    Type::Integer,
+                    &Limit {
+                        name: "offset",
+                        min: 0.0,
+                        max: crate::server::runs::MAX_OFFSET as f64,
+                        unit: "runs",
+                        step: 1.0,
+                    },
+                ),
             ),
         ]
     }

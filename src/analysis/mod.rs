@@ -12,6 +12,9 @@ pub use limit::{KBD_TOLERANCE, LocusPoint, kbd_limit, root_locus};
 pub use linear::{ASSUMPTIONS, LinearLoop};
 pub use modes::{Mode, ModeKind};
 
+/// The posture check (declared in `limits`, with its range), for callers that know it here.
+pub use crate::limits::check_posture;
+
 use crate::control::TrajectoryKind;
 use crate::limits::KBD;
 use crate::settings::Settings;

@@ -7,23 +7,8 @@ use utoipa::openapi::schema::{ArrayBuilder, ObjectBuilder, Schema, SchemaType, T
 use utoipa::openapi::{Ref, RefOr};
 use utoipa::{PartialSchema, ToSchema};
 
-use super::settings::object_builder;
-use super::{closed, number, string_of};
+use super::{closed, nullable, number, object_builder, pair, string_of};
 use crate::limits;
-
-fn nullable(kinds: &[Type]) -> ObjectBuilder {
-    ObjectBuilder::new().schema_type(SchemaType::from_iter(
-        kinds.iter().cloned().chain([Type::Null]),
-    ))
-}
-
-fn pair(description: &str) -> ArrayBuilder {
-    ArrayBuilder::new()
-        .items(ObjectBuilder::new().schema_type(Type::Number))
-        .min_items(Some(2))
-        .max_items(Some(2))
-        .description(Some(description))
-}
 
 /// One mode of the linear loop (open: new diagnostic keys may be added).
 fn mode_schema() -> ObjectBuilder {

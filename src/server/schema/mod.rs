@@ -6,7 +6,7 @@
 
 use utoipa::openapi::Required;
 use utoipa::openapi::path::{Parameter, ParameterBuilder, ParameterIn};
-use utoipa::openapi::schema::{ObjectBuilder, Type};
+use utoipa::openapi::schema::{ArrayBuilder, ObjectBuilder, SchemaType, Type};
 
 /// A `$ty` schema named `$name`, described by `$doc`, built by `$body`.
 macro_rules! named_schema {
@@ -46,6 +46,7 @@ pub use runs::{
     NotebookInfoSchema, RunAppliedSchema, RunDeletedSchema, RunIdParam, RunListParams,
     RunListSchema, RunPatchSchema, RunSchema,
 };
+use settings::object_builder;
 pub use settings::{
     ConfigPatchSchema, ConfigSchema, GainsAcceptedSchema, GainsPatchSchema, GainsSchema,
 };
@@ -90,4 +91,27 @@ fn query_param(name: &str, description: impl Into<String>, schema: ObjectBuilder
         .description(Some(description))
         .schema(Some(schema))
         .build()
+}
+
+/// An open object (any keys).
+fn any_object(description: &str) -> ObjectBuilder {
+    ObjectBuilder::new()
+        .schema_type(Type::Object)
+        .description(Some(description))
+}
+
+/// `kinds` or null.
+fn nullable(kinds: &[Type]) -> ObjectBuilder {
+    ObjectBuilder::new().schema_type(SchemaType::from_iter(
+        kinds.iter().cloned().chain([Type::Null]),
+    ))
+}
+
+/// Two numbers, e.g. a posture [rad] or a complex number (re, im).
+fn pair(description: &str) -> ArrayBuilder {
+    ArrayBuilder::new()
+        .items(ObjectBuilder::new().schema_type(Type::Number))
+        .min_items(Some(2))
+        .max_items(Some(2))
+        .description(Some(description))
 }

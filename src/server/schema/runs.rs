@@ -8,19 +8,9 @@ use utoipa::openapi::schema::{ArrayBuilder, ObjectBuilder, Schema, SchemaType, T
 use utoipa::openapi::{Ref, RefOr, Required};
 use utoipa::{IntoParams, PartialSchema, ToSchema};
 
-use super::{closed, integer_from, number, query_param, string_of};
+use super::{any_object, closed, integer_from, nullable, number, query_param, string_of};
 use crate::limits::Limit;
 use crate::server::protocol::trajectory_names;
-
-fn any_object(description: &str) -> ObjectBuilder {
-    ObjectBuilder::new()
-        .schema_type(Type::Object)
-        .description(Some(description))
-}
-
-fn nullable_number() -> ObjectBuilder {
-    ObjectBuilder::new().schema_type(SchemaType::from_iter([Type::Number, Type::Null]))
-}
 
 fn run_object(with_trace: bool) -> ObjectBuilder {
     let string = || ObjectBuilder::new().schema_type(Type::String);
@@ -54,7 +44,7 @@ fn run_object(with_trace: bool) -> ObjectBuilder {
             ]),
         )
         .property("settings", Ref::from_schema_name("Settings"))
-        .property("settings_changed_at_s", nullable_number())
+        .property("settings_changed_at_s", nullable(&[Type::Number]))
         .property(
             "start",
             any_object("The state the run started from: q, q_dot, y_b, y_b_dot"),

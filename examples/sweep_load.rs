@@ -114,6 +114,7 @@ async fn phase(seconds: u64, threads: Option<usize>, with_job: bool) -> anyhow::
         },
         health,
         job,
+        cyclictest: floor.and_then(summary_of),
     })
 }
 

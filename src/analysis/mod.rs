@@ -12,42 +12,15 @@ pub use limit::{KBD_TOLERANCE, LocusPoint, kbd_limit, root_locus};
 pub use linear::{ASSUMPTIONS, LinearLoop};
 pub use modes::{Mode, ModeKind};
 
+/// The posture check (declared in `limits`, with its range), for callers that know it here.
+pub use crate::limits::check_posture;
+
 use crate::control::TrajectoryKind;
 use crate::limits::KBD;
 use crate::settings::Settings;
 
 /// The default posture: the end of the paper's cubic, (1, 1) rad.
 pub const DEFAULT_POSTURE: [f64; 2] = [1.0, 1.0];
-
-/// Range of a posture angle [rad]: beyond one turn a posture repeats.
-pub const POSTURE_RANGE: (f64, f64) = (-std::f64::consts::TAU, std::f64::consts::TAU);
-
-/// Checks a posture: both angles finite and within [`POSTURE_RANGE`].
-pub fn check_posture(q: [f64; 2]) -> Result<[f64; 2], String> {
-    for (j, v) in q.iter().enumerate() {
-        if !(v.is_finite() && (POSTURE_RANGE.0..=POSTURE_RANGE.1).contains(v)) {
-            return Err(format!(
-                "q{} = {v} is outside the allowed range [-2π, 2π] rad",
-                j + 1
-            ));
-        }
-    }
-    Ok(q)
-}
-
-/// Parses `Q1,Q2` [rad].
-pub fn parse_posture(s: &str) -> Result<[f64; 2], String> {
-    let parts: Vec<&str> = s.split(',').collect();
-    let [a, b] = parts[..] else {
-        return Err("expected Q1,Q2 in rad, e.g. 1,1".into());
-    };
-    let num = |v: &str| -> Result<f64, String> {
-        v.trim()
-            .parse()
-            .map_err(|_| format!("{v:?} is not a number"))
-    };
-    check_posture([num(a)?, num(b)?])
-}
 
 /// The report `analyze` prints and `/api/analysis` serves: the analysis and the settings it
 /// was made for.
@@ -189,12 +162,11 @@ pub fn analyze(settings: &Settings, request: &Request) -> Analysis {
         Some(l) if gains.damping && gains.kbd > 0.0 => Some(l / gains.kbd),
         _ => None,
     };
+    // The link lengths of the loop analysed (the trajectories' inverse kinematics use them).
+    let plant = settings.loop_config().plant;
+    let links = [plant.l1, plant.l2];
     let kbd_limit_along = request.along_paths.then(|| {
-        let l = [
-            crate::sim::PlantParams::default().l1,
-            crate::sim::PlantParams::default().l2,
-        ];
-        let path = |kind| limit::kbd_limit_along(settings, kind, l, KBD.max);
+        let path = |kind| limit::kbd_limit_along(settings, kind, links, KBD.max);
         let cubic = path(TrajectoryKind::Cubic);
         let circle = path(TrajectoryKind::Circle);
         AlongPaths {
@@ -205,9 +177,8 @@ pub fn analyze(settings: &Settings, request: &Request) -> Analysis {
         }
     });
     let motion_ends = request.along_paths.then(|| {
-        let p = crate::sim::PlantParams::default();
         let end = |kind| {
-            let traj = crate::closed_loop::next_trajectory(kind, request.posture, [p.l1, p.l2]);
+            let traj = crate::closed_loop::next_trajectory(kind, request.posture, links);
             let posture = traj.eval(traj.duration()).q;
             let same = (posture[0] - request.posture[0]).abs() < 1e-9
                 && (posture[1] - request.posture[1]).abs() < 1e-9;

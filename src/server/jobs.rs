@@ -370,23 +370,26 @@ impl Jobs {
                 })
             }
         };
+        // Recorded first, so a client that sees `done` also sees its `notebook_id`.
+        let notebook_id = match (&finished, &self.notebook) {
+            (Some(()), Some(nb)) => {
+                let (record, results) = study_record(&job.body(0));
+                nb.record_study(&record, &results)
+                    .map_err(|e| {
+                        tracing::warn!("run notebook: could not record sweep job {}: {e}", job.id)
+                    })
+                    .ok()
+            }
+            _ => None,
+        };
         let mut s = job.state();
         s.finished = Some(Instant::now());
+        s.notebook_id = notebook_id;
         s.status = Some(match finished {
             Some(()) => JobStatus::Done,
             None => JobStatus::Cancelled,
         });
-        let done = s.status == Some(JobStatus::Done);
         drop(s);
-        if done && let Some(nb) = &self.notebook {
-            let (record, results) = study_record(&job.body(0));
-            match nb.record_study(&record, &results) {
-                Ok(id) => job.state().notebook_id = Some(id),
-                Err(e) => {
-                    tracing::warn!("run notebook: could not record sweep job {}: {e}", job.id)
-                }
-            }
-        }
         self.announce(job);
     }
 

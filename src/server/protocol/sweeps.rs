@@ -362,7 +362,7 @@ fn posture_of(v: &Value) -> Result<Option<[f64; 2]>, FieldError> {
         FieldError::new(
             "start_q",
             msg,
-            "[q1, q2] in rad, each in [-2π, 2π], or null",
+            format!("[q1, q2], {}, or null", crate::limits::POSTURE_ALLOWED),
         )
     };
     let arr = v
@@ -370,7 +370,7 @@ fn posture_of(v: &Value) -> Result<Option<[f64; 2]>, FieldError> {
         .filter(|a| a.len() == 2)
         .ok_or_else(|| badp("expected an array of two numbers".into()))?;
     let num = |x: &Value| x.as_f64().ok_or_else(|| badp("expected numbers".into()));
-    crate::analysis::check_posture([num(&arr[0])?, num(&arr[1])?])
+    crate::limits::check_posture([num(&arr[0])?, num(&arr[1])?])
         .map(Some)
         .map_err(badp)
 }

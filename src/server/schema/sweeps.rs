@@ -121,12 +121,12 @@ named_schema!(
         .property(
             "start_q",
             RefOr::T(Schema::from(
-                pair("Rest posture [rad] the motion starts from, each in [-2π, 2π]; null: the trajectory's start")
+                pair("Rest posture [rad] the motion starts from, each within ±π; null: the trajectory's start")
                     .items(
                         ObjectBuilder::new()
                             .schema_type(Type::Number)
-                            .minimum(Some(crate::analysis::POSTURE_RANGE.0))
-                            .maximum(Some(crate::analysis::POSTURE_RANGE.1)),
+                            .minimum(Some(crate::limits::JOINT_ANGLE.min))
+                            .maximum(Some(crate::limits::JOINT_ANGLE.max)),
                     )
                     .schema_type(utoipa::openapi::schema::SchemaType::from_iter([Type::Array, Type::Null])),
             )),

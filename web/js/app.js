@@ -1,4 +1,4 @@
-// app.js owns the page state and the message dispatch: hello/event/metrics/loop frames and REST re-reads go into `state`, then to the views (stream, controls, metrics, run panel, share); connection and loop-health read-outs.
+// app.js owns the page state and the message dispatch: hello/event/metrics/loop frames and REST re-reads go into `state`, then to the views (stream, controls, metrics, run panel, share, sweeps); connection and loop-health read-outs.
 
 import { api, connect, normalizeLimits, request, EVENT, MSG } from "./protocol.js";
 import { createStream } from "./stream.js";
@@ -9,6 +9,7 @@ import { createShare } from "./share.js";
 import { createStability } from "./stability.js";
 import { createLoopHealth } from "./loop_health.js";
 import { createRunsPanel } from "./runs.js";
+import { createSweeps } from "./sweeps.js";
 import { $, ok, showError } from "./util.js";
 
 const state = {
@@ -94,6 +95,10 @@ function updateRunWarning() {
   el.hidden = w.length === 0;
 }
 const runs = createRunsPanel(state, { chart: stream.charts.base });
+const sweeps = createSweeps(state, {
+  gainsAccepted: (g) => setGains(g),
+  configAccepted: (cfg, reset) => { setConfig(cfg); if (reset) controls.showResetNotice(); },
+});
 
 // ---------------------------------------------------------------- state updates
 const LIMITS_MISSING = "The server's limits lack gains/config/defaults: the controls stay disabled.";
@@ -110,6 +115,7 @@ function setLimits(raw) {
   controls.setupRanges();
   run.setupRanges();
   run.updateButtons();
+  sweeps.setupRanges();
 }
 
 /** The server's gains (hello, event, PATCH answer, GET): controls, warnings and the link follow. */
@@ -119,6 +125,7 @@ function setGains(g) {
   metrics.updateWarnings();
   share.onAccepted();
   run.updateButtons();
+  sweeps.setupRanges();
 }
 
 function setConfig(cfg) {
@@ -127,6 +134,7 @@ function setConfig(cfg) {
   metrics.updateWarnings();
   share.onAccepted();
   run.updateButtons();
+  sweeps.setupRanges();
 }
 
 // ---------------------------------------------------------------- stream frames
@@ -198,6 +206,7 @@ function onMessage(msg) {
     case MSG.ANALYSIS: stability.onAnalysis(msg); break;
     case MSG.LOOP: renderLoop(msg); break;
     case MSG.NOTEBOOK: runs.onNotebook(msg); break;
+    case MSG.SWEEP: sweeps.onProgress(msg); break;
     default: break;
   }
 }

@@ -307,7 +307,10 @@ export function createSweeps(state, hooks) {
       let i = m[1] !== undefined ? Number(m[1]) : axes.findIndex((a, k) => !a.fs.hidden && text.startsWith(`${a.param.value} `) && k >= 0);
       if (!(i >= 0)) i = 0;
       const a = axes[i];
-      const which = { param: [a.param], from: [a.from], to: [a.to], steps: [a.steps] }[m[2]] || [a.from, a.to];
+      // "kbd = 5000: … out of range": the end that holds the value, else both
+      const said = /=\s*(-?[\d.eE+-]+)/.exec(text);
+      const ends = [a.from, a.to].filter((x) => said && x.value.trim() !== "" && Number(x.value) === Number(said[1]));
+      const which = { param: [a.param], from: [a.from], to: [a.to], steps: [a.steps] }[m[2]] || (ends.length ? ends : [a.from, a.to]);
       const where = i === 0 ? (mode === "grid" || (mode === "tune" && axes[1].use.checked) ? "First setting" : "Setting") : "Second setting";
       return [a.err, which, `${where} (${labelOf(a.param.value)})`];
     }
@@ -390,7 +393,7 @@ export function createSweeps(state, hooks) {
     const me = job;
     const r = await request("GET", `/api/sweeps/${me.id}?since=${me.results.length}`);
     fetching = false;
-    if (me !== job) return;
+    if (me !== job) { if (again) { again = false; fetchNow(); } return; }
     if (r.ok && r.data && SWEEP_JOB_KEYS.every((k) => k in r.data)) {
       const b = r.data;
       const fresh = b.results.slice(Math.max(0, me.results.length - b.results_from));

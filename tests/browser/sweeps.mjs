@@ -93,12 +93,22 @@ async function clickPoint(index) {
   await page.mouse.click(box.x + hit.cx, box.y + hit.cy);
 }
 
+/** The panel as it lies on the page (a full-page clip: the narrow layout's sticky chart stays at the top). */
+async function shot(name) {
+  const box = await page.locator("#sweeps-panel").boundingBox();
+  const y = await page.evaluate(() => window.scrollY);
+  await page.screenshot({ path: join(OUT, name), fullPage: true, clip: { x: box.x, y: box.y + y, width: box.width, height: box.height } });
+}
+
 async function liveGains() { return api("GET", "/api/gains"); }
 
 try {
   page = await browser.newPage({ viewport: { width: 1400, height: 1000 } });
   page.on("pageerror", (e) => errors.push(`page error: ${e.message}`));
   page.on("console", (m) => { if (m.type() === "error" && !/status of 422/.test(m.text())) errors.push(`console: ${m.text()}`); });
+  // the paper's gains (a rerun against the same server starts where the first did)
+  const lim = await api("GET", "/api/limits");
+  await api("PATCH", "/api/gains", { kbd: lim.defaults.kbd, kp: lim.defaults.kp, kd: lim.defaults.kd });
   await page.goto(BASE);
   await until(async () => (await page.$$eval("#sw-param0 option", (o) => o.map((x) => x.value))).includes("kbd"), 15000, "the settings list of the sweep form");
   await until(async () => (await page.inputValue("#sw-to0")) !== "", 5000, "a default range");
@@ -126,22 +136,24 @@ try {
   console.log(`ok bad range: "${shown}", jobs ${jobs0} → ${jobs1}`);
 
   // 1. a 1-D Kbd sweep: the plot fills in, the limit line, the unstable marks, apply a point
-  await form("sweep", { "#sw-param0": "kbd", "#sw-from0": 0, "#sw-to0": 150, "#sw-steps0": 16, "#sw-duration": 20, "#sw-trajectory": "cubic" });
+  await form("sweep", { "#sw-param0": "kbd", "#sw-from0": 0, "#sw-to0": 150, "#sw-steps0": 31, "#sw-duration": 20, "#sw-trajectory": "cubic" });
   if (await page.isVisible("#sw-error-axis0")) throw new Error("the old error stayed after changing the mode");
-  const seen = [];
-  let watching = true;
-  const watcher = (async () => {
-    while (watching) {
-      const n = Number(await page.getAttribute("#sweep-plot", "data-points").catch(() => null));
-      if (Number.isFinite(n) && seen[seen.length - 1] !== n) seen.push(n);
-      await sleep(50);
-    }
-  })();
+  // every count the plot is drawn with, as the page sets it
+  await page.evaluate(() => {
+    const c = document.getElementById("sweep-plot");
+    window.sweepCounts = [];
+    new MutationObserver(() => {
+      const n = Number(c.dataset.points);
+      if (window.sweepCounts[window.sweepCounts.length - 1] !== n) window.sweepCounts.push(n);
+    }).observe(c, { attributes: true, attributeFilter: ["data-points"] });
+  });
   const sweep = await runJob("the Kbd sweep");
-  watching = false; await watcher;
-  const drawn = Number(await page.getAttribute("#sweep-plot", "data-points"));
-  if (drawn !== sweep.results.length || drawn !== 16) throw new Error(`${drawn} points drawn for ${sweep.results.length} results (16 asked)`);
+  const seen = await page.evaluate(() => window.sweepCounts);
+  const drawn = await until(async () => Number(await page.getAttribute("#sweep-plot", "data-points")) || null, 5000, "points drawn");
+  if (drawn !== sweep.results.length || drawn !== 31) throw new Error(`${drawn} points drawn for ${sweep.results.length} results (31 asked)`);
   if (seen.some((n, i) => i && n < seen[i - 1])) throw new Error(`the drawn count went down: ${seen}`);
+  // the server runs 31 runs in two chunks (2 threads × 4 lanes × 2): the plot shows the first before the second
+  if (!seen.some((n) => n > 0 && n < 31)) throw new Error(`the plot did not fill in as results arrived (counts drawn: ${seen})`);
   if (!sweep.kbd_limit) throw new Error("the API gave no kbd_limit for a Kbd sweep to 150");
   const limit = sweep.kbd_limit.kbd;
   const shownLimit = Number(await page.getAttribute("#sweep-plot", "data-linear-limit"));
@@ -221,7 +233,9 @@ try {
   await page.locator("#sweeps-panel").screenshot({ path: join(OUT, "sweeps-mc-1400.png") });
   console.log(`ok Monte Carlo: ${runs} runs, settling p50 ${cellsText[0]} / p95 ${cellsText[1]} s, ${fr.trim()}`);
 
-  // 4. the tuner: its explanation as the API gives it, apply sets its Kbd
+  // 4. the tuner (from the paper's gains again): its explanation as the API gives it, apply sets its Kbd
+  await api("PATCH", "/api/gains", { kbd: lim.defaults.kbd, kp: lim.defaults.kp, kd: lim.defaults.kd });
+  await until(async () => (await page.inputValue("#kp1")) === String(lim.defaults.kp[0]), 5000, "the page to see the paper's gains");
   await form("tune", { "#sw-param0": "kbd", "#sw-from0": 0, "#sw-to0": 200, "#sw-rounds": 1, "#sw-margin": 0.2, "#sw-use1": false, "#sw-robust": false, "#sw-duration": 20 });
   const tune = await runJob("the tuner");
   if (!tune.tune || !tune.tune.best) throw new Error(`the tuner found nothing: ${JSON.stringify(tune.tune)}`);
@@ -240,11 +254,11 @@ try {
   await form("sweep", { "#sw-param0": "kbd", "#sw-from0": 0, "#sw-to0": 150, "#sw-steps0": 11, "#sw-duration": 15 });
   await runJob("the narrow Kbd sweep");
   if ((await sw()) > 420) throw new Error(`horizontal scroll at 420 px with a sweep drawn: scrollWidth ${await sw()}`);
-  await page.locator("#sweeps-panel").screenshot({ path: join(OUT, "sweeps-1d-420.png") });
+  await shot("sweeps-1d-420.png");
   await form("monte_carlo", { "#sw-mc-n": 8, "#sw-seed": 1, "#sw-duration": 15 });
   await runJob("the narrow Monte Carlo");
   if ((await sw()) > 420) throw new Error(`horizontal scroll at 420 px with a histogram: scrollWidth ${await sw()}`);
-  await page.locator("#sweeps-panel").screenshot({ path: join(OUT, "sweeps-mc-420.png") });
+  await shot("sweeps-mc-420.png");
   console.log(`ok 420 px: scrollWidth ${await sw()}`);
 
   if (errors.length) throw new Error(errors.join("\n"));

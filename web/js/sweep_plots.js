@@ -102,7 +102,7 @@ export function drawLine(canvas, opts) {
   let yMin = Math.min(0, ...vals);
   if (!(yMax > yMin)) yMax = yMin + 1;
   yMax += (yMax - yMin) * 0.08;
-  const L = 48, R = 10, T = 26, B = 34, STRIP = 12; // the strip above the axes holds the "no value" marks
+  const L = 48, R = 10, T = 30, B = 34, STRIP = 12; // the strip above the axes holds the "no value" marks
   const X = (v) => L + ((v - x0) / (x1 - x0)) * (w - L - R);
   const Y = (v) => h - B - ((v - yMin) / (yMax - yMin)) * (h - B - T);
   // grid and axes
@@ -119,8 +119,11 @@ export function drawLine(canvas, opts) {
   }
   g.strokeStyle = AXIS;
   g.strokeRect(L, T, w - L - R, h - B - T);
+  // the strip above the axes: runs with no value (did not settle) are drawn there
+  g.fillStyle = "#f3f4f6"; g.fillRect(L, T - STRIP, w - L - R, STRIP - 1);
   g.fillStyle = "#6b7280";
-  g.fillText("no value ↓", L + 2, T - STRIP + 2);
+  const nv = "grey strip: no value";
+  g.fillText(nv, w - R - g.measureText(nv).width, 11);
   g.fillStyle = INK;
   const xl = `${opts.paramLabel}${opts.unit ? ` [${opts.unit}]` : ""}`;
   g.fillText(xl, w - R - g.measureText(xl).width, h - 4);
@@ -158,7 +161,7 @@ export function drawLine(canvas, opts) {
   g.stroke(); g.lineWidth = 1.6;
   const hits = [];
   for (const p of pts) {
-    const x = X(p.v), y = p.y === null ? T - 4 : Y(p.y);
+    const x = X(p.v), y = p.y === null ? T - STRIP / 2 - 1 : Y(p.y);
     if (p.kind === "unstable") { g.strokeStyle = C_BAD; cross(g, x, y, 4.5); }
     else if (p.kind === "not_settled") { g.strokeStyle = C_NOT; triangle(g, x, y, 4.5); }
     else { g.fillStyle = C_OK; g.beginPath(); g.arc(x, y, 3.5, 0, 2 * Math.PI); g.fill(); }

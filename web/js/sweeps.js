@@ -99,7 +99,8 @@ export function createSweeps(state, hooks) {
     return { name, input };
   });
   const mcErr = el("p", { class: "error sw-field-error", id: "sw-error-mc", role: "alert", hidden: true });
-  mcFs.append(mcLegend, robustRow, mcRow, el("p", { class: "hint" }, "Each spread draws the setting uniformly from nominal × (1 ± F); 0 leaves it fixed."), spreadRow, mcErr);
+  const spreadHint = el("p", { class: "hint" }, "Each spread draws the setting uniformly from nominal × (1 ± F); 0 leaves it fixed.");
+  mcFs.append(mcLegend, robustRow, mcRow, spreadHint, spreadRow, mcErr);
 
   const tuneFs = el("fieldset", { class: "sw-group sw-tune" });
   const [fObj, objective] = field("sw-objective", "minimise", { tag: "select" });
@@ -259,7 +260,7 @@ export function createSweeps(state, hooks) {
     axes[1].unit.hidden = !second;
     mcFs.hidden = !(mode === "monte_carlo" || mode === "tune");
     robustRow.hidden = mode !== "tune";
-    mcRow.hidden = spreadRow.hidden = mode === "tune" && !robust.checked;
+    mcRow.hidden = spreadRow.hidden = spreadHint.hidden = mode === "tune" && !robust.checked;
     mcLegend.textContent = mode === "tune" ? "Robustness" : "Monte Carlo";
     tuneFs.hidden = mode !== "tune";
     runBtn.textContent = mode === "tune" ? "Tune" : "Run";
@@ -329,6 +330,21 @@ export function createSweeps(state, hooks) {
     return [formErr, [], ""];
   }
 
+  /** "to = 5000 1/s is outside 0 … 1000 1/s; " for a range end the limits reject (the server names a grid point, not the end typed). */
+  function rangeWords(fieldName, inputs) {
+    if (!/^vary/.test(fieldName || "")) return "";
+    const a = axes.find((x) => inputs.includes(x.from) || inputs.includes(x.to));
+    const s = a && findSetting(a.param.value);
+    if (!s) return "";
+    const u = s.lim.unit && s.lim.unit !== "-" ? ` ${s.lim.unit}` : "";
+    const outside = [["from", a.from], ["to", a.to]].filter(([, x]) => x.value.trim() !== "" && !(Number(x.value) >= s.lim.min && Number(x.value) <= s.lim.max));
+    if (!outside.length) return "";
+    for (const x of [a.from, a.to]) x.removeAttribute("aria-invalid");
+    for (const [, x] of outside) x.setAttribute("aria-invalid", "true");
+    inputs.splice(0, inputs.length, ...outside.map(([, x]) => x));
+    return `${outside.map(([n, x]) => `${n} = ${x.value}${u}`).join(" and ")} is outside the allowed ${s.lim.min} … ${s.lim.max}${u}. Server: `;
+  }
+
   function showRejection(r) {
     clearErrors();
     if (r.status === 429) {
@@ -340,7 +356,7 @@ export function createSweeps(state, hooks) {
     const text = typeof d.error === "string" ? d.error : r.error;
     const [errEl, inputs, what] = placeOf(d.field, text);
     const allowed = d.allowed && !/allowed/.test(text) && !/^\d…\d of \{/.test(d.allowed) ? ` (allowed: ${d.allowed})` : "";
-    errEl.textContent = `${what ? `${what}: ` : ""}${text}${allowed}`;
+    errEl.textContent = `${what ? `${what}: ` : ""}${rangeWords(d.field, inputs)}${text}${allowed}`;
     errEl.hidden = false;
     for (const i of inputs) i.setAttribute("aria-invalid", "true");
   }
@@ -415,7 +431,9 @@ export function createSweeps(state, hooks) {
   /** The stream's `sweep` frame: progress of a job; ours → read its news. */
   function onProgress(msg) {
     if (!job || msg.id !== job.id) return;
-    job.progress = msg.progress; job.status = msg.status;
+    job.progress = msg.progress;
+    // "done" is shown once its results and summary are read, not before
+    if (!isFinal(msg.status)) job.status = msg.status;
     updateProgress();
     if (msg.results > job.results.length || isFinal(msg.status)) fetchNow();
   }
@@ -560,7 +578,7 @@ export function createSweeps(state, hooks) {
     const m = { settling_time: ["settling time", "s", 1], rms_base: ["RMS base after the move", "mm", 1e3], peak: ["peak base excursion", "mm", 1e3] }[t.objective];
     if (m) fact("objective", `${m[0]}${t.robust_runs ? " (p95 over the plants)" : ""}: ${ok(t.objective_value) ? `${fmtValue(t.objective_value * m[2], 3)} ${m[1]}` : "—"}`);
     const lim = t.limit || {};
-    fact("Kbd limit", lim.limit ? `${fmtValue(lim.limit.kbd, 1)} 1/s (${lim.limit.source})` : "none found in the range");
+    fact("Kbd limit", lim.limit ? `${fmtValue(lim.limit.kbd, 1)} 1/s (${String(lim.limit.source).replace(/_/g, " ")})` : "none found in the range");
     fact("margin", `${pct(lim.margin)} below the limit${ok(lim.kbd_max) ? ` → Kbd ≤ ${fmtValue(lim.kbd_max, 1)}` : ""}`);
     fact("evaluations", `${t.evaluations} runs${t.limit_evaluations ? ` + ${t.limit_evaluations} for the limit` : ""}${t.robust_runs ? ` (${t.robust_runs} plants per point)` : ""}`);
     if (b.request && b.request.tune && ok(b.request.tune.max_tau)) fact("max |τ| allowed", `${b.request.tune.max_tau} N m`);

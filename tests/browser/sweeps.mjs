@@ -1,9 +1,10 @@
 // sweeps.mjs owns the headless-Chromium checks of the Sweep & tune panel (web/js/sweeps.js):
 // a bad range shows the server's error by the field and queues nothing; a 1-D Kbd sweep fills
-// its plot point by point, marks the linear Kbd limit and the unstable points past it, and
+// its plot chunk by chunk, marks the linear Kbd limit and the unstable points past it, and
 // "apply" on a clicked point sets the live Kbd; a Kbd × Kp1 grid draws 12 cells and a clicked
 // cell applies both; a Monte Carlo shows its histogram with the summary's p50/p95; the tuner's
-// explanation is shown as the API gives it and "apply" sets its Kbd; no horizontal scroll at 420 px.
+// explanation is shown as the API gives it and "apply" sets its Kbd; the job list shows an old job
+// again; no horizontal scroll at 420 px.
 //
 // usage: node tests/browser/sweeps.mjs BASE_URL OUT_DIR
 //   (screenshots: sweeps-error-1400.png, sweeps-1d-1400.png, sweeps-grid-1400.png,
@@ -246,6 +247,12 @@ try {
   await page.locator("#sweeps-panel").screenshot({ path: join(OUT, "sweeps-tune-1400.png") });
   console.log(`ok tune: "${expl}", applied Kbd ${tune.tune.best.kbd}`);
 
+  // the server's job list brings the 1-D sweep back into the plot
+  await page.click("#sw-jobs summary");
+  await page.click(`#sw-job-list button[data-job="${sweep.id}"]`);
+  await until(async () => Number(await page.getAttribute("#sweep-plot", "data-points")) === 31 && !(await page.isHidden("#sweep-plot")), 10000, `job ${sweep.id}'s 31 points drawn again`);
+  console.log(`ok job list: job ${sweep.id} shown again`);
+
   // 6. narrow: no horizontal scroll; a 1-D sweep and a Monte Carlo drawn at 420 px
   await page.setViewportSize({ width: 420, height: 900 });
   await sleep(300);
@@ -254,6 +261,8 @@ try {
   await form("sweep", { "#sw-param0": "kbd", "#sw-from0": 0, "#sw-to0": 150, "#sw-steps0": 11, "#sw-duration": 15 });
   await runJob("the narrow Kbd sweep");
   if ((await sw()) > 420) throw new Error(`horizontal scroll at 420 px with a sweep drawn: scrollWidth ${await sw()}`);
+  // for the pictures only: the narrow layout's sticky base chart would cover part of the panel
+  await page.evaluate(() => { document.querySelector(".panel-base").style.position = "static"; });
   await shot("sweeps-1d-420.png");
   await form("monte_carlo", { "#sw-mc-n": 8, "#sw-seed": 1, "#sw-duration": 15 });
   await runJob("the narrow Monte Carlo");

@@ -1,4 +1,4 @@
-// sweeps.js owns the Sweep & tune panel: the form (1-D sweep, grid, Monte Carlo, tune) posted to POST /api/sweeps, following the job (stream `sweep` frames, GET /api/sweeps/{id}?since=, DELETE to cancel), showing its results as they arrive (plots in sweep_plots.js), the tuner's answer, and applying a chosen point to the live loop.
+// sweeps.js owns the Sweep & tune panel: the form (1-D sweep, grid, Monte Carlo, tune) posted to POST /api/sweeps, following the job (stream `sweep` frames, GET /api/sweeps/{id}?since=, DELETE to cancel), showing its results as they arrive (plots in sweep_plots.js), the tuner's answer, the server's job list to show an earlier job again, and applying a chosen point to the live loop.
 
 import { api, request, SWEEP_JOB_KEYS } from "./protocol.js";
 import { $, ok } from "./util.js";
@@ -159,7 +159,11 @@ export function createSweeps(state, hooks) {
   tuneBox.append(explanation, tuneFacts, tuneApply);
   const message = el("p", { class: "status-line", id: "sw-message", "aria-live": "polite" });
   out.append(seriesRow, canvas, legend, summary, selection, tuneBox);
-  root.append(head, intro, modeRow, form, message, out);
+  const jobsBox = el("details", { class: "sw-jobs", id: "sw-jobs" });
+  const jobsList = el("ul", { class: "sw-job-list", id: "sw-job-list" });
+  jobsBox.append(el("summary", {}, "Jobs on the server"), jobsList);
+  jobsBox.addEventListener("toggle", () => { if (jobsBox.open) refreshJobs(); });
+  root.append(head, intro, modeRow, form, message, out, jobsBox);
 
   canvas.addEventListener("click", (ev) => {
     const r = canvas.getBoundingClientRect();
@@ -416,6 +420,7 @@ export function createSweeps(state, hooks) {
       me.results.push(...fresh);
       me.body = b; me.status = b.status; me.progress = b.progress;
       if (isFinal(b.status)) {
+        refreshJobsSoon();
         if (me.selected === null && b.summary && b.summary.best) me.selected = b.summary.best.index;
         message.textContent = b.status === "done" ? `Job ${me.id} done in ${fmtValue(b.elapsed_s, 1)} s${b.notebook_id ? ` (study ${b.notebook_id} in the notebook)` : ""}.`
           : b.status === "failed" ? `Job ${me.id} failed: ${b.error || "unknown error"}` : `Job ${me.id} cancelled after ${b.progress.done} runs.`;
@@ -430,12 +435,41 @@ export function createSweeps(state, hooks) {
 
   /** The stream's `sweep` frame: progress of a job; ours → read its news. */
   function onProgress(msg) {
+    if (!job || msg.id !== job.id || isFinal(msg.status)) refreshJobsSoon();
     if (!job || msg.id !== job.id) return;
     job.progress = msg.progress;
     // "done" is shown once its results and summary are read, not before
     if (!isFinal(msg.status)) job.status = msg.status;
     updateProgress();
     if (msg.results > job.results.length || isFinal(msg.status)) fetchNow();
+  }
+
+  // ------------------------------------------------------------ the server's jobs (this tab's and others')
+  const KIND_WORDS = { grid: "sweep / grid", monte_carlo: "Monte Carlo", tune: "tune" };
+  let jobsTimer = 0;
+  async function refreshJobs() {
+    const r = await request("GET", "/api/sweeps");
+    if (!r.ok || !r.data || !Array.isArray(r.data.jobs)) return;
+    jobsList.replaceChildren(...r.data.jobs.map((j) => {
+      const li = el("li");
+      const b = el("button", { type: "button", class: "btn btn-small sw-load", "data-job": String(j.id) }, "show");
+      b.addEventListener("click", () => load(j));
+      const t = new Date(j.created_at);
+      li.append(b, ` #${j.id} ${KIND_WORDS[j.kind] || j.kind} · ${j.status} · ${j.progress.done}/${j.progress.total} runs · ${Number.isNaN(t.getTime()) ? j.created_at : t.toLocaleTimeString(undefined, { hour12: false })}`);
+      return li;
+    }));
+    if (!r.data.jobs.length) jobsList.replaceChildren(el("li", { class: "hint" }, "No jobs yet."));
+  }
+  const refreshJobsSoon = () => { if (jobsBox.open) { clearTimeout(jobsTimer); jobsTimer = setTimeout(refreshJobs, 300); } };
+
+  /** Shows job `j` (from the list): all its results, then follows it if it still runs. */
+  function load(j) {
+    clearTimeout(pollTimer);
+    job = { id: j.id, kind: j.kind, status: j.status, progress: j.progress, body: null, results: [], mode: null, selected: null };
+    out.hidden = false;
+    message.textContent = `Showing job ${j.id}.`;
+    updateProgress();
+    fetchNow();
   }
 
   // ------------------------------------------------------------ showing it
@@ -475,7 +509,7 @@ export function createSweeps(state, hooks) {
       canvas.dataset.linearLimit = ok(limit) ? String(limit) : "";
       canvas.dataset.linearLimitPx = ok(res.limitX.linear) ? res.limitX.linear.toFixed(1) : "";
       canvas.dataset.traceLimit = s && ok(s.stability_limit) ? String(s.stability_limit) : "";
-      legend.textContent = `● settled · ▲ did not settle in ${req.duration} s (top strip: no value) · × unstable (growing, sustained or diverged)${a.param === "kbd" ? " · dashed red: the linear analysis's Kbd limit where the motion ends · solid: the limit judged from the runs" : ""}. Click a point to pick it.`;
+      legend.textContent = `● settled · ▲ did not settle in ${req.duration} s (on the grey strip: no value) · × unstable (growing, sustained or diverged)${a.param === "kbd" ? " · dashed red: the linear analysis's Kbd limit where the motion ends · solid: the limit judged from the runs" : ""}. Click a point to pick it.`;
       summary.replaceChildren(...lineSummary(s, a));
     } else if (twoD) {
       const [ax, ay] = vary;

@@ -4,7 +4,7 @@
 // "apply" on a clicked point sets the live Kbd; a Kbd × Kp1 grid draws 12 cells and a clicked
 // cell applies both; a Monte Carlo shows its histogram with the summary's p50/p95; the tuner's
 // explanation is shown as the API gives it and "apply" sets its Kbd; the job list shows an old job
-// again; no horizontal scroll at 420 px.
+// again; Cancel stops a job and a full queue (429) says to wait; no horizontal scroll at 420 px.
 //
 // usage: node tests/browser/sweeps.mjs BASE_URL OUT_DIR
 //   (screenshots: sweeps-error-1400.png, sweeps-1d-1400.png, sweeps-grid-1400.png,
@@ -106,7 +106,7 @@ async function liveGains() { return api("GET", "/api/gains"); }
 try {
   page = await browser.newPage({ viewport: { width: 1400, height: 1000 } });
   page.on("pageerror", (e) => errors.push(`page error: ${e.message}`));
-  page.on("console", (m) => { if (m.type() === "error" && !/status of 422/.test(m.text())) errors.push(`console: ${m.text()}`); });
+  page.on("console", (m) => { if (m.type() === "error" && !/status of 42[29]/.test(m.text())) errors.push(`console: ${m.text()}`); });
   // the paper's gains (a rerun against the same server starts where the first did)
   const lim = await api("GET", "/api/limits");
   await api("PATCH", "/api/gains", { kbd: lim.defaults.kbd, kp: lim.defaults.kp, kd: lim.defaults.kd });
@@ -252,6 +252,32 @@ try {
   await page.click(`#sw-job-list button[data-job="${sweep.id}"]`);
   await until(async () => Number(await page.getAttribute("#sweep-plot", "data-points")) === 31 && !(await page.isHidden("#sweep-plot")), 10000, `job ${sweep.id}'s 31 points drawn again`);
   console.log(`ok job list: job ${sweep.id} shown again`);
+
+  // Cancel stops the page's job; with the queue full, Run says to wait and queues nothing
+  await form("monte_carlo", { "#sw-mc-n": 2000, "#sw-seed": 0, "#sw-duration": 60 });
+  const [longResp] = await Promise.all([
+    page.waitForResponse((r) => r.url().endsWith("/api/sweeps") && r.request().method() === "POST"),
+    page.click("#sw-run"),
+  ]);
+  const longId = (await longResp.json()).id;
+  await until(async () => !(await page.isDisabled("#sw-cancel")), 5000, "Cancel to be enabled while the job runs");
+  await page.click("#sw-cancel");
+  await until(async () => (await api("GET", `/api/sweeps/${longId}?since=100000`)).status === "cancelled", 60000, `job ${longId} cancelled`);
+  await until(async () => /cancelled/.test(await page.textContent("#sweep-badge")), 10000, "the badge to say cancelled");
+  const filler = [];
+  for (let i = 0; i <= 4; i++) filler.push((await api("POST", "/api/sweeps", { monte_carlo: 2000, spread: { mhat: 0.3 }, duration: 60 })).id);
+  const nJobs = (await api("GET", "/api/sweeps")).jobs.length;
+  const [full] = await Promise.all([
+    page.waitForResponse((r) => r.url().endsWith("/api/sweeps") && r.request().method() === "POST"),
+    page.click("#sw-run"),
+  ]);
+  if (full.status() !== 429) throw new Error(`with the queue full, POST → ${full.status()}, expected 429`);
+  const waitText = await until(async () => (await page.isVisible("#sweep-error")) && (await page.textContent("#sweep-error")), 5000, "the full-queue message");
+  if (!/wait/.test(waitText)) throw new Error(`full-queue message "${waitText}" does not say to wait`);
+  if ((await api("GET", "/api/sweeps")).jobs.length !== nJobs) throw new Error("a refused job changed the job list");
+  for (const id of filler) await api("DELETE", `/api/sweeps/${id}`);
+  await until(async () => (await api("GET", "/api/sweeps")).jobs.every((j) => ["done", "cancelled", "failed"].includes(j.status)), 60000, "the filler jobs to stop");
+  console.log(`ok cancel and full queue: job ${longId} cancelled; "${waitText}"`);
 
   // 6. narrow: no horizontal scroll; a 1-D sweep and a Monte Carlo drawn at 420 px
   await page.setViewportSize({ width: 420, height: 900 });

@@ -352,7 +352,7 @@ export function createSweeps(state, hooks) {
   function showRejection(r) {
     clearErrors();
     if (r.status === 429) {
-      formErr.textContent = "A job is already waiting behind the running one: wait for it to finish (or cancel it), then run again.";
+      formErr.textContent = "The job queue is full: other jobs are waiting behind the running one. Wait for one to finish (or cancel one in the job list below), then run again.";
       formErr.hidden = false;
       return;
     }

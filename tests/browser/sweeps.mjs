@@ -22,7 +22,7 @@ if (!/^https?:\/\//.test(BASE) || !OUT) {
 }
 mkdirSync(OUT, { recursive: true });
 const sleep = (ms) => new Promise((r) => setTimeout(r, ms));
-const JOB_MS = 240000; // jobs run below the loop's priority; a debug build on a busy machine is slow
+const JOB_MS = 120000; // jobs run below the loop's priority; generous for a debug build on a busy machine
 
 async function api(method, path, body) {
   const r = await fetch(BASE + path.replace(/^\//, ""), {
@@ -254,7 +254,7 @@ try {
   console.log(`ok job list: job ${sweep.id} shown again`);
 
   // Cancel stops the page's job; with the queue full, Run says to wait and queues nothing
-  await form("monte_carlo", { "#sw-mc-n": 2000, "#sw-seed": 0, "#sw-duration": 60 });
+  await form("monte_carlo", { "#sw-mc-n": 2000, "#sw-seed": 0, "#sw-duration": 10 });
   const [longResp] = await Promise.all([
     page.waitForResponse((r) => r.url().endsWith("/api/sweeps") && r.request().method() === "POST"),
     page.click("#sw-run"),
@@ -265,7 +265,7 @@ try {
   await until(async () => (await api("GET", `/api/sweeps/${longId}?since=100000`)).status === "cancelled", 60000, `job ${longId} cancelled`);
   await until(async () => /cancelled/.test(await page.textContent("#sweep-badge")), 10000, "the badge to say cancelled");
   const filler = [];
-  for (let i = 0; i <= 4; i++) filler.push((await api("POST", "/api/sweeps", { monte_carlo: 2000, spread: { mhat: 0.3 }, duration: 60 })).id);
+  for (let i = 0; i <= 4; i++) filler.push((await api("POST", "/api/sweeps", { monte_carlo: 2000, spread: { mhat: 0.3 }, duration: 10 })).id);
   const nJobs = (await api("GET", "/api/sweeps")).jobs.length;
   const [full] = await Promise.all([
     page.waitForResponse((r) => r.url().endsWith("/api/sweeps") && r.request().method() === "POST"),

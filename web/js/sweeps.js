@@ -455,7 +455,16 @@ export function createSweeps(state, hooks) {
       const b = el("button", { type: "button", class: "btn btn-small sw-load", "data-job": String(j.id) }, "show");
       b.addEventListener("click", () => load(j));
       const t = new Date(j.created_at);
-      li.append(b, ` #${j.id} ${KIND_WORDS[j.kind] || j.kind} · ${j.status} · ${j.progress.done}/${j.progress.total} runs · ${Number.isNaN(t.getTime()) ? j.created_at : t.toLocaleTimeString(undefined, { hour12: false })}`);
+      li.append(b, ` #${j.id} ${KIND_WORDS[j.kind] || j.kind} · ${j.status} · ${j.progress.done}/${j.progress.total} runs · ${Number.isNaN(t.getTime()) ? j.created_at : t.toLocaleTimeString(undefined, { hour12: false })} `);
+      if (!isFinal(j.status)) {
+        const c = el("button", { type: "button", class: "btn btn-small sw-job-cancel", "data-job": String(j.id) }, "cancel");
+        c.addEventListener("click", async () => {
+          const r = await request("DELETE", `/api/sweeps/${j.id}`);
+          if (!r.ok) message.textContent = `Could not cancel job ${j.id}: ${r.error}`;
+          refreshJobs();
+        });
+        li.append(c);
+      }
       return li;
     }));
     if (!r.data.jobs.length) jobsList.replaceChildren(el("li", { class: "hint" }, "No jobs yet."));

@@ -184,6 +184,10 @@ try {
   const pick = sweep.results.filter((r) => r.status === "settled" && !UNSTABLE.has(r.stability) && r.index !== bestIdx && r.vary.kbd > 0)
     .sort((a, b) => a.index - b.index)[0];
   if (!pick) throw new Error("no settled point to pick");
+  const ph = await page.$eval("#sweep-plot", (c, i) => c.sweepHits.find((h) => h.index === i), pick.index);
+  const pbox = await page.locator("#sweep-plot").boundingBox();
+  await page.mouse.move(pbox.x + ph.cx, pbox.y + ph.cy);
+  await until(async () => ((await page.getAttribute("#sweep-plot", "title")) || "").startsWith(`Kbd ${shownNum(pick.vary.kbd)} `), 3000, `hovering to show Kbd ${pick.vary.kbd}`);
   await clickPoint(pick.index);
   await until(async () => (await page.textContent("#sw-selected")).startsWith(`Kbd ${shownNum(pick.vary.kbd)} `), 3000, `the selection to show Kbd ${pick.vary.kbd}`);
   await page.click("#sw-apply");

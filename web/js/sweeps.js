@@ -165,7 +165,8 @@ export function createSweeps(state, hooks) {
   jobsBox.addEventListener("toggle", () => { if (jobsBox.open) refreshJobs(); });
   root.append(head, intro, modeRow, form, message, out, jobsBox);
 
-  canvas.addEventListener("click", (ev) => {
+  /** The drawn result under a mouse event (a cell, or the point within 14 px), or null. */
+  function hitAt(ev) {
     const r = canvas.getBoundingClientRect();
     const x = ev.clientX - r.left, y = ev.clientY - r.top;
     let best = null, bestD = Infinity;
@@ -173,8 +174,11 @@ export function createSweeps(state, hooks) {
       const d = h.w ? (x >= h.x && x < h.x + h.w && y >= h.y && y < h.y + h.h ? 0 : Infinity) : Math.hypot(h.x - x, h.y - y);
       if (d < bestD) { best = h; bestD = d; }
     }
-    if (best && bestD <= 14) { job.selected = best.row.index; render(); }
-  });
+    return best && bestD <= 14 ? best : null;
+  }
+  canvas.addEventListener("click", (ev) => { const h = hitAt(ev); if (h) { job.selected = h.row.index; render(); } });
+  // hover: the values as the tooltip (a click picks the point for "apply")
+  canvas.addEventListener("mousemove", (ev) => { const h = hitAt(ev); canvas.title = h ? describe(h.row) : ""; });
   window.addEventListener("resize", () => { if (job) render(); });
 
   // ------------------------------------------------------------ settable names, default ranges
@@ -628,17 +632,22 @@ export function createSweeps(state, hooks) {
     tuneApply.hidden = !t.best;
   }
 
-  function renderSelection() {
-    const r = selectedRow();
-    const pickable = job && (job.kind === "grid");
-    selection.hidden = !pickable || !r;
-    if (!r || !pickable) return;
+  /** "Kbd 80 1/s: stable · settling time 9.3 s · peak |y_b| 16 mm · base ζ 0.1 · max |τ| 0.5 N m". */
+  function describe(r) {
     const vals = Object.entries(r.vary).map(([k, v]) => withUnit(k, v)).join(", ");
     const facts = ["settling_time_s", "peak_base_excursion_m", "base_zeta_logdec", "max_abs_tau_Nm"].map((k) => {
       const v = valueOf(r, k);
       return `${METRICS[k].label} ${v === null ? (k === "settling_time_s" ? "not settled" : "—") : `${fmtValue(v, METRICS[k].digits)}${METRICS[k].unit ? ` ${METRICS[k].unit}` : ""}`}`;
     });
-    selText.textContent = `${vals}: ${STABILITY_WORDS[r.stability] || r.stability} · ${facts.join(" · ")}`;
+    return `${vals}: ${STABILITY_WORDS[r.stability] || r.stability} · ${facts.join(" · ")}`;
+  }
+
+  function renderSelection() {
+    const r = selectedRow();
+    const pickable = job && (job.kind === "grid");
+    selection.hidden = !pickable || !r;
+    if (!r || !pickable) return;
+    selText.textContent = describe(r);
     applyBtn.textContent = verdictOf(r) === "unstable" ? "apply (unstable!)" : "apply";
   }
 

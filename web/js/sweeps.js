@@ -1,6 +1,7 @@
-// sweeps.js owns the Sweep & tune panel: the form (1-D sweep, grid, Monte Carlo, tune) posted to POST /api/sweeps, following the job (stream `sweep` frames, GET /api/sweeps/{id}?since=, DELETE to cancel), showing its results as they arrive (plots in sweep_plots.js), the tuner's answer, the server's job list to show an earlier job again, and applying a chosen point to the live loop.
+// sweeps.js owns the Sweep & tune panel: the form (1-D sweep, grid, Monte Carlo, tune) posted to POST /api/sweeps, following the job (stream `sweep` frames, GET /api/sweeps/{id}?since=, DELETE to cancel), showing its results as they arrive (plots in sweep_plots.js), the tuner's answer, and the server's job list to show an earlier job again. What a setting name means on the live loop (and applying it) is sweep_settings.js's.
 
-import { api, request, SWEEP_JOB_KEYS } from "./protocol.js";
+import { request, SWEEP_JOB_KEYS } from "./protocol.js";
+import { applySettings, currentValue, findSetting as findSettingIn, settable } from "./sweep_settings.js";
 import { $, ok } from "./util.js";
 import { METRICS, axisValue, drawHeatmap, drawHistogram, drawLine, fmtValue, metricLabel, valueOf, verdictOf } from "./sweep_plots.js";
 
@@ -182,28 +183,7 @@ export function createSweeps(state, hooks) {
   window.addEventListener("resize", () => { if (job) render(); });
 
   // ------------------------------------------------------------ settable names, default ranges
-  /** The numeric settings a sweep may vary, with their limits: [{name, lim, group, key, j}]. */
-  function settable() {
-    const lim = state.limits;
-    if (!lim) return [];
-    const outList = [];
-    for (const group of ["gains", "config"]) {
-      for (const [key, l] of Object.entries(lim[group])) {
-        if (!l || typeof l.min !== "number" || typeof l.max !== "number") continue;
-        const pair = Array.isArray(lim.defaults[key]);
-        if (pair) for (const j of [0, 1]) outList.push({ name: `${key}${j + 1}`, lim: l, group, key, j });
-        else outList.push({ name: key, lim: l, group, key, j: null });
-      }
-    }
-    return outList;
-  }
-  const findSetting = (name) => settable().find((s) => s.name === name) || null;
-
-  function currentValue(s) {
-    const src = s.group === "gains" ? state.gains : state.config;
-    const v = src ? src[s.key] : null;
-    return s.j === null ? v : Array.isArray(v) ? v[s.j] : null;
-  }
+  const findSetting = (name) => findSettingIn(state, name);
 
   const round2 = (v) => Number(v.toPrecision(2));
   /** The current value's neighbourhood, inside the allowed range (Kbd: 0 … past the stability limit). */
@@ -211,7 +191,7 @@ export function createSweeps(state, hooks) {
     const a = axes[i];
     const s = findSetting(a.param.value);
     if (!s) return;
-    const cur = currentValue(s);
+    const cur = currentValue(state, s);
     const { min, max } = s.lim;
     let lo, hi;
     if (s.name === "kbd") { lo = 0; hi = Math.max(150, ok(cur) ? 3 * cur : 0); }
@@ -228,7 +208,7 @@ export function createSweeps(state, hooks) {
   let optionsOf = "", defaulted = false;
   /** The server's limits or the live settings changed: the setting lists, and once the defaults. */
   function setupRanges() {
-    const list = settable();
+    const list = settable(state);
     if (!list.length) return;
     const names = list.map((s) => s.name).join();
     if (names !== optionsOf) {
@@ -652,31 +632,11 @@ export function createSweeps(state, hooks) {
   }
 
   // ------------------------------------------------------------ apply
-  /** Sets `values` ({name: v}, names as the sweep API spells them) on the live loop. */
+  /** Sets `values` ({name: v}) on the live loop and says what happened. */
   async function applyValues(values, what) {
-    const gains = {}, config = {};
-    for (const [name, v] of Object.entries(values)) {
-      const s = findSetting(name);
-      if (!s) { message.textContent = `Cannot apply ${name}: not a live setting.`; return; }
-      const target = s.group === "gains" ? gains : config;
-      if (s.j === null) target[s.key] = v;
-      else {
-        const cur = target[s.key] || [...((s.group === "gains" ? state.gains : state.config) || {})[s.key] || []];
-        cur[s.j] = v; target[s.key] = cur;
-      }
-    }
-    const errs = [];
-    let reset = false;
-    if (Object.keys(gains).length) {
-      const r = await api.patchGains(gains);
-      if (r.ok && r.data) hooks.gainsAccepted(r.data); else errs.push(`gains: ${r.error}`);
-    }
-    if (Object.keys(config).length) {
-      const r = await api.patchConfig(config);
-      if (r.ok && r.data) { reset = !!r.data.reset; hooks.configAccepted(r.data.config || state.config, reset); } else errs.push(`config: ${r.error}`);
-    }
+    const { errors, reset } = await applySettings(state, hooks, values);
     const list = Object.entries(values).map(([k, v]) => withUnit(k, v)).join(", ");
-    message.textContent = errs.length ? `Not applied — ${errs.join("; ")}` : `Applied ${what} to the live loop: ${list}${reset ? "; the run was reset (the plant or filters changed)" : ""}.`;
+    message.textContent = errors.length ? `Not applied — ${errors.join("; ")}` : `Applied ${what} to the live loop: ${list}${reset ? "; the run was reset (the plant or filters changed)" : ""}.`;
   }
 
   setMode("sweep");

@@ -200,7 +200,9 @@ export function createSweeps(state, hooks) {
     a.from.value = String(Math.max(min, lo));
     a.to.value = String(Math.min(max, hi));
     a.steps.value = String(mode === "sweep" ? 16 : mode === "grid" ? 5 : 9);
-    if (s.name === "filter_order") a.steps.value = String(Math.min(Number(a.steps.value), Math.max(1, Math.round(Math.min(max, hi) - Math.max(min, lo)) + 1)));
+    if (s.name === "filter_order") { // a whole number: every order from 1 to 6
+      a.from.value = String(min); a.to.value = String(Math.min(max, 6)); a.steps.value = String(Math.min(max, 6) - min + 1);
+    }
     a.unit.textContent = s.lim.unit && s.lim.unit !== "-" ? `[${s.lim.unit}] · allowed ${s.lim.min}…${s.lim.max}` : `allowed ${s.lim.min}…${s.lim.max}`;
     a.from.min = a.to.min = String(min); a.from.max = a.to.max = String(max);
   }

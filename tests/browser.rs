@@ -282,24 +282,9 @@ fn runs_panel_in_headless_chromium() {
 /// and the panel at 420 px. Jobs run on the server's low-priority pool (two threads here).
 #[test]
 fn sweeps_panel_in_headless_chromium() {
-    let _turn = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
-    if !prerequisites_or_skip("sweeps_panel_in_headless_chromium") {
+    let Some(_turn) = turn("sweeps_panel_in_headless_chromium") else {
         return;
-    }
+    };
     let server = common::spawn_server(&["--rerun", "off", "--db", "none", "--sweep-threads", "2"]);
-    let out_dir = shots_dir();
-    std::fs::create_dir_all(&out_dir).expect("create target/browser-shots");
-    let out_dir = out_dir.to_string_lossy().into_owned();
-    let run = run_node("tests/browser/sweeps.mjs", &[&server.url, &out_dir]);
-    println!("{}", run.stdout);
-    assert!(
-        run.success,
-        "tests/browser/sweeps.mjs failed ({}, after {:.1} s) against {}\n--- node stdout ---\n{}\n--- node stderr ---\n{}\n(screenshots in {})",
-        run.status,
-        run.elapsed.as_secs_f64(),
-        server.url,
-        run.stdout,
-        run.stderr,
-        out_dir
-    );
+    run_script("sweeps.mjs", &server.url);
 }

@@ -59,7 +59,7 @@ fn close(a: f64, b: f64) -> bool {
 async fn a_grid_job_matches_headless_runs_and_marks_the_limit() {
     let srv = start_with(None);
     let app = &srv.app;
-    let (_, l0, _) = call(app, "GET", "/api/loop", None).await;
+    let (_, l0, _) = call(app, "GET", "/api/state", None).await;
     let body =
         json!({"vary": [{"param": "kbd", "from": 0, "to": 150, "steps": 16}], "duration": 20});
     let (s, created) = post(app, &body).await;
@@ -124,8 +124,13 @@ async fn a_grid_job_matches_headless_runs_and_marks_the_limit() {
     );
 
     // The loop kept ticking and the job is listed.
-    let (_, l1, _) = call(app, "GET", "/api/loop", None).await;
-    assert!(l1["ticks"].as_u64() > l0["ticks"].as_u64(), "{l0} → {l1}");
+    let (_, l1, _) = call(app, "GET", "/api/state", None).await;
+    assert!(
+        l1["seq"].as_u64() > l0["seq"].as_u64(),
+        "{} → {}",
+        l0["seq"],
+        l1["seq"]
+    );
     let (_, list, _) = call(app, "GET", "/api/sweeps", None).await;
     assert_eq!(list["jobs"][0]["id"], id);
     assert_eq!(list["threads"], 2);
@@ -272,6 +277,23 @@ async fn monte_carlo_is_seeded_tune_keeps_its_margin_and_both_land_in_the_notebo
     let (mut ws, _) = tokio_tungstenite::connect_async(format!("ws://{addr}/api/stream"))
         .await
         .unwrap();
+    // Read the stream all along (a client that stops reading is skipped ahead, by design).
+    let seen = std::sync::Arc::new(std::sync::Mutex::new(std::collections::BTreeSet::new()));
+    let collected = seen.clone();
+    tokio::spawn(async move {
+        while let Some(Ok(msg)) = ws.next().await {
+            if let Message::Text(txt) = msg {
+                let v: Value = serde_json::from_str(&txt).unwrap();
+                if v["type"] == "sweep" {
+                    let key = (
+                        v["id"].as_u64().unwrap(),
+                        v["status"].as_str().unwrap().to_string(),
+                    );
+                    collected.lock().unwrap().insert(key);
+                }
+            }
+        }
+    });
 
     let mc = json!({"monte_carlo": 8, "spread": {"base_stiffness": 0.2, "mhat": 0.3}, "seed": 7, "duration": 15});
     let (s, a) = post(app, &mc).await;
@@ -328,22 +350,17 @@ async fn monte_carlo_is_seeded_tune_keeps_its_margin_and_both_land_in_the_notebo
 
     // The stream carried progress for the jobs.
     let id = t["id"].as_u64().unwrap();
-    let mut seen = std::collections::BTreeSet::new();
+    let done = (id, "done".to_string());
     let deadline = tokio::time::Instant::now() + Duration::from_secs(10);
-    while !seen.contains(&(id, "done".to_string())) {
-        let Ok(Some(Ok(msg))) = tokio::time::timeout_at(deadline, ws.next()).await else {
-            panic!("no `sweep` done message for job {id}; saw {seen:?}");
-        };
-        if let Message::Text(txt) = msg {
-            let v: Value = serde_json::from_str(&txt).unwrap();
-            if v["type"] == "sweep" {
-                seen.insert((
-                    v["id"].as_u64().unwrap(),
-                    v["status"].as_str().unwrap().to_string(),
-                ));
-            }
-        }
+    while !seen.lock().unwrap().contains(&done) {
+        assert!(
+            tokio::time::Instant::now() < deadline,
+            "no `sweep` done message for job {id}; saw {:?}",
+            seen.lock().unwrap()
+        );
+        tokio::time::sleep(Duration::from_millis(50)).await;
     }
+    let seen = seen.lock().unwrap().clone();
     assert!(seen.iter().any(|(_, s)| s == "running"), "{seen:?}");
 
     // All three are studies in the notebook, with their runs.

@@ -11,39 +11,12 @@
 //    sweeps-mc-1400.png, sweeps-tune-1400.png, sweeps-1d-420.png, sweeps-mc-420.png)
 
 import { chromium } from "playwright-core";
-import { mkdirSync } from "node:fs";
 import { join } from "node:path";
+import { CHROMIUM, apiAt, cliArgs, sleep, until } from "./lib.mjs";
 
-const BASE = (process.argv[2] || "").replace(/\/?$/, "/");
-const OUT = process.argv[3];
-if (!/^https?:\/\//.test(BASE) || !OUT) {
-  console.error("usage: node sweeps.mjs BASE_URL OUT_DIR");
-  process.exit(2);
-}
-mkdirSync(OUT, { recursive: true });
-const sleep = (ms) => new Promise((r) => setTimeout(r, ms));
+const { url: BASE, out: OUT } = cliArgs("sweeps.mjs");
+const api = apiAt(BASE);
 const JOB_MS = 120000; // jobs run below the loop's priority; generous for a debug build on a busy machine
-
-async function api(method, path, body) {
-  const r = await fetch(BASE + path.replace(/^\//, ""), {
-    method,
-    headers: body === undefined ? {} : { "content-type": "application/json" },
-    body: body === undefined ? undefined : JSON.stringify(body),
-  });
-  const text = await r.text();
-  if (!r.ok) throw new Error(`${method} ${path} → ${r.status} ${text}`);
-  return JSON.parse(text);
-}
-
-async function until(fn, ms, what) {
-  const end = Date.now() + ms;
-  for (;;) {
-    const v = await fn();
-    if (v) return v;
-    if (Date.now() > end) throw new Error(`timed out after ${ms} ms waiting for ${what}`);
-    await sleep(100);
-  }
-}
 
 const UNSTABLE = new Set(["growing", "sustained", "diverged"]);
 const close = (a, b, tol) => Math.abs(a - b) <= tol;
@@ -51,7 +24,7 @@ const shownNum = (v) => String(Number(v.toFixed(4))); // how the panel writes a 
 
 const errors = [];
 const browser = await chromium.launch({
-  executablePath: process.env.CHROMIUM || "/usr/bin/chromium",
+  executablePath: CHROMIUM,
   args: ["--no-sandbox", "--disable-dev-shm-usage"],
 });
 let page;

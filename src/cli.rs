@@ -81,8 +81,9 @@ pub struct ServeArgs {
     /// Port of the Rerun web viewer in `web` mode.
     #[arg(long, default_value_t = 9090)]
     pub rerun_web_port: u16,
-    /// Memory limit of the Rerun gRPC server buffer [MB]; older data is dropped beyond it.
-    #[arg(long, default_value_t = 256)]
+    /// History budget of the Rerun gRPC server [MB], oldest dropped beyond it: what a viewer
+    /// opened late replays before it shows live data (the default ≈ 40–55 s of the stream).
+    #[arg(long, default_value_t = crate::telemetry::DEFAULT_MEMORY_MB)]
     pub rerun_memory_mb: u64,
     /// Sample rate of the live Rerun stream [Hz], 1 ≤ rate ≤ 500 (500 = every sample). Only
     /// the live stream is decimated; `--rerun save=…` and `simulate --rrd` stay at 500 Hz.
@@ -777,6 +778,24 @@ mod tests {
             "b.example",
         ]);
         assert_eq!(a.allow_hosts, ["a.example", "b.example"]);
+    }
+
+    #[test]
+    fn the_rerun_history_budget_defaults_small_and_can_be_raised() {
+        let serve = |args: &[&str]| match parse(args).unwrap().command {
+            Some(Command::Serve(a)) => a.rerun_options().unwrap(),
+            _ => panic!("serve"),
+        };
+        // Small enough that a viewer opened late replays it within seconds (README, Rerun).
+        assert_eq!(serve(&["serve"]).memory_limit, 2 << 20);
+        assert_eq!(
+            serve(&["serve"]).memory_limit,
+            RerunOptions::default().memory_limit
+        );
+        assert_eq!(
+            serve(&["serve", "--rerun-memory-mb", "256"]).memory_limit,
+            256 << 20
+        );
     }
 
     #[test]

@@ -163,6 +163,9 @@ pub struct LoggerOptions {
     pub chunk_seconds: f64,
     /// Geometry frames per second.
     pub scene_hz: u64,
+    /// The gains (step series) are repeated every this many batches so they reach "now"
+    /// (the live hub sends 50 batches/s; a headless run one per simulated second).
+    pub gains_every_batches: u64,
 }
 
 impl LoggerOptions {
@@ -174,20 +177,23 @@ impl LoggerOptions {
             links,
             chunk_seconds: 0.2,
             scene_hz: 25,
+            gains_every_batches: 50,
         }
     }
 
     /// For a live viewer: the web viewer takes in a bounded number of messages per frame
     /// (≈ 70 per second rendering in software), whatever their size, so a live stream sends
-    /// few, large ones: 1 s chunks of the (decimated) series and 5 Hz geometry, ≈ 40 messages/s
-    /// in all instead of ≈ 190.
+    /// few, large ones: 2 s chunks of the (decimated) series, 5 Hz geometry sent in 2 s chunks
+    /// (the sink's batcher), the gains repeated every 5 s: ≈ 9 messages/s in all instead of
+    /// ≈ 190.
     pub fn live(decimation: u64, links: [f64; 2]) -> Self {
         Self {
             twin: true,
             decimation,
             links,
-            chunk_seconds: 1.0,
+            chunk_seconds: 2.0,
             scene_hz: 5,
+            gains_every_batches: 250,
         }
     }
 }
@@ -381,8 +387,11 @@ impl Logger {
         if self.times.len() >= self.chunk {
             self.flush_columns()?;
         }
-        // Gains change rarely: repeat them once a second so the step series reach "now".
-        if self.batches.is_multiple_of(50) {
+        // Gains change rarely: repeat them now and then so the step series reach "now".
+        if self
+            .batches
+            .is_multiple_of(self.opts.gains_every_batches.max(1))
+        {
             let g = self.gains;
             self.log_gains(last.seq as f64 * DT, &g)?;
         }

@@ -14,7 +14,7 @@ mod scene;
 #[cfg(feature = "rerun")]
 mod sink;
 
-pub use mode::{DEFAULT_LIVE_RATE_HZ, RerunInfo, RerunMode, RerunOptions};
+pub use mode::{DEFAULT_LIVE_RATE_HZ, DEFAULT_MEMORY_MB, RerunInfo, RerunMode, RerunOptions};
 #[cfg(feature = "rerun")]
 pub use rrd::RrdWriter;
 #[cfg(feature = "rerun")]

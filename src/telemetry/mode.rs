@@ -8,6 +8,12 @@ use std::path::PathBuf;
 /// software, falls behind 500 Hz data; see the README's Rerun section for the measurements.
 pub const DEFAULT_LIVE_RATE_HZ: u32 = 100;
 
+/// Default history budget of the served gRPC server [MB]: what a viewer opened late replays
+/// before it shows live data. ≈ 40–55 s of the default live stream (≈ 36–50 KB/s, LZ4 on the
+/// wire), which a software-rendered web viewer takes in well within a minute; see the README's
+/// Rerun section for the measurements.
+pub const DEFAULT_MEMORY_MB: u64 = 2;
+
 /// Where telemetry goes.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub enum RerunMode {
@@ -47,7 +53,7 @@ impl Default for RerunOptions {
         Self {
             mode: RerunMode::Off,
             bind: IpAddr::from([127, 0, 0, 1]),
-            memory_limit: 256 << 20,
+            memory_limit: DEFAULT_MEMORY_MB << 20,
             live_rate_hz: DEFAULT_LIVE_RATE_HZ,
         }
     }

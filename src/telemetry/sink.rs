@@ -40,6 +40,30 @@ pub(super) fn rec_builder() -> rerun::RecordingStreamBuilder {
     rerun::RecordingStreamBuilder::new("active-damping")
 }
 
+/// A live stream's builder: the SDK's batcher holds `log` rows (the geometry) for
+/// `chunk_seconds`, so each geometry entity goes out as one message per chunk like the series
+/// (the gRPC default flushes every 8 ms: one message per frame).
+fn live_builder(chunk_seconds: f64) -> rerun::RecordingStreamBuilder {
+    rec_builder().batcher_config(live_batcher(chunk_seconds))
+}
+
+fn live_batcher(chunk_seconds: f64) -> rerun::log::ChunkBatcherConfig {
+    rerun::log::ChunkBatcherConfig {
+        flush_tick: std::time::Duration::from_secs_f64(chunk_seconds),
+        ..rerun::log::ChunkBatcherConfig::DEFAULT
+    }
+}
+
+/// The served gRPC server's options: at most `memory_limit` bytes of history, and a viewer that
+/// connects late gets the live messages first and the history newest first behind them.
+pub(super) fn server_options(memory_limit: u64) -> rerun::ServerOptions {
+    rerun::ServerOptions {
+        playback_behavior: rerun::PlaybackBehavior::NewestFirst,
+        memory_limit: rerun::MemoryLimit::from_bytes(memory_limit),
+        ..Default::default()
+    }
+}
+
 /// Starts the sink for `opts`; `None` when Rerun is off. Prints the viewer URLs.
 pub fn start(opts: &RerunOptions) -> anyhow::Result<Option<Sink>> {
     let bind = opts.bind.to_string();
@@ -50,6 +74,13 @@ pub fn start(opts: &RerunOptions) -> anyhow::Result<Option<Sink>> {
         target: Some(target),
         rate_hz,
     };
+    let p = PlantParams::default();
+    let links = [p.l1, p.l2];
+    let logger_opts = match opts.mode {
+        RerunMode::Save(_) => LoggerOptions::file(true, links),
+        _ => LoggerOptions::live(opts.decimation(), links),
+    };
+    let live_chunk = logger_opts.chunk_seconds;
     let (rec, info) = match &opts.mode {
         RerunMode::Off => return Ok(None),
         RerunMode::Web {
@@ -59,11 +90,11 @@ pub fn start(opts: &RerunOptions) -> anyhow::Result<Option<Sink>> {
             // Probe the port first: the gRPC server only logs a bind failure.
             std::net::TcpListener::bind((opts.bind, *grpc_port))
                 .map_err(|e| anyhow::anyhow!("Rerun gRPC port {bind}:{grpc_port} is not free ({e}); use --rerun-grpc-port or --rerun off"))?;
-            let server_opts = rerun::ServerOptions {
-                memory_limit: rerun::MemoryLimit::from_bytes(opts.memory_limit),
-                ..Default::default()
-            };
-            let rec = rec_builder().serve_grpc_opts(&bind, *grpc_port, server_opts)?;
+            let rec = live_builder(live_chunk).serve_grpc_opts(
+                &bind,
+                *grpc_port,
+                server_options(opts.memory_limit),
+            )?;
             let host = if opts.bind.is_unspecified() {
                 "127.0.0.1".to_string()
             } else {
@@ -91,7 +122,7 @@ pub fn start(opts: &RerunOptions) -> anyhow::Result<Option<Sink>> {
             (rec, info("web", Some(url), grpc_url))
         }
         RerunMode::Connect(url) => {
-            let rec = rec_builder().connect_grpc_opts(url.clone())?;
+            let rec = live_builder(live_chunk).connect_grpc_opts(url.clone())?;
             println!("Rerun: streaming to {url}");
             (rec, info("connect", None, url.clone()))
         }
@@ -101,7 +132,7 @@ pub fn start(opts: &RerunOptions) -> anyhow::Result<Option<Sink>> {
                 memory_limit: "25%".into(),
                 ..Default::default()
             };
-            match rec_builder().spawn_opts(&spawn) {
+            match live_builder(live_chunk).spawn_opts(&spawn) {
                 Ok(rec) => {
                     println!("Rerun: spawned the native viewer (port {})", spawn.port);
                     let target = format!("rerun+http://127.0.0.1:{}/proxy", spawn.port);
@@ -119,12 +150,6 @@ pub fn start(opts: &RerunOptions) -> anyhow::Result<Option<Sink>> {
         }
     };
     let blocking_sink = matches!(opts.mode, RerunMode::Connect(_) | RerunMode::Spawn);
-    let p = PlantParams::default();
-    let links = [p.l1, p.l2];
-    let logger_opts = match opts.mode {
-        RerunMode::Save(_) => LoggerOptions::file(true, links),
-        _ => LoggerOptions::live(opts.decimation(), links),
-    };
     let (tx, rx) = sync_channel(SINK_QUEUE);
     let thread = std::thread::Builder::new()
         .name("rerun-sink".into())
@@ -161,4 +186,80 @@ fn sink_thread(
         std::mem::forget(rec);
     }
     closed
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::live::LiveSample;
+
+    #[test]
+    fn a_late_viewer_gets_live_data_first_and_a_bounded_history() {
+        let o = server_options(3 << 20);
+        assert!(matches!(
+            o.playback_behavior,
+            rerun::PlaybackBehavior::NewestFirst
+        ));
+        assert_eq!(o.memory_limit.as_bytes(), 3 << 20);
+    }
+
+    #[test]
+    fn the_live_batcher_holds_geometry_for_one_chunk() {
+        let live = LoggerOptions::live(5, [0.3, 0.3]);
+        assert_eq!(live.chunk_seconds, 2.0);
+        assert_eq!(
+            live_batcher(live.chunk_seconds).flush_tick,
+            std::time::Duration::from_secs(2)
+        );
+    }
+
+    /// The served viewer's ingest is bounded in messages, so the live stream's message rate is
+    /// what a late viewer's replay costs: count the series and gains messages of 20 s of data.
+    #[test]
+    fn the_live_stream_sends_few_messages_per_second() {
+        let (rec, storage) = live_builder(2.0).memory().unwrap();
+        let mut logger = Logger::new(rec, LoggerOptions::live(5, [0.3, 0.3]));
+        let seconds = 20;
+        let per_batch = 10; // the hub: 50 batches/s of 500 Hz samples
+        for b in 0..seconds * 50 {
+            let samples = (0..per_batch)
+                .map(|i| {
+                    let seq = b * per_batch + i;
+                    LiveSample {
+                        seq,
+                        t: seq as f64 * crate::closed_loop::DT,
+                        y_b: 1e-3 * (seq as f64 * 0.01).sin(),
+                        ..Default::default()
+                    }
+                })
+                .collect();
+            let batch = Batch {
+                samples,
+                events: Vec::new(),
+            };
+            logger.log(&batch, (b + 1) * per_batch - 1);
+        }
+        logger.close("test").unwrap();
+        let mut temporal = 0;
+        for msg in storage.take() {
+            let rerun::log::LogMsg::ArrowMsg(store, arrow) = msg else {
+                continue;
+            };
+            if store.kind() != rerun::StoreKind::Recording {
+                continue;
+            }
+            let chunk = rerun::log::Chunk::from_arrow_msg(&arrow).unwrap();
+            if chunk.is_static() || chunk.entity_path().to_string().starts_with("/scene") {
+                continue;
+            }
+            temporal += 1;
+        }
+        // 11 series in 2 s chunks (5.5/s) + 5 gains every 5 s (1/s); the first live stream
+        // sent 16/s of these (1 s chunks, gains every second).
+        let per_s = f64::from(temporal) / seconds as f64;
+        assert!(
+            (5.0..=7.5).contains(&per_s),
+            "{temporal} series/gains messages in {seconds} s ({per_s:.2}/s)"
+        );
+    }
 }

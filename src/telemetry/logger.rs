@@ -1,6 +1,7 @@
 //! The Rerun logger: series styles, the blueprint, and batches of live samples and events
-//! logged with `send_columns` in 200 ms chunks (never per-sample `log`, never on the loop
-//! thread). Used by the live sink thread and the headless `.rrd` writer alike.
+//! logged with `send_columns` in chunks (200 ms in files, 2 s live; never per-sample `log` for
+//! series, never on the loop thread). Used by the live sink thread and the headless `.rrd`
+//! writer alike.
 //!
 //! Entity paths (stable; see README): `base/y_b`, `base/y_b_twin`, `base/y_b_dot`,
 //! `joints/q1`, `joints/q2`, `joints/q1_desired`, `joints/q2_desired`, `torque/tau1`,

@@ -9,9 +9,9 @@ use std::path::PathBuf;
 pub const DEFAULT_LIVE_RATE_HZ: u32 = 100;
 
 /// Default history budget of the served gRPC server [MB]: what a viewer opened late replays
-/// before it shows live data. ≈ 40–55 s of the default live stream (≈ 36–50 KB/s, LZ4 on the
-/// wire), which a software-rendered web viewer takes in well within a minute; see the README's
-/// Rerun section for the measurements.
+/// before it shows live data: ≈ 50 s of the default live stream with motions running (≈ 40 KiB/s,
+/// LZ4 on the wire; more seconds when idle), which a software-rendered web viewer takes in
+/// within a minute; see the README's Rerun section for the measurements.
 pub const DEFAULT_MEMORY_MB: u64 = 2;
 
 /// Where telemetry goes.

@@ -126,7 +126,7 @@ async function finish(code) {
     if (k === 1 && v.raw) console.log(`     (time range as the viewer reports it: ${v.raw})`);
     rows.push(row);
     const f = (x, w) => (x == null ? "—" : x.toFixed(1)).padStart(w);
-    console.log(`${f(row.t, 5)} ${f(row.server, 8)} ${f(row.viewer, 8)} ${f(row.lag, 8)} ${f(row.cursor, 8)} ${f(row.viewer_min, 8)} ${f(row.load1, 6)}${v.ready ? "" : "  (viewer not started)"}`);
+    console.log(`${f(row.t, 5)} ${f(row.server, 8)} ${f(row.viewer, 8)} ${f(row.lag, 8)} ${f(row.cursor, 8)} ${f(row.viewer_min, 8)} ${f(row.load1, 6)}${v.error ? `  (page did not answer: ${v.error.split("\n")[0]})` : v.ready ? "" : "  (viewer not started)"}`);
   }
   const at = (s) => rows.reduce((best, r) => (Math.abs(r.t - s) < Math.abs(best.t - s) ? r : best), rows[0]);
   const summary = {

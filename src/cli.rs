@@ -82,7 +82,7 @@ pub struct ServeArgs {
     #[arg(long, default_value_t = 9090)]
     pub rerun_web_port: u16,
     /// History budget of the Rerun gRPC server [MB], oldest dropped beyond it: what a viewer
-    /// opened late replays before it shows live data (the default ≈ 50 s of the stream).
+    /// opened late replays before it shows live data (the default ≈ 25 s of the stream).
     #[arg(long, default_value_t = crate::telemetry::DEFAULT_MEMORY_MB)]
     pub rerun_memory_mb: u64,
     /// Sample rate of the live Rerun stream [Hz], 1 ≤ rate ≤ 500 (500 = every sample). Only
@@ -787,7 +787,7 @@ mod tests {
             _ => panic!("serve"),
         };
         // Small enough that a viewer opened late replays it within seconds (README, Rerun).
-        assert_eq!(serve(&["serve"]).memory_limit, 2 << 20);
+        assert_eq!(serve(&["serve"]).memory_limit, 1 << 20);
         assert_eq!(
             serve(&["serve"]).memory_limit,
             RerunOptions::default().memory_limit

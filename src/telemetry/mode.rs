@@ -9,10 +9,10 @@ use std::path::PathBuf;
 pub const DEFAULT_LIVE_RATE_HZ: u32 = 100;
 
 /// Default history budget of the served gRPC server [MB]: what a viewer opened late replays
-/// before it shows live data: ≈ 50 s of the default live stream with motions running (≈ 40 KiB/s,
+/// before it shows live data: ≈ 25 s of the default live stream with motions running (≈ 40 KiB/s,
 /// LZ4 on the wire; more seconds when idle), which a software-rendered web viewer takes in
-/// within a minute; see the README's Rerun section for the measurements.
-pub const DEFAULT_MEMORY_MB: u64 = 2;
+/// within ≈ 20 s even on a busy machine; see the README's Rerun section for the measurements.
+pub const DEFAULT_MEMORY_MB: u64 = 1;
 
 /// Where telemetry goes.
 #[derive(Debug, Clone, Default, PartialEq)]

@@ -70,13 +70,26 @@ pub struct Job {
     state: Mutex<Outcome>,
 }
 
+impl Outcome {
+    fn progress(&self) -> Progress {
+        Progress {
+            done: self.done,
+            total: self.total,
+        }
+    }
+
+    fn status(&self) -> JobStatus {
+        self.status.unwrap_or(JobStatus::Queued)
+    }
+}
+
 impl Job {
     fn state(&self) -> MutexGuard<'_, Outcome> {
         self.state.lock().unwrap_or_else(|e| e.into_inner())
     }
 
     fn status(&self) -> JobStatus {
-        self.state().status.unwrap_or(JobStatus::Queued)
+        self.state().status()
     }
 
     fn cancelled(&self) -> bool {
@@ -90,11 +103,8 @@ impl Job {
         SweepJobBody {
             id: self.id,
             kind: self.spec.kind(),
-            status: s.status.unwrap_or(JobStatus::Queued),
-            progress: Progress {
-                done: s.done,
-                total: s.total,
-            },
+            status: s.status(),
+            progress: s.progress(),
             created_at: self.created_at.clone(),
             elapsed_s: s.started.map(|t0| {
                 s.finished
@@ -118,11 +128,8 @@ impl Job {
         SweepListItem {
             id: self.id,
             kind: self.spec.kind(),
-            status: s.status.unwrap_or(JobStatus::Queued),
-            progress: Progress {
-                done: s.done,
-                total: s.total,
-            },
+            status: s.status(),
+            progress: s.progress(),
             created_at: self.created_at.clone(),
         }
     }
@@ -132,11 +139,8 @@ impl Job {
         StreamMsg::Sweep(SweepProgress {
             id: self.id,
             kind: self.spec.kind(),
-            status: s.status.unwrap_or(JobStatus::Queued),
-            progress: Progress {
-                done: s.done,
-                total: s.total,
-            },
+            status: s.status(),
+            progress: s.progress(),
             results: s.results.len(),
         })
     }

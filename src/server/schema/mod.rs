@@ -95,6 +95,20 @@ fn query_param(name: &str, description: impl Into<String>, schema: ObjectBuilder
         .build()
 }
 
+/// `{"id": N, "deleted": true}`, the answer of a DELETE.
+fn deleted_schema(id: &str) -> ObjectBuilder {
+    closed()
+        .property("id", integer_from(1, id))
+        .property(
+            "deleted",
+            ObjectBuilder::new()
+                .schema_type(Type::Boolean)
+                .enum_values(Some([true])),
+        )
+        .required("id")
+        .required("deleted")
+}
+
 /// An open object (any keys).
 fn any_object(description: &str) -> ObjectBuilder {
     ObjectBuilder::new()

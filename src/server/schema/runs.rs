@@ -8,7 +8,9 @@ use utoipa::openapi::schema::{ArrayBuilder, ObjectBuilder, Schema, SchemaType, T
 use utoipa::openapi::{Ref, RefOr, Required};
 use utoipa::{IntoParams, PartialSchema, ToSchema};
 
-use super::{any_object, closed, integer_from, nullable, number, query_param, string_of};
+use super::{
+    any_object, closed, deleted_schema, integer_from, nullable, number, query_param, string_of,
+};
 use crate::limits::Limit;
 use crate::server::protocol::trajectory_names;
 
@@ -174,16 +176,7 @@ named_schema!(
     RunDeletedSchema,
     "RunDeleted",
     "`DELETE /api/runs/{id}` answer.",
-    closed()
-        .property("id", integer_from(1, "Run id"))
-        .property(
-            "deleted",
-            ObjectBuilder::new()
-                .schema_type(Type::Boolean)
-                .enum_values(Some([true]))
-        )
-        .required("id")
-        .required("deleted")
+    deleted_schema("Run id")
 );
 
 /// The `{id}` of `/api/runs/{id}…`.

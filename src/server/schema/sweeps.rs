@@ -7,7 +7,10 @@ use utoipa::openapi::path::{Parameter, ParameterBuilder, ParameterIn};
 use utoipa::openapi::schema::{AdditionalProperties, ArrayBuilder, ObjectBuilder, Type};
 use utoipa::{IntoParams, PartialSchema, ToSchema};
 
-use super::{any_object, closed, integer_from, nullable, number, object_builder, pair, string_of};
+use super::{
+    any_object, closed, deleted_schema, integer_from, nullable, number, object_builder, pair,
+    query_param, string_of,
+};
 use crate::server::protocol::{
     JOB_DURATION, MAX_AXES, MAX_JOB_RUNS, MAX_ROUNDS, MAX_SEED, trajectory_names,
 };
@@ -292,16 +295,7 @@ named_schema!(
     StudyDeletedSchema,
     "StudyDeleted",
     "`DELETE /api/studies/{id}` answer.",
-    closed()
-        .property("id", integer_from(1, "Study id"))
-        .property(
-            "deleted",
-            ObjectBuilder::new()
-                .schema_type(Type::Boolean)
-                .enum_values(Some([true]))
-        )
-        .required("id")
-        .required("deleted")
+    deleted_schema("Study id")
 );
 
 fn path_id(description: &str) -> Vec<Parameter> {
@@ -314,16 +308,6 @@ fn path_id(description: &str) -> Vec<Parameter> {
             .schema(Some(integer_from(1, "Id")))
             .build(),
     ]
-}
-
-fn query(name: &str, description: &str, schema: ObjectBuilder) -> Parameter {
-    ParameterBuilder::new()
-        .name(name)
-        .parameter_in(ParameterIn::Query)
-        .required(Required::False)
-        .description(Some(description))
-        .schema(Some(schema))
-        .build()
 }
 
 /// The `{id}` of `/api/sweeps/{id}`.
@@ -340,7 +324,7 @@ pub struct SinceParam;
 
 impl IntoParams for SinceParam {
     fn into_params(_: impl Fn() -> Option<ParameterIn>) -> Vec<Parameter> {
-        vec![query(
+        vec![query_param(
             "since",
             "Results you already have: the answer lists the results from this index on (default 0)",
             integer_from(0, "Results already read"),
@@ -364,12 +348,12 @@ impl IntoParams for StudyListParams {
     fn into_params(_: impl Fn() -> Option<ParameterIn>) -> Vec<Parameter> {
         let max_page = crate::notebook::store::MAX_PAGE as f64;
         vec![
-            query(
+            query_param(
                 "limit",
                 "Page size (default 100)",
                 bounded_integer(1.0, max_page, "Page size"),
             ),
-            query(
+            query_param(
                 "offset",
                 "Studies skipped (default 0)",
                 bounded_integer(

@@ -64,7 +64,7 @@ fn job_id(id: &str) -> Result<u64, ApiError> {
 
 /// Queues a grid, Monte Carlo or tune job over the current settings (plus a patch); 202
 /// with its id. Runs below the loop's priority, one job at a time.
-#[utoipa::path(post, path = "/api/sweeps", request_body = schema::SweepRequestSchema, responses((status = 202, body = schema::SweepCreatedSchema), (status = 400, description = "Malformed JSON or an unreadable body.", body = FieldError), (status = 422, description = "An unknown field, a setting or range out of bounds, or a job over the server's budget; nothing queued.", body = FieldError), (status = 429, description = "The job queue is full; retry when a job finishes.", body = FieldError)))]
+#[utoipa::path(post, path = "/api/sweeps", request_body = schema::SweepRequestSchema, responses((status = 202, body = schema::SweepCreatedSchema), (status = 400, description = "Malformed JSON or an unreadable body.", body = FieldError), (status = 422, description = "An unknown field, a setting or range out of bounds, or a job over the server's budget; nothing queued.", body = FieldError), (status = 429, description = "The job queue is full; retry when a job finishes.", body = FieldError), (status = 503, description = "The server is stopping.", body = FieldError)))]
 async fn create(
     State(app): State<AppState>,
     body: Result<Bytes, BytesRejection>,
@@ -139,11 +139,13 @@ async fn one(
 
 /// Cancels a job (queued: at once; running: within one lock-step batch); answers the job as
 /// it is then, without results.
-#[utoipa::path(delete, path = "/api/sweeps/{id}", params(schema::JobIdParam), responses((status = 200, body = schema::SweepJobSchema), (status = 404, description = "No such job.", body = FieldError)))]
+#[utoipa::path(delete, path = "/api/sweeps/{id}", params(schema::JobIdParam), request_body = Option<schema::NoBodySchema>, responses((status = 200, body = schema::SweepJobSchema), (status = 400, description = "Malformed JSON or an unreadable body.", body = FieldError), (status = 422, description = "The body is not empty, `{}` or `null`.", body = FieldError), (status = 404, description = "No such job.", body = FieldError)))]
 async fn cancel(
     State(app): State<AppState>,
     Path(id): Path<String>,
+    body: Result<Bytes, BytesRejection>,
 ) -> Result<Json<SweepJobBody>, ApiError> {
+    crate::server::api::no_body(body)?;
     let job = app.jobs.cancel(job_id(&id)?).ok_or_else(|| no_job(&id))?;
     Ok(Json(job.body(usize::MAX)))
 }
@@ -187,7 +189,7 @@ async fn on_store<T: Send + 'static>(
 }
 
 /// The recorded studies (server jobs and `sweep`/`tune --db`), newest first, paginated.
-#[utoipa::path(get, path = "/api/studies", params(schema::StudyListParams), responses((status = 200, body = schema::StudyListSchema), (status = 400, description = "A bad query parameter.", body = FieldError), (status = 404, description = "The notebook is off.", body = FieldError)))]
+#[utoipa::path(get, path = "/api/studies", params(schema::StudyListParams), responses((status = 200, body = schema::StudyListSchema), (status = 400, description = "A bad query parameter.", body = FieldError), (status = 404, description = "The notebook is off.", body = FieldError), (status = 503, description = "The notebook is busy; try again.", body = FieldError), (status = 500, description = "The database failed (logged).", body = FieldError)))]
 async fn studies(
     State(app): State<AppState>,
     Query(q): Query<BTreeMap<String, String>>,
@@ -236,7 +238,7 @@ async fn studies(
 }
 
 /// One recorded study with its runs.
-#[utoipa::path(get, path = "/api/studies/{id}", params(schema::StudyIdParam), responses((status = 200, body = schema::StudySchema), (status = 404, description = "No such study, or the notebook is off.", body = FieldError)))]
+#[utoipa::path(get, path = "/api/studies/{id}", params(schema::StudyIdParam), responses((status = 200, body = schema::StudySchema), (status = 404, description = "No such study, or the notebook is off.", body = FieldError), (status = 503, description = "The notebook is busy; try again.", body = FieldError), (status = 500, description = "The database failed (logged).", body = FieldError)))]
 async fn study(
     State(app): State<AppState>,
     Path(id): Path<String>,
@@ -250,11 +252,13 @@ async fn study(
 }
 
 /// Deletes a recorded study.
-#[utoipa::path(delete, path = "/api/studies/{id}", params(schema::StudyIdParam), responses((status = 200, body = schema::StudyDeletedSchema), (status = 404, description = "No such study, or the notebook is off.", body = FieldError)))]
+#[utoipa::path(delete, path = "/api/studies/{id}", params(schema::StudyIdParam), request_body = Option<schema::NoBodySchema>, responses((status = 200, body = schema::StudyDeletedSchema), (status = 400, description = "Malformed JSON or an unreadable body.", body = FieldError), (status = 422, description = "The body is not empty, `{}` or `null`.", body = FieldError), (status = 404, description = "No such study, or the notebook is off.", body = FieldError), (status = 503, description = "The notebook is busy; try again.", body = FieldError), (status = 500, description = "The database failed (logged).", body = FieldError)))]
 async fn delete_study(
     State(app): State<AppState>,
     Path(id): Path<String>,
+    body: Result<Bytes, BytesRejection>,
 ) -> Result<Json<StudyDeleted>, ApiError> {
+    crate::server::api::no_body(body)?;
     notebook(&app)?;
     let n = study_id(&id)?;
     if on_store(&app, move |s| s.delete_study(n)).await? {

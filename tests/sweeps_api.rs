@@ -77,6 +77,19 @@ async fn a_grid_job_matches_headless_runs_and_marks_the_limit() {
     let (_, tail, _) = call(app, "GET", &format!("/api/sweeps/{id}?since=10"), None).await;
     assert_eq!(tail["results_from"], 10);
     assert_eq!(tail["results"].as_array().unwrap()[..], results[10..]);
+    for since in ["16", "99999999999999999999999999"] {
+        let (s, past, _) = call(app, "GET", &format!("/api/sweeps/{id}?since={since}"), None).await;
+        assert_eq!(s, StatusCode::OK, "{past}");
+        assert_eq!(past["results"], json!([]), "since={since}");
+    }
+    for bad in ["-1", "x", ""] {
+        let (s, v, _) = call(app, "GET", &format!("/api/sweeps/{id}?since={bad}"), None).await;
+        assert_eq!(
+            (s, v["field"].clone()),
+            (StatusCode::BAD_REQUEST, json!("since")),
+            "{bad:?}"
+        );
+    }
 
     // Each result is the headless run of the same settings, to 1e-9.
     for r in results

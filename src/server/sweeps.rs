@@ -102,14 +102,16 @@ fn since(q: &BTreeMap<String, String>) -> Result<usize, ApiError> {
     let mut since = 0;
     for (k, v) in q {
         match k.as_str() {
+            // Any whole number: past the end (however far) means "nothing new".
+            "since" if !v.is_empty() && v.bytes().all(|b| b.is_ascii_digit()) => {
+                since = v.parse::<usize>().unwrap_or(usize::MAX)
+            }
             "since" => {
-                since = v.parse::<usize>().map_err(|_| {
-                    ApiError::BadRequest(FieldError::new(
-                        "since",
-                        format!("since = {v:?} is not a whole number"),
-                        "0 ≤ since (the number of results you already have)",
-                    ))
-                })?
+                return Err(ApiError::BadRequest(FieldError::new(
+                    "since",
+                    format!("since = {v:?} is not a whole number"),
+                    "0 ≤ since (the number of results you already have)",
+                )));
             }
             "token" => {}
             other => {

@@ -308,6 +308,33 @@ fn evaluate(
     Some(candidates)
 }
 
+/// A setting's name as the dashboard writes it: `kbd` → `Kbd`, `kp1` → `Kp1`, `mhat2` → `M̂2`.
+fn display_name(name: &str) -> String {
+    match name.strip_prefix("mhat") {
+        Some(j) => format!("M̂{j}"),
+        None if name.starts_with('k') => {
+            let mut c = name.chars();
+            c.next()
+                .map_or_else(String::new, |f| f.to_uppercase().chain(c).collect())
+        }
+        None => name.to_string(),
+    }
+}
+
+/// `x` to four significant digits, without trailing zeros (92.79, 0.02800 → 0.028).
+fn significant(x: f64) -> String {
+    if x == 0.0 || !x.is_finite() {
+        return format!("{x}");
+    }
+    let decimals = (3 - x.abs().log10().floor() as i32).max(0) as usize;
+    let s = format!("{x:.decimals$}");
+    if s.contains('.') {
+        s.trim_end_matches('0').trim_end_matches('.').to_string()
+    } else {
+        s
+    }
+}
+
 fn explain(
     spec: &TuneSpec,
     best: Option<&Candidate>,
@@ -321,7 +348,7 @@ fn explain(
     let gains = b
         .values
         .iter()
-        .map(|(k, x)| format!("{k} {x:.3}"))
+        .map(|(k, x)| format!("{} {}", display_name(k), significant(*x)))
         .collect::<Vec<_>>()
         .join(", ");
     let what = match spec.objective {
@@ -337,7 +364,7 @@ fn explain(
     let kbd = b.values.iter().find(|(k, _)| k == "kbd").map(|x| x.1);
     let margin = match (kbd, limit) {
         (Some(k), Some(l)) => format!(
-            ", {:.0} % below the limit {:.0}{}",
+            ", {:.0} % below the limit {:.1}{}",
             100.0 * (1.0 - k / l.kbd),
             l.kbd,
             kbd_max.map_or(String::new(), |m| format!(" (allowed ≤ {m:.1})"))
@@ -345,4 +372,21 @@ fn explain(
         _ => String::new(),
     };
     format!("{gains}: {what}{margin}")
+}
+
+#[cfg(test)]
+mod tests {
+    use super::{display_name, significant};
+
+    #[test]
+    fn the_explanation_names_settings_as_the_dashboard_does() {
+        assert_eq!(display_name("kbd"), "Kbd");
+        assert_eq!(display_name("kp1"), "Kp1");
+        assert_eq!(display_name("mhat2"), "M̂2");
+        assert_eq!(display_name("filter_hz"), "filter_hz");
+        assert_eq!(significant(92.7933276527458), "92.79");
+        assert_eq!(significant(118.0), "118");
+        assert_eq!(significant(0.028), "0.028");
+        assert_eq!(significant(1234.56), "1235");
+    }
 }

@@ -42,7 +42,7 @@ pub fn default_threads() -> usize {
 
 /// What a job has done so far.
 #[derive(Debug, Default)]
-struct Outcome {
+struct JobState {
     status: Option<JobStatus>,
     done: usize,
     total: usize,
@@ -67,10 +67,10 @@ pub struct Job {
     /// When it was posted (RFC 3339).
     pub created_at: String,
     cancel: AtomicBool,
-    state: Mutex<Outcome>,
+    state: Mutex<JobState>,
 }
 
-impl Outcome {
+impl JobState {
     fn progress(&self) -> Progress {
         Progress {
             done: self.done,
@@ -84,7 +84,7 @@ impl Outcome {
 }
 
 impl Job {
-    fn state(&self) -> MutexGuard<'_, Outcome> {
+    fn state(&self) -> MutexGuard<'_, JobState> {
         self.state.lock().unwrap_or_else(|e| e.into_inner())
     }
 
@@ -211,7 +211,7 @@ impl Jobs {
             spec,
             created_at: crate::notebook::record::now_rfc3339(),
             cancel: AtomicBool::new(false),
-            state: Mutex::new(Outcome {
+            state: Mutex::new(JobState {
                 status: Some(JobStatus::Queued),
                 total,
                 ..Default::default()

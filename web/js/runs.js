@@ -1,7 +1,7 @@
 // runs.js owns the run-notebook panel: the table of recorded runs (newest first, sortable by any metric column on the server, best per metric highlighted, note editable), the overlay of up to four recorded runs' y_b on the base chart, and each run's apply / card / CSV / delete actions.
 
 import { request, tokenUrl } from "./protocol.js";
-import { $, ok } from "./util.js";
+import { $, el, ok } from "./util.js";
 
 /** Overlay colours: distinct from the live (blue) and baseline (grey) traces. */
 const PALETTE = ["#d62728", "#2ca02c", "#9467bd", "#e67e00"];
@@ -38,15 +38,6 @@ function localTime(iso) {
 export function runLabel(r) {
   const s = r.settings;
   return `#${r.id} Kbd ${s.kbd}${s.damping ? "" : " (off)"}, Kp ${pair(s.kp)}, Kd ${pair(s.kd)}`;
-}
-
-function el(tag, attrs = {}, text) {
-  const e = document.createElement(tag);
-  for (const [k, v] of Object.entries(attrs)) {
-    if (k === "class") e.className = v; else if (k in e) e[k] = v; else e.setAttribute(k, v);
-  }
-  if (text !== undefined) e.textContent = text;
-  return e;
 }
 
 /**

@@ -2,7 +2,7 @@
 
 import { request, SWEEP_JOB_KEYS } from "./protocol.js";
 import { applySettings, currentValue, findSetting as findSettingIn, settable } from "./sweep_settings.js";
-import { $, ok } from "./util.js";
+import { $, el, ok } from "./util.js";
 import { METRICS, axisValue, drawHeatmap, drawHistogram, drawLine, fmtValue, metricLabel, valueOf, verdictOf } from "./sweep_plots.js";
 
 const POLL_MS = 500;       // fallback poll while a job of ours runs (the stream says when there is news)
@@ -15,15 +15,6 @@ const STABILITY_WORDS = { stable: "stable", growing: "unstable (growing)", susta
 
 const labelOf = (name) => LABELS[name] || name;
 const pct = (f) => (ok(f) ? `${Math.round(f * 1000) / 10} %` : "—");
-
-function el(tag, attrs = {}, text) {
-  const e = document.createElement(tag);
-  for (const [k, v] of Object.entries(attrs)) {
-    if (k === "class") e.className = v; else if (k in e) e[k] = v; else e.setAttribute(k, v);
-  }
-  if (text !== undefined) e.textContent = text;
-  return e;
-}
 
 /** A labelled input in a `.sw-field`: returns [wrapper, input]. */
 function field(id, label, attrs = {}, unit = "") {

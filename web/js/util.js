@@ -23,3 +23,14 @@ export function sameValue(a, b) {
   }
   return a === b;
 }
+
+/** A new `tag` element: `attrs` set as properties where the element has them (`class` as its
+ * class name), else as attributes; `text` as its text. */
+export function el(tag, attrs = {}, text) {
+  const e = document.createElement(tag);
+  for (const [k, v] of Object.entries(attrs)) {
+    if (k === "class") e.className = v; else if (k in e) e[k] = v; else e.setAttribute(k, v);
+  }
+  if (text !== undefined) e.textContent = text;
+  return e;
+}

@@ -3,9 +3,10 @@
 //! are `Settings::default()`, built from the pure layers' own defaults.
 
 use serde::Serialize;
+use utoipa::ToSchema;
 
 /// A closed numeric range with its unit and the dashboard's slider step.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, ToSchema)]
 pub struct Limit {
     /// Field name as the API spells it.
     pub name: &'static str,

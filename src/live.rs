@@ -13,7 +13,7 @@ use crate::settings::Settings;
 
 /// One tick of the live loop with its twin's base displacement (`Copy`, so it fits a lock-free
 /// ring). Its JSON (`GET /api/state`) leaves out `seq` (the body has its own) and the jitter.
-#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, ToSchema)]
 pub struct LiveSample {
     /// Contiguous sequence number since the server started.
     #[serde(skip)]
@@ -34,7 +34,9 @@ pub struct LiveSample {
     pub tau: [f64; 2],
     /// World-frame tip [m].
     pub tip: [f64; 2],
-    /// Twin (damping off) base displacement [m]; NaN where there is no twin (headless runs).
+    /// Twin (damping off) base displacement [m]; NaN (`null` on the wire) where there is no
+    /// twin (headless runs).
+    #[schema(value_type = Option<f64>)]
     pub y_b_twin: f64,
     /// ‖H12‖ [1/(kg m)].
     pub sigma_h12: f64,
@@ -83,7 +85,7 @@ pub struct Fault {
 }
 
 /// What started the comparison of the live loop with its twin: a motion or a base kick.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, ToSchema)]
 #[serde(rename_all = "lowercase")]
 pub enum RunKind {
     /// The joint cubic.
@@ -104,7 +106,7 @@ impl From<TrajectoryKind> for RunKind {
 }
 
 /// Running metrics of the live loop and the twin, and the improvement.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, ToSchema)]
 pub struct MetricsReport {
     /// The current motion, if any has started since the last reset.
     pub motion: Option<TrajectoryKind>,
@@ -128,7 +130,7 @@ pub struct MetricsReport {
 }
 
 /// Improvements of the live loop over the twin [%].
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, ToSchema)]
 pub struct Improvement {
     /// Settling time.
     pub settling_time: Option<f64>,

@@ -132,7 +132,7 @@ fn bisect(unstable: &impl Fn(f64) -> bool, mut lo: f64, mut hi: f64) -> f64 {
 }
 
 /// The poles at one Kbd of a root locus.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, utoipa::ToSchema)]
 pub struct LocusPoint {
     /// Kbd [1/s].
     pub kbd: f64,

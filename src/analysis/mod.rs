@@ -24,7 +24,8 @@ pub const DEFAULT_POSTURE: [f64; 2] = [1.0, 1.0];
 
 /// The report `analyze` prints and `/api/analysis` serves: the analysis and the settings it
 /// was made for.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, utoipa::ToSchema)]
+#[schema(as = Analysis)]
 pub struct Report {
     /// The analysis.
     #[serde(flatten)]
@@ -83,7 +84,7 @@ impl Default for Request {
 
 /// The Kbd limit's minimum over the postures each trajectory passes through [1/s] (`None`:
 /// stable over the whole Kbd range everywhere on it).
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, utoipa::ToSchema)]
 pub struct AlongPaths {
     /// Along the cubic (0,0) ↔ (1,1) (both directions pass the same postures).
     pub cubic: Option<f64>,
@@ -96,7 +97,7 @@ pub struct AlongPaths {
 }
 
 /// The Kbd limit at the posture the next motion of a kind ends in (and holds).
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, utoipa::ToSchema)]
 pub struct MotionEnd {
     /// The posture the motion ends in [rad].
     pub posture: [f64; 2],
@@ -106,7 +107,7 @@ pub struct MotionEnd {
 
 /// The next motion of each kind from the analysed posture: where it ends and the limit there.
 /// A Kbd past it means the run ends in a sustained or growing oscillation.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, utoipa::ToSchema)]
 pub struct MotionEnds {
     /// The next cubic (from (1, 1) it goes back to (0, 0)).
     pub cubic: MotionEnd,
@@ -115,11 +116,13 @@ pub struct MotionEnds {
 }
 
 /// The analysis of one setting at one posture.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, utoipa::ToSchema)]
+#[schema(as = AnalysisAtPosture)]
 pub struct Analysis {
     /// Hold posture q [rad].
     pub posture: [f64; 2],
     /// max |z| over all modes (+∞ reported as null when the eigenvalues failed).
+    #[schema(value_type = Option<f64>)]
     pub spectral_radius: f64,
     /// True when every mode lies inside the unit circle.
     pub stable: bool,

@@ -12,7 +12,7 @@ use crate::closed_loop::{DT, StateVar};
 const DELAY_Z: f64 = 1e-9;
 
 /// What a mode mostly is, by its largest group of participation factors.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, utoipa::ToSchema)]
 #[serde(rename_all = "snake_case")]
 pub enum ModeKind {
     /// The compliant base (y_b, ẏ_b and its encoder history).
@@ -56,7 +56,7 @@ impl ModeKind {
 }
 
 /// One eigenvalue of the sampled loop (a complex pair is reported once, with Im z ≥ 0).
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, utoipa::ToSchema)]
 pub struct Mode {
     /// Eigenvalue z = (re, im) of the one-tick transition.
     pub z: [f64; 2],

@@ -12,7 +12,7 @@ use std::time::{Duration, Instant};
 use tokio::sync::broadcast;
 
 use crate::notebook::{StudyRecord, StudySource};
-use crate::server::hub::Frame;
+use crate::server::realtime::frames::Frame;
 use crate::server::notebook::Notebook;
 use crate::server::protocol::{
     JobKind, JobSpec, JobStatus, Progress, StreamMsg, SweepJobBody, SweepListItem, SweepProgress,

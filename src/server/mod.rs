@@ -2,12 +2,14 @@
 //! point `run(listener, options, shutdown)` (mini-redis style); the binary sets up tracing,
 //! the token and the runtime. Nothing here parses the command line or calls Rerun directly.
 //!
-//! Files: `rt` (the 500 Hz loop thread), `hub` (drains the loop's rings, fans out),
-//! `analysis` (the live stability analysis, on the blocking pool),
-//! `api` (router, middleware, handlers), `ws` (the stream), `protocol` (every wire message),
-//! `error` (`ApiError`), `assets` (the embedded dashboard), `schema` (OpenAPI schemas of the
-//! settings views, generated from the settings table), `recorder` (cuts the hub's batches into
-//! runs), `notebook` (the run notebook's database thread and handle), `runs` (`/api/runs`).
+//! Layout, by what changes together: `realtime` (the 500 Hz loop thread, the settings
+//! hand-off, the hub that fans its samples out, the frames), `http` (shared state, body
+//! readers, errors, access rules, the embedded dashboard, the OpenAPI document's shared
+//! parts), `app` (the router: every area's routes and the middleware), and one module per API
+//! area holding its handlers, wire types and schemas together: `live` (gains, config,
+//! motions, commands, state, metrics, history), `stream` (the WebSocket), `analysis`,
+//! `runs` (the notebook) and `sweeps` (sweep, tune and study jobs). `protocol` re-exports
+//! every area's wire types for the one-place view.
 //!
 //! | channel | from → to | kind | when full |
 //! |---|---|---|---|
@@ -32,22 +34,19 @@
 //! neither reads nor writes for [`IO_TIMEOUT`] is closed (a client that stops reading a body,
 //! a dead peer); graceful shutdown waits at most [`SHUTDOWN_GRACE`] for in-flight requests.
 
-pub mod access;
-pub mod analysis;
-pub mod api;
-pub mod assets;
-pub mod error;
-pub mod handoff;
-pub mod hub;
-pub mod jobs;
-pub mod notebook;
+mod analysis;
+mod app;
+mod http;
+mod jobs;
+mod live;
+mod notebook;
 pub mod protocol;
-pub mod recorder;
-pub mod rt;
-pub mod runs;
-pub mod schema;
-pub mod sweeps;
-pub mod ws;
+mod realtime;
+mod recorder;
+mod runs;
+mod schema;
+mod stream;
+mod sweeps;
 
 use std::future::Future;
 use std::net::{IpAddr, SocketAddr};
@@ -64,7 +63,8 @@ use tokio::sync::{Semaphore, mpsc, watch};
 
 use crate::settings::Settings;
 use crate::telemetry::{self, RerunInfo};
-use api::AppState;
+use http::state::AppState;
+use realtime::{handoff, hub, rt};
 
 /// Most simultaneous connections; more get a canned 503 and are closed.
 pub const MAX_CONNECTIONS: usize = 256;
@@ -164,8 +164,8 @@ pub fn start(opts: ServerOptions) -> anyhow::Result<Running> {
         },
         hub_stop_rx,
     ));
-    let analyst = analysis::Analyst::new();
-    tokio::spawn(analysis::run(
+    let analyst = analysis::cache::Analyst::new();
+    tokio::spawn(analysis::cache::run(
         analyst.clone(),
         settings_in.clone(),
         hub.clone(),
@@ -185,14 +185,14 @@ pub fn start(opts: ServerOptions) -> anyhow::Result<Running> {
         commands: cmd_tx,
         hub,
         shared: shared.clone(),
-        access: Arc::new(access::Access::new(&opts.allow_hosts, opts.token)),
+        access: Arc::new(http::access::Access::new(&opts.allow_hosts, opts.token)),
         history_permits: Arc::new(Semaphore::new(HISTORY_CONCURRENCY)),
         shutdown: close_rx,
         rerun: Arc::new(rerun_info),
         notebook,
     };
     Ok(Running {
-        app: api::app(state),
+        app: app::app(state),
         close: close_tx,
         hub_stop: hub_stop_tx,
         shared,

@@ -17,8 +17,9 @@ use serde_json::Value;
 use utoipa::OpenApi;
 
 use crate::notebook::{self, ListQuery, StoreError, StoredRun, card};
-use crate::server::api::{AppState, json_body};
-use crate::server::error::ApiError;
+use crate::server::http::body::json_body;
+use crate::server::http::state::AppState;
+use crate::server::http::error::ApiError;
 use crate::server::notebook::Notebook;
 use crate::server::protocol::{
     FieldError, NotebookInfo, RunApplied, RunBody, RunDeleted, RunList, TRAJECTORIES,
@@ -244,7 +245,7 @@ async fn annotate(
     let nb = notebook(&app)?;
     let n = run_id(&id)?;
     let v = json_body(body)?;
-    let obj = crate::server::protocol::object(&v).map_err(ApiError::Unprocessable)?;
+    let obj = crate::server::http::body::object(&v).map_err(ApiError::Unprocessable)?;
     let unprocessable = |e: notebook::AnnotationError| {
         ApiError::Unprocessable(FieldError::new(&e.field, e.message, e.allowed))
     };
@@ -285,7 +286,7 @@ async fn remove(
     Path(id): Path<String>,
     body: Result<Bytes, BytesRejection>,
 ) -> Result<Json<RunDeleted>, ApiError> {
-    crate::server::api::no_body(body)?;
+    crate::server::http::body::no_body(body)?;
     let nb = notebook(&app)?;
     let n = run_id(&id)?;
     if !run_store(nb, move |s| s.delete(n)).await? {
@@ -358,7 +359,7 @@ async fn apply(
     Path(id): Path<String>,
     body: Result<Bytes, BytesRejection>,
 ) -> Result<Json<RunApplied>, ApiError> {
-    crate::server::api::no_body(body)?;
+    crate::server::http::body::no_body(body)?;
     let run = fetch(&app, &id, false).await?;
     let patch = SettingsPatch::from_json(&run.record.settings.to_json(), None)?;
     let (before, after) = app.settings.change(&patch)?;

@@ -13,8 +13,9 @@ use axum::{Json, Router};
 use utoipa::OpenApi;
 
 use crate::notebook::{StoreError, StoredStudy, store::MAX_PAGE};
-use crate::server::api::{AppState, json_body};
-use crate::server::error::ApiError;
+use crate::server::http::body::json_body;
+use crate::server::http::state::AppState;
+use crate::server::http::error::ApiError;
 use crate::server::jobs::{MAX_QUEUED, Refused};
 use crate::server::protocol::{
     self, FieldError, StudyDeleted, StudyList, SweepCreated, SweepJobBody, SweepList,
@@ -147,7 +148,7 @@ async fn cancel(
     Path(id): Path<String>,
     body: Result<Bytes, BytesRejection>,
 ) -> Result<Json<SweepJobBody>, ApiError> {
-    crate::server::api::no_body(body)?;
+    crate::server::http::body::no_body(body)?;
     let job = app.jobs.cancel(job_id(&id)?).ok_or_else(|| no_job(&id))?;
     Ok(Json(job.body(usize::MAX)))
 }
@@ -260,7 +261,7 @@ async fn delete_study(
     Path(id): Path<String>,
     body: Result<Bytes, BytesRejection>,
 ) -> Result<Json<StudyDeleted>, ApiError> {
-    crate::server::api::no_body(body)?;
+    crate::server::http::body::no_body(body)?;
     notebook(&app)?;
     let n = study_id(&id)?;
     if on_store(&app, move |s| s.delete_study(n)).await? {

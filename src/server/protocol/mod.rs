@@ -1,28 +1,19 @@
-//! The wire format of the HTTP API and the WebSocket stream: every JSON message is a
-//! `Serialize` type in this module (documented in `docs/protocol.md`, mirrored in
-//! `web/js/protocol.js`, pinned by the golden tests in `golden`). Handlers and the hub build
-//! these; none writes JSON by hand. `request`: errors and request bodies; `http`: answers;
-//! `limits`: the limits body; `analysis`: the stability analysis; `samples`: sample columns,
-//! frames and CSV; `stream`: the other stream messages; `runs`: the run notebook's messages; `sweeps`: sweep
-//! jobs and recorded studies.
+//! The one-place view of the wire: every JSON message of the HTTP API and the WebSocket stream,
+//! re-exported from the API area that owns it (documented in `docs/protocol.md`, mirrored in
+//! `web/js/protocol.js`). Each area's `wire` module declares its types, with their derived
+//! schemas and golden tests.
 
-mod analysis;
-mod http;
-mod limits;
-mod request;
-mod runs;
-mod samples;
-mod stream;
-mod sweeps;
+pub(crate) mod runs;
+pub(crate) mod sweeps;
 
 #[cfg(test)]
 mod golden;
 
-pub use analysis::*;
-pub use http::*;
-pub use limits::*;
-pub use request::*;
+pub use crate::server::analysis::wire::*;
+pub use crate::server::http::error::FieldError;
+pub use crate::server::live::limits::*;
+pub use crate::server::live::wire::*;
+pub use crate::server::realtime::frames::*;
+pub use crate::server::stream::wire::*;
 pub use runs::*;
-pub use samples::*;
-pub use stream::*;
 pub use sweeps::*;

@@ -6,7 +6,9 @@
 use serde::Serialize;
 use serde_json::{Map, Value};
 
-use super::request::{FieldError, object, trajectory_names};
+use crate::server::http::body::object;
+use crate::server::http::error::FieldError;
+use crate::server::live::wire::trajectory_names;
 use crate::control::TrajectoryKind;
 use crate::experiment::Experiment;
 use crate::limits::Limit;

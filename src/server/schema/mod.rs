@@ -29,20 +29,13 @@ macro_rules! named_schema {
 }
 
 mod analysis;
-mod commands;
-mod document;
-mod live;
 mod runs;
 mod settings;
 mod sweeps;
 
-pub use analysis::{AnalysisRequestSchema, AnalysisSchema};
-pub use commands::{
-    ConfigChangedSchema, DoneSchema, KickBodySchema, MotionBodySchema, MotionStartedSchema,
-    NoBodySchema, PausedSchema, StepBodySchema, SteppedSchema,
-};
-pub use document::{Statuses, error_response, require_token};
-pub use live::{HealthSchema, HistoryParams};
+pub use analysis::AnalysisRequestSchema;
+pub use crate::server::http::openapi::Statuses;
+pub use crate::server::live::wire::NoBody as NoBodySchema;
 pub use runs::{
     NotebookInfoSchema, RunAppliedSchema, RunDeletedSchema, RunIdParam, RunListParams,
     RunListSchema, RunPatchSchema, RunSchema,

@@ -1,10 +1,29 @@
 //! Samples on the wire: the 17 columns, the columnar batch (`GET /api/history?format=json` and
-//! the `samples` frame) and the history CSV rows.
+//! the `samples` frame), the history CSV rows, and the hub's `Frame` (serialised once, fanned out).
 
 use serde::ser::{SerializeMap, SerializeSeq};
 use serde::{Serialize, Serializer};
 
+use std::sync::Arc;
+
 use crate::live::LiveSample;
+
+/// One frame for the WebSocket clients, serialised once.
+#[derive(Debug, Clone)]
+pub enum Frame {
+    /// A samples batch: each client splices its `missed` count into `columns` with
+    /// [`samples_frame`].
+    Samples {
+        /// Sequence number of the first sample.
+        seq0: u64,
+        /// Number of samples.
+        n: u64,
+        /// The JSON of the batch's `SampleColumns`.
+        columns: Arc<str>,
+    },
+    /// Any other complete JSON message.
+    Text(Arc<str>),
+}
 
 /// One column of a samples frame.
 type Column = (&'static str, fn(&LiveSample) -> f64);

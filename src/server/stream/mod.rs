@@ -11,13 +11,28 @@ use axum::response::{IntoResponse, Response};
 use tokio::sync::broadcast::error::RecvError;
 use tokio::time::Instant;
 
-use crate::server::MAX_STREAM_CLIENTS;
-use crate::server::error::ApiError;
+use axum::Router;
+use axum::routing::get;
+use utoipa::OpenApi;
 
-use crate::server::api::AppState;
-use crate::server::hub::Frame;
-use crate::server::protocol::{Hello, Limits, StreamMsg, samples_frame};
+use crate::server::MAX_STREAM_CLIENTS;
+use crate::server::http::error::{ApiError, FieldError};
+use crate::server::http::state::AppState;
+use crate::server::live::limits::Limits;
+use crate::server::realtime::frames::{Frame, samples_frame};
 use crate::settings::Group;
+use wire::{Hello, StreamMsg};
+
+pub(crate) mod wire;
+
+/// The stream's route (under `/api`).
+pub(crate) fn routes() -> Router<AppState> {
+    Router::new().route("/stream", get(stream))
+}
+
+#[derive(OpenApi)]
+#[openapi(paths(stream))]
+pub(crate) struct StreamDoc;
 
 /// Largest message or frame a client may send [bytes] (clients send nothing but pongs and close).
 const MAX_CLIENT_MESSAGE: usize = 64 * 1024;
@@ -30,8 +45,8 @@ const IDLE_LIMIT: Duration = Duration::from_secs(30);
 const SEND_TIMEOUT: Duration = crate::server::IO_TIMEOUT;
 
 /// WebSocket stream of samples (~50 frames/s), events, metrics and loop health.
-#[utoipa::path(get, path = "/api/stream", responses((status = 101, description = "WebSocket upgrade"), (status = 503, description = "Too many stream clients; try again later.", body = crate::server::protocol::FieldError)))]
-pub async fn stream(State(app): State<AppState>, ws: WebSocketUpgrade) -> Response {
+#[utoipa::path(get, path = "/api/stream", responses((status = 101, description = "WebSocket upgrade"), (status = 503, description = "Too many stream clients; try again later.", body = FieldError)))]
+async fn stream(State(app): State<AppState>, ws: WebSocketUpgrade) -> Response {
     if app.hub.clients.load(Ordering::Relaxed) >= MAX_STREAM_CLIENTS {
         return ApiError::Unavailable("too many stream clients; try again later").into_response();
     }

@@ -5,8 +5,51 @@ use axum::Json;
 use axum::http::{StatusCode, header};
 use axum::response::{IntoResponse, Response};
 
-use crate::server::protocol::FieldError;
+use serde::Serialize;
+use utoipa::ToSchema;
+
 use crate::settings::SettingsError;
+
+/// A rejected request: 4xx with a JSON body naming the field and its allowed range.
+#[derive(Debug, Clone, PartialEq, Serialize, ToSchema)]
+pub struct FieldError {
+    /// What is wrong.
+    pub error: String,
+    /// The offending field, if the error concerns one.
+    pub field: Option<String>,
+    /// The allowed values.
+    pub allowed: Option<String>,
+}
+
+impl FieldError {
+    /// An error about `field` with its allowed values.
+    pub fn new(field: &str, error: impl Into<String>, allowed: impl Into<String>) -> Self {
+        Self {
+            error: error.into(),
+            field: Some(field.to_string()),
+            allowed: Some(allowed.into()),
+        }
+    }
+
+    /// An error that concerns no single field.
+    pub fn general(error: impl Into<String>) -> Self {
+        Self {
+            error: error.into(),
+            field: None,
+            allowed: None,
+        }
+    }
+}
+
+impl From<SettingsError> for FieldError {
+    fn from(e: SettingsError) -> Self {
+        Self {
+            error: e.message,
+            field: (!e.field.is_empty()).then_some(e.field),
+            allowed: (!e.allowed.is_empty()).then_some(e.allowed),
+        }
+    }
+}
 
 /// Largest request body accepted [bytes].
 pub const BODY_LIMIT: usize = 16 * 1024;

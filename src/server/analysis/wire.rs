@@ -4,7 +4,8 @@
 
 use serde_json::Value;
 
-use super::request::{FieldError, object};
+use crate::server::http::body::object;
+use crate::server::http::error::FieldError;
 use crate::analysis::{self, Locus, LocusGrid, MAX_LOCUS_POINTS, Request};
 use crate::limits::{self, KBD};
 use crate::settings::{Settings, SettingsPatch};

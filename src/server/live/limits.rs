@@ -5,6 +5,7 @@ use std::collections::BTreeMap;
 
 use serde::Serialize;
 use serde_json::Value;
+use utoipa::ToSchema;
 
 use crate::closed_loop::DT;
 use crate::limits::{self, Limit};
@@ -13,17 +14,18 @@ use crate::settings::{Domain, FIELDS, Group, Settings};
 
 /// One numeric setting's range in `GET /api/limits`, with its default (`paper`, the name the
 /// first API gave it: the paper's value, or the spec's where the paper's is unusable).
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, ToSchema)]
 pub struct LimitEntry {
     /// The range.
     #[serde(flatten)]
     pub limit: Limit,
     /// The default (`Settings::default()`): a number, a per-joint pair, or `null` (off).
+    #[schema(value_type = Value)]
     pub paper: Value,
 }
 
 /// Facts from the paper and the spec next to the ranges.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, ToSchema)]
 pub struct PaperFacts {
     /// Default M̂ [kg m²].
     pub mhat: [f64; 2],
@@ -38,7 +40,7 @@ pub struct PaperFacts {
 }
 
 /// `GET /api/limits` body (also `limits` in `hello`).
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, ToSchema)]
 pub struct Limits {
     /// Ranges of the numeric gains.
     pub gains: BTreeMap<&'static str, LimitEntry>,

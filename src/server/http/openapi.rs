@@ -6,7 +6,7 @@ use utoipa::openapi::path::{Operation, ParameterBuilder, ParameterIn, PathItem};
 use utoipa::openapi::schema::{ObjectBuilder, Type};
 use utoipa::openapi::{ContentBuilder, Ref, RefOr, Required, Response, ResponseBuilder};
 
-use crate::server::error::BODY_LIMIT;
+use crate::server::http::error::BODY_LIMIT;
 
 /// An error answer with the [`FieldError`](crate::server::protocol::FieldError) body.
 pub fn error_response(description: &str) -> Response {

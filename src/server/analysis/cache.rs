@@ -9,8 +9,9 @@ use std::time::Duration;
 use tokio::sync::{Semaphore, watch};
 
 use crate::analysis::{self, Locus, Request};
-use crate::server::handoff::SettingsIn;
-use crate::server::hub::{Frame, Hub};
+use crate::server::realtime::handoff::SettingsIn;
+use crate::server::realtime::frames::Frame;
+use crate::server::realtime::hub::Hub;
 use crate::server::protocol::{AnalysisBody, StreamMsg};
 use crate::settings::Settings;
 

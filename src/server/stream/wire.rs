@@ -4,7 +4,10 @@
 use serde::Serialize;
 use serde_json::Value;
 
-use super::Limits;
+use crate::server::analysis::wire::AnalysisBody;
+use crate::server::live::limits::Limits;
+use crate::server::protocol::runs::NotebookMsg;
+use crate::server::protocol::sweeps::SweepProgress;
 use crate::control::TrajectoryKind;
 use crate::live::{Event, Fault, LoopHealth, MetricsReport};
 use crate::settings::Group;
@@ -100,11 +103,11 @@ pub enum StreamMsg {
     Loop(LoopHealth),
     /// The stability analysis of the current settings at the current hold posture, after
     /// either changed.
-    Analysis(Box<super::AnalysisBody>),
+    Analysis(Box<AnalysisBody>),
     /// The run notebook recorded a run, or could not.
-    Notebook(super::NotebookMsg),
+    Notebook(NotebookMsg),
     /// A sweep job's progress.
-    Sweep(super::SweepProgress),
+    Sweep(SweepProgress),
 }
 
 impl StreamMsg {

@@ -13,9 +13,10 @@ use tokio::sync::broadcast;
 
 use crate::closed_loop::TICKS_PER_SECOND;
 use crate::live::{Batch, Event, Fault, LiveSample, LoopHealth, MetricsReport};
-use crate::server::handoff::SettingsIn;
-use crate::server::protocol::{SampleColumns, StreamMsg};
-use crate::server::rt::{Latched, Shared};
+use crate::server::realtime::handoff::SettingsIn;
+use crate::server::realtime::frames::{Frame, SampleColumns};
+use crate::server::stream::wire::StreamMsg;
+use crate::server::realtime::rt::{Latched, Shared};
 
 /// Drain period of the rings (≈ 50 frames/s).
 pub const FRAME_PERIOD: Duration = Duration::from_millis(20);
@@ -26,23 +27,6 @@ pub const HISTORY_SAMPLES: usize = HISTORY_SECONDS * TICKS_PER_SECOND as usize;
 /// Frames the broadcast buffers before a client that does not read lags (≈ 4–5 s at ~55 frames/s;
 /// the 256 KiB kernel send buffer adds ~1.5 s).
 const BROADCAST_FRAMES: usize = 256;
-
-/// One frame for the WebSocket clients, serialised once.
-#[derive(Debug, Clone)]
-pub enum Frame {
-    /// A samples batch: each client splices its `missed` count into `columns` with
-    /// [`crate::server::protocol::samples_frame`].
-    Samples {
-        /// Sequence number of the first sample.
-        seq0: u64,
-        /// Number of samples.
-        n: u64,
-        /// The JSON of the batch's `SampleColumns`.
-        columns: Arc<str>,
-    },
-    /// Any other complete JSON message.
-    Text(Arc<str>),
-}
 
 /// The latest of everything, for the HTTP handlers and new WebSocket clients.
 #[derive(Debug, Default)]
@@ -230,7 +214,7 @@ fn publish(hub: &Hub, shared: &Shared, batch: &Batch) {
                 Event::Reset { .. } => {
                     snap.fault = None;
                     snap.metrics = None;
-                    snap.hold = crate::server::rt::HOME;
+                    snap.hold = crate::server::realtime::rt::HOME;
                 }
                 Event::MotionStart { hold, .. } => snap.hold = *hold,
                 Event::Paused { paused, .. } => snap.paused = *paused,

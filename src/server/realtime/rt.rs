@@ -22,7 +22,7 @@ use crate::live::{
     Event, Fault, Improvement, Jitter, LiveSample, LoopHealth, MetricsReport, RunKind,
 };
 use crate::metrics::{MetricsTracker, SETTLED_HOLD_S};
-use crate::server::handoff::SettingsOut;
+use crate::server::realtime::handoff::SettingsOut;
 use crate::settings::Settings;
 
 /// Sample ring capacity: ≈ 16 s of samples (a power of two).

@@ -1,0 +1,10 @@
+//! The HTTP plumbing every API area uses: shared state, body readers, errors, the Host /
+//! Origin / token rules, the embedded dashboard files and the OpenAPI document's shared parts.
+//! Nothing here handles an API request.
+
+pub(crate) mod access;
+pub(crate) mod assets;
+pub(crate) mod body;
+pub(crate) mod error;
+pub(crate) mod openapi;
+pub(crate) mod state;

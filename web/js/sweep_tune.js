@@ -1,0 +1,43 @@
+// sweep_tune.js owns the tuner's answer in the Sweep & tune panel: its explanation as the API gives it, the facts (best values, objective, Kbd limit, margin, evaluations) and the button that applies the tuned values.
+
+import { fmtValue } from "./sweep_plots.js";
+import { isFinal, pct, withUnit } from "./sweep_words.js";
+import { el, ok } from "./util.js";
+
+/**
+ * The answer box (`box`, to be placed by the results view). `panel.job` is the job on show;
+ * `apply(values, what)` sets values on the live loop. Returns {box, render(body)}.
+ */
+export function createTuneAnswer(state, panel, apply) {
+  const tuneBox = el("div", { class: "sw-tune-result", id: "sw-tune-result", hidden: true });
+  const explanation = el("p", { class: "headline sw-explanation", id: "sw-explanation" });
+  const tuneFacts = el("dl", { class: "sw-facts", id: "sw-tune-facts" });
+  const tuneApply = el("button", { type: "button", class: "btn btn-primary", id: "sw-tune-apply" }, "apply the tuned values");
+  tuneApply.addEventListener("click", () => { const job = panel.job; const t = job && job.body && job.body.tune; if (t && t.best) apply(t.best, "the tuned values"); });
+  tuneBox.append(explanation, tuneFacts, tuneApply);
+
+  function renderTune(b) {
+    const t = b && b.tune;
+    tuneFacts.replaceChildren();
+    if (!t) {
+      explanation.textContent = b && isFinal(b.status) ? (b.error ? `Tuning failed: ${b.error}` : "Cancelled before an answer.") : "Tuning… (the answer appears when the search ends)";
+      explanation.className = "headline neutral sw-explanation";
+      tuneApply.hidden = true;
+      return;
+    }
+    explanation.textContent = t.explanation;
+    explanation.className = `headline ${t.best ? "good" : "bad"} sw-explanation`;
+    const fact = (k, v) => { tuneFacts.append(el("dt", {}, k), el("dd", {}, v)); };
+    if (t.best) fact("best", Object.entries(t.best).map(([k, v]) => withUnit(state, k, v)).join(", "));
+    const m = { settling_time: ["settling time", "s", 1], rms_base: ["RMS base after the move", "mm", 1e3], peak: ["peak base excursion", "mm", 1e3] }[t.objective];
+    if (m) fact("objective", `${m[0]}${t.robust_runs ? " (p95 over the plants)" : ""}: ${ok(t.objective_value) ? `${fmtValue(t.objective_value * m[2], 3)} ${m[1]}` : "—"}`);
+    const lim = t.limit || {};
+    fact("Kbd limit", lim.limit ? `${fmtValue(lim.limit.kbd, 1)} 1/s (${String(lim.limit.source).replace(/_/g, " ")})` : "none found in the range");
+    fact("margin", `${pct(lim.margin)} below the limit${ok(lim.kbd_max) ? ` → Kbd ≤ ${fmtValue(lim.kbd_max, 1)}` : ""}`);
+    fact("evaluations", `${t.evaluations} runs${t.limit_evaluations ? ` + ${t.limit_evaluations} for the limit` : ""}${t.robust_runs ? ` (${t.robust_runs} plants per point)` : ""}`);
+    if (b.request && b.request.tune && ok(b.request.tune.max_tau)) fact("max |τ| allowed", `${b.request.tune.max_tau} N m`);
+    tuneApply.hidden = !t.best;
+  }
+
+  return { box: tuneBox, render: renderTune };
+}

@@ -1,7 +1,9 @@
 #!/usr/bin/env bash
 # Installs what the full test suite needs beyond cargo: Debian's Chromium (browser tests),
 # playwright-core (drives it; no browser download), the Rerun reader (rerun-sdk 0.36.3) and
-# schemathesis 4.32.5 (tests/openapi.rs fuzzes the server against its OpenAPI document).
+# schemathesis 4.32.5 (tests/openapi.rs fuzzes the server against its OpenAPI document) and
+# openapi-python-client 0.29.1 (tests/python_client.rs generates a client from that document
+# and drives the server with it; it brings the httpx and attrs the client imports).
 # Idempotent: skips what is already there.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -22,4 +24,8 @@ rerun analytics disable >/dev/null 2>&1 || true
 
 if ! schemathesis --version 2>/dev/null | grep -q "4\.32\.5"; then
   python3 -m pip install --quiet --disable-pip-version-check "schemathesis==4.32.5"
+fi
+
+if ! openapi-python-client --version 2>/dev/null | grep -q "0\.29\.1"; then
+  python3 -m pip install --quiet --disable-pip-version-check "openapi-python-client==0.29.1"
 fi

@@ -8,7 +8,7 @@
 //! where it fails.
 
 use std::collections::BTreeMap;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::process::{Command, Output, Stdio};
 use std::time::{Duration, Instant};
 
@@ -125,8 +125,12 @@ fn a_generated_python_client_drives_the_server_end_to_end() {
         eprintln!("warning: {version}, the pinned version is {GENERATOR_VERSION}");
     }
 
-    let dir = tempfile::tempdir().unwrap();
-    let db = dir.path().join("notebook.sqlite");
+    // Kept after the run (the next one starts it afresh), so a failure can be looked into:
+    // the document, the generated package, the driver's log.
+    let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("python_client");
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    let db = dir.join("notebook.sqlite");
     let srv = common::spawn_server(&["--db", db.to_str().unwrap()]);
     let port = srv.port;
 
@@ -143,10 +147,10 @@ fn a_generated_python_client_drives_the_server_end_to_end() {
             ));
         }
     }
-    let doc_path = dir.path().join("openapi.json");
+    let doc_path = dir.join("openapi.json");
     std::fs::write(&doc_path, &doc_text).unwrap();
 
-    let out_path = dir.path().join(PACKAGE);
+    let out_path = dir.join(PACKAGE);
     let generated = Command::new("openapi-python-client")
         .arg("generate")
         .arg("--path")
@@ -154,7 +158,7 @@ fn a_generated_python_client_drives_the_server_end_to_end() {
         .arg("--output-path")
         .arg(&out_path)
         .args(["--meta", "none", "--fail-on-warning"])
-        .current_dir(dir.path())
+        .current_dir(&dir)
         .stdin(Stdio::null())
         .output()
         .expect("openapi-python-client starts");
@@ -170,13 +174,13 @@ fn a_generated_python_client_drives_the_server_end_to_end() {
     }
 
     if out_path.join("client.py").exists() {
-        let log = dir.path().join("drive.log");
+        let log = dir.join("drive.log");
         let script = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/python_client/drive.py");
         let ran = run_with_timeout(
             Command::new("python3")
                 .arg(script)
                 .arg(format!("http://127.0.0.1:{port}"))
-                .arg(dir.path())
+                .arg(&dir)
                 .arg(PACKAGE)
                 .arg(&doc_path)
                 .env("PYTHONDONTWRITEBYTECODE", "1"),
@@ -185,7 +189,10 @@ fn a_generated_python_client_drives_the_server_end_to_end() {
         );
         match ran {
             Some((true, output)) => println!("{output}"),
-            Some((false, output)) => problems.push(format!("drive.py failed:\n{output}")),
+            Some((false, output)) => problems.push(format!(
+                "drive.py failed (generated client and log in {}):\n{output}",
+                dir.display()
+            )),
             None => problems.push(format!(
                 "drive.py did not finish within {DRIVER_TIMEOUT:?}; its output so far:\n{}",
                 std::fs::read_to_string(&log).unwrap_or_default()

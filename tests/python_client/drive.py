@@ -170,8 +170,9 @@ def motion():
 def state():
     s = call("GET", "/api/state")
     check(attr(s, "paused") is False, "paused")
-    check(attr(s, "seq") >= shared.get("start_seq", 0), f"seq {attr(s, 'seq')}")
-    check(isinstance(path(s, "latest.t"), float), "latest.t is not a number")
+    check(isinstance(attr(s, "seq"), int), f"seq {attr(s, 'seq')!r}")
+    check(isinstance(attr(s, "t"), float), f"t {attr(s, 't')!r} is not a number")
+    check(len(attr(s, "q")) == 2, f"q {attr(s, 'q')!r} is not a pair")
 
 
 def metrics():
@@ -180,11 +181,11 @@ def metrics():
     while True:
         m = call("GET", "/api/metrics")
         status = val(path(m, "live.status"))
-        if status == "settled":
+        # The first reports after the POST may still be the previous run's.
+        if val(attr(m, "motion")) == "cubic" and status == "settled":
             break
         check(time.monotonic() < deadline, f"live status still {status!r} after 40 s")
         time.sleep(0.25)
-    check(val(attr(m, "motion")) == "cubic", f"motion {attr(m, 'motion')!r}")
     live = path(m, "live.settling_time_s")
     twin_status = val(path(m, "twin.status"))
     check(isinstance(live, float) and live > 0, f"live settling time {live!r}")
@@ -194,7 +195,9 @@ def metrics():
 
 def runs():
     # A reset ends the live run (unless both loops already ended it); the notebook stores it.
-    call("POST", "/api/reset")
+    # The body `{}`: 0.29.1 sends an omitted optional JSON body as `json=UNSET` and fails
+    # (openapi-python-client issue #1425), so the client has to pass one.
+    call("POST", "/api/reset", body={})
     deadline = time.monotonic() + 10
     while True:
         listed = call("GET", "/api/runs")

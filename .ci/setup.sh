@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Installs what the full test suite needs beyond cargo: Debian's Chromium (browser tests),
-# playwright-core (drives it; no browser download), the Rerun reader (rerun-sdk 0.36.3) and
+# playwright-core (drives it; no browser download), the Rerun reader (rerun-sdk 0.36.3),
 # schemathesis 4.32.5 (tests/openapi.rs fuzzes the server against its OpenAPI document) and
 # openapi-python-client 0.29.1 (tests/python_client.rs generates a client from that document
 # and drives the server with it; it brings the httpx and attrs the client imports).

@@ -164,7 +164,7 @@ def limits():
 def motion():
     started = call("POST", "/api/motion", body={"trajectory": "cubic"})
     check(val(attr(started, "motion")) == "cubic", f"motion {attr(started, 'motion')!r}")
-    shared["start_seq"] = attr(started, "start_seq")
+    check(isinstance(attr(started, "start_seq"), int), f"start_seq {attr(started, 'start_seq')!r}")
 
 
 def state():

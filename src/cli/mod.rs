@@ -8,6 +8,7 @@
 mod experiment_args;
 mod settings_args;
 mod study_args;
+pub mod study_run;
 
 use std::net::IpAddr;
 use std::path::PathBuf;

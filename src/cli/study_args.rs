@@ -8,6 +8,25 @@ use clap::Args;
 use super::ExperimentArgs;
 use crate::experiment::Experiment;
 use crate::settings::Settings;
+use crate::study::grid::{MAX_STEPS, StudyError};
+use crate::study::job::DEFAULT_SEED;
+use crate::study::tune::{DEFAULT_MARGIN, DEFAULT_ROUNDS, MAX_ROUNDS};
+
+/// The flag of a study's `field` (`vary[0].steps` → `--vary`, `tune.margin` → `--margin`);
+/// `monte_carlo` is `plants`' flag (`--monte-carlo` for sweep, `--robust` for tune).
+fn flag_of(field: &str, plants: &str) -> String {
+    let top = field.split(['.', '[']).next().unwrap_or(field);
+    match top {
+        "tune" => format!("--{}", field.trim_start_matches("tune.").replace('_', "-")),
+        "monte_carlo" => plants.into(),
+        t => format!("--{}", t.replace('_', "-")),
+    }
+}
+
+/// `e` as `(flag, message)` for a usage error.
+fn usage(e: StudyError, plants: &str) -> (String, String) {
+    (flag_of(&e.field, plants), e.message)
+}
 
 /// `sweep` flags: one axis (`--param/--from/--to/--steps`, the shorthand of one `--vary`), a
 /// grid (`--vary` repeated) or a Monte Carlo (`--monte-carlo N --spread … --seed S`); any of
@@ -25,7 +44,7 @@ pub struct SweepArgs {
     #[arg(long, requires = "param")]
     pub to: Option<f64>,
     /// Number of values, 1 ≤ steps ≤ 10000.
-    #[arg(long, requires = "param", value_parser = clap::value_parser!(u32).range(1..=10000))]
+    #[arg(long, requires = "param", value_parser = clap::value_parser!(u32).range(1..=MAX_STEPS as i64))]
     pub steps: Option<u32>,
     /// A grid axis NAME=FROM:TO:N (same names as --param); repeat for a grid, e.g.
     /// `--vary kbd=0:120:4 --vary kp1=20:40:3` (12 runs, the last axis fastest).
@@ -39,7 +58,7 @@ pub struct SweepArgs {
     #[arg(long, value_name = "NAME=F,…", requires = "monte_carlo")]
     pub spread: Option<String>,
     /// Seed of the Monte Carlo samples (same seed, byte-identical output).
-    #[arg(long, default_value_t = 0)]
+    #[arg(long, default_value_t = DEFAULT_SEED)]
     pub seed: u64,
     /// Run only slice I of N (0 ≤ I < N): runs whose index is I mod N; `merge` joins the slices.
     #[arg(long, value_name = "I/N")]
@@ -71,10 +90,10 @@ impl SweepArgs {
 
     /// The study these flags describe over `base`: `Err((flag, message))` on bad input.
     pub fn plan(&self, base: Experiment) -> Result<crate::study::plan::Plan, (String, String)> {
-        use crate::study::grid::{Axis, StudyError};
+        use crate::study::grid::Axis;
         use crate::study::monte_carlo::{MonteCarlo, parse_spread};
         use crate::study::plan::Plan;
-        let err = |e: StudyError| (e.flag, e.message);
+        let err = |e: StudyError| usage(e, "--monte-carlo");
         if let Some(n) = self.monte_carlo {
             let spread = parse_spread(self.spread.as_deref().unwrap_or_default()).map_err(err)?;
             let mc = MonteCarlo {
@@ -96,7 +115,7 @@ impl SweepArgs {
                     steps: self.steps.unwrap_or(1),
                 };
                 // Every value in between too (an integer setting needs whole steps).
-                axis.validate(&base.settings, "--steps").map_err(err)?;
+                axis.validate(&base.settings, "steps").map_err(err)?;
                 vec![axis]
             }
             None if self.vary.is_empty() => {
@@ -121,7 +140,7 @@ impl SweepArgs {
             .as_deref()
             .map(crate::study::shard::Shard::parse)
             .transpose()
-            .map_err(|e| (e.flag, e.message))
+            .map_err(|e| usage(e, "--monte-carlo"))
     }
 }
 
@@ -151,7 +170,7 @@ pub struct TuneArgs {
     #[arg(long, value_name = "m")]
     pub max_tip_dev: Option<f64>,
     /// Keep Kbd at least this fraction below the stability limit, 0 ≤ F < 1 (0: to the edge).
-    #[arg(long, default_value_t = 0.2)]
+    #[arg(long, default_value_t = DEFAULT_MARGIN)]
     pub margin: f64,
     /// Optimise the p95 over N Monte Carlo plants (spreads from --spread).
     #[arg(long, value_name = "N")]
@@ -160,14 +179,14 @@ pub struct TuneArgs {
     #[arg(
         long,
         value_name = "NAME=F,…",
-        default_value = "base_stiffness=0.2,base_mass=0.1,mhat=0.3,friction_scale=0.5"
+        default_value_t = crate::study::monte_carlo::default_spread_text()
     )]
     pub spread: String,
     /// Seed of the robust plants.
-    #[arg(long, default_value_t = 0)]
+    #[arg(long, default_value_t = DEFAULT_SEED)]
     pub seed: u64,
     /// Refinement rounds after the coarse grid, 0 ≤ rounds ≤ 20.
-    #[arg(long, default_value_t = 4, value_parser = clap::value_parser!(u32).range(0..=20))]
+    #[arg(long, default_value_t = DEFAULT_ROUNDS, value_parser = clap::value_parser!(u32).range(0..=MAX_ROUNDS as i64))]
     pub rounds: u32,
     /// Record the study in a run notebook too (as server jobs are): PATH, or no value for the
     /// default one in the user's data directory.
@@ -184,13 +203,10 @@ impl TuneArgs {
         &self,
         base: &Experiment,
     ) -> Result<crate::study::tune::TuneSpec, (String, String)> {
-        use crate::study::grid::{Axis, StudyError};
+        use crate::study::grid::Axis;
         use crate::study::monte_carlo::{MonteCarlo, parse_spread};
-        let err = |e: StudyError| (e.flag, e.message);
-        let default_points = match self.vary.len() {
-            1 => crate::study::tune::DEFAULT_GRID_1D,
-            _ => crate::study::tune::DEFAULT_GRID,
-        };
+        let err = |e: StudyError| usage(e, "--robust");
+        let default_points = crate::study::tune::default_points(self.vary.len());
         let axes = self
             .vary
             .iter()
@@ -220,22 +236,37 @@ impl TuneArgs {
             }),
             None => None,
         };
-        let spec = crate::study::tune::TuneSpec {
-            axes,
+        let spec = crate::study::tune::TuneOptions {
             objective: self.objective,
             max_tau: self.max_tau,
             max_tip_dev: self.max_tip_dev,
             margin: self.margin,
-            robust,
             rounds: self.rounds as usize,
-        };
-        spec.validate(base).map_err(|e| {
-            if e.flag == "--monte-carlo" {
-                ("--robust".into(), e.message)
-            } else {
-                err(e)
-            }
-        })?;
+        }
+        .spec(axes, robust);
+        spec.validate(base).map_err(err)?;
         Ok(spec)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::flag_of;
+
+    #[test]
+    fn a_study_field_names_its_flag() {
+        for (field, plants, flag) in [
+            ("vary", "--monte-carlo", "--vary"),
+            ("vary[0].steps", "--monte-carlo", "--vary"),
+            ("steps", "--monte-carlo", "--steps"),
+            ("spread", "--robust", "--spread"),
+            ("monte_carlo", "--monte-carlo", "--monte-carlo"),
+            ("monte_carlo", "--robust", "--robust"),
+            ("tune.margin", "--robust", "--margin"),
+            ("tune.max_tau", "--robust", "--max-tau"),
+            ("shard", "--monte-carlo", "--shard"),
+        ] {
+            assert_eq!(flag_of(field, plants), flag, "{field}");
+        }
     }
 }

@@ -9,7 +9,7 @@ use serde_json::Value;
 use super::store::{Store, StoreError};
 
 /// Where a study ran.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, utoipa::ToSchema)]
 #[serde(rename_all = "snake_case")]
 pub enum StudySource {
     /// A server job (`POST /api/sweeps`).
@@ -19,34 +19,40 @@ pub enum StudySource {
 }
 
 /// One study as stored.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, utoipa::ToSchema)]
 pub struct StudyRecord {
     /// Wall-clock start, RFC 3339 UTC.
     pub started_at: String,
     /// Server job or CLI.
     pub source: StudySource,
     /// `grid`, `monte_carlo` or `tune`.
+    #[schema(value_type = crate::study::job::JobKind)]
     pub kind: String,
     /// Runs it made.
     pub runs: usize,
     /// What was asked (the server's normalised request, or the CLI's command line and base
     /// settings).
+    #[schema(value_type = Object)]
     pub request: Value,
     /// The summary line (grid, Monte Carlo) or the tuner's result.
+    #[schema(value_type = Object)]
     pub answer: Value,
 }
 
 /// A stored study: id, record and, if asked for, its runs (one object per run: index,
-/// varied values, verdict, metrics).
-#[derive(Debug, Clone, PartialEq, Serialize)]
+/// varied values, verdict, metrics) — the `GET /api/studies/{id}` answer.
+#[derive(Debug, Clone, PartialEq, Serialize, utoipa::ToSchema)]
+#[schema(as = Study)]
 pub struct StoredStudy {
     /// Row id.
+    #[schema(minimum = 1)]
     pub id: i64,
     /// The record.
     #[serde(flatten)]
     pub record: StudyRecord,
-    /// The runs, with `GET /api/studies/{id}` only.
+    /// The runs in brief, with `GET /api/studies/{id}` only.
     #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(value_type = Option<Vec<Object>>, nullable = false)]
     pub results: Option<Value>,
 }
 

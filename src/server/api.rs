@@ -70,7 +70,7 @@ pub struct AppState {
     /// The run notebook (`None`: `--db none`).
     pub notebook: Option<Arc<crate::server::notebook::Notebook>>,
     /// Sweep and tune jobs.
-    pub jobs: Arc<crate::server::jobs::Jobs>,
+    pub jobs: Arc<crate::server::sweeps::jobs::Jobs>,
 }
 
 type ApiResult<T> = Result<Json<T>, ApiError>;

@@ -39,7 +39,6 @@ pub mod assets;
 pub mod error;
 pub mod handoff;
 pub mod hub;
-pub mod jobs;
 pub mod notebook;
 pub mod protocol;
 pub mod recorder;
@@ -110,7 +109,7 @@ pub struct Running {
     hub_task: tokio::task::JoinHandle<()>,
     sink: Option<telemetry::Sink>,
     notebook_thread: Option<std::thread::JoinHandle<()>>,
-    jobs: Arc<jobs::Jobs>,
+    jobs: Arc<sweeps::jobs::Jobs>,
 }
 
 /// Starts the loop thread, the hub and the Rerun sink (inside a tokio runtime).
@@ -171,8 +170,8 @@ pub fn start(opts: ServerOptions) -> anyhow::Result<Running> {
         hub.clone(),
         close_rx.clone(),
     ));
-    let jobs = jobs::Jobs::new(
-        opts.sweep_threads.unwrap_or_else(jobs::default_threads),
+    let jobs = sweeps::jobs::Jobs::new(
+        opts.sweep_threads.unwrap_or_else(sweeps::jobs::default_threads),
         hub.frames.clone(),
         notebook.clone(),
     );

@@ -26,23 +26,36 @@ pub struct Axis {
     pub steps: u32,
 }
 
-/// A rejected study input: the flag (or JSON field) and what is wrong, with what is allowed.
+/// A rejected study input: the field of the study it concerns, in the domain's (and the
+/// JSON body's) names — `vary`, `vary[0].steps`, `spread`, `monte_carlo`, `seed`, `duration`,
+/// `tune.margin`, `shard` — what is wrong and, where the rule is the study's, what is allowed.
+/// The CLI names its flag for the field; the server answers the field as it is.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
-#[error("invalid value for '{flag}': {message}")]
+#[error("{field}: {message}")]
 pub struct StudyError {
-    /// The flag or field, e.g. `--vary`.
-    pub flag: String,
-    /// What is wrong and what is allowed.
+    /// The field, e.g. `vary` or `tune.margin`.
+    pub field: String,
+    /// What is wrong (and, in the CLI's words, what is allowed).
     pub message: String,
+    /// What is allowed, when the rule is the study's own (a job's budget); else `None` and the
+    /// caller describes the field.
+    pub allowed: Option<String>,
 }
 
 impl StudyError {
-    /// An error naming `flag`.
-    pub fn new(flag: &str, message: impl Into<String>) -> Self {
+    /// An error about `field`.
+    pub fn new(field: &str, message: impl Into<String>) -> Self {
         Self {
-            flag: flag.into(),
+            field: field.into(),
             message: message.into(),
+            allowed: None,
         }
+    }
+
+    /// The same error, saying what is allowed.
+    pub fn allowing(mut self, allowed: impl Into<String>) -> Self {
+        self.allowed = Some(allowed.into());
+        self
     }
 }
 
@@ -50,7 +63,7 @@ impl Axis {
     /// Parses `NAME=FROM:TO:N`.
     pub fn parse(s: &str) -> Result<Self, StudyError> {
         let bad =
-            |m: &str| StudyError::new("--vary", format!("{s:?}: {m}; expected NAME=FROM:TO:N"));
+            |m: &str| StudyError::new("vary", format!("{s:?}: {m}; expected NAME=FROM:TO:N"));
         let (name, range) = s.split_once('=').ok_or_else(|| bad("no '='"))?;
         let parts: Vec<&str> = range.split(':').collect();
         if parts.len() != 3 {
@@ -84,14 +97,15 @@ impl Axis {
             .collect()
     }
 
-    /// Checks the name and every value against `base`'s ranges; `flag` names the input.
-    pub fn validate(&self, base: &Settings, flag: &str) -> Result<(), StudyError> {
-        numeric_target(&self.param)
-            .map_err(|e| StudyError::new(flag, format!("{}; allowed: {}", e.message, e.allowed)))?;
+    /// Checks the name and every value against `base`'s ranges; `field` names the input.
+    pub fn validate(&self, base: &Settings, field: &str) -> Result<(), StudyError> {
+        numeric_target(&self.param).map_err(|e| {
+            StudyError::new(field, format!("{}; allowed: {}", e.message, e.allowed))
+        })?;
         for v in self.values() {
             base.with_number(&self.param, v).map_err(|e| {
                 StudyError::new(
-                    flag,
+                    field,
                     format!(
                         "{} = {v}: {}; allowed: {}",
                         self.param, e.message, e.allowed
@@ -107,15 +121,15 @@ impl Axis {
 pub fn validate(axes: &[Axis], base: &Settings) -> Result<(), StudyError> {
     if axes.is_empty() {
         return Err(StudyError::new(
-            "--vary",
+            "vary",
             "give at least one axis NAME=FROM:TO:N",
         ));
     }
     for (i, a) in axes.iter().enumerate() {
-        a.validate(base, "--vary")?;
+        a.validate(base, "vary")?;
         if axes[..i].iter().any(|b| b.param == a.param) {
             return Err(StudyError::new(
-                "--vary",
+                "vary",
                 format!("{} is varied twice; each setting at most once", a.param),
             ));
         }
@@ -125,7 +139,7 @@ pub fn validate(axes: &[Axis], base: &Settings) -> Result<(), StudyError> {
         .try_fold(1usize, |n, a| n.checked_mul(a.steps as usize));
     if runs.is_none_or(|n| n > MAX_RUNS) {
         return Err(StudyError::new(
-            "--vary",
+            "vary",
             format!("the grid has more than {MAX_RUNS} runs"),
         ));
     }
@@ -189,9 +203,9 @@ mod tests {
     }
 
     #[test]
-    fn rejects_bad_axes_naming_the_flag() {
+    fn rejects_bad_axes_naming_the_field() {
         for s in ["kbd", "kbd=0:1", "kbd=0:x:3", "kbd=0:1:0", "kbd=0:1:1.5"] {
-            assert_eq!(Axis::parse(s).unwrap_err().flag, "--vary", "{s}");
+            assert_eq!(Axis::parse(s).unwrap_err().field, "vary", "{s}");
         }
         let d = Settings::default();
         let e = validate(&[Axis::parse("kbd=-5:10:3").unwrap()], &d).unwrap_err();

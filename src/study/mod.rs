@@ -13,8 +13,10 @@
 //! | [`shard`] | `--shard I/N` slices |
 //! | [`merge`] | shard outputs back into the unsharded output |
 //! | [`tune`] | the auto-tuner |
+//! | [`job`] | a server job: its kind, validated work, normalised request and budget |
 
 pub mod grid;
+pub mod job;
 pub mod merge;
 pub mod monte_carlo;
 pub mod output;

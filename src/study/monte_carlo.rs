@@ -15,6 +15,25 @@ use crate::settings::{Domain, Settings, numeric_target};
 /// Most Monte Carlo runs.
 pub const MAX_RUNS: usize = 10_000_000;
 
+/// The plant uncertainty a robust tune draws from when none is given (and the page's
+/// Monte Carlo form starts from): ±20 % base stiffness, ±10 % base mass, ±30 % M̂, ±50 %
+/// friction.
+pub const DEFAULT_SPREADS: [(&str, f64); 4] = [
+    ("base_stiffness", 0.2),
+    ("base_mass", 0.1),
+    ("mhat", 0.3),
+    ("friction_scale", 0.5),
+];
+
+/// [`DEFAULT_SPREADS`] as `--spread` text (`base_stiffness=0.2,…`).
+pub fn default_spread_text() -> String {
+    DEFAULT_SPREADS
+        .iter()
+        .map(|(name, f)| format!("{name}={f}"))
+        .collect::<Vec<_>>()
+        .join(",")
+}
+
 /// One relative spread: the setting is drawn uniformly from nominal × [1 − F, 1 + F].
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Spread {
@@ -52,7 +71,7 @@ pub fn parse_spread(s: &str) -> Result<Vec<Spread>, StudyError> {
     for item in s.split(',').filter(|t| !t.trim().is_empty()) {
         let bad = |m: &str| {
             StudyError::new(
-                "--spread",
+                "spread",
                 format!("{item:?}: {m}; expected NAME=F with 0 ≤ F < 1"),
             )
         };
@@ -69,7 +88,7 @@ pub fn parse_spread(s: &str) -> Result<Vec<Spread>, StudyError> {
         });
     }
     if out.is_empty() {
-        return Err(StudyError::new("--spread", "give at least one NAME=F"));
+        return Err(StudyError::new("spread", "give at least one NAME=F"));
     }
     Ok(out)
 }
@@ -89,7 +108,7 @@ impl MonteCarlo {
     pub fn targets(&self, base: &Settings) -> Result<Vec<Target>, StudyError> {
         if self.runs == 0 || self.runs > MAX_RUNS {
             return Err(StudyError::new(
-                "--monte-carlo",
+                "monte_carlo",
                 format!("allowed: 1 ≤ N ≤ {MAX_RUNS}"),
             ));
         }
@@ -101,21 +120,21 @@ impl MonteCarlo {
             };
             for name in names {
                 let (field, _) = numeric_target(&name).map_err(|e| {
-                    StudyError::new("--spread", format!("{}; allowed: {}", e.message, e.allowed))
+                    StudyError::new("spread", format!("{}; allowed: {}", e.message, e.allowed))
                 })?;
                 if matches!(field.domain, Domain::Integer(_)) {
                     return Err(StudyError::new(
-                        "--spread",
+                        "spread",
                         format!("{name} is an integer setting; spreads apply to continuous ones"),
                     ));
                 }
                 let nominal = value_of(base, &name).ok_or_else(|| {
-                    StudyError::new("--spread", format!("{name} is off; give it a value first"))
+                    StudyError::new("spread", format!("{name} is off; give it a value first"))
                 })?;
                 for x in [nominal * (1.0 - s.fraction), nominal * (1.0 + s.fraction)] {
                     base.with_number(&name, x).map_err(|e| {
                         StudyError::new(
-                            "--spread",
+                            "spread",
                             format!(
                                 "{name} = {x} (nominal × (1 ± {})): {}; allowed: {}",
                                 s.fraction, e.message, e.allowed
@@ -125,7 +144,7 @@ impl MonteCarlo {
                 }
                 if out.iter().any(|t| t.name == name) {
                     return Err(StudyError::new(
-                        "--spread",
+                        "spread",
                         format!("{name} is spread twice"),
                     ));
                 }
@@ -178,8 +197,7 @@ mod tests {
         MonteCarlo {
             runs: 200,
             seed,
-            spread: parse_spread("base_stiffness=0.2,base_mass=0.1,mhat=0.3,friction_scale=0.5")
-                .unwrap(),
+            spread: parse_spread(&default_spread_text()).unwrap(),
         }
     }
 
@@ -213,6 +231,20 @@ mod tests {
         assert!(lo < 0.83 && hi > 1.17, "{lo} {hi}");
         assert_ne!(m.sample(&t, 3), mc(8).sample(&t, 3));
         assert_ne!(m.sample(&t, 3), m.sample(&t, 4));
+    }
+
+    #[test]
+    fn the_default_spreads_read_back_as_text() {
+        assert_eq!(
+            default_spread_text(),
+            "base_stiffness=0.2,base_mass=0.1,mhat=0.3,friction_scale=0.5"
+        );
+        let parsed = parse_spread(&default_spread_text()).unwrap();
+        let pairs: Vec<(&str, f64)> = parsed
+            .iter()
+            .map(|s| (s.param.as_str(), s.fraction))
+            .collect();
+        assert_eq!(pairs, DEFAULT_SPREADS);
     }
 
     #[test]

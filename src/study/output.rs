@@ -57,7 +57,8 @@ impl<'a> RunLine<'a> {
 
 /// One run in brief: its index, varied values, verdict and metrics (no settings echo) — a
 /// server job's result row and what the run notebook stores of a study's runs.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, utoipa::ToSchema)]
+#[schema(as = SweepResult)]
 pub struct ResultRow {
     /// Position in the study.
     pub index: usize,
@@ -65,8 +66,9 @@ pub struct ResultRow {
     pub vary: std::collections::BTreeMap<String, f64>,
     /// The trace-based stability verdict.
     pub stability: Stability,
-    /// The run's metrics.
+    /// The run's metrics (as simulate prints them).
     #[serde(flatten)]
+    #[schema(value_type = Object)]
     pub metrics: crate::metrics::Metrics,
 }
 

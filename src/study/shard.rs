@@ -22,7 +22,7 @@ impl Shard {
     pub fn parse(s: &str) -> Result<Self, StudyError> {
         let bad = || {
             StudyError::new(
-                "--shard",
+                "shard",
                 format!("{s:?}: expected I/N with 0 ≤ I < N ≤ {MAX_SHARDS} (I counts from 0)"),
             )
         };
@@ -55,7 +55,7 @@ mod tests {
         assert_eq!(all, (0..10).collect::<Vec<_>>());
         assert_eq!(Shard::parse("1/4").unwrap(), Shard { index: 1, count: 4 });
         for s in ["4/4", "1", "a/2", "0/0", "-1/3"] {
-            assert_eq!(Shard::parse(s).unwrap_err().flag, "--shard", "{s}");
+            assert_eq!(Shard::parse(s).unwrap_err().field, "shard", "{s}");
         }
     }
 }

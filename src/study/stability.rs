@@ -19,7 +19,7 @@ pub const SUSTAINED_RATIO: f64 = 0.92;
 pub const MIN_WINDOWS: usize = 3;
 
 /// The verdict on one run.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, utoipa::ToSchema)]
 #[serde(rename_all = "snake_case")]
 pub enum Stability {
     /// The base oscillation decays (or is inside the settling band by the end).

@@ -21,7 +21,17 @@ use crate::experiment::{Experiment, Report};
 use crate::metrics::Status;
 
 /// What to minimise.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, serde::Deserialize, clap::ValueEnum)]
+#[derive(
+    Debug,
+    Clone,
+    Copy,
+    PartialEq,
+    Eq,
+    Serialize,
+    serde::Deserialize,
+    clap::ValueEnum,
+    utoipa::ToSchema,
+)]
 #[serde(rename_all = "snake_case")]
 pub enum Objective {
     /// 5 % settling time [s] (a run must settle).
@@ -98,6 +108,64 @@ pub const DEFAULT_GRID_1D: u32 = 33;
 pub const DEFAULT_GRID: u32 = 9;
 /// Points per axis of each refinement round.
 pub const REFINE_POINTS: u32 = 9;
+/// The margin below the Kbd stability limit when none is asked for (Kbd ≤ 0.8 × the limit).
+pub const DEFAULT_MARGIN: f64 = 0.2;
+/// Refinement rounds after the coarse grid when none are asked for.
+pub const DEFAULT_ROUNDS: u32 = 4;
+/// Most refinement rounds one may ask for.
+pub const MAX_ROUNDS: u32 = 20;
+
+/// Points of the coarse grid of each axis when the axis gives none, for a search over `axes`
+/// axes: [`DEFAULT_GRID_1D`] for one, [`DEFAULT_GRID`] each for more.
+pub fn default_points(axes: usize) -> u32 {
+    match axes {
+        1 => DEFAULT_GRID_1D,
+        _ => DEFAULT_GRID,
+    }
+}
+
+/// The tuner's options besides the ranges and the robust plants, as a study's request
+/// echoes them.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, utoipa::ToSchema)]
+pub struct TuneOptions {
+    /// What is minimised (default `settling_time`).
+    pub objective: Objective,
+    /// Largest allowed max |τ| [N m] (default: none).
+    pub max_tau: Option<f64>,
+    /// Largest allowed max tip deviation from the circle [m] (default: none).
+    pub max_tip_dev: Option<f64>,
+    /// Kbd stays ≤ (1 − margin) × the stability limit (default [`DEFAULT_MARGIN`]).
+    pub margin: f64,
+    /// Refinement rounds after the coarse grid (default [`DEFAULT_ROUNDS`]).
+    pub rounds: usize,
+}
+
+impl Default for TuneOptions {
+    fn default() -> Self {
+        Self {
+            objective: Objective::SettlingTime,
+            max_tau: None,
+            max_tip_dev: None,
+            margin: DEFAULT_MARGIN,
+            rounds: DEFAULT_ROUNDS as usize,
+        }
+    }
+}
+
+impl TuneOptions {
+    /// The tuner's spec over `axes` (robustly over `robust` if given); not yet validated.
+    pub fn spec(&self, axes: Vec<Axis>, robust: Option<MonteCarlo>) -> TuneSpec {
+        TuneSpec {
+            axes,
+            objective: self.objective,
+            max_tau: self.max_tau,
+            max_tip_dev: self.max_tip_dev,
+            margin: self.margin,
+            robust,
+            rounds: self.rounds,
+        }
+    }
+}
 
 impl TuneSpec {
     /// Checks the spec against `base`.
@@ -105,12 +173,12 @@ impl TuneSpec {
         super::grid::validate(&self.axes, &base.settings)?;
         if self.axes.iter().any(|a| a.steps < 3) {
             return Err(StudyError::new(
-                "--vary",
+                "vary",
                 "each axis needs at least 3 points per round",
             ));
         }
         if !(0.0..1.0).contains(&self.margin) {
-            return Err(StudyError::new("--margin", "allowed: 0 ≤ F < 1"));
+            return Err(StudyError::new("tune.margin", "allowed: 0 ≤ F < 1"));
         }
         if let Some(mc) = &self.robust {
             mc.targets(&base.settings)?;

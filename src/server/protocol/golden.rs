@@ -333,7 +333,7 @@ fn hello_state_and_limits_golden() {
 
 /// `export const NAME = Object.freeze([...])` or `({...})` in web/js/protocol.js: the
 /// quoted strings inside (the values, for an object).
-fn js_list(js: &str, name: &str) -> Vec<String> {
+pub(crate) fn js_list(js: &str, name: &str) -> Vec<String> {
     let start = js
         .find(&format!("export const {name} = Object.freeze("))
         .unwrap_or_else(|| panic!("web/js/protocol.js has no {name}"));
@@ -672,68 +672,4 @@ fn sweep_progress() -> SweepProgress {
         progress: Progress { done: 8, total: 16 },
         results: 8,
     }
-}
-
-#[test]
-fn sweep_messages() {
-    assert_eq!(
-        serde_json::to_value(StreamMsg::Sweep(sweep_progress())).unwrap(),
-        json!({"type": "sweep", "id": 2, "kind": "grid", "status": "running",
-               "progress": {"done": 8, "total": 16}, "results": 8})
-    );
-    assert_eq!(
-        serde_json::to_value(SweepCreated {
-            id: 2,
-            kind: JobKind::Tune,
-            status: JobStatus::Queued,
-            total: 45
-        })
-        .unwrap(),
-        json!({"id": 2, "kind": "tune", "status": "queued", "total": 45})
-    );
-    let spec = parse_sweep_request(
-        &json!({"vary": [{"param": "kbd", "from": 0, "to": 100, "steps": 3}], "duration": 5}),
-        &Settings::default(),
-    )
-    .unwrap();
-    let echo = serde_json::to_value(&spec.echo).unwrap();
-    assert_eq!(echo["kind"], "grid");
-    assert_eq!(
-        echo["vary"],
-        json!([{"param": "kbd", "from": 0.0, "to": 100.0, "steps": 3}])
-    );
-    assert_eq!(echo["duration"], 5.0);
-    assert_eq!(echo["trajectory"], "cubic");
-    assert_eq!(echo["settings"], default_settings_json());
-    let body = SweepJobBody {
-        id: 2,
-        kind: JobKind::Grid,
-        status: JobStatus::Done,
-        progress: Progress { done: 3, total: 3 },
-        created_at: "2026-12-14T10:00:00Z".into(),
-        elapsed_s: Some(1.5),
-        request: spec.echo,
-        kbd_limit: None,
-        results_from: 0,
-        results: vec![],
-        summary: None,
-        tune: None,
-        error: None,
-        notebook_id: None,
-    };
-    let js = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/web/js/protocol.js"))
-        .unwrap();
-    assert_eq!(
-        sorted(js_list(&js, "SWEEP_JOB_KEYS")),
-        keys(&serde_json::to_value(body).unwrap()),
-        "SWEEP_JOB_KEYS"
-    );
-    let mut progress_keys =
-        keys(&serde_json::to_value(StreamMsg::Sweep(sweep_progress())).unwrap());
-    progress_keys.retain(|k| k != "type");
-    assert_eq!(
-        sorted(js_list(&js, "SWEEP_PROGRESS_KEYS")),
-        progress_keys,
-        "SWEEP_PROGRESS_KEYS"
-    );
 }

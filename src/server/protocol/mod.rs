@@ -3,20 +3,19 @@
 //! `web/js/protocol.js`, pinned by the golden tests in `golden`). Handlers and the hub build
 //! these; none writes JSON by hand. `request`: errors and request bodies; `http`: answers;
 //! `limits`: the limits body; `analysis`: the stability analysis; `samples`: sample columns,
-//! frames and CSV; `stream`: the other stream messages; `runs`: the run notebook's messages; `sweeps`: sweep
-//! jobs and recorded studies.
+//! frames and CSV; `stream`: the other stream messages; `runs`: the run notebook's messages; sweep
+//! jobs and recorded studies are re-exported from `server::sweeps::wire`.
 
 mod analysis;
 mod http;
 mod limits;
-mod request;
+pub(crate) mod request;
 mod runs;
 mod samples;
 mod stream;
-mod sweeps;
 
 #[cfg(test)]
-mod golden;
+pub(crate) mod golden;
 
 pub use analysis::*;
 pub use http::*;
@@ -25,4 +24,4 @@ pub use request::*;
 pub use runs::*;
 pub use samples::*;
 pub use stream::*;
-pub use sweeps::*;
+pub use crate::server::sweeps::wire::*;

@@ -34,7 +34,6 @@ mod document;
 mod live;
 mod runs;
 mod settings;
-mod sweeps;
 
 pub use analysis::{AnalysisRequestSchema, AnalysisSchema};
 pub use commands::{
@@ -47,11 +46,10 @@ pub use runs::{
     NotebookInfoSchema, RunAppliedSchema, RunDeletedSchema, RunIdParam, RunListParams,
     RunListSchema, RunPatchSchema, RunSchema,
 };
-use settings::object_builder;
+pub(crate) use settings::object_builder;
 pub use settings::{
     ConfigPatchSchema, ConfigSchema, GainsAcceptedSchema, GainsPatchSchema, GainsSchema,
 };
-pub use sweeps::*;
 
 /// A number (`kind`: number or integer) in `l`'s range.
 fn number(kind: Type, l: &crate::limits::Limit) -> ObjectBuilder {

@@ -64,7 +64,7 @@ fn object(group: Option<Group>, required: bool, description: &str) -> RefOr<Sche
     RefOr::T(object_builder(group, required, description).into())
 }
 
-pub(super) fn object_builder(
+pub(crate) fn object_builder(
     group: Option<Group>,
     required: bool,
     description: &str,

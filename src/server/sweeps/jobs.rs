@@ -14,11 +14,12 @@ use tokio::sync::broadcast;
 use crate::notebook::{StudyRecord, StudySource};
 use crate::server::hub::Frame;
 use crate::server::notebook::Notebook;
-use crate::server::protocol::{
-    JobKind, JobSpec, JobStatus, Progress, StreamMsg, SweepJobBody, SweepListItem, SweepProgress,
-    SweepResult, Work,
+use super::wire::{
+    JobStatus, Progress, SweepJobBody, SweepListItem, SweepProgress, SweepResult,
 };
+use crate::server::protocol::StreamMsg;
 use crate::sim::LANES;
+use crate::study::job::{JobSpec, Work};
 use crate::study::output::Row;
 use crate::study::stability::KbdLimit;
 use crate::study::summary::{Summary, summarize};
@@ -112,7 +113,7 @@ impl Job {
                     .duration_since(t0)
                     .as_secs_f64()
             }),
-            request: self.spec.echo.clone(),
+            request: self.spec.request.clone(),
             kbd_limit: s.kbd_limit,
             results_from: from,
             results: s.results[from..].to_vec(),
@@ -462,12 +463,7 @@ fn study_record(body: &SweepJobBody) -> (StudyRecord, serde_json::Value) {
         StudyRecord {
             started_at: body.created_at.clone(),
             source: StudySource::Server,
-            kind: match body.kind {
-                JobKind::Grid => "grid",
-                JobKind::MonteCarlo => "monte_carlo",
-                JobKind::Tune => "tune",
-            }
-            .into(),
+            kind: body.kind.name().into(),
             runs: body.progress.done,
             request: json(&body.request),
             answer,

@@ -1,6 +1,10 @@
-//! The `/api/sweeps` handlers (post a grid, Monte Carlo or tune job, list the jobs, read one
-//! with its results as they arrive, cancel) and `/api/studies` (the finished jobs the run
-//! notebook recorded, also from the CLI). The jobs themselves run in `server::jobs`.
+//! The sweeps area: the `/api/sweeps` handlers (post a grid, Monte Carlo or tune job, list the
+//! jobs, read one with its results as they arrive, cancel), `/api/studies` (the finished jobs
+//! the run notebook recorded, also from the CLI), their router and OpenAPI document. The jobs
+//! run in [`jobs`]; the messages are in [`wire`].
+
+pub mod jobs;
+pub mod wire;
 
 use std::collections::BTreeMap;
 
@@ -10,16 +14,18 @@ use axum::extract::{Path, Query, State};
 use axum::http::StatusCode;
 use axum::routing::get;
 use axum::{Json, Router};
-use utoipa::OpenApi;
+use utoipa::openapi::Required;
+use utoipa::openapi::path::{Parameter, ParameterBuilder, ParameterIn};
+use utoipa::openapi::schema::{ObjectBuilder, Type};
+use utoipa::{IntoParams, OpenApi};
 
 use crate::notebook::{StoreError, StoredStudy, store::MAX_PAGE};
 use crate::server::api::{AppState, json_body};
 use crate::server::error::ApiError;
-use crate::server::jobs::{MAX_QUEUED, Refused};
-use crate::server::protocol::{
-    self, FieldError, StudyDeleted, StudyList, SweepCreated, SweepJobBody, SweepList,
-};
-use crate::server::schema::{self, Statuses};
+use crate::server::protocol::FieldError;
+use crate::server::schema::{NoBodySchema, Statuses};
+use jobs::{MAX_QUEUED, Refused};
+use wire::{StudyDeleted, StudyList, SweepCreated, SweepJobBody, SweepList, SweepRequest};
 
 /// The routes (merged into the API router).
 pub fn routes() -> Router<AppState> {
@@ -35,13 +41,13 @@ pub fn routes() -> Router<AppState> {
 #[openapi(
     paths(create, list, one, cancel, studies, study, delete_study),
     components(schemas(
-        schema::SweepRequestSchema,
-        schema::SweepCreatedSchema,
-        schema::SweepJobSchema,
-        schema::SweepListSchema,
-        schema::StudyListSchema,
-        schema::StudySchema,
-        schema::StudyDeletedSchema
+        SweepRequest,
+        SweepCreated,
+        SweepJobBody,
+        SweepList,
+        StudyList,
+        StoredStudy,
+        StudyDeleted
     )),
     modifiers(&Statuses)
 )]
@@ -64,14 +70,15 @@ fn job_id(id: &str) -> Result<u64, ApiError> {
 
 /// Queues a grid, Monte Carlo or tune job over the current settings (plus a patch); 202
 /// with its id. Runs below the loop's priority, one job at a time.
-#[utoipa::path(post, path = "/api/sweeps", request_body = schema::SweepRequestSchema, responses((status = 202, body = schema::SweepCreatedSchema), (status = 400, description = "Malformed JSON or an unreadable body.", body = FieldError), (status = 422, description = "An unknown field, a setting or range out of bounds, or a job over the server's budget; nothing queued.", body = FieldError), (status = 429, description = "The job queue is full; retry when a job finishes.", body = FieldError), (status = 503, description = "The server is stopping.", body = FieldError)))]
+#[utoipa::path(post, path = "/api/sweeps", operation_id = "create_sweep", request_body = SweepRequest, responses((status = 202, body = SweepCreated), (status = 400, description = "Malformed JSON or an unreadable body.", body = FieldError), (status = 422, description = "An unknown field, a setting or range out of bounds, or a job over the server's budget; nothing queued.", body = FieldError), (status = 429, description = "The job queue is full; retry when a job finishes.", body = FieldError), (status = 503, description = "The server is stopping.", body = FieldError)))]
 async fn create(
     State(app): State<AppState>,
     body: Result<Bytes, BytesRejection>,
 ) -> Result<(StatusCode, Json<SweepCreated>), ApiError> {
     let v = json_body(body)?;
-    let spec =
-        protocol::parse_sweep_request(&v, &app.settings.get()).map_err(ApiError::Unprocessable)?;
+    let spec = SweepRequest::from_json(&v)
+        .and_then(|r| r.job(&app.settings.get()))
+        .map_err(ApiError::Unprocessable)?;
     let job = app.jobs.submit(spec).map_err(|r| match r {
         Refused::QueueFull => ApiError::TooMany(5),
         Refused::Stopping => ApiError::Unavailable("the server is stopping"),
@@ -89,7 +96,7 @@ async fn create(
 }
 
 /// The jobs the server holds, newest first.
-#[utoipa::path(get, path = "/api/sweeps", responses((status = 200, body = schema::SweepListSchema)))]
+#[utoipa::path(get, path = "/api/sweeps", operation_id = "list_sweeps", responses((status = 200, body = SweepList)))]
 async fn list(State(app): State<AppState>) -> Json<SweepList> {
     Json(SweepList {
         jobs: app.jobs.list(),
@@ -128,7 +135,7 @@ fn since(q: &BTreeMap<String, String>) -> Result<usize, ApiError> {
 
 /// One job: status, progress and the results from `since` on (the summary or the tuner's
 /// answer once done).
-#[utoipa::path(get, path = "/api/sweeps/{id}", params(schema::JobIdParam, schema::SinceParam), responses((status = 200, body = schema::SweepJobSchema), (status = 400, description = "A bad query parameter.", body = FieldError), (status = 404, description = "No such job.", body = FieldError)))]
+#[utoipa::path(get, path = "/api/sweeps/{id}", operation_id = "get_sweep", params(JobIdParam, SinceParam), responses((status = 200, body = SweepJobBody), (status = 400, description = "A bad query parameter.", body = FieldError), (status = 404, description = "No such job.", body = FieldError)))]
 async fn one(
     State(app): State<AppState>,
     Path(id): Path<String>,
@@ -141,7 +148,7 @@ async fn one(
 
 /// Cancels a job (queued: at once; running: within one lock-step batch); answers the job as
 /// it is then, without results.
-#[utoipa::path(delete, path = "/api/sweeps/{id}", params(schema::JobIdParam), request_body = Option<schema::NoBodySchema>, responses((status = 200, body = schema::SweepJobSchema), (status = 400, description = "Malformed JSON or an unreadable body.", body = FieldError), (status = 422, description = "The body is not empty, `{}` or `null`.", body = FieldError), (status = 404, description = "No such job.", body = FieldError)))]
+#[utoipa::path(delete, path = "/api/sweeps/{id}", operation_id = "cancel_sweep", params(JobIdParam), request_body = Option<NoBodySchema>, responses((status = 200, body = SweepJobBody), (status = 400, description = "Malformed JSON or an unreadable body.", body = FieldError), (status = 422, description = "The body is not empty, `{}` or `null`.", body = FieldError), (status = 404, description = "No such job.", body = FieldError)))]
 async fn cancel(
     State(app): State<AppState>,
     Path(id): Path<String>,
@@ -191,7 +198,7 @@ async fn on_store<T: Send + 'static>(
 }
 
 /// The recorded studies (server jobs and `sweep`/`tune --db`), newest first, paginated.
-#[utoipa::path(get, path = "/api/studies", params(schema::StudyListParams), responses((status = 200, body = schema::StudyListSchema), (status = 400, description = "A bad query parameter.", body = FieldError), (status = 404, description = "The notebook is off.", body = FieldError), (status = 503, description = "The notebook is busy; try again.", body = FieldError), (status = 500, description = "The database failed (logged).", body = FieldError)))]
+#[utoipa::path(get, path = "/api/studies", operation_id = "list_studies", params(StudyListParams), responses((status = 200, body = StudyList), (status = 400, description = "A bad query parameter.", body = FieldError), (status = 404, description = "The notebook is off.", body = FieldError), (status = 503, description = "The notebook is busy; try again.", body = FieldError), (status = 500, description = "The database failed (logged).", body = FieldError)))]
 async fn studies(
     State(app): State<AppState>,
     Query(q): Query<BTreeMap<String, String>>,
@@ -240,7 +247,7 @@ async fn studies(
 }
 
 /// One recorded study with its runs.
-#[utoipa::path(get, path = "/api/studies/{id}", params(schema::StudyIdParam), responses((status = 200, body = schema::StudySchema), (status = 404, description = "No such study, or the notebook is off.", body = FieldError), (status = 503, description = "The notebook is busy; try again.", body = FieldError), (status = 500, description = "The database failed (logged).", body = FieldError)))]
+#[utoipa::path(get, path = "/api/studies/{id}", operation_id = "get_study", params(StudyIdParam), responses((status = 200, body = StoredStudy), (status = 404, description = "No such study, or the notebook is off.", body = FieldError), (status = 503, description = "The notebook is busy; try again.", body = FieldError), (status = 500, description = "The database failed (logged).", body = FieldError)))]
 async fn study(
     State(app): State<AppState>,
     Path(id): Path<String>,
@@ -254,7 +261,7 @@ async fn study(
 }
 
 /// Deletes a recorded study.
-#[utoipa::path(delete, path = "/api/studies/{id}", params(schema::StudyIdParam), request_body = Option<schema::NoBodySchema>, responses((status = 200, body = schema::StudyDeletedSchema), (status = 400, description = "Malformed JSON or an unreadable body.", body = FieldError), (status = 422, description = "The body is not empty, `{}` or `null`.", body = FieldError), (status = 404, description = "No such study, or the notebook is off.", body = FieldError), (status = 503, description = "The notebook is busy; try again.", body = FieldError), (status = 500, description = "The database failed (logged).", body = FieldError)))]
+#[utoipa::path(delete, path = "/api/studies/{id}", operation_id = "delete_study", params(StudyIdParam), request_body = Option<NoBodySchema>, responses((status = 200, body = StudyDeleted), (status = 400, description = "Malformed JSON or an unreadable body.", body = FieldError), (status = 422, description = "The body is not empty, `{}` or `null`.", body = FieldError), (status = 404, description = "No such study, or the notebook is off.", body = FieldError), (status = 503, description = "The notebook is busy; try again.", body = FieldError), (status = 500, description = "The database failed (logged).", body = FieldError)))]
 async fn delete_study(
     State(app): State<AppState>,
     Path(id): Path<String>,
@@ -270,5 +277,100 @@ async fn delete_study(
         }))
     } else {
         Err(no_study(&id))
+    }
+}
+
+/// An integer parameter `name` in `at`, from `min` (to `max`, if given).
+fn integer_param(
+    name: &str,
+    at: ParameterIn,
+    description: &str,
+    min: u64,
+    max: Option<u64>,
+) -> Parameter {
+    ParameterBuilder::new()
+        .name(name)
+        .parameter_in(at.clone())
+        .required(if matches!(at, ParameterIn::Path) {
+            Required::True
+        } else {
+            Required::False
+        })
+        .description(Some(description))
+        .schema(Some(
+            ObjectBuilder::new()
+                .schema_type(Type::Integer)
+                .minimum(Some(min as f64))
+                .maximum(max.map(|m| m as f64)),
+        ))
+        .build()
+}
+
+/// The `{id}` of `/api/sweeps/{id}`.
+struct JobIdParam;
+
+impl IntoParams for JobIdParam {
+    fn into_params(_: impl Fn() -> Option<ParameterIn>) -> Vec<Parameter> {
+        vec![integer_param(
+            "id",
+            ParameterIn::Path,
+            "Job id (GET /api/sweeps); an unknown one is answered 404",
+            1,
+            None,
+        )]
+    }
+}
+
+/// `?since=N` of `GET /api/sweeps/{id}`.
+struct SinceParam;
+
+impl IntoParams for SinceParam {
+    fn into_params(_: impl Fn() -> Option<ParameterIn>) -> Vec<Parameter> {
+        vec![integer_param(
+            "since",
+            ParameterIn::Query,
+            "Results you already have: the answer lists the results from this index on (default 0)",
+            0,
+            None,
+        )]
+    }
+}
+
+/// The `{id}` of `/api/studies/{id}`.
+struct StudyIdParam;
+
+impl IntoParams for StudyIdParam {
+    fn into_params(_: impl Fn() -> Option<ParameterIn>) -> Vec<Parameter> {
+        vec![integer_param(
+            "id",
+            ParameterIn::Path,
+            "Study id (GET /api/studies); an unknown one is answered 404",
+            1,
+            None,
+        )]
+    }
+}
+
+/// The query of `GET /api/studies`.
+struct StudyListParams;
+
+impl IntoParams for StudyListParams {
+    fn into_params(_: impl Fn() -> Option<ParameterIn>) -> Vec<Parameter> {
+        vec![
+            integer_param(
+                "limit",
+                ParameterIn::Query,
+                "Page size (default 100)",
+                1,
+                Some(MAX_PAGE as u64),
+            ),
+            integer_param(
+                "offset",
+                ParameterIn::Query,
+                "Studies skipped (default 0)",
+                0,
+                Some(crate::server::runs::MAX_OFFSET),
+            ),
+        ]
     }
 }

@@ -1,0 +1,116 @@
+//! The `sweep`, `tune` and `merge` commands once their flags are checked: run the study with a
+//! progress bar on a terminal, print its JSON lines, and record it in the run notebook when
+//! asked (`--db`). Flag parsing is in `study_args`; the studies themselves in `crate::study`.
+
+use std::io::{BufWriter, IsTerminal, Write};
+use std::path::{Path, PathBuf};
+
+use anyhow::Context;
+
+use crate::experiment::Experiment;
+use crate::notebook::{Store, StudyRecord, StudySource};
+use crate::study::job::JobKind;
+use crate::study::plan::Plan;
+use crate::study::shard::Shard;
+use crate::study::tune::TuneSpec;
+
+/// A bar on stderr when it is a terminal, else a hidden one.
+fn progress_bar(len: usize) -> indicatif::ProgressBar {
+    if std::io::stderr().is_terminal() {
+        indicatif::ProgressBar::new(len as u64)
+    } else {
+        indicatif::ProgressBar::hidden()
+    }
+}
+
+/// The notebook at `db`, opened before the study: a file we cannot write fails before the
+/// study, not after it.
+fn open(db: Option<&Path>) -> anyhow::Result<Option<Store>> {
+    db.map(Store::open).transpose().map_err(Into::into)
+}
+
+/// What the notebook keeps of a CLI study's request: the command line, what the study is and
+/// the base experiment.
+fn cli_request(base: &Experiment, study: serde_json::Value) -> serde_json::Value {
+    serde_json::json!({
+        "command": std::env::args().collect::<Vec<_>>().join(" "),
+        "study": study,
+        "trajectory": base.trajectory,
+        "duration": base.duration,
+        "start_q": base.start_q,
+        "settings": base.settings,
+    })
+}
+
+/// `sweep`: runs `plan` (the runs of `shard`, or all), prints a line per run and the summary
+/// line to stdout, and records the study in the notebook at `db`.
+pub fn sweep(plan: &Plan, shard: Option<Shard>, db: Option<&Path>) -> anyhow::Result<()> {
+    let mut store = open(db)?;
+    let started_at = crate::notebook::record::now_rfc3339();
+    let bar = progress_bar(shard.map_or(plan.runs(), |s| s.indices(plan.runs()).count()));
+    let mut out = BufWriter::new(std::io::stdout().lock());
+    let mut rows = Vec::new();
+    let summary = plan.execute_with(shard, &mut out, &|n| bar.inc(n as u64), &mut |o| {
+        if store.is_some() {
+            rows.push(crate::study::output::ResultRow::of(o));
+        }
+    })?;
+    bar.finish_and_clear();
+    out.flush()?;
+    if let Some(store) = store.as_mut() {
+        let info = serde_json::to_value(plan.info())?;
+        let record = StudyRecord {
+            started_at,
+            source: StudySource::Cli,
+            kind: info["kind"]
+                .as_str()
+                .unwrap_or(JobKind::Grid.name())
+                .into(),
+            runs: rows.len(),
+            request: cli_request(&plan.base, info),
+            answer: serde_json::to_value(&summary)?,
+        };
+        let id = store.insert_study(&record, &serde_json::to_value(&rows)?)?;
+        eprintln!("recorded as study {id} in {}", store.path().display());
+    }
+    Ok(())
+}
+
+/// `tune`: runs the tuner from `base`, reports each round on stderr, prints its answer to
+/// stdout and records it in the notebook at `db`.
+pub fn tune(base: &Experiment, spec: &TuneSpec, db: Option<&Path>) -> anyhow::Result<()> {
+    let mut store = open(db)?;
+    let started_at = crate::notebook::record::now_rfc3339();
+    let result = crate::study::tune::tune(base, spec, |round, best, value| {
+        eprintln!("round {round}: best {best:?} objective {value:?}");
+    });
+    println!("{}", serde_json::to_string(&result)?);
+    if let Some(store) = store.as_mut() {
+        let record = StudyRecord {
+            started_at,
+            source: StudySource::Cli,
+            kind: JobKind::Tune.name().into(),
+            runs: result.evaluations,
+            request: cli_request(base, serde_json::json!({"kind": JobKind::Tune.name()})),
+            answer: serde_json::to_value(&result)?,
+        };
+        let id = store.insert_study(&record, &serde_json::Value::Array(Vec::new()))?;
+        eprintln!("recorded as study {id} in {}", store.path().display());
+    }
+    Ok(())
+}
+
+/// `merge`: the shard outputs in `files` joined into the unsharded output, on stdout.
+pub fn merge(files: &[PathBuf]) -> anyhow::Result<()> {
+    let inputs = files
+        .iter()
+        .map(|p| {
+            std::fs::read_to_string(p)
+                .map(|t| (p.display().to_string(), t))
+                .with_context(|| format!("reading {}", p.display()))
+        })
+        .collect::<anyhow::Result<Vec<_>>>()?;
+    let text = crate::study::merge::merge(&inputs).map_err(|e| anyhow::anyhow!(e))?;
+    std::io::stdout().lock().write_all(text.as_bytes())?;
+    Ok(())
+}

@@ -129,7 +129,7 @@ async fn main() -> anyhow::Result<()> {
         .and_then(|a| a.parse().ok());
     println!(
         "sweep_load: {seconds} s per phase, job pool {} thread(s), {} cores",
-        threads.unwrap_or_else(server::jobs::default_threads),
+        threads.unwrap_or_else(server::sweeps::jobs::default_threads),
         std::thread::available_parallelism().map_or(0, |n| n.get())
     );
     println!(

@@ -14,8 +14,8 @@ use active_damping::cli::{
     AnalyzeArgs, Cli, Command, MergeArgs, ServeArgs, SimulateArgs, SweepArgs, TuneArgs, study_run,
 };
 use active_damping::experiment::{CSV_HEADER, Experiment, csv_row};
-use active_damping::notebook::headless::HeadlessRecorder;
 use active_damping::notebook::Store;
+use active_damping::notebook::headless::HeadlessRecorder;
 use active_damping::server::{self, ServerOptions};
 use active_damping::telemetry::RrdWriter;
 

@@ -62,10 +62,7 @@ pub fn sweep(plan: &Plan, shard: Option<Shard>, db: Option<&Path>) -> anyhow::Re
         let record = StudyRecord {
             started_at,
             source: StudySource::Cli,
-            kind: info["kind"]
-                .as_str()
-                .unwrap_or(JobKind::Grid.name())
-                .into(),
+            kind: info["kind"].as_str().unwrap_or(JobKind::Grid.name()).into(),
             runs: rows.len(),
             request: cli_request(&plan.base, info),
             answer: serde_json::to_value(&summary)?,

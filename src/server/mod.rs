@@ -171,7 +171,8 @@ pub fn start(opts: ServerOptions) -> anyhow::Result<Running> {
         close_rx.clone(),
     ));
     let jobs = sweeps::jobs::Jobs::new(
-        opts.sweep_threads.unwrap_or_else(sweeps::jobs::default_threads),
+        opts.sweep_threads
+            .unwrap_or_else(sweeps::jobs::default_threads),
         hub.frames.clone(),
         notebook.clone(),
     );

@@ -62,8 +62,7 @@ impl StudyError {
 impl Axis {
     /// Parses `NAME=FROM:TO:N`.
     pub fn parse(s: &str) -> Result<Self, StudyError> {
-        let bad =
-            |m: &str| StudyError::new("vary", format!("{s:?}: {m}; expected NAME=FROM:TO:N"));
+        let bad = |m: &str| StudyError::new("vary", format!("{s:?}: {m}; expected NAME=FROM:TO:N"));
         let (name, range) = s.split_once('=').ok_or_else(|| bad("no '='"))?;
         let parts: Vec<&str> = range.split(':').collect();
         if parts.len() != 3 {

@@ -143,10 +143,7 @@ impl MonteCarlo {
                     })?;
                 }
                 if out.iter().any(|t| t.name == name) {
-                    return Err(StudyError::new(
-                        "spread",
-                        format!("{name} is spread twice"),
-                    ));
+                    return Err(StudyError::new("spread", format!("{name} is spread twice")));
                 }
                 out.push(Target {
                     name,

@@ -17,6 +17,7 @@ mod stream;
 #[cfg(test)]
 pub(crate) mod golden;
 
+pub use crate::server::sweeps::wire::*;
 pub use analysis::*;
 pub use http::*;
 pub use limits::*;
@@ -24,4 +25,3 @@ pub use request::*;
 pub use runs::*;
 pub use samples::*;
 pub use stream::*;
-pub use crate::server::sweeps::wire::*;

@@ -11,12 +11,10 @@ use std::time::{Duration, Instant};
 
 use tokio::sync::broadcast;
 
+use super::wire::{JobStatus, Progress, SweepJobBody, SweepListItem, SweepProgress, SweepResult};
 use crate::notebook::{StudyRecord, StudySource};
 use crate::server::hub::Frame;
 use crate::server::notebook::Notebook;
-use super::wire::{
-    JobStatus, Progress, SweepJobBody, SweepListItem, SweepProgress, SweepResult,
-};
 use crate::server::protocol::StreamMsg;
 use crate::sim::LANES;
 use crate::study::job::{JobSpec, Work};

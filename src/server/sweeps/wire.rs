@@ -17,9 +17,9 @@ use crate::experiment::Experiment;
 use crate::server::protocol::request::{FieldError, trajectory_names};
 use crate::settings::{Settings, SettingsPatch};
 use crate::study::grid::{Axis, MAX_STEPS, StudyError};
+pub use crate::study::job::JobKind;
 use crate::study::job::{
-    DEFAULT_JOB_DURATION, DEFAULT_SEED, JOB_DURATION, JobKind, JobSpec, MAX_AXES, MAX_JOB_RUNS,
-    MAX_SEED,
+    DEFAULT_JOB_DURATION, DEFAULT_SEED, JOB_DURATION, JobSpec, MAX_AXES, MAX_JOB_RUNS, MAX_SEED,
 };
 use crate::study::monte_carlo::{MonteCarlo, Spread};
 use crate::study::stability::KbdLimit;
@@ -55,7 +55,7 @@ pub struct AxisBody {
 pub struct TuneBody {
     /// What is minimised (default settling_time).
     #[serde(default, deserialize_with = "present")]
-    #[schema(value_type = Objective, default = json!(TuneOptions::default().objective))]
+    #[schema(value_type = Objective)]
     pub objective: Option<Value>,
     /// Largest allowed max |τ| [N m].
     #[serde(default)]
@@ -97,7 +97,7 @@ pub struct SweepRequest {
     pub spread: Option<BTreeMap<String, Value>>,
     /// Seed of the Monte Carlo samples.
     #[serde(default, deserialize_with = "present")]
-    #[schema(value_type = u64, minimum = 0, maximum = 9007199254740991, default = json!(DEFAULT_SEED))]
+    #[schema(value_type = u64, minimum = 0, maximum = 9007199254740991.0, default = json!(DEFAULT_SEED))]
     pub seed: Option<f64>,
     /// Run length [s].
     #[serde(default, deserialize_with = "present")]
@@ -178,8 +178,8 @@ fn trajectory_schema() -> ObjectBuilder {
         .description(Some("Reference motion"))
 }
 
-fn posture_schema() -> ArrayBuilder {
-    ArrayBuilder::new()
+fn posture_schema() -> RefOr<Schema> {
+    let b = ArrayBuilder::new()
         .schema_type(utoipa::openapi::schema::SchemaType::from_iter([
             Type::Array,
             Type::Null,
@@ -194,7 +194,8 @@ fn posture_schema() -> ArrayBuilder {
         .max_items(Some(2))
         .description(Some(
             "Rest posture [rad] the motion starts from, each within ±π; null: the trajectory's start",
-        ))
+        ));
+    RefOr::T(Schema::from(b))
 }
 
 fn settings_patch_schema() -> ObjectBuilder {
@@ -420,7 +421,10 @@ impl SweepRequest {
 
     fn monte_carlo(&self) -> Result<Option<MonteCarlo>, FieldError> {
         let Some(n) = self.monte_carlo else {
-            for (k, given) in [("spread", self.spread.is_some()), ("seed", self.seed.is_some())] {
+            for (k, given) in [
+                ("spread", self.spread.is_some()),
+                ("seed", self.seed.is_some()),
+            ] {
                 if given {
                     return Err(bad(k, format!("{k} needs monte_carlo")));
                 }
@@ -752,11 +756,9 @@ mod tests {
                    "margin": 0.2, "rounds": 4})
         );
         assert_eq!(tune.request.vary[0].steps, tune::DEFAULT_GRID_1D);
-        let js = std::fs::read_to_string(concat!(
-            env!("CARGO_MANIFEST_DIR"),
-            "/web/js/protocol.js"
-        ))
-        .unwrap();
+        let js =
+            std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/web/js/protocol.js"))
+                .unwrap();
         let keys = |v: &Value| {
             let mut k: Vec<String> = v.as_object().unwrap().keys().cloned().collect();
             k.sort();
@@ -770,7 +772,11 @@ mod tests {
         assert_eq!(listed("SWEEP_JOB_KEYS"), keys(&body), "SWEEP_JOB_KEYS");
         let mut progress = keys(&serde_json::to_value(sweep_progress()).unwrap());
         progress.retain(|k| k != "type");
-        assert_eq!(listed("SWEEP_PROGRESS_KEYS"), progress, "SWEEP_PROGRESS_KEYS");
+        assert_eq!(
+            listed("SWEEP_PROGRESS_KEYS"),
+            progress,
+            "SWEEP_PROGRESS_KEYS"
+        );
     }
 
     #[test]
@@ -823,7 +829,11 @@ mod tests {
                    "total": 1})
         );
         assert_eq!(
-            serde_json::to_value(StudyDeleted { id: 7, deleted: true }).unwrap(),
+            serde_json::to_value(StudyDeleted {
+                id: 7,
+                deleted: true
+            })
+            .unwrap(),
             json!({"id": 7, "deleted": true})
         );
     }
@@ -850,7 +860,10 @@ mod tests {
         want.as_object_mut()
             .unwrap()
             .append(metrics.as_object_mut().unwrap());
-        assert_eq!(v, want, "the metrics flattened beside index, vary, stability");
+        assert_eq!(
+            v, want,
+            "the metrics flattened beside index, vary, stability"
+        );
     }
 
     #[test]
@@ -859,23 +872,50 @@ mod tests {
         let axis = json!({"param": "kbd", "from": 0, "to": 100, "steps": 4});
         for (body, field) in [
             (json!({"vary": [axis], "colour": 1}), "colour"),
-            (json!({"vary": [{"param": "kbd", "from": 0, "to": 1, "steps": 2, "x": 1}]}), "vary[0].x"),
-            (json!({"vary": [{"param": "kbd", "to": 1, "steps": 2}]}), "vary[0].from"),
-            (json!({"vary": [{"param": "kbd", "from": "a", "to": 1, "steps": 2}]}), "vary[0].from"),
+            (
+                json!({"vary": [{"param": "kbd", "from": 0, "to": 1, "steps": 2, "x": 1}]}),
+                "vary[0].x",
+            ),
+            (
+                json!({"vary": [{"param": "kbd", "to": 1, "steps": 2}]}),
+                "vary[0].from",
+            ),
+            (
+                json!({"vary": [{"param": "kbd", "from": "a", "to": 1, "steps": 2}]}),
+                "vary[0].from",
+            ),
             (json!({"vary": [axis], "tune": {"speed": 1}}), "tune.speed"),
             (json!({"vary": [axis], "duration": null}), "duration"),
-            (json!({"vary": [axis], "tune": {"rounds": 2.5}}), "tune.rounds"),
-            (json!({"vary": [axis], "tune": {"max_tau": -1}}), "tune.max_tau"),
-            (json!({"vary": [{"param": "kbd", "from": 0, "to": 100, "steps": 4}], "tune": {"margin": 1}}), "tune.margin"),
-            (json!({"monte_carlo": 4.5, "spread": {"mhat": 0.1}}), "monte_carlo"),
+            (
+                json!({"vary": [axis], "tune": {"rounds": 2.5}}),
+                "tune.rounds",
+            ),
+            (
+                json!({"vary": [axis], "tune": {"max_tau": -1}}),
+                "tune.max_tau",
+            ),
+            (
+                json!({"vary": [{"param": "kbd", "from": 0, "to": 100, "steps": 4}], "tune": {"margin": 1}}),
+                "tune.margin",
+            ),
+            (
+                json!({"monte_carlo": 4.5, "spread": {"mhat": 0.1}}),
+                "monte_carlo",
+            ),
             (json!({"monte_carlo": 4, "spread": {}}), "spread"),
             (json!({"monte_carlo": 4, "spread": {"mhat": "x"}}), "spread"),
-            (json!({"monte_carlo": 4, "spread": {"mhat": 0.1}, "seed": -1}), "seed"),
+            (
+                json!({"monte_carlo": 4, "spread": {"mhat": 0.1}, "seed": -1}),
+                "seed",
+            ),
             (json!({"vary": [axis, axis, axis, axis]}), "vary"),
         ] {
             let e = parse_sweep_request(&body, &d).unwrap_err();
             assert_eq!(e.field.as_deref(), Some(field), "{body}: {e:?}");
-            assert!(e.allowed.as_deref().is_some_and(|a| !a.is_empty()), "{body}: {e:?}");
+            assert!(
+                e.allowed.as_deref().is_some_and(|a| !a.is_empty()),
+                "{body}: {e:?}"
+            );
         }
         let e = parse_sweep_request(&json!([1]), &d).unwrap_err();
         assert_eq!(e.field, None);

@@ -37,7 +37,6 @@
 mod analysis;
 mod app;
 mod http;
-mod jobs;
 mod live;
 mod notebook;
 pub mod protocol;
@@ -47,6 +46,9 @@ mod runs;
 mod schema;
 mod stream;
 mod sweeps;
+
+/// Threads of the sweep-job pool when `--sweep-threads` is not given.
+pub use sweeps::jobs::default_threads as default_sweep_threads;
 
 use std::future::Future;
 use std::net::{IpAddr, SocketAddr};
@@ -110,7 +112,7 @@ pub struct Running {
     hub_task: tokio::task::JoinHandle<()>,
     sink: Option<telemetry::Sink>,
     notebook_thread: Option<std::thread::JoinHandle<()>>,
-    jobs: Arc<jobs::Jobs>,
+    jobs: Arc<sweeps::jobs::Jobs>,
 }
 
 /// Starts the loop thread, the hub and the Rerun sink (inside a tokio runtime).
@@ -171,8 +173,9 @@ pub fn start(opts: ServerOptions) -> anyhow::Result<Running> {
         hub.clone(),
         close_rx.clone(),
     ));
-    let jobs = jobs::Jobs::new(
-        opts.sweep_threads.unwrap_or_else(jobs::default_threads),
+    let jobs = sweeps::jobs::Jobs::new(
+        opts.sweep_threads
+            .unwrap_or_else(sweeps::jobs::default_threads),
         hub.frames.clone(),
         notebook.clone(),
     );

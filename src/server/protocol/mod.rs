@@ -4,10 +4,9 @@
 //! schemas and golden tests.
 
 pub(crate) mod runs;
-pub(crate) mod sweeps;
 
 #[cfg(test)]
-mod golden;
+pub(crate) mod golden;
 
 pub use crate::server::analysis::wire::*;
 pub use crate::server::http::error::FieldError;
@@ -16,4 +15,4 @@ pub use crate::server::live::wire::*;
 pub use crate::server::realtime::frames::*;
 pub use crate::server::stream::wire::*;
 pub use runs::*;
-pub use sweeps::*;
+pub use crate::server::sweeps::wire::*;

@@ -6,7 +6,7 @@
 
 use utoipa::openapi::Required;
 use utoipa::openapi::path::{Parameter, ParameterBuilder, ParameterIn};
-use utoipa::openapi::schema::{ArrayBuilder, ObjectBuilder, SchemaType, Type};
+use utoipa::openapi::schema::{ObjectBuilder, SchemaType, Type};
 
 /// A `$ty` schema named `$name`, described by `$doc`, built by `$body`.
 macro_rules! named_schema {
@@ -31,7 +31,6 @@ macro_rules! named_schema {
 mod analysis;
 mod runs;
 mod settings;
-mod sweeps;
 
 pub use analysis::AnalysisRequestSchema;
 pub use crate::server::http::openapi::Statuses;
@@ -40,11 +39,10 @@ pub use runs::{
     NotebookInfoSchema, RunAppliedSchema, RunDeletedSchema, RunIdParam, RunListParams,
     RunListSchema, RunPatchSchema, RunSchema,
 };
-use settings::object_builder;
+pub(crate) use settings::object_builder;
 pub use settings::{
     ConfigPatchSchema, ConfigSchema, GainsAcceptedSchema, GainsPatchSchema, GainsSchema,
 };
-pub use sweeps::*;
 
 /// A number (`kind`: number or integer) in `l`'s range.
 fn number(kind: Type, l: &crate::limits::Limit) -> ObjectBuilder {
@@ -114,13 +112,4 @@ fn nullable(kinds: &[Type]) -> ObjectBuilder {
     ObjectBuilder::new().schema_type(SchemaType::from_iter(
         kinds.iter().cloned().chain([Type::Null]),
     ))
-}
-
-/// Two numbers, e.g. a posture [rad] or a complex number (re, im).
-fn pair(description: &str) -> ArrayBuilder {
-    ArrayBuilder::new()
-        .items(ObjectBuilder::new().schema_type(Type::Number))
-        .min_items(Some(2))
-        .max_items(Some(2))
-        .description(Some(description))
 }

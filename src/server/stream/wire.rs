@@ -7,7 +7,7 @@ use serde_json::Value;
 use crate::server::analysis::wire::AnalysisBody;
 use crate::server::live::limits::Limits;
 use crate::server::protocol::runs::NotebookMsg;
-use crate::server::protocol::sweeps::SweepProgress;
+use crate::server::sweeps::wire::SweepProgress;
 use crate::control::TrajectoryKind;
 use crate::live::{Event, Fault, LoopHealth, MetricsReport};
 use crate::settings::Group;

@@ -14,8 +14,10 @@
 // Lane loops index several arrays by the same lane on purpose: that is what LLVM vectorises.
 #![allow(clippy::needless_range_loop)]
 
-use super::dynamics::Derived;
-use super::params::PlantParams;
+use super::params::{Derived, PlantParams};
+
+/// RK4 substeps per controller sample (spec §4: 10, i.e. h = 0.2 ms at 500 Hz).
+pub const SUBSTEPS: usize = 10;
 
 /// Lanes per batch used by the sweeps (four f64 = one AVX2 register).
 pub const LANES: usize = 4;
@@ -271,10 +273,10 @@ impl<const L: usize> PlantBatch<L> {
     }
 
     /// Advances every lane one controller sample of `dt` [s] with zero-order-hold torques, in
-    /// [`SUBSTEPS`](super::SUBSTEPS) RK4 substeps.
+    /// [`SUBSTEPS`] RK4 substeps.
     pub fn step(&self, s: &mut StateBatch<L>, tau: &[Lanes<L>; 2], dt: f64) {
-        let h = dt / super::SUBSTEPS as f64;
-        for _ in 0..super::SUBSTEPS {
+        let h = dt / SUBSTEPS as f64;
+        for _ in 0..SUBSTEPS {
             self.rk4(s, tau, h);
         }
     }

@@ -24,11 +24,8 @@
 
 use nalgebra::{Matrix3, Vector2, Vector3};
 
-use super::batch::{PlantBatch, StateBatch};
-use super::params::PlantParams;
-
-/// RK4 substeps per controller sample (spec §4: 10, i.e. h = 0.2 ms at 500 Hz).
-pub const SUBSTEPS: usize = 10;
+use super::batch::{PlantBatch, SUBSTEPS, StateBatch};
+use super::params::{Derived, PlantParams};
 
 /// The sines and cosines of q1, q2 and q1 + q2 that M(q) and h share; q1 + q2 from the
 /// angle-sum identities (two `sin_cos` instead of three).
@@ -52,37 +49,6 @@ impl Trig {
             c2,
             s12: s1 * c2 + c1 * s2,
             c12: c1 * c2 - s1 * s2,
-        }
-    }
-}
-
-/// The constants of M(q) derived from the parameters (the table at the top of this file).
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub(super) struct Derived {
-    pub m_yy: f64,
-    pub a1: f64,
-    pub a2: f64,
-    pub beta: f64,
-    pub a11: f64,
-    pub a12: f64,
-    pub a22: f64,
-}
-
-impl Derived {
-    pub fn of(p: &PlantParams) -> Self {
-        let armature = p.gear_ratio * p.gear_ratio * p.rotor_inertia;
-        Self {
-            m_yy: p.m_yy(),
-            a1: p.m1 * p.lc1 + p.m2 * p.l1,
-            a2: p.m2 * p.lc2,
-            beta: p.m2 * p.l1 * p.lc2,
-            a11: p.i1
-                + p.m1 * p.lc1 * p.lc1
-                + p.i2
-                + p.m2 * (p.l1 * p.l1 + p.lc2 * p.lc2)
-                + armature,
-            a12: p.i2 + p.m2 * p.lc2 * p.lc2,
-            a22: p.i2 + p.m2 * p.lc2 * p.lc2 + armature,
         }
     }
 }

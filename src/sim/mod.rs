@@ -5,6 +5,6 @@ mod batch;
 mod dynamics;
 mod params;
 
-pub use batch::{LANES, PlantBatch, StateBatch};
-pub use dynamics::{Plant, PlantState, SUBSTEPS};
+pub use batch::{LANES, PlantBatch, SUBSTEPS, StateBatch};
+pub use dynamics::{Plant, PlantState};
 pub use params::{ParamError, PlantParams};

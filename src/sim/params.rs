@@ -1,4 +1,5 @@
-//! Physical parameters of the compliant-base 2R arm (spec §2) and their validation.
+//! Physical parameters of the compliant-base 2R arm (spec §2): their validation, and the
+//! constants of M(q) derived from them (used by both the scalar and the batched integrator).
 
 use thiserror::Error;
 
@@ -140,6 +141,37 @@ impl PlantParams {
             }
         }
         Ok(())
+    }
+}
+
+/// The constants of M(q) derived from the parameters (the table at the top of `dynamics.rs`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(super) struct Derived {
+    pub m_yy: f64,
+    pub a1: f64,
+    pub a2: f64,
+    pub beta: f64,
+    pub a11: f64,
+    pub a12: f64,
+    pub a22: f64,
+}
+
+impl Derived {
+    pub fn of(p: &PlantParams) -> Self {
+        let armature = p.gear_ratio * p.gear_ratio * p.rotor_inertia;
+        Self {
+            m_yy: p.m_yy(),
+            a1: p.m1 * p.lc1 + p.m2 * p.l1,
+            a2: p.m2 * p.lc2,
+            beta: p.m2 * p.l1 * p.lc2,
+            a11: p.i1
+                + p.m1 * p.lc1 * p.lc1
+                + p.i2
+                + p.m2 * (p.l1 * p.l1 + p.lc2 * p.lc2)
+                + armature,
+            a12: p.i2 + p.m2 * p.lc2 * p.lc2,
+            a22: p.i2 + p.m2 * p.lc2 * p.lc2 + armature,
+        }
     }
 }
 

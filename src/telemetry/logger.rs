@@ -18,17 +18,10 @@ use rerun::blueprint::{
 use rerun::{RecordingStream, Scalars, SeriesLines, TextLog, TimeColumn};
 
 use super::scene::Scene;
+use super::style::{J1, J2, LIVE, TIMELINE, TWIN};
 use crate::closed_loop::DT;
 use crate::control::{CIRCLE_CENTRE, CIRCLE_RADIUS, Gains, TrajectoryKind};
 use crate::live::{Batch, Event};
-
-/// The timeline every entity is logged on.
-pub const TIMELINE: &str = "sim_time";
-/// Colour of the live run.
-pub const LIVE: [u8; 3] = [220, 80, 30];
-const TWIN: [u8; 3] = [150, 150, 150];
-const J1: [u8; 3] = [31, 119, 180];
-const J2: [u8; 3] = [44, 160, 44];
 
 /// How long closing a stream may take to flush.
 pub const FLUSH_BUDGET: Duration = Duration::from_secs(1);

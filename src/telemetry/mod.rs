@@ -1,7 +1,8 @@
 //! Rerun telemetry, used by both the live server (`serve --rerun …`) and headless runs
 //! (`simulate --rrd`): where it goes (`mode`), the live sink thread (`sink`), the logger both
-//! share (`logger`), the arm geometry (`scene`) and `.rrd` files (`rrd`). Nothing here runs on
-//! the loop thread; without the `rerun` feature only the plain options remain.
+//! share (`logger`), the arm geometry (`scene`), the timeline and colours those two share
+//! (`style`) and `.rrd` files (`rrd`). Nothing here runs on the loop thread; without the
+//! `rerun` feature only the plain options remain.
 
 mod mode;
 
@@ -13,15 +14,18 @@ mod rrd;
 mod scene;
 #[cfg(feature = "rerun")]
 mod sink;
+#[cfg(feature = "rerun")]
+mod style;
 
-pub use mode::{DEFAULT_LIVE_RATE_HZ, DEFAULT_MEMORY_MB, RerunInfo, RerunMode, RerunOptions};
+pub(crate) use mode::{DEFAULT_LIVE_RATE_HZ, DEFAULT_MEMORY_MB};
+pub use mode::{RerunInfo, RerunMode, RerunOptions};
 #[cfg(feature = "rerun")]
-pub use rrd::RrdWriter;
+pub(crate) use rrd::RrdWriter;
 #[cfg(feature = "rerun")]
-pub use sink::{SINK_QUEUE, Sink, start};
+pub(crate) use sink::{Sink, start};
 
 #[cfg(not(feature = "rerun"))]
-pub use disabled::{RrdWriter, Sink, start};
+pub(crate) use disabled::{RrdWriter, Sink, start};
 
 #[cfg(not(feature = "rerun"))]
 mod disabled {

@@ -6,7 +6,7 @@ use std::collections::VecDeque;
 
 use rerun::RecordingStream;
 
-use super::logger::{LIVE, TIMELINE};
+use super::style::{LIVE, TIMELINE};
 use crate::closed_loop::{DT, TICKS_PER_SECOND};
 use crate::control::{CIRCLE_CENTRE, CIRCLE_RADIUS, forward_kinematics};
 use crate::live::LiveSample;

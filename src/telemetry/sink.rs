@@ -14,7 +14,7 @@ use crate::live::Batch;
 use crate::sim::PlantParams;
 
 /// Batches the sink thread may queue before the hub drops new ones.
-pub const SINK_QUEUE: usize = 64;
+const SINK_QUEUE: usize = 64;
 
 /// A running sink thread.
 pub struct Sink {

@@ -1,12 +1,15 @@
 //! Headless experiments: one closed-loop run from rest, its metrics and the report JSON of
-//! spec §9. Pure and deterministic: the same experiment gives bit-identical rows.
+//! spec §9, and the `simulate` command line that reproduces a run. Pure and deterministic: the
+//! same experiment gives bit-identical rows.
 
 use serde::Serialize;
+use serde_json::Value;
 
 use crate::closed_loop::{ClosedLoop, DT, Sample};
 use crate::control::{Gains, TrajectoryKind};
+use crate::limits;
 use crate::metrics::{Metrics, MetricsTracker};
-use crate::settings::Settings;
+use crate::settings::{FIELDS, Settings};
 use crate::sim::PlantState;
 
 /// One headless run.
@@ -63,7 +66,7 @@ pub struct Report {
 
 impl Experiment {
     /// The settings echo of this experiment.
-    pub fn echo(&self) -> SettingsEcho {
+    pub(crate) fn echo(&self) -> SettingsEcho {
         SettingsEcho {
             trajectory: self.trajectory,
             duration_s: self.duration,
@@ -73,7 +76,7 @@ impl Experiment {
     }
 
     /// Number of rows the run records: samples k = 0 … N with t_N = duration.
-    pub fn rows(&self) -> u64 {
+    pub(crate) fn rows(&self) -> u64 {
         (self.duration / DT).round() as u64 + 1
     }
 
@@ -92,7 +95,7 @@ impl Experiment {
 /// [`Experiment::run`] drives it one tick at a time; `lockstep` drives several at once,
 /// integrating their plants as the lanes of one batch.
 #[derive(Debug, Clone)]
-pub struct Run {
+pub(crate) struct Run {
     cl: ClosedLoop,
     gains: Gains,
     metrics: MetricsTracker,
@@ -177,15 +180,16 @@ impl Run {
 }
 
 /// The CSV header of spec §9.
-pub const CSV_HEADER: &str = "t,y_b,y_b_dot,q1,q2,q1_dot,q2_dot,tau1,tau2,q1_d,q2_d,tip_x,tip_y";
+pub(crate) const CSV_HEADER: &str =
+    "t,y_b,y_b_dot,q1,q2,q1_dot,q2_dot,tau1,tau2,q1_d,q2_d,tip_x,tip_y";
 
 /// Appends one CSV row of spec §9 for `s` to `out` (full round-trip precision).
-pub fn csv_row(s: &Sample, out: &mut String) {
+pub(crate) fn csv_row(s: &Sample, out: &mut String) {
     write_csv(&spec_columns(s), out);
 }
 
 /// The values of spec §9's CSV columns, in [`CSV_HEADER`] order.
-pub fn spec_columns(s: &Sample) -> [f64; 13] {
+pub(crate) fn spec_columns(s: &Sample) -> [f64; 13] {
     [
         s.t, s.y, s.y_dot, s.q[0], s.q[1], s.q_dot[0], s.q_dot[1], s.tau[0], s.tau[1], s.q_d[0],
         s.q_d[1], s.tip[0], s.tip[1],
@@ -193,12 +197,51 @@ pub fn spec_columns(s: &Sample) -> [f64; 13] {
 }
 
 /// Appends `values` comma-separated (no newline) to `out`.
-pub fn write_csv(values: &[f64], out: &mut String) {
+pub(crate) fn write_csv(values: &[f64], out: &mut String) {
     use std::fmt::Write;
     for (i, v) in values.iter().enumerate() {
         if i > 0 {
             out.push(',');
         }
         let _ = write!(out, "{v}");
+    }
+}
+
+/// The `active-damping simulate …` command line of a run: the trajectory, the duration and
+/// every setting as its flag (all of them, so a later change of a default cannot change what
+/// it reproduces). The run notebook's experiment card prints it; a test parses it back.
+pub(crate) fn simulate_command(
+    trajectory: TrajectoryKind,
+    duration: f64,
+    settings: &Settings,
+) -> String {
+    let traj = match trajectory {
+        TrajectoryKind::Cubic => "cubic",
+        TrajectoryKind::Circle => "circle",
+    };
+    // Whole ticks, inside the flag's range.
+    let ticks = (duration / DT).round().max(1.0);
+    let duration = ((ticks * DT) * 1e3).round() / 1e3;
+    let duration = duration.clamp(limits::DURATION.min, limits::DURATION.max);
+    let mut cmd = format!("active-damping simulate --trajectory {traj} --duration {duration}");
+    let v = settings.to_json();
+    for f in &FIELDS {
+        cmd.push_str(&format!(
+            " --{} {}",
+            f.name.replace('_', "-"),
+            cli_value(&v[f.name])
+        ));
+    }
+    cmd
+}
+
+/// How a setting's value reads on the command line (pairs as `A,B`, booleans as on/off).
+pub(crate) fn cli_value(v: &Value) -> String {
+    match v {
+        Value::Array(a) => a.iter().map(cli_value).collect::<Vec<_>>().join(","),
+        Value::Bool(b) => if *b { "on" } else { "off" }.into(),
+        Value::Null => "off".into(),
+        Value::String(s) => s.clone(),
+        other => other.to_string(),
     }
 }

@@ -1,12 +1,18 @@
 //! Command-line interface (clap): `serve` (the default), `simulate`, `sweep`, `merge`, `tune`
-//! and `analyze`. Parsing and range checks only; the work lives in `experiment`, `study`,
-//! `analysis`, `telemetry` and `server`. Files: `settings_args` (one flag per setting, generated
-//! from [`crate::settings::FIELDS`], and the `simulate` command line of a run),
-//! `experiment_args` (trajectory, duration, posture; `simulate` and `analyze`), `study_args`
-//! (`sweep`, `merge`, `tune`); this file: the command tree and `serve`.
+//! and `analyze`: the command tree, the flags and their range checks, and each command's
+//! driver, which only wires flags to outputs (the work lives in `experiment`, `study`,
+//! `analysis`, `telemetry` and `server`). Files: `settings_args` (one flag per setting, generated
+//! from [`crate::settings::FIELDS`]), `experiment_args` (trajectory, duration, posture;
+//! `simulate` and `analyze`), `study_args` (`sweep`, `merge`, `tune`); the drivers `serve`,
+//! `simulate`, `analyze` and what they share (`shared`); this file: the command tree and the
+//! `serve` flags.
 
+mod analyze;
 mod experiment_args;
+mod serve;
 mod settings_args;
+mod shared;
+mod simulate;
 mod study_args;
 
 use std::net::IpAddr;
@@ -16,8 +22,12 @@ use clap::{Args, Parser, Subcommand};
 
 use crate::telemetry::{RerunMode, RerunOptions};
 
+pub use analyze::analyze;
 pub use experiment_args::{AnalyzeArgs, ExperimentArgs, SimulateArgs, TrajectoryArg};
-pub use settings_args::{SettingsArgs, simulate_command};
+pub use serve::serve;
+pub use settings_args::SettingsArgs;
+pub use shared::{experiment_or_exit, notebook_path, usage_error};
+pub use simulate::simulate;
 pub use study_args::{MergeArgs, SweepArgs, TuneArgs};
 
 /// Top-level command line.
@@ -162,9 +172,9 @@ impl ServeArgs {
 
 #[cfg(test)]
 mod tests {
-    use super::settings_args::cli_value;
     use super::*;
     use crate::control::TrajectoryKind;
+    use crate::experiment::{cli_value, simulate_command};
     use crate::settings::{FIELDS, Settings};
 
     fn parse(args: &[&str]) -> Result<Cli, clap::Error> {

@@ -1,12 +1,11 @@
 //! The settings flags: one `--kebab-name` per field of [`Settings`], generated from
 //! [`FIELDS`] (so a new setting gets its flag, range check and default without touching this
-//! file), and the `simulate` command line that reproduces a run.
+//! file). The `simulate` command line that reproduces a run is `experiment::simulate_command`.
 
 use clap::{Arg, ArgMatches, Args};
 use serde_json::Value;
 
-use crate::control::TrajectoryKind;
-use crate::limits;
+use crate::experiment::cli_value;
 use crate::settings::{Domain, FIELDS, Field, Settings, SettingsError, SettingsPatch};
 
 /// The settings flags: one `--kebab-name` per field of [`Settings`]; each overrides
@@ -27,17 +26,6 @@ impl SettingsArgs {
 fn leak(s: String) -> &'static str {
     // Flag names are built once per process, at parse time.
     Box::leak(s.into_boxed_str())
-}
-
-/// How a setting's value reads on the command line (pairs as `A,B`, booleans as on/off).
-pub(super) fn cli_value(v: &Value) -> String {
-    match v {
-        Value::Array(a) => a.iter().map(cli_value).collect::<Vec<_>>().join(","),
-        Value::Bool(b) => if *b { "on" } else { "off" }.into(),
-        Value::Null => "off".into(),
-        Value::String(s) => s.clone(),
-        other => other.to_string(),
-    }
 }
 
 fn number(s: &str, f: &Field) -> Result<f64, String> {
@@ -139,28 +127,4 @@ impl clap::FromArgMatches for SettingsArgs {
         *self = Self::from_arg_matches(m)?;
         Ok(())
     }
-}
-
-/// The `active-damping simulate …` command line of a run: the trajectory, the duration and
-/// every setting as its flag (all of them, so a later change of a default cannot change what
-/// it reproduces). The run notebook's experiment card prints it; a test parses it back.
-pub fn simulate_command(trajectory: TrajectoryKind, duration: f64, settings: &Settings) -> String {
-    let traj = match trajectory {
-        TrajectoryKind::Cubic => "cubic",
-        TrajectoryKind::Circle => "circle",
-    };
-    // Whole ticks, inside the flag's range.
-    let ticks = (duration / crate::closed_loop::DT).round().max(1.0);
-    let duration = ((ticks * crate::closed_loop::DT) * 1e3).round() / 1e3;
-    let duration = duration.clamp(limits::DURATION.min, limits::DURATION.max);
-    let mut cmd = format!("active-damping simulate --trajectory {traj} --duration {duration}");
-    let v = settings.to_json();
-    for f in &FIELDS {
-        cmd.push_str(&format!(
-            " --{} {}",
-            f.name.replace('_', "-"),
-            cli_value(&v[f.name])
-        ));
-    }
-    cmd
 }

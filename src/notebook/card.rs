@@ -1,13 +1,13 @@
 //! The experiment card: one self-contained HTML file per run (no scripts, no external styles
 //! or fonts) with its settings, the metrics table, inline SVG plots of y_b against the
 //! damping-off baseline and of the joints, and the `active-damping simulate …` command that
-//! reproduces it headless (generated from the settings table by `cli::simulate_command`).
+//! reproduces it headless (generated from the settings table by `experiment::simulate_command`).
 
 use std::fmt::Write;
 
 use super::record::{Source, Trace};
 use super::store::StoredRun;
-use crate::cli::simulate_command;
+use crate::experiment::simulate_command;
 use crate::live::Improvement;
 use crate::metrics::Metrics;
 use crate::settings::{FIELDS, Settings};

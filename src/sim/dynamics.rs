@@ -24,7 +24,7 @@
 
 use nalgebra::{Matrix3, Vector2, Vector3};
 
-use super::batch::{PlantBatch, SUBSTEPS, StateBatch};
+use super::batch::{PlantBatch, StateBatch};
 use super::params::{Derived, PlantParams};
 
 /// The sines and cosines of q1, q2 and q1 + q2 that M(q) and h share; q1 + q2 from the
@@ -209,7 +209,7 @@ impl Plant {
     }
 
     /// Advances one controller sample of `dt` [s] with a zero-order-hold torque, in
-    /// [`SUBSTEPS`] RK4 substeps.
+    /// [`SUBSTEPS`](crate::sim::SUBSTEPS) RK4 substeps.
     pub fn step(&self, s: &PlantState, tau: [f64; 2], dt: f64) -> PlantState {
         let mut b = one_lane(s);
         self.lane.step(&mut b, &[[tau[0]], [tau[1]]], dt);
@@ -230,6 +230,7 @@ impl Plant {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::sim::SUBSTEPS;
     use approx::assert_abs_diff_eq;
 
     fn plant() -> Plant {

@@ -43,6 +43,7 @@ unsafe impl GlobalAlloc for Counting {
         if on_loop_thread() {
             LOOP_ALLOCS.fetch_add(1, Ordering::Relaxed);
         }
+        // SAFETY: the caller upholds `alloc`'s contract; `layout` is passed on unchanged.
         unsafe { System.alloc(layout) }
     }
 
@@ -50,6 +51,7 @@ unsafe impl GlobalAlloc for Counting {
         if on_loop_thread() {
             LOOP_ALLOCS.fetch_add(1, Ordering::Relaxed);
         }
+        // SAFETY: the caller upholds `alloc_zeroed`'s contract; `layout` is passed on unchanged.
         unsafe { System.alloc_zeroed(layout) }
     }
 
@@ -57,10 +59,14 @@ unsafe impl GlobalAlloc for Counting {
         if on_loop_thread() {
             LOOP_ALLOCS.fetch_add(1, Ordering::Relaxed);
         }
+        // SAFETY: the caller upholds `realloc`'s contract (`ptr` came from `System` with
+        // `layout`); the arguments are passed on unchanged.
         unsafe { System.realloc(ptr, layout, new_size) }
     }
 
     unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+        // SAFETY: the caller upholds `dealloc`'s contract (`ptr` came from `System` with
+        // `layout`); the arguments are passed on unchanged.
         unsafe { System.dealloc(ptr, layout) }
     }
 }

@@ -210,6 +210,7 @@ fn migrations_upgrade_an_existing_older_file_and_refuse_a_newer_one() {
 fn a_path_the_server_cannot_write_is_one_clear_error_at_start_up() {
     let dir = tempfile::tempdir().unwrap();
     // As root permission bits do not apply; sysfs refuses new files even to root.
+    // SAFETY: geteuid has no preconditions and cannot fail.
     let root = unsafe { libc::geteuid() } == 0;
     let path = if root {
         std::path::PathBuf::from("/sys/active-damping-test/notebook.sqlite")
@@ -584,10 +585,8 @@ fn a_run_going_on_at_sigterm_is_recorded_as_shutdown() {
     assert_eq!(st, 200);
     std::thread::sleep(Duration::from_millis(1500));
     // SAFETY: a signal to our own child process.
-    assert_eq!(
-        unsafe { libc::kill(server.child.id() as i32, libc::SIGTERM) },
-        0
-    );
+    let sent = unsafe { libc::kill(server.child.id() as i32, libc::SIGTERM) };
+    assert_eq!(sent, 0);
     let status = server.child.wait().unwrap();
     assert!(status.success(), "{status:?}");
     let store = Store::open(&path).unwrap();

@@ -122,7 +122,7 @@ pub struct Analysis {
     /// Hold posture q [rad].
     pub posture: [f64; 2],
     /// max |z| over all modes (+∞ reported as null when the eigenvalues failed).
-    #[schema(value_type = Option<f64>)]
+    #[schema(value_type = Option<f64>, required = true)]
     pub spectral_radius: f64,
     /// True when every mode lies inside the unit circle.
     pub stable: bool,
@@ -130,6 +130,7 @@ pub struct Analysis {
     pub base_mode: Option<Mode>,
     /// Smallest Kbd ≥ 0 [1/s] at which the loop is unstable at this posture, everything else
     /// as set (to [`KBD_TOLERANCE`]); `None` if stable up to the Kbd range's maximum.
+    #[schema(required = true)]
     pub kbd_limit: Option<f64>,
     /// How far Kbd can rise before the limit, as a factor (limit / Kbd); `None` when Kbd is 0,
     /// damping is off or there is no limit.

@@ -14,7 +14,6 @@ use utoipa::OpenApi;
 use crate::server::http::body::{ApiResult, json_body};
 use crate::server::http::error::{ApiError, FieldError};
 use crate::server::http::state::AppState;
-use crate::server::schema;
 use wire::AnalysisBody;
 
 /// The analysis routes (under `/api`).
@@ -25,7 +24,7 @@ pub(crate) fn routes() -> Router<AppState> {
 #[derive(OpenApi)]
 #[openapi(
     paths(get_analysis, post_analysis),
-    components(schemas(AnalysisBody, schema::AnalysisRequestSchema))
+    components(schemas(AnalysisBody, wire::AnalysisRequestSchema))
 )]
 pub(crate) struct AnalysisDoc;
 
@@ -40,7 +39,7 @@ async fn get_analysis(State(app): State<AppState>) -> Json<AnalysisBody> {
 
 /// A what-if: the analysis of the current settings with a patch and/or at another posture,
 /// without applying anything.
-#[utoipa::path(post, path = "/api/analysis", request_body = Option<schema::AnalysisRequestSchema>, responses((status = 200, body = AnalysisBody), (status = 400, description = "Malformed JSON or an unreadable body.", body = FieldError), (status = 422, description = "An unknown field, or a setting, posture or locus out of range; nothing changed.", body = FieldError), (status = 429, description = "Too many what-ifs at once; retry.", body = FieldError)))]
+#[utoipa::path(post, path = "/api/analysis", request_body = Option<wire::AnalysisRequestSchema>, responses((status = 200, body = AnalysisBody), (status = 400, description = "Malformed JSON or an unreadable body.", body = FieldError), (status = 422, description = "An unknown field, or a setting, posture or locus out of range; nothing changed.", body = FieldError), (status = 429, description = "Too many what-ifs at once; retry.", body = FieldError)))]
 async fn post_analysis(
     State(app): State<AppState>,
     body: Result<Bytes, BytesRejection>,

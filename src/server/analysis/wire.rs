@@ -108,3 +108,86 @@ pub fn parse_analysis_request(
         },
     ))
 }
+
+/// The schema of the `POST /api/analysis` body (built, not derived: the body is read key by
+/// key above so each error keeps its wording; the settings patch comes from the settings table).
+pub(crate) struct AnalysisRequestSchema;
+
+impl utoipa::PartialSchema for AnalysisRequestSchema {
+    fn schema() -> utoipa::openapi::RefOr<utoipa::openapi::schema::Schema> {
+        use utoipa::openapi::schema::{AdditionalProperties, ArrayBuilder, ObjectBuilder, Type};
+        let closed = || {
+            ObjectBuilder::new()
+                .schema_type(Type::Object)
+                .additional_properties(Some(AdditionalProperties::FreeForm(false)))
+        };
+        let number = |kind: Type, l: &crate::limits::Limit| {
+            ObjectBuilder::new()
+                .schema_type(kind)
+                .minimum(Some(l.min))
+                .maximum(Some(l.max))
+        };
+        let string_of = |options: [&str; 1]| {
+            ObjectBuilder::new()
+                .schema_type(Type::String)
+                .enum_values(Some(options))
+        };
+        let object_builder = crate::server::http::settings_schema::object_builder;
+        let b =     closed()
+            .property(
+                "settings",
+                object_builder(None, false, "A settings patch on the current settings.")
+                    .min_properties(None)
+            )
+            .property(
+                "posture",
+                ArrayBuilder::new()
+                    .items(
+                        ObjectBuilder::new()
+                            .schema_type(Type::Number)
+                            .minimum(Some(limits::JOINT_ANGLE.min))
+                            .maximum(Some(limits::JOINT_ANGLE.max))
+                    )
+                    .min_items(Some(2))
+                    .max_items(Some(2))
+                    .description(Some("Hold posture q [rad] (default: the current hold)"))
+            )
+            .property(
+                "locus",
+                utoipa::openapi::schema::OneOfBuilder::new()
+                    .item(string_of(["auto"]))
+                    .item(
+                        closed()
+                            .property("from", number(Type::Number, &limits::KBD))
+                            .property("to", number(Type::Number, &limits::KBD))
+                            .property(
+                                "n",
+                                ObjectBuilder::new()
+                                    .schema_type(Type::Integer)
+                                    .minimum(Some(1))
+                                    .maximum(Some(crate::analysis::MAX_LOCUS_POINTS as f64))
+                            )
+                            .required("from")
+                            .required("to")
+                            .required("n")
+                    )
+                    .item(ObjectBuilder::new().schema_type(Type::Null))
+            )
+            .property(
+                "along_paths",
+                ObjectBuilder::new().schema_type(Type::Boolean)
+            );
+        utoipa::openapi::RefOr::T(
+            b.description(Some(
+                "`POST /api/analysis` body: a what-if, applied to nothing. Every key optional.",
+            ))
+            .into(),
+        )
+    }
+}
+
+impl utoipa::ToSchema for AnalysisRequestSchema {
+    fn name() -> std::borrow::Cow<'static, str> {
+        std::borrow::Cow::Borrowed("AnalysisRequest")
+    }
+}

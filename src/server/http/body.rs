@@ -33,6 +33,12 @@ pub(crate) fn json_body(body: Result<Bytes, BytesRejection>) -> Result<Value, Ap
         .map_err(|e| ApiError::BadRequest(FieldError::general(format!("malformed JSON: {e}"))))
 }
 
+/// The optional body of a command that takes no arguments: nothing, `{}` (or `null`).
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, utoipa::ToSchema)]
+#[serde(deny_unknown_fields)]
+#[schema(max_properties = 0)]
+pub struct NoBody {}
+
 /// An empty body, `{}` or `null`.
 pub(crate) fn no_body(body: Result<Bytes, BytesRejection>) -> Result<(), ApiError> {
     let v = json_body(body)?;

@@ -7,4 +7,5 @@ pub(crate) mod assets;
 pub(crate) mod body;
 pub(crate) mod error;
 pub(crate) mod openapi;
+pub(crate) mod settings_schema;
 pub(crate) mod state;

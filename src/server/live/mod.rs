@@ -20,13 +20,13 @@ use utoipa::OpenApi;
 
 use crate::closed_loop::SAMPLE_HZ;
 use crate::live::{Fault, LoopHealth, MetricsReport};
-use crate::server::http::body::{ApiResult, json_body, no_body};
+use crate::server::http::body::{ApiResult, NoBody, json_body, no_body};
 use crate::server::http::error::{ApiError, FieldError};
 use crate::server::http::state::{AppState, ask};
 use crate::server::realtime::frames::{HISTORY_HEADER, SampleColumns, history_row};
 use crate::server::realtime::hub::HISTORY_SECONDS;
 use crate::server::realtime::rt::Command;
-use crate::server::schema;
+use crate::server::http::settings_schema as schema;
 use crate::settings::{Group, Settings, SettingsPatch};
 use crate::telemetry::RerunInfo;
 use limits::Limits;
@@ -90,7 +90,7 @@ pub(crate) fn routes() -> Router<AppState> {
         wire::MotionBody,
         wire::StepBody,
         wire::KickBody,
-        wire::NoBody,
+        NoBody,
         wire::Health,
         wire::ConfigChanged,
         wire::MotionStarted,
@@ -248,7 +248,7 @@ async fn motion(
 /// The body of a command without arguments: empty, `{}` or `null`.
 
 /// Back to rest at the home position; clears a fault.
-#[utoipa::path(post, path = "/api/reset", request_body = Option<wire::NoBody>, responses((status = 200, body = wire::Done), (status = 400, description = "Malformed JSON or an unreadable body.", body = FieldError), (status = 422, description = "The body is not empty, `{}` or `null`.", body = FieldError), (status = 503, description = "The loop is busy or did not answer; try again.", body = FieldError), (status = 500, description = "The loop thread is gone (a bug; logged).", body = FieldError)))]
+#[utoipa::path(post, path = "/api/reset", request_body = Option<NoBody>, responses((status = 200, body = wire::Done), (status = 400, description = "Malformed JSON or an unreadable body.", body = FieldError), (status = 422, description = "The body is not empty, `{}` or `null`.", body = FieldError), (status = 503, description = "The loop is busy or did not answer; try again.", body = FieldError), (status = 500, description = "The loop thread is gone (a bug; logged).", body = FieldError)))]
 async fn reset(
     State(app): State<AppState>,
     body: Result<Bytes, BytesRejection>,
@@ -262,7 +262,7 @@ async fn reset(
 }
 
 /// Pause the simulation clock.
-#[utoipa::path(post, path = "/api/pause", request_body = Option<wire::NoBody>, responses((status = 200, body = wire::Paused), (status = 400, description = "Malformed JSON or an unreadable body.", body = FieldError), (status = 422, description = "The body is not empty, `{}` or `null`.", body = FieldError), (status = 503, description = "The loop is busy or did not answer; try again.", body = FieldError), (status = 500, description = "The loop thread is gone (a bug; logged).", body = FieldError)))]
+#[utoipa::path(post, path = "/api/pause", request_body = Option<NoBody>, responses((status = 200, body = wire::Paused), (status = 400, description = "Malformed JSON or an unreadable body.", body = FieldError), (status = 422, description = "The body is not empty, `{}` or `null`.", body = FieldError), (status = 503, description = "The loop is busy or did not answer; try again.", body = FieldError), (status = 500, description = "The loop thread is gone (a bug; logged).", body = FieldError)))]
 async fn pause(
     State(app): State<AppState>,
     body: Result<Bytes, BytesRejection>,
@@ -273,7 +273,7 @@ async fn pause(
 }
 
 /// Resume.
-#[utoipa::path(post, path = "/api/resume", request_body = Option<wire::NoBody>, responses((status = 200, body = wire::Paused), (status = 400, description = "Malformed JSON or an unreadable body.", body = FieldError), (status = 422, description = "The body is not empty, `{}` or `null`.", body = FieldError), (status = 503, description = "The loop is busy or did not answer; try again.", body = FieldError), (status = 500, description = "The loop thread is gone (a bug; logged).", body = FieldError)))]
+#[utoipa::path(post, path = "/api/resume", request_body = Option<NoBody>, responses((status = 200, body = wire::Paused), (status = 400, description = "Malformed JSON or an unreadable body.", body = FieldError), (status = 422, description = "The body is not empty, `{}` or `null`.", body = FieldError), (status = 503, description = "The loop is busy or did not answer; try again.", body = FieldError), (status = 500, description = "The loop thread is gone (a bug; logged).", body = FieldError)))]
 async fn resume(
     State(app): State<AppState>,
     body: Result<Bytes, BytesRejection>,

@@ -11,7 +11,7 @@ use crate::limits::{self, Limit};
 use crate::live::{Fault, LiveSample, MetricsReport};
 use crate::server::http::body::object;
 use crate::server::http::error::FieldError;
-use crate::server::schema::ConfigSchema;
+use crate::server::http::settings_schema::ConfigSchema;
 
 /// A number schema (`kind`: number or integer) in `l`'s range, described with it.
 pub(crate) fn in_range(kind: Type, l: &Limit) -> Object {
@@ -57,11 +57,6 @@ pub struct KickBody {
     pub impulse_ns: f64,
 }
 
-/// The optional body of a command that takes no arguments: nothing, `{}` (or `null`).
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, ToSchema)]
-#[serde(deny_unknown_fields)]
-#[schema(max_properties = 0)]
-pub struct NoBody {}
 
 /// `PATCH /api/config` answer: the configuration after the change, and whether the run was
 /// reset for it.
@@ -317,6 +312,5 @@ mod tests {
         );
         assert_eq!(to(StepBody { ticks: 3 }), json!({"ticks": 3}));
         assert_eq!(to(KickBody { impulse_ns: -1.5 }), json!({"impulse_ns": -1.5}));
-        assert_eq!(to(NoBody {}), json!({}));
     }
 }

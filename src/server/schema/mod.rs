@@ -28,20 +28,13 @@ macro_rules! named_schema {
     };
 }
 
-mod analysis;
 mod runs;
-mod settings;
 
-pub use analysis::AnalysisRequestSchema;
 pub use crate::server::http::openapi::Statuses;
-pub use crate::server::live::wire::NoBody as NoBodySchema;
+pub use crate::server::http::body::NoBody as NoBodySchema;
 pub use runs::{
     NotebookInfoSchema, RunAppliedSchema, RunDeletedSchema, RunIdParam, RunListParams,
     RunListSchema, RunPatchSchema, RunSchema,
-};
-pub(crate) use settings::object_builder;
-pub use settings::{
-    ConfigPatchSchema, ConfigSchema, GainsAcceptedSchema, GainsPatchSchema, GainsSchema,
 };
 
 /// A number (`kind`: number or integer) in `l`'s range.

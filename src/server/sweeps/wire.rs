@@ -200,7 +200,7 @@ fn posture_schema() -> RefOr<Schema> {
 }
 
 fn settings_patch_schema() -> ObjectBuilder {
-    crate::server::schema::object_builder(
+    crate::server::http::settings_schema::object_builder(
         None,
         false,
         "A settings patch on the current settings (the base of every run).",

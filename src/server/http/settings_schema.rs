@@ -7,8 +7,15 @@ use utoipa::openapi::RefOr;
 use utoipa::openapi::schema::{ArrayBuilder, ObjectBuilder, Schema, SchemaType, Type};
 use utoipa::{PartialSchema, ToSchema};
 
-use super::number;
 use crate::settings::{Domain, FIELDS, Field, Group, Settings};
+
+/// A number (`kind`: number or integer) in `l`'s range.
+fn number(kind: Type, l: &crate::limits::Limit) -> ObjectBuilder {
+    ObjectBuilder::new()
+        .schema_type(kind)
+        .minimum(Some(l.min))
+        .maximum(Some(l.max))
+}
 
 /// The schema of one field's value.
 fn field_schema(f: &Field, default: &serde_json::Value) -> Schema {

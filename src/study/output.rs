@@ -68,7 +68,6 @@ pub struct ResultRow {
     pub stability: Stability,
     /// The run's metrics (as simulate prints them).
     #[serde(flatten)]
-    #[schema(value_type = Object)]
     pub metrics: crate::metrics::Metrics,
 }
 

@@ -135,7 +135,7 @@ pub struct Stepped {
 
 /// `GET /api/state` body: the newest sample (absent before the first; pairs as arrays, the
 /// twin's y_b, no jitter), the fault, paused.
-#[derive(Debug, Clone, PartialEq, Serialize, ToSchema)]
+#[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct State {
     /// The newest sample's seq, `null` before the first.
     pub seq: Option<u64>,
@@ -163,6 +163,55 @@ impl State {
         }
     }
 }
+
+/// The schema of [`State`]: the sample's own fields (derived from [`LiveSample`]), none
+/// required since they are absent before the first sample, and the state's.
+impl utoipa::PartialSchema for State {
+    fn schema() -> utoipa::openapi::RefOr<utoipa::openapi::schema::Schema> {
+        use utoipa::openapi::schema::{Schema, SchemaType};
+        use utoipa::openapi::{Ref, RefOr};
+        let RefOr::T(Schema::Object(mut o)) = LiveSample::schema() else {
+            unreachable!("LiveSample derives an object schema")
+        };
+        o.required.clear();
+        o.description = Some(
+            "`GET /api/state` answer: the newest sample's fields (absent before the first), its \
+             seq, the latched fault and whether the loop is paused."
+                .into(),
+        );
+        let seq = |d: &str| {
+            ObjectBuilder::new()
+                .schema_type(SchemaType::from_iter([Type::Integer, Type::Null]))
+                .minimum(Some(0))
+                .description(Some(d))
+        };
+        o.properties.insert(
+            "seq".into(),
+            seq("The newest sample's seq, `null` before the first.").into(),
+        );
+        o.properties.insert(
+            "tick".into(),
+            seq("Same as `seq` (kept for clients of the first API); absent before the first sample.")
+                .into(),
+        );
+        o.properties.insert(
+            "fault".into(),
+            utoipa::openapi::schema::OneOfBuilder::new()
+                .item(ObjectBuilder::new().schema_type(Type::Null))
+                .item(Ref::from_schema_name("Fault"))
+                .description(Some("The latched fault, if any."))
+                .into(),
+        );
+        o.properties.insert(
+            "paused".into(),
+            ObjectBuilder::new().schema_type(Type::Boolean).into(),
+        );
+        o.required = vec!["seq".into(), "fault".into(), "paused".into()];
+        RefOr::T(Schema::Object(o))
+    }
+}
+
+impl ToSchema for State {}
 
 /// `GET /api/metrics` body: the running report, `null` before the loop's first one.
 pub type MetricsBody = Option<MetricsReport>;

@@ -70,7 +70,8 @@ export const LOOP_KEYS = Object.freeze([
  * The server's limits (`GET /api/limits`, `hello.limits`) in the shape the page uses, or null while
  * they are missing or incomplete: the page has no built-in copy of any range or default.
  * Result: {gains:{kp,kd,kbd}, config:{…}, paper:{…}, impulse_ns, step_ticks, defaults:{GAINS_KEYS…, CONFIG_KEYS…},
- * dt, settled_hold_s}; a per-joint `paper` pair from the `paper` block overrides a scalar one.
+ * dt, settled_hold_s, studies (the study defaults: duration_s, margin, rounds, max_rounds, spreads, max_runs,
+ * max_sim_seconds)}; a per-joint `paper` pair from the `paper` block overrides a scalar one.
  */
 export function normalizeLimits(server) {
   const obj = (v) => (v && typeof v === "object" && !Array.isArray(v) ? v : null);
@@ -83,6 +84,7 @@ export function normalizeLimits(server) {
     impulse_ns: obj(sv.impulse_ns), step_ticks: obj(sv.step_ticks),
     defaults: { ...sv.defaults },
     dt: num(sv.dt), settled_hold_s: num(sv.settled_hold_s),
+    studies: obj(sv.studies) && obj(sv.studies.spreads) ? { ...sv.studies, spreads: { ...sv.studies.spreads } } : null,
   };
   for (const group of ["gains", "config"]) {
     for (const [key, lim] of Object.entries(sv[group])) if (obj(lim)) out[group][key] = { ...lim };

@@ -4,9 +4,10 @@ import { currentValue, findSetting as findSettingIn, settable } from "./sweep_se
 import { labelOf } from "./sweep_words.js";
 import { el, ok } from "./util.js";
 
-const SPREADS = [          // the Monte Carlo spreads offered, with their defaults (relative half-widths)
-  ["base_stiffness", 0.2], ["base_mass", 0.1], ["mhat", 0.3], ["friction_scale", 0.5],
-];
+// The Monte Carlo spreads offered, with their defaults (relative half-widths), the tuner's
+// margin and rounds and the run length: the server's (`limits.studies`, declared in `study`),
+// filled in once the limits arrive.
+const SPREAD_NAMES = ["base_stiffness", "base_mass", "mhat", "friction_scale"];
 const MODES = [["sweep", "1-D sweep"], ["grid", "Grid"], ["monte_carlo", "Monte Carlo"], ["tune", "Tune"]];
 
 /** A labelled input in a `.sw-field`: returns [wrapper, input]. */
@@ -68,8 +69,8 @@ export function createSweepForm(state) {
   const mcRow = el("div", { class: "sw-row" });
   mcRow.append(fN, fSeed);
   const spreadRow = el("div", { class: "sw-row" });
-  const spreads = SPREADS.map(([name, f]) => {
-    const [w, input] = field(`sw-spread-${name}`, `±${name}`, { type: "number", step: "any", min: "0", max: "0.99", value: String(f) }, "fraction");
+  const spreads = SPREAD_NAMES.map((name) => {
+    const [w, input] = field(`sw-spread-${name}`, `±${name}`, { type: "number", step: "any", min: "0", max: "0.99" }, "fraction");
     spreadRow.append(w);
     return { name, input };
   });
@@ -81,15 +82,15 @@ export function createSweepForm(state) {
   const [fObj, objective] = field("sw-objective", "minimise", { tag: "select" });
   for (const [v, t] of [["settling_time", "settling time"], ["rms_base", "RMS base motion after the move"], ["peak", "peak base excursion"]]) objective.append(el("option", { value: v }, t));
   const [fTau, maxTau] = field("sw-max-tau", "max |τ|", { type: "number", step: "any", min: "0", placeholder: "no limit" }, "N m");
-  const [fMargin, margin] = field("sw-margin", "margin below the Kbd limit", { type: "number", step: "any", min: "0", max: "0.99", value: "0.2" }, "fraction");
-  const [fRounds, rounds] = field("sw-rounds", "refinement rounds", { type: "number", step: "1", min: "0", value: "2" });
+  const [fMargin, margin] = field("sw-margin", "margin below the Kbd limit", { type: "number", step: "any", min: "0", max: "0.99" }, "fraction");
+  const [fRounds, rounds] = field("sw-rounds", "refinement rounds", { type: "number", step: "1", min: "0" });
   const tuneErr = el("p", { class: "error sw-field-error", id: "sw-error-tune", role: "alert", hidden: true });
   const tuneRow = el("div", { class: "sw-row" });
   tuneRow.append(fObj, fTau, fMargin, fRounds);
   tuneFs.append(el("legend", {}, "Tuner"), tuneRow, tuneErr);
 
   const commonFs = el("fieldset", { class: "sw-group sw-common" });
-  const [fDur, duration] = field("sw-duration", "run length", { type: "number", step: "any", min: "0", value: "20" }, "s");
+  const [fDur, duration] = field("sw-duration", "run length", { type: "number", step: "any", min: "0" }, "s");
   const [fTraj, trajectory] = field("sw-trajectory", "motion", { tag: "select" });
   for (const [v, t] of [["cubic", "cubic (0,0) → (1,1)"], ["circle", "circle"]]) trajectory.append(el("option", { value: v }, t));
   const commonErr = el("p", { class: "error sw-field-error", id: "sw-error-common", role: "alert", hidden: true });
@@ -132,9 +133,19 @@ export function createSweepForm(state) {
 
   let optionsOf = "", defaulted = false;
   /** The server's limits or the live settings changed: the setting lists, and once the defaults. */
+  let studyDefaults = false;
   function setupRanges() {
     const list = settable(state);
     if (!list.length) return;
+    const st = state.limits && state.limits.studies;
+    if (st && !studyDefaults) {
+      studyDefaults = true;
+      for (const s of spreads) s.input.value = String(st.spreads[s.name] ?? 0);
+      margin.value = String(st.margin);
+      rounds.value = String(st.rounds);
+      rounds.max = String(st.max_rounds);
+      duration.value = String(st.duration_s);
+    }
     const names = list.map((s) => s.name).join();
     if (names !== optionsOf) {
       optionsOf = names;

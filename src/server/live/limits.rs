@@ -11,6 +11,7 @@ use crate::closed_loop::DT;
 use crate::limits::{self, Limit};
 use crate::metrics::SETTLED_HOLD_S;
 use crate::settings::{Domain, FIELDS, Group, Settings};
+use crate::study;
 
 /// One numeric setting's range in `GET /api/limits`, with its default (`paper`, the name the
 /// first API gave it: the paper's value, or the spec's where the paper's is unusable).
@@ -39,6 +40,26 @@ pub struct PaperFacts {
     pub kbd_stability_limit_approx: f64,
 }
 
+/// The study defaults and budgets (declared in `study`), so the Sweep & tune panel offers what
+/// the CLI and the server use when a field is left out.
+#[derive(Debug, Clone, PartialEq, Serialize, ToSchema)]
+pub struct StudyDefaults {
+    /// Run length of a job [s].
+    pub duration_s: f64,
+    /// Tuner: margin below the Kbd limit (the answer is ≤ (1 − margin) × the limit).
+    pub margin: f64,
+    /// Tuner: refinement rounds after the coarse grid.
+    pub rounds: u32,
+    /// Tuner: most refinement rounds one may ask for.
+    pub max_rounds: u32,
+    /// Monte Carlo: the default spreads (relative half-widths) of each perturbed setting.
+    pub spreads: BTreeMap<&'static str, f64>,
+    /// Most runs in one job.
+    pub max_runs: usize,
+    /// Most simulated seconds in one job (runs × duration) [s].
+    pub max_sim_seconds: f64,
+}
+
 /// `GET /api/limits` body (also `limits` in `hello`).
 #[derive(Debug, Clone, PartialEq, Serialize, ToSchema)]
 pub struct Limits {
@@ -60,6 +81,8 @@ pub struct Limits {
     pub dt: f64,
     /// How long a run stays in its band after the motion before it counts as settled [s].
     pub settled_hold_s: f64,
+    /// Study defaults and budgets.
+    pub studies: StudyDefaults,
 }
 
 impl Limits {
@@ -102,6 +125,15 @@ impl Limits {
             defaults: d,
             dt: DT,
             settled_hold_s: SETTLED_HOLD_S,
+            studies: StudyDefaults {
+                duration_s: study::job::DEFAULT_JOB_DURATION,
+                margin: study::tune::DEFAULT_MARGIN,
+                rounds: study::tune::DEFAULT_ROUNDS,
+                max_rounds: study::tune::MAX_ROUNDS,
+                spreads: study::monte_carlo::DEFAULT_SPREADS.into_iter().collect(),
+                max_runs: study::job::MAX_JOB_RUNS,
+                max_sim_seconds: study::job::MAX_JOB_SIM_SECONDS,
+            },
         }
     }
 }

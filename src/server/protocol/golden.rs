@@ -316,6 +316,12 @@ fn hello_state_and_limits_golden() {
     assert_eq!(l["paper"]["kbd_paper_literal"], 300.0);
     assert_eq!(l["defaults"], default_settings_json());
     assert_eq!(l["dt"], 0.002);
+    assert_eq!(
+        l["studies"],
+        json!({"duration_s": 20.0, "margin": 0.2, "rounds": 4, "max_rounds": 20,
+               "spreads": {"base_stiffness": 0.2, "base_mass": 0.1, "mhat": 0.3, "friction_scale": 0.5},
+               "max_runs": 10000, "max_sim_seconds": 500000.0})
+    );
     assert_eq!(l["impulse_ns"]["max"], 5.0);
 
     let st = serde_json::to_value(State::new(Some(sample(4)), None, true)).unwrap();

@@ -253,3 +253,93 @@ fn a_history_flood_is_bounded() {
     };
     assert_eq!(s, 200, "cheap reads still work");
 }
+
+/// Issue 21: the stream cap is taken before the upgrade, so a burst cannot overshoot it.
+#[test]
+fn a_burst_of_200_upgrades_admits_at_most_the_cap() {
+    let srv = spawn_server(&[]);
+    let p = srv.port;
+    let cap = active_damping::server::MAX_STREAM_CLIENTS as usize;
+    let barrier = std::sync::Arc::new(std::sync::Barrier::new(200));
+    let handles: Vec<_> = (0..200)
+        .map(|_| {
+            let barrier = barrier.clone();
+            std::thread::spawn(move || {
+                let mut s = TcpStream::connect(("127.0.0.1", p)).unwrap();
+                s.set_read_timeout(Some(Duration::from_secs(10))).unwrap();
+                barrier.wait();
+                write!(
+                    s,
+                    "GET /api/stream HTTP/1.1\r\nHost: 127.0.0.1:{p}\r\nUpgrade: websocket\r\nConnection: Upgrade\r\nSec-WebSocket-Version: 13\r\nSec-WebSocket-Key: dGhlIHNhbXBsZSBub25jZQ==\r\n\r\n"
+                )
+                .unwrap();
+                let mut buf = [0u8; 12];
+                let status = s.read_exact(&mut buf).map(|_| buf).ok();
+                // Keep the socket (and so the slot) until every thread has its answer.
+                (status, s)
+            })
+        })
+        .collect();
+    let answers: Vec<_> = handles.into_iter().map(|h| h.join().unwrap()).collect();
+    let admitted = answers
+        .iter()
+        .filter(|(b, _)| b.as_ref() == Some(b"HTTP/1.1 101"))
+        .count();
+    let refused = answers
+        .iter()
+        .filter(|(b, _)| b.as_ref() == Some(b"HTTP/1.1 503"))
+        .count();
+    assert!(admitted <= cap, "{admitted} admitted, cap {cap}");
+    assert!(admitted >= 1 && admitted + refused == 200, "{admitted} + {refused}");
+    drop(answers);
+}
+
+/// Issue 21: a Host that is not ASCII is 400 and cannot smuggle a foreign Origin past the
+/// check; an HTTP/1.1 request without Host is 400.
+#[test]
+fn a_non_ascii_or_missing_host_is_400() {
+    let srv = spawn_server(&[]);
+    let p = srv.port;
+    let mut s = TcpStream::connect(("127.0.0.1", p)).unwrap();
+    s.set_read_timeout(Some(Duration::from_secs(5))).unwrap();
+    s.write_all(b"PATCH /api/gains HTTP/1.1\r\nHost: \xc3\xa9vil\r\nOrigin: http://evil.example\r\nContent-Type: application/json\r\nContent-Length: 11\r\nConnection: close\r\n\r\n{\"kbd\": 41}")
+        .unwrap();
+    let mut resp = String::new();
+    let _ = s.read_to_string(&mut resp);
+    assert_eq!(status_of(&resp), 400, "{resp}");
+    assert!(resp.contains("\"field\":\"Host\""), "{resp}");
+    let resp = raw(p, "GET /api/health HTTP/1.1\r\nConnection: close\r\n\r\n");
+    assert_eq!(status_of(&resp), 400, "{resp}");
+    assert_eq!(kbd(p), "40.0", "nothing changed");
+}
+
+/// Issue 21: a token with `+`, `/`, `=` and a space: the printed URL carries it
+/// percent-encoded, and `?token=` (as the page sends it, `encodeURIComponent`) is decoded
+/// before the compare, so the stream, card, CSV and history links work.
+#[test]
+fn a_token_with_url_special_characters_works_in_links_and_the_stream() {
+    let token = "a+b/c= d";
+    let srv = spawn_server(&["--token", token]);
+    let p = srv.port;
+    assert!(
+        srv.url.ends_with("?token=a%2Bb%2Fc%3D%20d"),
+        "printed URL: {}",
+        srv.url
+    );
+    let query = srv.url.split_once('?').unwrap().1;
+    let get = |path: &str| {
+        raw(
+            p,
+            &format!("GET {path} HTTP/1.1\r\nHost: 127.0.0.1:{p}\r\nConnection: close\r\n\r\n"),
+        )
+    };
+    assert_eq!(status_of(&get(&format!("/api/history?seconds=1&{query}"))), 200);
+    assert_eq!(status_of(&get("/api/history?seconds=1&token=a%2Bb")), 401);
+    let resp = raw(
+        p,
+        &format!(
+            "GET /api/stream?{query} HTTP/1.1\r\nHost: 127.0.0.1:{p}\r\nUpgrade: websocket\r\nConnection: Upgrade\r\nSec-WebSocket-Version: 13\r\nSec-WebSocket-Key: dGhlIHNhbXBsZSBub25jZQ==\r\n\r\n"
+        ),
+    );
+    assert_eq!(status_of(&resp), 101, "{resp}");
+}

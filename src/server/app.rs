@@ -72,11 +72,19 @@ async fn json_errors(req: Request, next: Next) -> Response {
 
 /// Host, Origin and token checks on every request (page, API and WebSocket upgrade alike).
 async fn guard(State(app): State<AppState>, req: Request, next: Next) -> Response {
-    match app.access.check(req.uri(), req.headers()) {
+    let host_required = req.version() == axum::http::Version::HTTP_11
+        && req.extensions().get::<access::FromSocket>().is_some();
+    match app.access.check(req.uri(), req.headers(), host_required) {
         Ok(()) => next.run(req).await,
         Err(Refusal::Host { host, allowed }) => {
             ApiError::MisdirectedHost { host, allowed }.into_response()
         }
+        Err(Refusal::BadHost(why)) => ApiError::BadRequest(FieldError::new(
+            "Host",
+            why,
+            "a Host header naming this server: an IP address, localhost or an --allow-host name",
+        ))
+        .into_response(),
         Err(Refusal::Origin) => ApiError::Forbidden.into_response(),
         Err(Refusal::Token) => ApiError::Unauthorized.into_response(),
     }

@@ -249,7 +249,12 @@ pub async fn run(
     let query = opts
         .token
         .as_ref()
-        .map_or(String::new(), |t| format!("?token={t}"));
+        .map_or(String::new(), |t| {
+            // Percent-encoded, so a token with `+`, `/`, `=` or a space survives the browser's
+            // query parsing (`+` would read as a space).
+            let t = percent_encoding::utf8_percent_encode(t, percent_encoding::NON_ALPHANUMERIC);
+            format!("?token={t}")
+        });
     let db = opts.db.clone();
     let running = start(opts)?;
     if let Some(db) = db {
@@ -289,7 +294,12 @@ pub async fn run(
         let mut io = tokio_io_timeout::TimeoutStream::new(tcp);
         io.set_read_timeout(Some(IO_TIMEOUT));
         io.set_write_timeout(Some(IO_TIMEOUT));
-        let service = TowerToHyperService::new(running.app.clone());
+        let service = TowerToHyperService::new(running.app.clone().layer(
+            tower::util::MapRequestLayer::new(|mut req: axum::extract::Request| {
+                req.extensions_mut().insert(http::access::FromSocket);
+                req
+            }),
+        ));
         let conn = http
             .serve_connection_with_upgrades(TokioIo::new(Box::pin(io)), service)
             .into_owned();

@@ -26,6 +26,9 @@ type Key = (Settings, [f64; 2]);
 /// The cache and the what-if permits, shared by the task and the handlers.
 pub struct Analyst {
     latest: Mutex<Option<(Key, Arc<AnalysisBody>)>>,
+    /// Held while the live analysis is computed: one computation per key (single flight);
+    /// readers that miss the cache meanwhile wait here, then find the result cached.
+    computing: tokio::sync::Mutex<()>,
     /// Permits for `POST /api/analysis`.
     pub what_ifs: Semaphore,
 }
@@ -35,6 +38,7 @@ impl Analyst {
     pub fn new() -> Arc<Self> {
         Arc::new(Self {
             latest: Mutex::new(None),
+            computing: tokio::sync::Mutex::new(()),
             what_ifs: Semaphore::new(WHAT_IFS),
         })
     }
@@ -55,6 +59,10 @@ impl Analyst {
         if let Some(r) = self.cached(&key) {
             return r;
         }
+        let _flight = self.computing.lock().await;
+        if let Some(r) = self.cached(&key) {
+            return r;
+        }
         let r = Arc::new(compute(key, live_request(key.1)).await);
         self.store(key, r.clone());
         r
@@ -70,8 +78,14 @@ fn live_request(posture: [f64; 2]) -> Request {
     }
 }
 
+/// Analyses computed since start (counted for the single-flight test).
+#[cfg(test)]
+static COMPUTED: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
+
 /// Runs one analysis on the blocking pool.
 pub async fn compute((settings, _): Key, request: Request) -> AnalysisBody {
+    #[cfg(test)]
+    COMPUTED.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
     let job = move || AnalysisBody {
         analysis: analysis::analyze(&settings, &request),
         settings,
@@ -107,5 +121,36 @@ pub async fn run(
         pushed = Some(key);
         let msg = StreamMsg::Analysis(Box::new((*report).clone()));
         let _ = hub.frames.send(Frame::Text(msg.to_text().into()));
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use std::sync::atomic::Ordering;
+
+    use super::*;
+    use crate::server::realtime::handoff;
+
+    /// Issue 21: a crowd of readers after a settings change computes the analysis once.
+    #[tokio::test(flavor = "multi_thread", worker_threads = 4)]
+    async fn concurrent_readers_share_one_computation() {
+        let (settings, _out) = handoff::channel(Settings::default());
+        let settings = Arc::new(settings);
+        let hub = Hub::new();
+        let analyst = Analyst::new();
+        let before = COMPUTED.load(Ordering::Relaxed);
+        let readers: Vec<_> = (0..50)
+            .map(|_| {
+                let (a, s, h) = (analyst.clone(), settings.clone(), hub.clone());
+                tokio::spawn(async move { a.current(&s, &h).await })
+            })
+            .collect();
+        let mut first = None;
+        for r in readers {
+            let r = r.await.unwrap();
+            let first = first.get_or_insert_with(|| r.clone());
+            assert!(Arc::ptr_eq(first, &r), "every reader gets the one result");
+        }
+        assert_eq!(COMPUTED.load(Ordering::Relaxed) - before, 1);
     }
 }

@@ -29,6 +29,10 @@ pub const SECURITY_HEADERS: [(HeaderName, &str); 5] = [
     ),
 ];
 
+/// Marks a request that arrived over a socket (`server::run`), where HTTP/1.1 requires a Host.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct FromSocket;
+
 /// Why a request was refused.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub enum Refusal {
@@ -39,7 +43,10 @@ pub enum Refusal {
         /// What is allowed.
         allowed: String,
     },
-    /// A cross-origin request (foreign or `null` Origin).
+    /// A Host header that is not an ASCII host name, or none on an HTTP/1.1 request from a
+    /// socket (RFC 9112 §3.2: 400).
+    BadHost(&'static str),
+    /// A cross-origin request (foreign or `null` Origin, or an Origin with no Host to compare).
     Origin,
     /// Missing or wrong token.
     Token,
@@ -104,10 +111,18 @@ impl Access {
             || self.names.contains(&name)
     }
 
-    /// Checks one request: Host, Origin, and (for `/api`) the token.
-    pub fn check(&self, uri: &Uri, headers: &HeaderMap) -> Result<(), Refusal> {
-        // In-process requests (tests) carry no Host; every browser sends one.
-        let host = headers.get(header::HOST).and_then(|v| v.to_str().ok());
+    /// Checks one request: Host, Origin, and (for `/api`) the token. `host_required`: the
+    /// request came over a socket as HTTP/1.1, where a Host header is mandatory (in-process
+    /// requests, in tests, carry none).
+    pub fn check(&self, uri: &Uri, headers: &HeaderMap, host_required: bool) -> Result<(), Refusal> {
+        let host = match headers.get(header::HOST) {
+            None if host_required => return Err(Refusal::BadHost("a Host header is required")),
+            None => None,
+            Some(v) => match v.to_str() {
+                Ok(h) if h.is_ascii() && !h.is_empty() => Some(h),
+                _ => return Err(Refusal::BadHost("the Host header is not an ASCII host name")),
+            },
+        };
         if let Some(h) = host
             && !self.host_allowed(host_name(h))
         {
@@ -117,11 +132,14 @@ impl Access {
             });
         }
         if let Some(origin) = headers.get(header::ORIGIN) {
+            // Same-origin means "the Origin names the Host": without a Host there is nothing to
+            // compare with, so a request that carries an Origin is refused.
             let origin = origin.to_str().unwrap_or("null");
             let same = origin
                 .strip_prefix("http://")
                 .or_else(|| origin.strip_prefix("https://"))
-                .is_some_and(|o| host.is_none_or(|h| o.eq_ignore_ascii_case(h)));
+                .zip(host)
+                .is_some_and(|(o, h)| o.eq_ignore_ascii_case(h));
             if !same {
                 return Err(Refusal::Origin);
             }
@@ -132,14 +150,17 @@ impl Access {
             let bearer = headers
                 .get(header::AUTHORIZATION)
                 .and_then(|v| v.to_str().ok())
-                .and_then(|v| v.strip_prefix("Bearer "));
-            // A link (CSV download) and a WebSocket cannot set a header: `?token=` works too.
+                .and_then(|v| v.strip_prefix("Bearer "))
+                .map(|t| std::borrow::Cow::Borrowed(t.as_bytes()));
+            // A link (CSV download) and a WebSocket cannot set a header: `?token=` works too,
+            // percent-encoded as the page sends it (`encodeURIComponent`).
             let query = uri
                 .query()
-                .and_then(|q| q.split('&').find_map(|kv| kv.strip_prefix("token=")));
+                .and_then(|q| q.split('&').find_map(|kv| kv.strip_prefix("token=")))
+                .map(|t| std::borrow::Cow::from(percent_encoding::percent_decode_str(t)));
             let ok = bearer
                 .or(query)
-                .is_some_and(|t| constant_time_eq(t.as_bytes(), token.as_bytes()));
+                .is_some_and(|t| constant_time_eq(&t, token.as_bytes()));
             if !ok {
                 return Err(Refusal::Token);
             }
@@ -175,6 +196,13 @@ mod tests {
         h
     }
 
+    impl Access {
+        /// An in-process request's check (no Host required).
+        fn check_in(&self, uri: &Uri, headers: &HeaderMap) -> Result<(), Refusal> {
+            self.check(uri, headers, false)
+        }
+    }
+
     #[test]
     fn hosts_and_origins() {
         let a = Access::new(&["lab.example".into()], None);
@@ -187,7 +215,7 @@ mod tests {
             "LAB.example:80",
         ] {
             assert_eq!(
-                a.check(&api, &req(Some(host), None, None)),
+                a.check_in(&api, &req(Some(host), None, None)),
                 Ok(()),
                 "{host}"
             );
@@ -199,7 +227,7 @@ mod tests {
         ] {
             assert!(
                 matches!(
-                    a.check(&api, &req(Some(host), None, None)),
+                    a.check_in(&api, &req(Some(host), None, None)),
                     Err(Refusal::Host { .. })
                 ),
                 "{host}"
@@ -207,7 +235,7 @@ mod tests {
         }
         let h = Some("127.0.0.1:8080");
         assert_eq!(
-            a.check(&api, &req(h, Some("http://127.0.0.1:8080"), None)),
+            a.check_in(&api, &req(h, Some("http://127.0.0.1:8080"), None)),
             Ok(())
         );
         for origin in [
@@ -217,7 +245,7 @@ mod tests {
             "file://",
         ] {
             assert_eq!(
-                a.check(&api, &req(h, Some(origin), None)),
+                a.check_in(&api, &req(h, Some(origin), None)),
                 Err(Refusal::Origin),
                 "{origin}"
             );
@@ -225,19 +253,57 @@ mod tests {
     }
 
     #[test]
+    fn a_bad_or_missing_host_is_400_and_never_skips_the_origin_check() {
+        let a = Access::new(&[], None);
+        let api: Uri = "/api/gains".parse().unwrap();
+        let mut h = HeaderMap::new();
+        h.insert(header::HOST, HeaderValue::from_bytes(b"\xc3\xa9vil").unwrap());
+        h.insert(header::ORIGIN, HeaderValue::from_static("http://evil.example"));
+        assert!(matches!(a.check(&api, &h, false), Err(Refusal::BadHost(_))));
+        // No Host on a socket's HTTP/1.1 request: 400.
+        assert!(matches!(
+            a.check(&api, &HeaderMap::new(), true),
+            Err(Refusal::BadHost(_))
+        ));
+        // No Host in process, but a foreign Origin: nothing to compare it with, refused.
+        assert_eq!(
+            a.check_in(&api, &req(None, Some("http://evil.example"), None)),
+            Err(Refusal::Origin)
+        );
+        assert_eq!(a.check_in(&api, &req(None, None, None)), Ok(()));
+    }
+
+    #[test]
+    fn a_token_with_url_special_characters_works_percent_encoded_in_the_query() {
+        let token = "a+b/c= d";
+        let a = Access::new(&[], Some(token.into()));
+        let h = Some("127.0.0.1:8080");
+        let enc: Uri = "/api/stream?token=a%2Bb%2Fc%3D%20d".parse().unwrap();
+        assert_eq!(a.check_in(&enc, &req(h, None, None)), Ok(()));
+        let raw_plus: Uri = "/api/stream?token=a+b%2Fc%3D%20d".parse().unwrap();
+        assert_eq!(a.check_in(&raw_plus, &req(h, None, None)), Ok(()), "+ is not a space here");
+        let wrong: Uri = "/api/stream?token=a%2Bb".parse().unwrap();
+        assert_eq!(a.check_in(&wrong, &req(h, None, None)), Err(Refusal::Token));
+        assert_eq!(
+            a.check_in(&"/api/state".parse().unwrap(), &req(h, None, Some("Bearer a+b/c= d"))),
+            Ok(())
+        );
+    }
+
+    #[test]
     fn token_on_every_api_route_but_not_the_page() {
         let a = Access::new(&[], Some("s3cret".into()));
         let h = Some("127.0.0.1:8080");
         let get: Uri = "/api/state".parse().unwrap();
-        assert_eq!(a.check(&get, &req(h, None, None)), Err(Refusal::Token));
+        assert_eq!(a.check_in(&get, &req(h, None, None)), Err(Refusal::Token));
         assert_eq!(
-            a.check(&get, &req(h, None, Some("Bearer nope"))),
+            a.check_in(&get, &req(h, None, Some("Bearer nope"))),
             Err(Refusal::Token)
         );
-        assert_eq!(a.check(&get, &req(h, None, Some("Bearer s3cret"))), Ok(()));
+        assert_eq!(a.check_in(&get, &req(h, None, Some("Bearer s3cret"))), Ok(()));
         let ws: Uri = "/api/stream?token=s3cret".parse().unwrap();
-        assert_eq!(a.check(&ws, &req(h, None, None)), Ok(()));
+        assert_eq!(a.check_in(&ws, &req(h, None, None)), Ok(()));
         let page: Uri = "/js/app.js".parse().unwrap();
-        assert_eq!(a.check(&page, &req(h, None, None)), Ok(()));
+        assert_eq!(a.check_in(&page, &req(h, None, None)), Ok(()));
     }
 }

@@ -54,7 +54,7 @@ pub struct Hub {
     /// Frames to WebSocket clients.
     pub frames: broadcast::Sender<Frame>,
     /// Connected WebSocket clients.
-    pub clients: AtomicU64,
+    pub clients: Arc<AtomicU64>,
     /// Batches the telemetry sink could not take.
     pub sink_dropped: AtomicU64,
 }
@@ -69,7 +69,7 @@ impl Hub {
                 ..Default::default()
             }),
             frames,
-            clients: AtomicU64::new(0),
+            clients: Arc::new(AtomicU64::new(0)),
             sink_dropped: AtomicU64::new(0),
         })
     }

@@ -2,7 +2,8 @@
 //! that lags skips ahead (its next samples frame says how many it missed); it is never waited
 //! for, and it is closed at shutdown.
 
-use std::sync::atomic::Ordering;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::Duration;
 
 use axum::extract::State;
@@ -47,12 +48,35 @@ const SEND_TIMEOUT: Duration = crate::server::IO_TIMEOUT;
 /// WebSocket stream of samples (~50 frames/s), events, metrics and loop health.
 #[utoipa::path(get, path = "/api/stream", responses((status = 101, description = "WebSocket upgrade"), (status = 503, description = "Too many stream clients; try again later.", body = FieldError)))]
 async fn stream(State(app): State<AppState>, ws: WebSocketUpgrade) -> Response {
-    if app.hub.clients.load(Ordering::Relaxed) >= MAX_STREAM_CLIENTS {
+    // The slot is taken before the upgrade, atomically, so a burst of upgrades cannot all pass
+    // a check made before any of them is counted; it is given back when the client (or an
+    // upgrade that never completes) is dropped.
+    let Some(slot) = Slot::take(&app.hub.clients) else {
         return ApiError::Unavailable("too many stream clients; try again later").into_response();
-    }
+    };
     ws.max_message_size(MAX_CLIENT_MESSAGE)
         .max_frame_size(MAX_CLIENT_MESSAGE)
-        .on_upgrade(move |socket| client(app, socket))
+        .on_upgrade(move |socket| client(app, socket, slot))
+}
+
+/// One of the [`MAX_STREAM_CLIENTS`] stream slots, held while a client is connected.
+struct Slot(Arc<AtomicU64>);
+
+impl Slot {
+    fn take(clients: &Arc<AtomicU64>) -> Option<Self> {
+        clients
+            .fetch_update(Ordering::AcqRel, Ordering::Acquire, |n| {
+                (n < MAX_STREAM_CLIENTS).then_some(n + 1)
+            })
+            .ok()
+            .map(|_| Self(clients.clone()))
+    }
+}
+
+impl Drop for Slot {
+    fn drop(&mut self) {
+        self.0.fetch_sub(1, Ordering::AcqRel);
+    }
 }
 
 fn hello(app: &AppState) -> String {
@@ -79,9 +103,8 @@ async fn send(socket: &mut WebSocket, text: String) -> bool {
     )
 }
 
-async fn client(app: AppState, mut socket: WebSocket) {
+async fn client(app: AppState, mut socket: WebSocket, _slot: Slot) {
     let mut rx = app.hub.frames.subscribe();
-    app.hub.clients.fetch_add(1, Ordering::Relaxed);
     let mut shutdown = app.shutdown.clone();
     let mut expected: Option<u64> = None;
     let mut ping = tokio::time::interval(PING_EVERY);
@@ -127,5 +150,4 @@ async fn client(app: AppState, mut socket: WebSocket) {
             }
         }
     }
-    app.hub.clients.fetch_sub(1, Ordering::Relaxed);
 }

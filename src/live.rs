@@ -128,7 +128,7 @@ pub struct MetricsReport {
 }
 
 /// Improvements of the live loop over the twin [%].
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, ToSchema)]
 pub struct Improvement {
     /// Settling time.
     pub settling_time: Option<f64>,

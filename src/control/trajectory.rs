@@ -25,7 +25,7 @@ pub struct Reference {
 }
 
 /// Which reference motion (the names the CLI and the API use).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, utoipa::ToSchema)]
 #[serde(rename_all = "lowercase")]
 pub enum TrajectoryKind {
     /// Joint cubic (0,0) → (1,1) rad in 1 s (spec §7.1).

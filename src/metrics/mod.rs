@@ -19,7 +19,8 @@ pub const TRACE_SECONDS: f64 = 120.0;
 pub const MIN_MOVE_RAD: f64 = 1e-3;
 
 /// Overall state of a run.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, utoipa::ToSchema)]
+#[schema(as = MetricsStatus)]
 #[serde(rename_all = "snake_case")]
 pub enum Status {
     /// Still going; the settling time is "so far".
@@ -57,7 +58,7 @@ pub struct MetricsInput {
 }
 
 /// The metrics of spec §8/§9; `None` where a metric does not apply or is not available yet.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, utoipa::ToSchema)]
 pub struct Metrics {
     /// Run status.
     pub status: Status,

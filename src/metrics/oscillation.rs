@@ -16,7 +16,7 @@ pub const GROWING_RATIO: f64 = 1.05;
 /// A run that ends in an oscillation that does not die out: its newest
 /// [`OSCILLATION_LOBES`] positive lobes above the band keep (or grow) their height and the
 /// newest is recent. Not a settling failure by a slow decay: an instability.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, utoipa::ToSchema)]
 pub struct SustainedOscillation {
     /// The lobes grow (newest/oldest > [`GROWING_RATIO`]); else they hold their height.
     pub growing: bool,

@@ -1,20 +1,23 @@
 //! The run notebook: every run (live or headless) recorded in a local SQLite file with its
 //! settings, metrics and 50 Hz traces, and read back for the runs table, the CSV and the
 //! experiment card. Pure of server concerns: no threads, channels or HTTP here (the server's
-//! `notebook` and `runs` modules own those).
+//! `runs` module owns those: the handlers and the notebook thread).
 //!
 //! Files: `record` (what a run is), `store` (the file: open, insert, list, annotate, delete),
-//! `migrations` (the schema), `card` (the self-contained HTML card), `headless` (recording a
-//! `simulate` run), `studies` (sweep, Monte Carlo and tune jobs).
+//! `migrations` (the schema), `recorder` (cuts the live loop's batches into runs), `card` (the
+//! self-contained HTML card), `headless` (recording a `simulate` run), `studies` (sweep, Monte
+//! Carlo and tune jobs).
 
 pub mod card;
 pub mod headless;
 pub mod migrations;
 pub mod record;
+pub mod recorder;
 pub mod store;
 pub mod studies;
 
 use std::path::PathBuf;
+use std::sync::LazyLock;
 
 use serde_json::Value;
 
@@ -167,6 +170,9 @@ pub fn validate_tags(v: &Value) -> Result<Vec<String>, AnnotationError> {
     Ok(tags)
 }
 
+/// The keys a list can be sorted by ([`sort_keys`], computed once).
+pub static SORT_KEYS: LazyLock<Vec<String>> = LazyLock::new(sort_keys);
+
 /// The keys a list can be sorted by: `started_at`, `duration_s`, and every scalar of the
 /// record's `live`, `twin`, `improvement_pct` and `settings` objects as `live.settling_time_s`
 /// (pairs as `settings.kp[0]`), derived from the record's own serialisation.
@@ -190,9 +196,9 @@ pub fn sort_keys() -> Vec<String> {
     keys
 }
 
-/// The order of `key` (one of [`sort_keys`]).
+/// The order of `key` (one of [`SORT_KEYS`]).
 pub fn sort_of(key: &str, descending: bool) -> Option<Sort> {
-    if !sort_keys().iter().any(|k| k == key) {
+    if !SORT_KEYS.iter().any(|k| k == key) {
         return None;
     }
     let path = (key != "started_at").then(|| format!("$.{key}"));

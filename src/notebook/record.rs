@@ -4,6 +4,7 @@
 
 use serde::{Deserialize, Deserializer, Serialize};
 use serde_json::Value;
+use utoipa::ToSchema;
 
 use crate::closed_loop::{DT, Sample, TICKS_PER_SECOND};
 use crate::control::TrajectoryKind;
@@ -25,7 +26,8 @@ pub const TRACE_COLUMNS: [&str; 11] = [
 ];
 
 /// Where a run came from.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, ToSchema)]
+#[schema(as = RunSource)]
 #[serde(rename_all = "snake_case")]
 pub enum Source {
     /// The live loop of `serve` (the dashboard or the API).
@@ -35,7 +37,7 @@ pub enum Source {
 }
 
 /// Why the recording of a run ended.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, ToSchema)]
 #[serde(rename_all = "snake_case")]
 pub enum EndReason {
     /// The live loop and its twin both settled and held (`SETTLED_HOLD_S`).
@@ -56,7 +58,7 @@ pub enum EndReason {
 
 /// The state the run started from: a headless `simulate` reproduces a live run exactly only
 /// when it started at rest at the home position (0, 0).
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, ToSchema)]
 pub struct StartState {
     /// Joint angles [rad].
     pub q: [f64; 2],
@@ -100,7 +102,7 @@ impl StartState {
 }
 
 /// The fault of a run that diverged.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
 pub struct RunFault {
     /// Time since the motion started [s].
     pub t_s: f64,
@@ -109,7 +111,7 @@ pub struct RunFault {
 }
 
 /// One recorded run without its trace (its JSON is the summary the API lists).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
 pub struct RunRecord {
     /// Wall-clock start, RFC 3339 UTC (e.g. `2026-12-14T19:48:01.123Z`).
     pub started_at: String,
@@ -127,6 +129,7 @@ pub struct RunRecord {
     pub settings: Settings,
     /// When a setting first changed during the run, since the motion start [s]; the metrics
     /// then mix two settings (`null`: none did).
+    #[schema(required = true)]
     pub settings_changed_at_s: Option<f64>,
     /// The state the run started from.
     pub start: StartState,
@@ -137,6 +140,7 @@ pub struct RunRecord {
     /// 100·(twin − live)/twin per metric [%].
     pub improvement_pct: Improvement,
     /// The fault, if the live run diverged.
+    #[schema(required = true)]
     pub fault: Option<RunFault>,
 }
 

@@ -18,6 +18,8 @@ use crate::control::TrajectoryKind;
 pub const MAX_PAGE: u32 = 500;
 /// Default page size.
 pub const DEFAULT_PAGE: u32 = 100;
+/// Largest `offset` of a list [runs or studies].
+pub const MAX_OFFSET: u64 = 1_000_000_000;
 
 /// What can go wrong with the notebook file.
 #[derive(Debug, Error)]

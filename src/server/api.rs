@@ -68,7 +68,7 @@ pub struct AppState {
     /// Rerun mode and viewer URL, for `GET /api/rerun`.
     pub rerun: Arc<RerunInfo>,
     /// The run notebook (`None`: `--db none`).
-    pub notebook: Option<Arc<crate::server::notebook::Notebook>>,
+    pub notebook: Option<Arc<crate::server::runs::notebook::Notebook>>,
     /// Sweep and tune jobs.
     pub jobs: Arc<crate::server::jobs::Jobs>,
 }

@@ -13,6 +13,7 @@ use tokio::sync::broadcast;
 
 use crate::closed_loop::TICKS_PER_SECOND;
 use crate::live::{Batch, Event, Fault, LiveSample, LoopHealth, MetricsReport};
+pub use crate::server::frames::Frame;
 use crate::server::handoff::SettingsIn;
 use crate::server::protocol::{SampleColumns, StreamMsg};
 use crate::server::rt::{Latched, Shared};
@@ -26,23 +27,6 @@ pub const HISTORY_SAMPLES: usize = HISTORY_SECONDS * TICKS_PER_SECOND as usize;
 /// Frames the broadcast buffers before a client that does not read lags (≈ 4–5 s at ~55 frames/s;
 /// the 256 KiB kernel send buffer adds ~1.5 s).
 const BROADCAST_FRAMES: usize = 256;
-
-/// One frame for the WebSocket clients, serialised once.
-#[derive(Debug, Clone)]
-pub enum Frame {
-    /// A samples batch: each client splices its `missed` count into `columns` with
-    /// [`crate::server::protocol::samples_frame`].
-    Samples {
-        /// Sequence number of the first sample.
-        seq0: u64,
-        /// Number of samples.
-        n: u64,
-        /// The JSON of the batch's `SampleColumns`.
-        columns: Arc<str>,
-    },
-    /// Any other complete JSON message.
-    Text(Arc<str>),
-}
 
 /// The latest of everything, for the HTTP handlers and new WebSocket clients.
 #[derive(Debug, Default)]
@@ -120,7 +104,7 @@ pub struct Inputs {
     /// Batches to the telemetry sink.
     pub sink: Option<SyncSender<Batch>>,
     /// The run recorder of the notebook, if one is open.
-    pub notebook: Option<crate::server::notebook::RecordTap>,
+    pub notebook: Option<crate::server::runs::notebook::RecordTap>,
 }
 
 /// Drains the rings every frame until `stop` says so, then once more (the loop has been

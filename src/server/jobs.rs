@@ -13,11 +13,11 @@ use tokio::sync::broadcast;
 
 use crate::notebook::{StudyRecord, StudySource};
 use crate::server::hub::Frame;
-use crate::server::notebook::Notebook;
 use crate::server::protocol::{
     JobKind, JobSpec, JobStatus, Progress, StreamMsg, SweepJobBody, SweepListItem, SweepProgress,
     SweepResult, Work,
 };
+use crate::server::runs::notebook::Notebook;
 use crate::sim::LANES;
 use crate::study::output::Row;
 use crate::study::stability::KbdLimit;

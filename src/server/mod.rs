@@ -6,8 +6,8 @@
 //! `analysis` (the live stability analysis, on the blocking pool),
 //! `api` (router, middleware, handlers), `ws` (the stream), `protocol` (every wire message),
 //! `error` (`ApiError`), `assets` (the embedded dashboard), `schema` (OpenAPI schemas of the
-//! settings views, generated from the settings table), `recorder` (cuts the hub's batches into
-//! runs), `notebook` (the run notebook's database thread and handle), `runs` (`/api/runs`).
+//! settings views, generated from the settings table), `frames` (what the hub fans out),
+//! `runs` (`/api/runs`: handlers, wire types, the notebook's database thread and handle).
 //!
 //! | channel | from → to | kind | when full |
 //! |---|---|---|---|
@@ -37,12 +37,11 @@ pub mod analysis;
 pub mod api;
 pub mod assets;
 pub mod error;
+pub mod frames;
 pub mod handoff;
 pub mod hub;
 pub mod jobs;
-pub mod notebook;
 pub mod protocol;
-pub mod recorder;
 pub mod rt;
 pub mod runs;
 pub mod schema;
@@ -126,7 +125,11 @@ pub fn start(opts: ServerOptions) -> anyhow::Result<Running> {
     let shared = Arc::new(rt::Shared::default());
     let hub = hub::Hub::new();
     let notebook = match &opts.db {
-        Some(path) => Some(notebook::start(path, opts.settings, hub.frames.clone())?),
+        Some(path) => Some(runs::notebook::start(
+            path,
+            opts.settings,
+            hub.frames.clone(),
+        )?),
         None => None,
     };
     let (notebook, notebook_tap, notebook_thread) = match notebook {

@@ -154,7 +154,7 @@ async fn cancel(
 
 fn notebook(
     app: &AppState,
-) -> Result<&std::sync::Arc<crate::server::notebook::Notebook>, ApiError> {
+) -> Result<&std::sync::Arc<crate::server::runs::notebook::Notebook>, ApiError> {
     app.notebook.as_ref().ok_or_else(|| {
         ApiError::NotFound(FieldError::new(
             "db",
@@ -217,11 +217,11 @@ async fn studies(
                 offset = v
                     .parse::<u64>()
                     .ok()
-                    .filter(|n| *n <= crate::server::runs::MAX_OFFSET)
+                    .filter(|n| *n <= crate::notebook::store::MAX_OFFSET)
                     .ok_or_else(|| {
                         bad(format!(
                             "0 ≤ offset ≤ {} (integer)",
-                            crate::server::runs::MAX_OFFSET
+                            crate::notebook::store::MAX_OFFSET
                         ))
                     })?
             }

@@ -1,5 +1,6 @@
 //! Golden JSON: one test per message type, so a change of the wire format is deliberate, and
-//! the check that `web/js/protocol.js` names the same keys.
+//! the check that `web/js/protocol.js` names the same keys. The run notebook's goldens are in
+//! `server::runs::wire`, with its types.
 
 use super::*;
 use crate::closed_loop::DT;
@@ -39,7 +40,8 @@ fn fault() -> Fault {
     }
 }
 
-fn default_settings_json() -> Value {
+/// The default settings, as the wire writes them.
+pub(crate) fn default_settings_json() -> Value {
     json!({"kp": [30.0, 30.0], "kd": [0.8, 0.6], "kbd": 40.0, "damping": true,
                "tde": "filtered", "damping_sign": "flipped", "h12_arg": "qd", "filter_hz": 4.0,
                "filter_order": 3, "mhat": [0.028, 0.005], "torque_limit": null, "quantize": true,
@@ -333,7 +335,8 @@ fn hello_state_and_limits_golden() {
 
 /// `export const NAME = Object.freeze([...])` or `({...})` in web/js/protocol.js: the
 /// quoted strings inside (the values, for an object).
-fn js_list(js: &str, name: &str) -> Vec<String> {
+/// The strings of `export const NAME = Object.freeze(…)` in `web/js/protocol.js`.
+pub(crate) fn js_list(js: &str, name: &str) -> Vec<String> {
     let start = js
         .find(&format!("export const {name} = Object.freeze("))
         .unwrap_or_else(|| panic!("web/js/protocol.js has no {name}"));
@@ -356,13 +359,15 @@ fn js_list(js: &str, name: &str) -> Vec<String> {
     out
 }
 
-fn keys(v: &Value) -> Vec<String> {
+/// The sorted keys of an object.
+pub(crate) fn keys(v: &Value) -> Vec<String> {
     let mut k: Vec<String> = v.as_object().unwrap().keys().cloned().collect();
     k.sort();
     k
 }
 
-fn sorted(mut v: Vec<String>) -> Vec<String> {
+/// `v`, sorted.
+pub(crate) fn sorted(mut v: Vec<String>) -> Vec<String> {
     v.sort();
     v
 }
@@ -443,7 +448,7 @@ fn web_protocol_js_keys_match_the_server() {
         analysis["type"].clone(),
         msg(&Event::Reset { seq: 0 })["type"].clone(),
         json!("samples"),
-        serde_json::to_value(StreamMsg::Notebook(notebook_msg())).unwrap()["type"].clone(),
+        serde_json::to_value(StreamMsg::Notebook(NotebookMsg::example())).unwrap()["type"].clone(),
         serde_json::to_value(StreamMsg::Sweep(sweep_progress())).unwrap()["type"].clone(),
     ];
     let mut types: Vec<String> = types
@@ -516,48 +521,6 @@ fn analysis_body() -> AnalysisBody {
     }
 }
 
-fn notebook_msg() -> NotebookMsg {
-    NotebookMsg {
-        event: NotebookEvent::Recorded,
-        id: Some(3),
-        error: None,
-        status: NotebookStatus {
-            path: "/tmp/n.sqlite".into(),
-            recorded: 1,
-            dropped: 0,
-            failed: 0,
-            last_error: None,
-        },
-    }
-}
-
-fn run_body(trace: bool) -> RunBody {
-    use crate::notebook::{RunRecord, Trace};
-    RunBody {
-        id: 3,
-        record: RunRecord::example(),
-        note: "Kbd 40".into(),
-        tags: vec!["paper".into()],
-        trace: trace.then(|| {
-            TraceColumns(Trace {
-                rows: vec![[
-                    0.02,
-                    0.001,
-                    f64::NAN,
-                    0.1,
-                    0.2,
-                    0.1,
-                    0.2,
-                    0.5,
-                    -0.5,
-                    0.4,
-                    0.3,
-                ]],
-            })
-        }),
-    }
-}
-
 #[test]
 fn analysis_message_golden() {
     let v = serde_json::to_value(StreamMsg::Analysis(Box::new(analysis_body()))).unwrap();
@@ -589,79 +552,6 @@ fn analysis_message_golden() {
         assert!(locus[0].get(k).is_some(), "locus[].{k}");
     }
     assert!(v["assumptions"].as_str().unwrap().contains("Coulomb"));
-}
-
-#[test]
-fn run_notebook_messages_golden() {
-    let v = serde_json::to_value(run_body(true)).unwrap();
-    let want = [
-        "end",
-        "duration_s",
-        "fault",
-        "id",
-        "improvement_pct",
-        "live",
-        "motion",
-        "note",
-        "settings",
-        "settings_changed_at_s",
-        "source",
-        "start",
-        "started_at",
-        "tags",
-        "trace",
-        "twin",
-    ];
-    assert_eq!(
-        keys(&v),
-        sorted(want.iter().map(|s| s.to_string()).collect())
-    );
-    assert_eq!(v["settings"], default_settings_json());
-    assert_eq!(v["motion"], "cubic");
-    assert_eq!(v["source"], "live");
-    assert_eq!(v["end"], "settled");
-    assert_eq!(v["started_at"], "2026-01-01T00:00:00.000Z");
-    assert_eq!(
-        v["start"],
-        json!({"q": [0.0, 0.0], "q_dot": [0.0, 0.0], "y_b": 0.0, "y_b_dot": 0.0})
-    );
-    assert_eq!(
-        v["trace"],
-        json!({"rate_hz": 50, "t": [0.02], "y_b": [0.001], "y_b_twin": [null], "q1": [0.1],
-               "q2": [0.2], "q1_d": [0.1], "q2_d": [0.2], "tau1": [0.5], "tau2": [-0.5],
-               "tip_x": [0.4], "tip_y": [0.3]})
-    );
-    assert_eq!(v["live"]["status"], "running");
-    let listed = serde_json::to_value(run_body(false)).unwrap();
-    assert!(listed.get("trace").is_none(), "lists carry no traces");
-    assert_eq!(
-        serde_json::to_value(StreamMsg::Notebook(notebook_msg())).unwrap(),
-        json!({"type": "notebook", "event": "recorded", "id": 3, "error": null,
-               "status": {"path": "/tmp/n.sqlite", "recorded": 1, "dropped": 0, "failed": 0, "last_error": null}})
-    );
-    assert_eq!(
-        serde_json::to_value(RunApplied {
-            id: 3,
-            settings: Settings::default(),
-            reset: false
-        })
-        .unwrap(),
-        json!({"id": 3, "settings": default_settings_json(), "reset": false})
-    );
-    assert_eq!(
-        serde_json::to_value(RunDeleted {
-            id: 3,
-            deleted: true
-        })
-        .unwrap(),
-        json!({"id": 3, "deleted": true})
-    );
-    // The page reads the keys it lists.
-    let js = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/web/js/protocol.js"))
-        .unwrap();
-    let mut run_keys = keys(&listed);
-    run_keys.retain(|k| k != "trace");
-    assert_eq!(sorted(js_list(&js, "RUN_KEYS")), run_keys, "RUN_KEYS");
 }
 
 fn sweep_progress() -> SweepProgress {

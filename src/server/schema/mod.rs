@@ -32,7 +32,6 @@ mod analysis;
 mod commands;
 mod document;
 mod live;
-mod runs;
 mod settings;
 mod sweeps;
 
@@ -43,10 +42,6 @@ pub use commands::{
 };
 pub use document::{Statuses, error_response, require_token};
 pub use live::{HealthSchema, HistoryParams};
-pub use runs::{
-    NotebookInfoSchema, RunAppliedSchema, RunDeletedSchema, RunIdParam, RunListParams,
-    RunListSchema, RunPatchSchema, RunSchema,
-};
 use settings::object_builder;
 pub use settings::{
     ConfigPatchSchema, ConfigSchema, GainsAcceptedSchema, GainsPatchSchema, GainsSchema,

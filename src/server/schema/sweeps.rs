@@ -358,7 +358,7 @@ impl IntoParams for StudyListParams {
                 "Studies skipped (default 0)",
                 bounded_integer(
                     0.0,
-                    crate::server::runs::MAX_OFFSET as f64,
+                    crate::notebook::store::MAX_OFFSET as f64,
                     "Studies skipped",
                 ),
             ),

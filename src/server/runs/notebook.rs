@@ -13,10 +13,11 @@ use std::time::{Duration, Instant};
 use tokio::sync::{Semaphore, broadcast};
 
 use crate::live::Batch;
+use crate::notebook::recorder::Recorder;
 use crate::notebook::{RunRecord, Store, StoreError, Trace};
-use crate::server::hub::Frame;
-use crate::server::protocol::{NotebookEvent, NotebookMsg, NotebookStatus, StreamMsg};
-use crate::server::recorder::Recorder;
+use crate::server::frames::Frame;
+use crate::server::protocol::StreamMsg;
+use crate::server::runs::wire::{NotebookEvent, NotebookMsg, NotebookStatus};
 use crate::settings::Settings;
 
 /// Finished runs the database thread may be behind by; more are dropped and counted.

@@ -22,8 +22,8 @@ use utoipa::OpenApi;
 
 use self::notebook::Notebook;
 use self::wire::{
-    NotebookInfo, RunApplied, RunBody, RunDeleted, RunIdParam, RunList, RunListParams, RunPatch,
-    SortOrder,
+    AtLeastOneField, NotebookInfo, RunApplied, RunBody, RunDeleted, RunIdParam, RunList,
+    RunListParams, RunPatch, SortOrder,
 };
 use crate::notebook::{ListQuery, Store, StoreError, StoredRun, card, sort_of};
 use crate::server::api::{AppState, json_body};
@@ -48,7 +48,7 @@ pub fn routes() -> Router<AppState> {
 #[openapi(
     paths(info, list, one, annotate, remove, csv, card_html, apply),
     components(schemas(NotebookInfo, RunBody, RunList, RunPatch, RunApplied, RunDeleted)),
-    modifiers(&Statuses)
+    modifiers(&Statuses, &AtLeastOneField)
 )]
 pub struct RunsDoc;
 
@@ -267,4 +267,55 @@ async fn apply(
         settings: after,
         reset: after.needs_reset(&before),
     }))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Every operation has its own id (a generated client gets one function per route), and
+    /// every `$ref` of the document names a schema it carries.
+    #[test]
+    fn operations_have_unique_ids_and_refs_resolve() {
+        let doc = serde_json::to_value(RunsDoc::openapi()).unwrap();
+        if let Ok(path) = std::env::var("RUNS_OPENAPI_OUT") {
+            std::fs::write(path, serde_json::to_string_pretty(&doc).unwrap()).unwrap();
+        }
+        let mut ids = Vec::new();
+        for item in doc["paths"].as_object().unwrap().values() {
+            for op in item.as_object().unwrap().values() {
+                ids.push(op["operationId"].as_str().unwrap().to_string());
+            }
+        }
+        ids.sort();
+        assert_eq!(
+            ids,
+            [
+                "annotate_run",
+                "apply_run",
+                "delete_run",
+                "get_run",
+                "list_runs",
+                "notebook_info",
+                "run_card",
+                "run_csv"
+            ]
+        );
+        let text = doc.to_string();
+        let schemas = doc["components"]["schemas"].as_object().unwrap();
+        for r in text.split("\"#/components/schemas/").skip(1) {
+            let name = &r[..r.find('"').unwrap()];
+            assert!(schemas.contains_key(name), "no schema {name}");
+        }
+        for name in [
+            "Run",
+            "RunList",
+            "RunPatch",
+            "RunApplied",
+            "RunDeleted",
+            "NotebookInfo",
+        ] {
+            assert!(schemas.contains_key(name), "{name}");
+        }
+    }
 }

@@ -171,9 +171,11 @@ pub struct RunList {
 }
 
 /// `PATCH /api/runs/{id}` body: a new note and/or new tags.
+///
+/// At least one field: set by [`AtLeastOneField`] (utoipa-gen 5.5 writes
+/// `#[schema(min_properties = 1)]` as `maxProperties`).
 #[derive(Debug, Clone, Default, PartialEq, ToSchema)]
 #[serde(deny_unknown_fields)]
-#[schema(min_properties = 1)]
 pub struct RunPatch {
     /// The new note.
     #[schema(schema_with = note_schema)]
@@ -219,6 +221,21 @@ impl RunPatch {
     }
 }
 
+/// Gives the document's [`RunPatch`] its `minProperties: 1` (see there).
+pub struct AtLeastOneField;
+
+impl utoipa::Modify for AtLeastOneField {
+    fn modify(&self, doc: &mut utoipa::openapi::OpenApi) {
+        let patch = doc
+            .components
+            .as_mut()
+            .and_then(|c| c.schemas.get_mut(RunPatch::name().as_ref()));
+        if let Some(RefOr::T(Schema::Object(o))) = patch {
+            o.min_properties = Some(1);
+        }
+    }
+}
+
 /// `POST /api/runs/{id}/apply` answer: every setting as the loop now has it.
 #[derive(Debug, Clone, PartialEq, Serialize, ToSchema)]
 #[serde(deny_unknown_fields)]
@@ -261,12 +278,13 @@ pub struct RunListParams {
     /// Only runs of this trajectory.
     #[param(inline)]
     pub trajectory: Option<TrajectoryKind>,
-    /// Only runs with this tag.
-    #[param(schema_with = tag_schema)]
+    /// Only runs with this tag. (utoipa 5.5 drops the doc comment of a parameter with
+    /// `schema_with`: each of these says it in its schema.)
+    #[param(schema_with = tag_param)]
     pub tag: Option<String>,
     /// Sort key: started_at (default), duration_s, or any live., twin., improvement_pct. or
     /// settings. value.
-    #[param(schema_with = sort_schema)]
+    #[param(schema_with = sort_param)]
     pub sort: Option<String>,
     /// asc or desc (default).
     #[param(inline)]
@@ -275,7 +293,7 @@ pub struct RunListParams {
     #[param(schema_with = limit_schema)]
     pub limit: Option<u32>,
     /// Runs skipped (default 0).
-    #[param(schema_with = offset_schema)]
+    #[param(schema_with = offset_param)]
     pub offset: Option<u64>,
 }
 
@@ -409,6 +427,18 @@ fn limit_schema() -> ObjectBuilder {
         .description(Some(format!(
             "Page size, 1 ≤ limit ≤ {MAX_PAGE}, default {DEFAULT_PAGE}"
         )))
+}
+
+fn tag_param() -> ObjectBuilder {
+    tag_schema().description(Some("Only runs with this tag"))
+}
+
+fn sort_param() -> ObjectBuilder {
+    sort_schema().description(Some("Sort key: started_at (default), duration_s, or any live., twin., improvement_pct. or settings. value"))
+}
+
+fn offset_param() -> ObjectBuilder {
+    offset_schema().description(Some("Runs skipped (default 0)"))
 }
 
 fn offset_schema() -> ObjectBuilder {
@@ -757,9 +787,19 @@ mod tests {
         );
         let sorts = list["properties"]["sort"]["enum"].as_array().unwrap().len();
         assert_eq!(sorts, SORT_KEYS.len());
-        let patch = serde_json::to_value(RunPatch::schema()).unwrap();
+        let mut doc = utoipa::openapi::OpenApiBuilder::new()
+            .components(Some(
+                utoipa::openapi::ComponentsBuilder::new()
+                    .schema(RunPatch::name(), RunPatch::schema())
+                    .build(),
+            ))
+            .build();
+        utoipa::Modify::modify(&AtLeastOneField, &mut doc);
+        let doc = serde_json::to_value(doc).unwrap();
+        let patch = &doc["components"]["schemas"]["RunPatch"];
         assert_eq!(patch["additionalProperties"], false);
         assert_eq!(patch["minProperties"], 1);
+        assert!(patch.get("maxProperties").is_none(), "{patch}");
         assert_eq!(patch["properties"]["tags"]["maxItems"], json!(MAX_TAGS));
         let trace = serde_json::to_value(TraceColumns::schema()).unwrap();
         assert_eq!(

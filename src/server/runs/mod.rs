@@ -22,8 +22,8 @@ use utoipa::OpenApi;
 
 use self::notebook::Notebook;
 use self::wire::{
-    AtLeastOneField, NotebookInfo, RunApplied, RunBody, RunDeleted, RunIdParam, RunList,
-    RunListParams, RunPatch, SortOrder,
+    NotebookInfo, RunApplied, RunBody, RunDeleted, RunIdParam, RunList, RunListParams, RunPatch,
+    SortOrder, UtoipaGaps,
 };
 use crate::notebook::{ListQuery, Store, StoreError, StoredRun, card, sort_of};
 use crate::server::api::{AppState, json_body};
@@ -48,7 +48,7 @@ pub fn routes() -> Router<AppState> {
 #[openapi(
     paths(info, list, one, annotate, remove, csv, card_html, apply),
     components(schemas(NotebookInfo, RunBody, RunList, RunPatch, RunApplied, RunDeleted)),
-    modifiers(&Statuses, &AtLeastOneField)
+    modifiers(&Statuses, &UtoipaGaps)
 )]
 pub struct RunsDoc;
 
@@ -285,6 +285,9 @@ mod tests {
         for item in doc["paths"].as_object().unwrap().values() {
             for op in item.as_object().unwrap().values() {
                 ids.push(op["operationId"].as_str().unwrap().to_string());
+                for p in op["parameters"].as_array().into_iter().flatten() {
+                    assert!(p["description"].is_string(), "{p}");
+                }
             }
         }
         ids.sort();

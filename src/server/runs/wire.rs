@@ -171,9 +171,7 @@ pub struct RunList {
 }
 
 /// `PATCH /api/runs/{id}` body: a new note and/or new tags.
-///
-/// At least one field: set by [`AtLeastOneField`] (utoipa-gen 5.5 writes
-/// `#[schema(min_properties = 1)]` as `maxProperties`).
+// At least one field: `minProperties` is set by `UtoipaGaps`.
 #[derive(Debug, Clone, Default, PartialEq, ToSchema)]
 #[serde(deny_unknown_fields)]
 pub struct RunPatch {
@@ -221,10 +219,13 @@ impl RunPatch {
     }
 }
 
-/// Gives the document's [`RunPatch`] its `minProperties: 1` (see there).
-pub struct AtLeastOneField;
+/// What utoipa-gen 5.5 does not derive, added to the document: [`RunPatch`]'s
+/// `minProperties: 1` (it writes `#[schema(min_properties = 1)]` as `maxProperties`), and the
+/// description of a parameter with `schema_with` (it drops the doc comment; the schema
+/// carries it, and it is copied up).
+pub struct UtoipaGaps;
 
-impl utoipa::Modify for AtLeastOneField {
+impl utoipa::Modify for UtoipaGaps {
     fn modify(&self, doc: &mut utoipa::openapi::OpenApi) {
         let patch = doc
             .components
@@ -232,6 +233,21 @@ impl utoipa::Modify for AtLeastOneField {
             .and_then(|c| c.schemas.get_mut(RunPatch::name().as_ref()));
         if let Some(RefOr::T(Schema::Object(o))) = patch {
             o.min_properties = Some(1);
+        }
+        for item in doc.paths.paths.values_mut() {
+            let ops = [
+                &mut item.get,
+                &mut item.post,
+                &mut item.patch,
+                &mut item.delete,
+            ];
+            for op in ops.into_iter().flatten() {
+                for p in op.parameters.iter_mut().flatten() {
+                    if let (None, Some(RefOr::T(Schema::Object(o)))) = (&p.description, &p.schema) {
+                        p.description.clone_from(&o.description);
+                    }
+                }
+            }
         }
     }
 }
@@ -278,8 +294,8 @@ pub struct RunListParams {
     /// Only runs of this trajectory.
     #[param(inline)]
     pub trajectory: Option<TrajectoryKind>,
-    /// Only runs with this tag. (utoipa 5.5 drops the doc comment of a parameter with
-    /// `schema_with`: each of these says it in its schema.)
+    /// Only runs with this tag. (A parameter with `schema_with` says it in its schema, see
+    /// [`UtoipaGaps`].)
     #[param(schema_with = tag_param)]
     pub tag: Option<String>,
     /// Sort key: started_at (default), duration_s, or any live., twin., improvement_pct. or
@@ -443,6 +459,7 @@ fn offset_param() -> ObjectBuilder {
 
 fn offset_schema() -> ObjectBuilder {
     ObjectBuilder::new()
+        .description(Some("Runs skipped"))
         .schema_type(Type::Integer)
         .minimum(Some(0))
         .maximum(Some(MAX_OFFSET as f64))
@@ -794,7 +811,7 @@ mod tests {
                     .build(),
             ))
             .build();
-        utoipa::Modify::modify(&AtLeastOneField, &mut doc);
+        utoipa::Modify::modify(&UtoipaGaps, &mut doc);
         let doc = serde_json::to_value(doc).unwrap();
         let patch = &doc["components"]["schemas"]["RunPatch"];
         assert_eq!(patch["additionalProperties"], false);

@@ -25,6 +25,7 @@ pub struct Reference {
 }
 
 /// Which reference motion (the names the CLI and the API use).
+/// (Its OpenAPI schema is derived here, like its serde names: a description of the data, no I/O.)
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, utoipa::ToSchema)]
 #[serde(rename_all = "lowercase")]
 pub enum TrajectoryKind {

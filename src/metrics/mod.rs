@@ -20,7 +20,6 @@ pub const MIN_MOVE_RAD: f64 = 1e-3;
 
 /// Overall state of a run.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, utoipa::ToSchema)]
-#[schema(as = MetricsStatus)]
 #[serde(rename_all = "snake_case")]
 pub enum Status {
     /// Still going; the settling time is "so far".

@@ -26,10 +26,11 @@ use self::wire::{
     SortOrder, UtoipaGaps,
 };
 use crate::notebook::{ListQuery, Store, StoreError, StoredRun, card, sort_of};
-use crate::server::api::{AppState, json_body};
-use crate::server::error::ApiError;
-use crate::server::protocol::request::FieldError;
-use crate::server::schema::{NoBodySchema, Statuses};
+use crate::server::http::body::{json_body, no_body};
+use crate::server::http::error::{ApiError, FieldError};
+use crate::server::http::openapi::Statuses;
+use crate::server::http::state::AppState;
+use crate::server::live::wire::NoBody;
 use crate::settings::SettingsPatch;
 
 /// The `/api/runs` routes (merged into the API router).
@@ -179,13 +180,13 @@ async fn annotate(
 }
 
 /// Delete a run with its trace.
-#[utoipa::path(delete, path = "/api/runs/{id}", operation_id = "delete_run", params(RunIdParam), request_body = Option<NoBodySchema>, responses((status = 200, body = RunDeleted), (status = 400, description = "Malformed JSON or an unreadable body.", body = FieldError), (status = 422, description = "The body is not empty, `{}` or `null`.", body = FieldError), (status = 404, description = "No such run, or the notebook is off (--db none; `field` is `db`).", body = FieldError), (status = 503, description = "The notebook is busy; try again.", body = FieldError), (status = 500, description = "The database failed (logged).", body = FieldError)))]
+#[utoipa::path(delete, path = "/api/runs/{id}", operation_id = "delete_run", params(RunIdParam), request_body = Option<NoBody>, responses((status = 200, body = RunDeleted), (status = 400, description = "Malformed JSON or an unreadable body.", body = FieldError), (status = 422, description = "The body is not empty, `{}` or `null`.", body = FieldError), (status = 404, description = "No such run, or the notebook is off (--db none; `field` is `db`).", body = FieldError), (status = 503, description = "The notebook is busy; try again.", body = FieldError), (status = 500, description = "The database failed (logged).", body = FieldError)))]
 async fn remove(
     State(app): State<AppState>,
     Path(id): Path<String>,
     body: Result<Bytes, BytesRejection>,
 ) -> Result<Json<RunDeleted>, ApiError> {
-    crate::server::api::no_body(body)?;
+    no_body(body)?;
     let nb = notebook_of(&app)?;
     let n = run_id(&id)?;
     if !run_store(nb, move |s| s.delete(n)).await? {
@@ -252,13 +253,13 @@ async fn card_html(
 }
 
 /// Restore the run's settings on the live loop (every setting; a filter or plant change resets the run).
-#[utoipa::path(post, path = "/api/runs/{id}/apply", operation_id = "apply_run", params(RunIdParam), request_body = Option<NoBodySchema>, responses((status = 200, body = RunApplied), (status = 400, description = "Malformed JSON or an unreadable body.", body = FieldError), (status = 404, description = "No such run, or the notebook is off (--db none; `field` is `db`).", body = FieldError), (status = 422, description = "The body is not empty, `{}` or `null`.", body = FieldError), (status = 503, description = "The notebook is busy; try again.", body = FieldError), (status = 500, description = "The database failed (logged).", body = FieldError)))]
+#[utoipa::path(post, path = "/api/runs/{id}/apply", operation_id = "apply_run", params(RunIdParam), request_body = Option<NoBody>, responses((status = 200, body = RunApplied), (status = 400, description = "Malformed JSON or an unreadable body.", body = FieldError), (status = 404, description = "No such run, or the notebook is off (--db none; `field` is `db`).", body = FieldError), (status = 422, description = "The body is not empty, `{}` or `null`.", body = FieldError), (status = 503, description = "The notebook is busy; try again.", body = FieldError), (status = 500, description = "The database failed (logged).", body = FieldError)))]
 async fn apply(
     State(app): State<AppState>,
     Path(id): Path<String>,
     body: Result<Bytes, BytesRejection>,
 ) -> Result<Json<RunApplied>, ApiError> {
-    crate::server::api::no_body(body)?;
+    no_body(body)?;
     let run = fetch(&app, &id, false).await?;
     let patch = SettingsPatch::from_json(&run.record.settings.to_json(), None)?;
     let (before, after) = app.settings.change(&patch)?;

@@ -19,7 +19,9 @@ use crate::notebook::{
     AnnotationError, MAX_NOTE_CHARS, MAX_TAG_CHARS, MAX_TAGS, RunRecord, SORT_KEYS, StoredRun,
     Trace, validate_note, validate_tags,
 };
-use crate::server::protocol::request::{FieldError, TRAJECTORIES, object, trajectory_names};
+use crate::server::http::body::object;
+use crate::server::http::error::FieldError;
+use crate::server::live::wire::{TRAJECTORIES, trajectory_names};
 use crate::settings::Settings;
 
 /// One recorded run: its id, everything recorded, the user's note and tags, and

@@ -4,9 +4,7 @@
 //! generated from `/api/openapi.json` knows exactly what the server accepts. Nothing here
 //! handles a request.
 
-use utoipa::openapi::Required;
-use utoipa::openapi::path::{Parameter, ParameterBuilder, ParameterIn};
-use utoipa::openapi::schema::{ArrayBuilder, ObjectBuilder, SchemaType, Type};
+use utoipa::openapi::schema::{ObjectBuilder, Type};
 
 /// A `$ty` schema named `$name`, described by `$doc`, built by `$body`.
 macro_rules! named_schema {
@@ -29,24 +27,15 @@ macro_rules! named_schema {
 }
 
 mod analysis;
-mod commands;
-mod document;
-mod live;
 mod settings;
-mod sweeps;
 
-pub use analysis::{AnalysisRequestSchema, AnalysisSchema};
-pub use commands::{
-    ConfigChangedSchema, DoneSchema, KickBodySchema, MotionBodySchema, MotionStartedSchema,
-    NoBodySchema, PausedSchema, StepBodySchema, SteppedSchema,
-};
-pub use document::{Statuses, error_response, require_token};
-pub use live::{HealthSchema, HistoryParams};
-use settings::object_builder;
+pub use crate::server::http::openapi::Statuses;
+pub use crate::server::live::wire::NoBody as NoBodySchema;
+pub use analysis::AnalysisRequestSchema;
+pub(crate) use settings::object_builder;
 pub use settings::{
     ConfigPatchSchema, ConfigSchema, GainsAcceptedSchema, GainsPatchSchema, GainsSchema,
 };
-pub use sweeps::*;
 
 /// A number (`kind`: number or integer) in `l`'s range.
 fn number(kind: Type, l: &crate::limits::Limit) -> ObjectBuilder {
@@ -65,64 +54,8 @@ fn closed() -> ObjectBuilder {
         ))
 }
 
-/// An integer from `min` up.
-fn integer_from(min: i64, description: &str) -> ObjectBuilder {
-    ObjectBuilder::new()
-        .schema_type(Type::Integer)
-        .minimum(Some(min))
-        .description(Some(description))
-}
-
 fn string_of(options: impl IntoIterator<Item = impl Into<serde_json::Value>>) -> ObjectBuilder {
     ObjectBuilder::new()
         .schema_type(Type::String)
         .enum_values(Some(options))
-}
-
-/// An optional query parameter `name` of `schema`.
-fn query_param(name: &str, description: impl Into<String>, schema: ObjectBuilder) -> Parameter {
-    ParameterBuilder::new()
-        .name(name)
-        .parameter_in(ParameterIn::Query)
-        .required(Required::False)
-        .description(Some(description))
-        .schema(Some(schema))
-        .build()
-}
-
-/// `{"id": N, "deleted": true}`, the answer of a DELETE.
-fn deleted_schema(id: &str) -> ObjectBuilder {
-    closed()
-        .property("id", integer_from(1, id))
-        .property(
-            "deleted",
-            ObjectBuilder::new()
-                .schema_type(Type::Boolean)
-                .enum_values(Some([true])),
-        )
-        .required("id")
-        .required("deleted")
-}
-
-/// An open object (any keys).
-fn any_object(description: &str) -> ObjectBuilder {
-    ObjectBuilder::new()
-        .schema_type(Type::Object)
-        .description(Some(description))
-}
-
-/// `kinds` or null.
-fn nullable(kinds: &[Type]) -> ObjectBuilder {
-    ObjectBuilder::new().schema_type(SchemaType::from_iter(
-        kinds.iter().cloned().chain([Type::Null]),
-    ))
-}
-
-/// Two numbers, e.g. a posture [rad] or a complex number (re, im).
-fn pair(description: &str) -> ArrayBuilder {
-    ArrayBuilder::new()
-        .items(ObjectBuilder::new().schema_type(Type::Number))
-        .min_items(Some(2))
-        .max_items(Some(2))
-        .description(Some(description))
 }

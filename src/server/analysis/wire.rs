@@ -4,9 +4,10 @@
 
 use serde_json::Value;
 
-use super::request::{FieldError, object};
 use crate::analysis::{self, Locus, LocusGrid, MAX_LOCUS_POINTS, Request};
 use crate::limits::{self, KBD};
+use crate::server::http::body::object;
+use crate::server::http::error::FieldError;
 use crate::settings::{Settings, SettingsPatch};
 
 /// The answer of `/api/analysis` and the stream's `analysis` message body.

@@ -13,10 +13,10 @@ use tokio::sync::broadcast;
 
 use crate::closed_loop::TICKS_PER_SECOND;
 use crate::live::{Batch, Event, Fault, LiveSample, LoopHealth, MetricsReport};
-pub use crate::server::frames::Frame;
-use crate::server::handoff::SettingsIn;
-use crate::server::protocol::{SampleColumns, StreamMsg};
-use crate::server::rt::{Latched, Shared};
+use crate::server::realtime::frames::{Frame, SampleColumns};
+use crate::server::realtime::handoff::SettingsIn;
+use crate::server::realtime::rt::{Latched, Shared};
+use crate::server::stream::wire::StreamMsg;
 
 /// Drain period of the rings (≈ 50 frames/s).
 pub const FRAME_PERIOD: Duration = Duration::from_millis(20);
@@ -214,7 +214,7 @@ fn publish(hub: &Hub, shared: &Shared, batch: &Batch) {
                 Event::Reset { .. } => {
                     snap.fault = None;
                     snap.metrics = None;
-                    snap.hold = crate::server::rt::HOME;
+                    snap.hold = crate::server::realtime::rt::HOME;
                 }
                 Event::MotionStart { hold, .. } => snap.hold = *hold,
                 Event::Paused { paused, .. } => snap.paused = *paused,

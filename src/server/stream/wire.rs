@@ -4,9 +4,12 @@
 use serde::Serialize;
 use serde_json::Value;
 
-use super::Limits;
 use crate::control::TrajectoryKind;
 use crate::live::{Event, Fault, LoopHealth, MetricsReport};
+use crate::server::analysis::wire::AnalysisBody;
+use crate::server::live::limits::Limits;
+use crate::server::runs::wire::NotebookMsg;
+use crate::server::sweeps::wire::SweepProgress;
 use crate::settings::Group;
 
 /// The `event` frames, by `kind`.
@@ -100,11 +103,11 @@ pub enum StreamMsg {
     Loop(LoopHealth),
     /// The stability analysis of the current settings at the current hold posture, after
     /// either changed.
-    Analysis(Box<super::AnalysisBody>),
+    Analysis(Box<AnalysisBody>),
     /// The run notebook recorded a run, or could not.
-    Notebook(super::NotebookMsg),
+    Notebook(NotebookMsg),
     /// A sweep job's progress.
-    Sweep(super::SweepProgress),
+    Sweep(SweepProgress),
 }
 
 impl StreamMsg {

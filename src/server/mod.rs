@@ -41,7 +41,6 @@ mod live;
 pub mod protocol;
 mod realtime;
 mod runs;
-mod schema;
 mod stream;
 mod sweeps;
 

@@ -26,11 +26,11 @@ use self::wire::{
     SortOrder, UtoipaGaps,
 };
 use crate::notebook::{ListQuery, Store, StoreError, StoredRun, card, sort_of};
+use crate::server::http::body::NoBody;
 use crate::server::http::body::{json_body, no_body};
 use crate::server::http::error::{ApiError, FieldError};
 use crate::server::http::openapi::Statuses;
 use crate::server::http::state::AppState;
-use crate::server::live::wire::NoBody;
 use crate::settings::SettingsPatch;
 
 /// The `/api/runs` routes (merged into the API router).

@@ -20,10 +20,11 @@ use utoipa::openapi::schema::{ObjectBuilder, Type};
 use utoipa::{IntoParams, OpenApi};
 
 use crate::notebook::{StoreError, StoredStudy, store::MAX_PAGE};
+use crate::server::http::body::NoBody as NoBodySchema;
 use crate::server::http::body::json_body;
 use crate::server::http::error::{ApiError, FieldError};
+use crate::server::http::openapi::Statuses;
 use crate::server::http::state::AppState;
-use crate::server::schema::{NoBodySchema, Statuses};
 use jobs::{MAX_QUEUED, Refused};
 use wire::{StudyDeleted, StudyList, SweepCreated, SweepJobBody, SweepList, SweepRequest};
 

@@ -18,8 +18,8 @@ use crate::limits::{self, Limit};
 use crate::sim::PlantParams;
 
 /// Every setting, flat on the wire (its OpenAPI schema is generated from [`FIELDS`] in
-/// `server::http::settings_schema`). The gains and the controller options are the pure layers' own types,
-/// flattened, so each of those fields is declared once, where the controller uses it; the
+/// `server::http::settings_schema`). The gains and the controller options are the pure layers'
+/// own types, flattened, so each of those fields is declared once, where the controller uses it; the
 /// plant what-ifs and the encoder switch, which only the closed loop applies, are declared here.
 /// `Default` is the spec's configuration (Kbd = 40 1/s, filtered tde, flipped damping sign, H12
 /// at q_d, quantised encoders, nominal plant).

@@ -38,12 +38,9 @@ mod analysis;
 mod app;
 mod http;
 mod live;
-mod notebook;
 pub mod protocol;
 mod realtime;
-mod recorder;
 mod runs;
-mod schema;
 mod stream;
 mod sweeps;
 
@@ -128,7 +125,11 @@ pub fn start(opts: ServerOptions) -> anyhow::Result<Running> {
     let shared = Arc::new(rt::Shared::default());
     let hub = hub::Hub::new();
     let notebook = match &opts.db {
-        Some(path) => Some(notebook::start(path, opts.settings, hub.frames.clone())?),
+        Some(path) => Some(runs::notebook::start(
+            path,
+            opts.settings,
+            hub.frames.clone(),
+        )?),
         None => None,
     };
     let (notebook, notebook_tap, notebook_thread) = match notebook {

@@ -3,8 +3,6 @@
 //! `web/js/protocol.js`). Each area's `wire` module declares its types, with their derived
 //! schemas and golden tests.
 
-pub(crate) mod runs;
-
 #[cfg(test)]
 pub(crate) mod golden;
 
@@ -13,6 +11,6 @@ pub use crate::server::http::error::FieldError;
 pub use crate::server::live::limits::*;
 pub use crate::server::live::wire::*;
 pub use crate::server::realtime::frames::*;
+pub use crate::server::runs::wire::*;
 pub use crate::server::stream::wire::*;
-pub use runs::*;
 pub use crate::server::sweeps::wire::*;

@@ -13,10 +13,10 @@ use tokio::sync::broadcast;
 
 use crate::closed_loop::TICKS_PER_SECOND;
 use crate::live::{Batch, Event, Fault, LiveSample, LoopHealth, MetricsReport};
-use crate::server::realtime::handoff::SettingsIn;
 use crate::server::realtime::frames::{Frame, SampleColumns};
-use crate::server::stream::wire::StreamMsg;
+use crate::server::realtime::handoff::SettingsIn;
 use crate::server::realtime::rt::{Latched, Shared};
+use crate::server::stream::wire::StreamMsg;
 
 /// Drain period of the rings (≈ 50 frames/s).
 pub const FRAME_PERIOD: Duration = Duration::from_millis(20);
@@ -104,7 +104,7 @@ pub struct Inputs {
     /// Batches to the telemetry sink.
     pub sink: Option<SyncSender<Batch>>,
     /// The run recorder of the notebook, if one is open.
-    pub notebook: Option<crate::server::notebook::RecordTap>,
+    pub notebook: Option<crate::server::runs::notebook::RecordTap>,
 }
 
 /// Drains the rings every frame until `stop` says so, then once more (the loop has been

@@ -13,9 +13,9 @@ use tokio::sync::broadcast;
 
 use super::wire::{JobStatus, Progress, SweepJobBody, SweepListItem, SweepProgress, SweepResult};
 use crate::notebook::{StudyRecord, StudySource};
-use crate::server::realtime::frames::Frame;
-use crate::server::notebook::Notebook;
 use crate::server::protocol::StreamMsg;
+use crate::server::realtime::frames::Frame;
+use crate::server::runs::notebook::Notebook;
 use crate::sim::LANES;
 use crate::study::job::{JobSpec, Work};
 use crate::study::output::Row;

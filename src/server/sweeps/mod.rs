@@ -20,10 +20,11 @@ use utoipa::openapi::schema::{ObjectBuilder, Type};
 use utoipa::{IntoParams, OpenApi};
 
 use crate::notebook::{StoreError, StoredStudy, store::MAX_PAGE};
+use crate::server::http::body::NoBody as NoBodySchema;
 use crate::server::http::body::json_body;
 use crate::server::http::error::{ApiError, FieldError};
+use crate::server::http::openapi::Statuses;
 use crate::server::http::state::AppState;
-use crate::server::schema::{NoBodySchema, Statuses};
 use jobs::{MAX_QUEUED, Refused};
 use wire::{StudyDeleted, StudyList, SweepCreated, SweepJobBody, SweepList, SweepRequest};
 
@@ -161,7 +162,7 @@ async fn cancel(
 
 fn notebook(
     app: &AppState,
-) -> Result<&std::sync::Arc<crate::server::notebook::Notebook>, ApiError> {
+) -> Result<&std::sync::Arc<crate::server::runs::notebook::Notebook>, ApiError> {
     app.notebook.as_ref().ok_or_else(|| {
         ApiError::NotFound(FieldError::new(
             "db",
@@ -224,11 +225,11 @@ async fn studies(
                 offset = v
                     .parse::<u64>()
                     .ok()
-                    .filter(|n| *n <= crate::server::runs::MAX_OFFSET)
+                    .filter(|n| *n <= crate::notebook::store::MAX_OFFSET)
                     .ok_or_else(|| {
                         bad(format!(
                             "0 ≤ offset ≤ {} (integer)",
-                            crate::server::runs::MAX_OFFSET
+                            crate::notebook::store::MAX_OFFSET
                         ))
                     })?
             }
@@ -369,7 +370,7 @@ impl IntoParams for StudyListParams {
                 ParameterIn::Query,
                 "Studies skipped (default 0)",
                 0,
-                Some(crate::server::runs::MAX_OFFSET),
+                Some(crate::notebook::store::MAX_OFFSET),
             ),
         ]
     }

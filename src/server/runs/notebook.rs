@@ -4,7 +4,7 @@
 //! (`GET /api/runs`, the stream's `notebook` message). A write that fails later (full disk,
 //! file made read-only) is logged and announced; the loop keeps running.
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::sync::mpsc::{Receiver, SyncSender, TrySendError, sync_channel};
 use std::sync::{Arc, Mutex};
 use std::thread::JoinHandle;
@@ -13,10 +13,11 @@ use std::time::{Duration, Instant};
 use tokio::sync::{Semaphore, broadcast};
 
 use crate::live::Batch;
+use crate::notebook::recorder::Recorder;
 use crate::notebook::{RunRecord, Store, StoreError, Trace};
 use crate::server::realtime::frames::Frame;
-use crate::server::protocol::{NotebookEvent, NotebookMsg, NotebookStatus, StreamMsg};
-use crate::server::recorder::Recorder;
+use crate::server::runs::wire::{NotebookEvent, NotebookMsg, NotebookStatus};
+use crate::server::stream::wire::StreamMsg;
 use crate::settings::Settings;
 
 /// Finished runs the database thread may be behind by; more are dropped and counted.
@@ -26,7 +27,6 @@ pub const READ_WAIT: Duration = Duration::from_secs(5);
 
 /// What the handlers share: their own connection and the status.
 pub struct Notebook {
-    path: PathBuf,
     store: Arc<Mutex<Store>>,
     /// One request at a time on the handlers' connection (SQLite serialises anyway); the
     /// others wait at most [`READ_WAIT`] without holding a blocking thread.
@@ -36,11 +36,6 @@ pub struct Notebook {
 }
 
 impl Notebook {
-    /// The database file.
-    pub fn path(&self) -> &Path {
-        &self.path
-    }
-
     /// The status now.
     pub fn status(&self) -> NotebookStatus {
         self.status
@@ -171,7 +166,6 @@ pub fn start(
     let writer = Store::open(path)?;
     let reader = Store::open(path)?;
     let notebook = Arc::new(Notebook {
-        path: path.to_path_buf(),
         store: Arc::new(Mutex::new(reader)),
         permit: Semaphore::new(1),
         status: Mutex::new(NotebookStatus {

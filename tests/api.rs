@@ -526,10 +526,13 @@ async fn openapi_documents_ranges_enums_and_error_statuses() {
         (impulse["minimum"].as_f64(), impulse["maximum"].as_f64()),
         (Some(-5.0), Some(5.0))
     );
-    assert_eq!(
-        schemas["MotionBody"]["properties"]["trajectory"]["enum"],
-        json!(["cubic", "circle"])
-    );
+    // The trajectory is the derived `TrajectoryKind` enum (a `$ref`, or inline).
+    let trajectory = &schemas["MotionBody"]["properties"]["trajectory"];
+    let trajectory = match trajectory["$ref"].as_str() {
+        Some(r) => &schemas[r.rsplit('/').next().unwrap()],
+        None => trajectory,
+    };
+    assert_eq!(trajectory["enum"], json!(["cubic", "circle"]));
     let history = doc["paths"]["/api/history"]["get"]["parameters"]
         .as_array()
         .unwrap();

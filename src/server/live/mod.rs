@@ -346,7 +346,7 @@ struct HistoryQuery {
     #[param(exclusive_minimum = 0.0, maximum = 90.0, default = 60.0)]
     seconds: Option<f64>,
     /// csv (default) or json (the stream's columnar samples shape).
-    #[param(value_type = Option<HistoryFormat>, default = "csv")]
+    #[param(schema_with = history_format)]
     format: Option<String>,
     /// The token, for a download link (checked by the access guard, documented as the
     /// bearer security scheme).
@@ -355,13 +355,14 @@ struct HistoryQuery {
     token: Option<String>,
 }
 
-/// The formats of `GET /api/history`.
-#[derive(utoipa::ToSchema)]
-#[schema(rename_all = "lowercase")]
-#[allow(dead_code)]
-enum HistoryFormat {
-    Csv,
-    Json,
+/// The formats of `GET /api/history`, inline (a query parameter's enum).
+fn history_format() -> utoipa::openapi::schema::Object {
+    utoipa::openapi::schema::ObjectBuilder::new()
+        .schema_type(utoipa::openapi::schema::Type::String)
+        .enum_values(Some(["csv", "json"]))
+        .default(Some("csv".into()))
+        .description(Some("csv (default) or json (the stream's columnar samples shape)"))
+        .build()
 }
 
 // The schema above writes the 90 s limit as a literal; this keeps it the hub's.

@@ -597,3 +597,71 @@ fn a_run_going_on_at_sigterm_is_recorded_as_shutdown() {
     assert_eq!(r.motion, active_damping::control::TrajectoryKind::Circle);
     assert!(r.duration_s > 1.0 && r.duration_s < 3.0, "{}", r.duration_s);
 }
+
+/// Issue 21: PATCH /api/runs/{id} (a read, then a write) while the notebook thread records a
+/// run every ~300 ms: no 5xx ("database is locked" was 1 in 600 with deferred transactions).
+#[test]
+fn annotating_while_runs_are_recorded_never_fails() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("notebook.sqlite");
+    let server = common::spawn_server(&["--db", path.to_str().unwrap()]);
+    let port = server.port;
+    // Two motions: the first is recorded when the second starts.
+    for _ in 0..2 {
+        let (st, body) = http(port, "POST", "/api/motion", r#"{"trajectory":"cubic"}"#);
+        assert_eq!(st, 200, "{body}");
+        std::thread::sleep(Duration::from_millis(400));
+    }
+    let id = common_first_run(port);
+    let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let motions = {
+        let stop = stop.clone();
+        std::thread::spawn(move || {
+            let mut n = 0;
+            while !stop.load(std::sync::atomic::Ordering::Relaxed) {
+                let (st, _) = http(port, "POST", "/api/motion", r#"{"trajectory":"cubic"}"#);
+                assert_eq!(st, 200);
+                n += 1;
+                std::thread::sleep(Duration::from_millis(300));
+            }
+            n
+        })
+    };
+    let deadline = std::time::Instant::now() + Duration::from_secs(8);
+    let (mut patches, mut failures) = (0, Vec::new());
+    while std::time::Instant::now() < deadline {
+        let (st, body) = http(
+            port,
+            "PATCH",
+            &format!("/api/runs/{id}"),
+            &format!(r#"{{"note":"n{patches}"}}"#),
+        );
+        patches += 1;
+        if st != 200 {
+            failures.push((st, body));
+        }
+    }
+    stop.store(true, std::sync::atomic::Ordering::Relaxed);
+    let motions = motions.join().unwrap();
+    let runs = get_json(port, "/api/runs")["total"].as_u64().unwrap();
+    assert!(
+        failures.is_empty(),
+        "{} of {patches} failed: {failures:?}",
+        failures.len()
+    );
+    assert!(
+        patches > 100 && motions > 10 && runs > 10,
+        "{patches} patches, {motions} motions, {runs} runs"
+    );
+}
+
+fn common_first_run(port: u16) -> i64 {
+    for _ in 0..50 {
+        let v = get_json(port, "/api/runs");
+        if let Some(id) = v["runs"][0]["id"].as_i64() {
+            return id;
+        }
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    panic!("no run recorded");
+}

@@ -254,44 +254,58 @@ fn a_history_flood_is_bounded() {
     assert_eq!(s, 200, "cheap reads still work");
 }
 
-/// Issue 21: the stream cap is taken before the upgrade, so a burst cannot overshoot it.
+/// Issue 21: the stream cap is taken before the upgrade, so a burst cannot overshoot it: with
+/// the cap nearly full, 140 upgrades at once (200 in all) admit at most the cap.
 #[test]
 fn a_burst_of_200_upgrades_admits_at_most_the_cap() {
     let srv = spawn_server(&[]);
     let p = srv.port;
     let cap = active_damping::server::MAX_STREAM_CLIENTS as usize;
-    let barrier = std::sync::Arc::new(std::sync::Barrier::new(200));
-    let handles: Vec<_> = (0..200)
+    let open = move || {
+        let mut s = TcpStream::connect(("127.0.0.1", p)).unwrap();
+        s.set_read_timeout(Some(Duration::from_secs(10))).unwrap();
+        s
+    };
+    let ask = move |s: &mut TcpStream| -> Option<[u8; 12]> {
+        write!(
+            s,
+            "GET /api/stream HTTP/1.1\r\nHost: 127.0.0.1:{p}\r\nUpgrade: websocket\r\nConnection: Upgrade\r\nSec-WebSocket-Version: 13\r\nSec-WebSocket-Key: dGhlIHNhbXBsZSBub25jZQ==\r\n\r\n"
+        )
+        .unwrap();
+        let mut buf = [0u8; 12];
+        s.read_exact(&mut buf).map(|_| buf).ok()
+    };
+    // 60 clients one after the other, kept open.
+    let mut held: Vec<(Option<[u8; 12]>, TcpStream)> = (0..60)
+        .map(|_| {
+            let mut s = open();
+            (ask(&mut s), s)
+        })
+        .collect();
+    let barrier = std::sync::Arc::new(std::sync::Barrier::new(140));
+    let burst: Vec<_> = (0..140)
         .map(|_| {
             let barrier = barrier.clone();
             std::thread::spawn(move || {
-                let mut s = TcpStream::connect(("127.0.0.1", p)).unwrap();
-                s.set_read_timeout(Some(Duration::from_secs(10))).unwrap();
+                let mut s = open();
                 barrier.wait();
-                write!(
-                    s,
-                    "GET /api/stream HTTP/1.1\r\nHost: 127.0.0.1:{p}\r\nUpgrade: websocket\r\nConnection: Upgrade\r\nSec-WebSocket-Version: 13\r\nSec-WebSocket-Key: dGhlIHNhbXBsZSBub25jZQ==\r\n\r\n"
-                )
-                .unwrap();
-                let mut buf = [0u8; 12];
-                let status = s.read_exact(&mut buf).map(|_| buf).ok();
-                // Keep the socket (and so the slot) until every thread has its answer.
-                (status, s)
+                // Keep the socket (and so its slot) until every thread has its answer.
+                (ask(&mut s), s)
             })
         })
         .collect();
-    let answers: Vec<_> = handles.into_iter().map(|h| h.join().unwrap()).collect();
-    let admitted = answers
-        .iter()
-        .filter(|(b, _)| b.as_ref() == Some(b"HTTP/1.1 101"))
-        .count();
-    let refused = answers
-        .iter()
-        .filter(|(b, _)| b.as_ref() == Some(b"HTTP/1.1 503"))
-        .count();
+    held.extend(burst.into_iter().map(|h| h.join().unwrap()));
+    let count = |want: &[u8; 12]| {
+        held.iter()
+            .filter(|(b, _)| b.as_ref() == Some(want))
+            .count()
+    };
+    let (admitted, refused) = (count(b"HTTP/1.1 101"), count(b"HTTP/1.1 503"));
     assert!(admitted <= cap, "{admitted} admitted, cap {cap}");
-    assert!(admitted >= 1 && admitted + refused == 200, "{admitted} + {refused}");
-    drop(answers);
+    assert!(
+        admitted >= 60 && admitted + refused == 200,
+        "{admitted} + {refused}"
+    );
 }
 
 /// Issue 21: a Host that is not ASCII is 400 and cannot smuggle a foreign Origin past the
@@ -333,7 +347,10 @@ fn a_token_with_url_special_characters_works_in_links_and_the_stream() {
             &format!("GET {path} HTTP/1.1\r\nHost: 127.0.0.1:{p}\r\nConnection: close\r\n\r\n"),
         )
     };
-    assert_eq!(status_of(&get(&format!("/api/history?seconds=1&{query}"))), 200);
+    assert_eq!(
+        status_of(&get(&format!("/api/history?seconds=1&{query}"))),
+        200
+    );
     assert_eq!(status_of(&get("/api/history?seconds=1&token=a%2Bb")), 401);
     let resp = raw(
         p,

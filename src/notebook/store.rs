@@ -228,7 +228,9 @@ impl Store {
             id: 0,
             why: e.to_string(),
         })?;
-        let tx = self.conn.transaction()?;
+        let tx = self
+            .conn
+            .transaction_with_behavior(rusqlite::TransactionBehavior::Immediate)?;
         tx.execute(
             "INSERT INTO runs (started_at, source, motion, record, note) VALUES (?1, ?2, ?3, ?4, ?5)",
             params![
@@ -364,7 +366,9 @@ impl Store {
         note: Option<&str>,
         tags: Option<&[String]>,
     ) -> Result<Option<StoredRun>, StoreError> {
-        let tx = self.conn.transaction()?;
+        let tx = self
+            .conn
+            .transaction_with_behavior(rusqlite::TransactionBehavior::Immediate)?;
         let exists: bool = tx
             .query_row("SELECT 1 FROM runs WHERE id = ?1", [id], |_| Ok(()))
             .optional()?

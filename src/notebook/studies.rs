@@ -71,7 +71,9 @@ impl Store {
         results: &Value,
     ) -> Result<i64, StoreError> {
         let text = |v: &Value| serde_json::to_string(v).map_err(|e| corrupt(0, e));
-        let tx = self.connection_mut().transaction()?;
+        let tx = self
+            .connection_mut()
+            .transaction_with_behavior(rusqlite::TransactionBehavior::Immediate)?;
         tx.execute(
             "INSERT INTO studies (started_at, source, kind, runs, request, answer, results) \
              VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7)",

@@ -262,7 +262,7 @@ fn a_burst_of_200_upgrades_admits_at_most_the_cap() {
     let p = srv.port;
     let cap = active_damping::server::MAX_STREAM_CLIENTS as usize;
     let open = move || {
-        let mut s = TcpStream::connect(("127.0.0.1", p)).unwrap();
+        let s = TcpStream::connect(("127.0.0.1", p)).unwrap();
         s.set_read_timeout(Some(Duration::from_secs(10))).unwrap();
         s
     };

@@ -47,7 +47,16 @@ pub fn app(state: AppState) -> Router {
         ))
         .layer(middleware::from_fn(json_errors))
         .layer(middleware::from_fn(security_headers))
-        .layer(TraceLayer::new_for_http())
+        .layer(
+            TraceLayer::new_for_http()
+                // The path only: a query may carry the token, which never reaches the log.
+                .make_span_with(|req: &Request| {
+                    tracing::debug_span!("request", method = %req.method(), path = %req.uri().path())
+                })
+                // A 5xx here is an answer the handler chose (busy, full, stopping) and says so
+                // in its body; internal faults are logged where they happen (`ApiError`).
+                .on_failure(tower_http::trace::DefaultOnFailure::new().level(tracing::Level::DEBUG)),
+        )
         .with_state(state)
 }
 

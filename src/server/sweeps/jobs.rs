@@ -218,12 +218,7 @@ impl Jobs {
         });
         t.queue.push_back(job.id);
         t.jobs.push_back(job.clone());
-        // Forget the oldest finished jobs beyond the budget (queued and running ones stay).
-        while t.jobs.iter().filter(|j| j.status().is_final()).count() > KEEP_FINISHED {
-            if let Some(i) = t.jobs.iter().position(|j| j.status().is_final()) {
-                t.jobs.remove(i);
-            }
-        }
+        trim(&mut t);
         drop(t);
         self.wake.notify_all();
         self.announce(&job);
@@ -319,9 +314,12 @@ impl Jobs {
             })
     }
 
-    /// Waits for the next queued job; `None` once stopping.
+    /// Waits for the next queued job; `None` once stopping. The worker asks as soon as a job
+    /// ends, so finished jobs beyond the budget are forgotten when they finish, not only when
+    /// a new job is posted.
     fn next(&self) -> Option<Arc<Job>> {
         let mut t = self.table();
+        trim(&mut t);
         loop {
             if t.stopping {
                 return None;
@@ -448,6 +446,15 @@ fn below_the_loop() {
 
 fn json<T: serde::Serialize>(v: &T) -> serde_json::Value {
     serde_json::to_value(v).unwrap_or(serde_json::Value::Null)
+}
+
+/// Forgets the oldest finished jobs beyond [`KEEP_FINISHED`] (queued and running ones stay).
+fn trim(t: &mut Table) {
+    while t.jobs.iter().filter(|j| j.status().is_final()).count() > KEEP_FINISHED {
+        if let Some(i) = t.jobs.iter().position(|j| j.status().is_final()) {
+            t.jobs.remove(i);
+        }
+    }
 }
 
 /// What the notebook stores of a finished job: the record and its runs.

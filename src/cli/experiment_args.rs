@@ -53,9 +53,10 @@ fn posture(s: &str) -> Result<[f64; 2], String> {
 /// Experiment flags shared by `simulate` and `sweep`; defaults are the spec's.
 #[derive(Debug, Clone, Args)]
 pub struct ExperimentArgs {
-    /// Reference motion.
-    #[arg(long, value_enum, default_value = "cubic")]
-    pub trajectory: TrajectoryArg,
+    /// Reference motion (default: cubic; `sweep` and `tune` given neither this nor
+    /// `--start-q` run the dashboard's cycle, see `--motions`).
+    #[arg(long, value_enum)]
+    pub trajectory: Option<TrajectoryArg>,
     /// Run length [s], 0.002 ≤ duration ≤ 3600.
     #[arg(long, default_value = "30", value_parser = duration)]
     pub duration: f64,
@@ -72,7 +73,7 @@ impl ExperimentArgs {
     /// The experiment these flags describe.
     pub fn experiment(&self) -> Result<Experiment, SettingsError> {
         Ok(Experiment {
-            trajectory: self.trajectory.into(),
+            trajectory: self.trajectory.unwrap_or(TrajectoryArg::Cubic).into(),
             duration: self.duration,
             start_q: self.start_q,
             settings: self.settings.settings()?,

@@ -28,6 +28,43 @@ fn usage(e: StudyError, plants: &str) -> (String, String) {
     (flag_of(&e.field, plants), e.message)
 }
 
+/// The motion-set flags of `sweep` and `tune`.
+#[derive(Debug, Clone, Args)]
+pub struct MotionArgs {
+    /// The motions every point runs, TRAJECTORY[@Q1,Q2],… (`cubic@0,0`: (0,0) → (1,1);
+    /// `cubic@1,1`: the return cubic; `circle@0,0`: the circle with its transfer move).
+    /// Default: the dashboard's cycle cubic@0,0,cubic@1,1,circle@0,0 — unless --trajectory or
+    /// --start-q is given, which names the one motion.
+    #[arg(long, value_name = "MOTIONS", conflicts_with_all = ["trajectory", "start_q"])]
+    pub motions: Option<String>,
+    /// How a point's motions make one objective: the worst motion's, or the mean.
+    #[arg(long, value_enum, default_value = "worst")]
+    pub aggregate: crate::study::motion::Aggregate,
+}
+
+impl MotionArgs {
+    /// The motion set: `--motions`, else the one motion `--trajectory`/`--start-q` name,
+    /// else the dashboard's cycle.
+    pub fn set(
+        &self,
+        experiment: &ExperimentArgs,
+        base: &Experiment,
+    ) -> Result<crate::study::motion::MotionSet, (String, String)> {
+        use crate::study::motion::{Motion, MotionSet};
+        let motions = match &self.motions {
+            Some(s) => Motion::parse_list(s, "motions").map_err(|e| usage(e, "--motions"))?,
+            None if experiment.trajectory.is_some() || experiment.start_q.is_some() => {
+                vec![Motion::of(base)]
+            }
+            None => MotionSet::default().motions,
+        };
+        Ok(MotionSet {
+            motions,
+            aggregate: self.aggregate,
+        })
+    }
+}
+
 /// `sweep` flags: one axis (`--param/--from/--to/--steps`, the shorthand of one `--vary`), a
 /// grid (`--vary` repeated) or a Monte Carlo (`--monte-carlo N --spread … --seed S`); any of
 /// them sharded with `--shard I/N`.
@@ -67,6 +104,9 @@ pub struct SweepArgs {
     /// default one in the user's data directory.
     #[arg(long, num_args = 0..=1, default_missing_value = "default", value_parser = crate::notebook::DbTarget::parse)]
     pub db: Option<crate::notebook::DbTarget>,
+    /// The motion set.
+    #[command(flatten)]
+    pub motion_set: MotionArgs,
     /// The other experiment settings.
     #[command(flatten)]
     pub experiment: ExperimentArgs,
@@ -90,6 +130,14 @@ impl SweepArgs {
 
     /// The study these flags describe over `base`: `Err((flag, message))` on bad input.
     pub fn plan(&self, base: Experiment) -> Result<crate::study::plan::Plan, (String, String)> {
+        let set = self.motion_set.set(&self.experiment, &base)?;
+        let base = set.motions[0].apply(&base);
+        let plan = self.plan_of(base)?;
+        plan.with_motions(set)
+            .map_err(|e| usage(e, "--monte-carlo"))
+    }
+
+    fn plan_of(&self, base: Experiment) -> Result<crate::study::plan::Plan, (String, String)> {
         use crate::study::grid::Axis;
         use crate::study::monte_carlo::{MonteCarlo, parse_spread};
         use crate::study::plan::Plan;
@@ -192,6 +240,9 @@ pub struct TuneArgs {
     /// default one in the user's data directory.
     #[arg(long, num_args = 0..=1, default_missing_value = "default", value_parser = crate::notebook::DbTarget::parse)]
     pub db: Option<crate::notebook::DbTarget>,
+    /// The motion set.
+    #[command(flatten)]
+    pub motion_set: MotionArgs,
     /// The other experiment settings.
     #[command(flatten)]
     pub experiment: ExperimentArgs,
@@ -243,7 +294,7 @@ impl TuneArgs {
             margin: self.margin,
             rounds: self.rounds as usize,
         }
-        .spec(axes, robust);
+        .spec(axes, robust, self.motion_set.set(&self.experiment, base)?);
         spec.validate(base).map_err(err)?;
         Ok(spec)
     }

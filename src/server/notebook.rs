@@ -14,8 +14,8 @@ use tokio::sync::{Semaphore, broadcast};
 
 use crate::live::Batch;
 use crate::notebook::{RunRecord, Store, StoreError, Trace};
-use crate::server::realtime::frames::Frame;
 use crate::server::protocol::{NotebookEvent, NotebookMsg, NotebookStatus, StreamMsg};
+use crate::server::realtime::frames::Frame;
 use crate::server::recorder::Recorder;
 use crate::settings::Settings;
 

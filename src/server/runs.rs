@@ -18,8 +18,8 @@ use utoipa::OpenApi;
 
 use crate::notebook::{self, ListQuery, StoreError, StoredRun, card};
 use crate::server::http::body::json_body;
-use crate::server::http::state::AppState;
 use crate::server::http::error::ApiError;
+use crate::server::http::state::AppState;
 use crate::server::notebook::Notebook;
 use crate::server::protocol::{
     FieldError, NotebookInfo, RunApplied, RunBody, RunDeleted, RunList, TRAJECTORIES,

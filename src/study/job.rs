@@ -6,6 +6,7 @@ use serde::Serialize;
 
 use super::grid::{Axis, StudyError};
 use super::monte_carlo::MonteCarlo;
+use super::motion::{Aggregate, Motion, MotionSet};
 use super::plan::Plan;
 use super::tune::{self, TuneOptions, TuneSpec};
 use crate::control::TrajectoryKind;
@@ -82,6 +83,10 @@ pub struct JobRequest {
     pub trajectory: TrajectoryKind,
     /// Rest posture the motion starts from [rad] (`null`: the trajectory's start).
     pub start_q: Option<[f64; 2]>,
+    /// The motions every point runs (`trajectory` and `start_q` are the first one's).
+    pub motions: Vec<Motion>,
+    /// How the motions' results aggregate (worst or mean).
+    pub aggregate: Aggregate,
     /// The base settings (the live settings when the job was posted, with the patch).
     pub settings: Settings,
     /// The tuner's options (tune jobs).
@@ -101,17 +106,22 @@ pub struct JobSpec {
 
 impl JobSpec {
     /// The job over `base`: a grid (`vary`), a Monte Carlo (`monte_carlo`) or, with `tune`,
-    /// the tuner over the `vary` ranges (robustly over `monte_carlo`'s plants if given);
-    /// checked against the settings' ranges and the server job's budget.
+    /// the tuner over the `vary` ranges (robustly over `monte_carlo`'s plants if given), each
+    /// point on every motion of `motions`; checked against the settings' ranges and the
+    /// server job's budget (runs × motions).
     pub fn new(
         base: Experiment,
         vary: Option<Vec<Axis>>,
         monte_carlo: Option<MonteCarlo>,
         tune: Option<TuneOptions>,
+        motions: MotionSet,
     ) -> Result<Self, StudyError> {
+        super::motion::validate(&motions.motions, "motions")?;
+        let base = motions.motions[0].apply(&base);
+        let with = |p: Plan| p.with_motions(motions.clone());
         let (kind, work) = match (tune, vary.clone(), monte_carlo.clone()) {
             (Some(t), Some(axes), robust) => {
-                let spec = t.spec(axes, robust);
+                let spec = t.spec(axes, robust, motions.clone());
                 spec.validate(&base)?;
                 (JobKind::Tune, Work::Tune(spec))
             }
@@ -127,10 +137,12 @@ impl JobSpec {
                     "give vary (a grid) or monte_carlo, not both (both only with tune)",
                 ));
             }
-            (None, Some(axes), None) => (JobKind::Grid, Work::Study(Plan::grid(base, axes)?)),
+            (None, Some(axes), None) => {
+                (JobKind::Grid, Work::Study(with(Plan::grid(base, axes)?)?))
+            }
             (None, None, Some(mc)) => (
                 JobKind::MonteCarlo,
-                Work::Study(Plan::monte_carlo(base, mc)?),
+                Work::Study(with(Plan::monte_carlo(base, mc)?)?),
             ),
             (None, None, None) => {
                 return Err(StudyError::new(
@@ -146,6 +158,8 @@ impl JobSpec {
             duration: base.duration,
             trajectory: base.trajectory,
             start_q: base.start_q,
+            motions: motions.motions.clone(),
+            aggregate: motions.aggregate,
             settings: base.settings,
             tune,
         };
@@ -163,10 +177,11 @@ impl JobSpec {
         self.request.kind
     }
 
-    /// Runs the job makes (the tuner: at most).
+    /// Simulation runs the job makes, points × motions (the tuner: at most, its limit scan
+    /// aside).
     pub fn total(&self) -> usize {
         match &self.work {
-            Work::Study(p) => p.runs(),
+            Work::Study(p) => p.evaluations(),
             Work::Tune(t) => tune::max_evaluations(t),
         }
     }
@@ -215,6 +230,33 @@ mod tests {
         }
     }
 
+    fn one() -> MotionSet {
+        MotionSet::single(&Experiment::default())
+    }
+
+    #[test]
+    fn the_budget_counts_every_motion() {
+        let set = JobSpec::new(
+            base(5.0),
+            Some(vec![axis(3)]),
+            None,
+            None,
+            MotionSet::default(),
+        )
+        .unwrap();
+        assert_eq!(set.total(), 9);
+        assert_eq!(set.request.motions.len(), 3);
+        let e = JobSpec::new(
+            base(100.0),
+            Some(vec![axis(2000)]),
+            None,
+            None,
+            MotionSet::default(),
+        )
+        .unwrap_err();
+        assert_eq!(e.field, "duration");
+    }
+
     fn base(duration: f64) -> Experiment {
         Experiment {
             duration,
@@ -224,7 +266,7 @@ mod tests {
 
     #[test]
     fn the_kind_follows_what_is_given() {
-        let grid = JobSpec::new(base(5.0), Some(vec![axis(3)]), None, None).unwrap();
+        let grid = JobSpec::new(base(5.0), Some(vec![axis(3)]), None, None, one()).unwrap();
         assert_eq!((grid.kind(), grid.total()), (JobKind::Grid, 3));
         assert_eq!(grid.request.duration, 5.0);
         let tune = JobSpec::new(
@@ -232,11 +274,12 @@ mod tests {
             Some(vec![axis(9)]),
             None,
             Some(TuneOptions::default()),
+            one(),
         )
         .unwrap();
         assert_eq!(tune.kind(), JobKind::Tune);
         assert_eq!(tune.request.tune.unwrap().margin, tune::DEFAULT_MARGIN);
-        let none = JobSpec::new(base(5.0), None, None, None).unwrap_err();
+        let none = JobSpec::new(base(5.0), None, None, None, one()).unwrap_err();
         assert_eq!(none.field, "vary");
     }
 
@@ -253,13 +296,14 @@ mod tests {
             }]),
             None,
             None,
+            one(),
         )
         .unwrap_err();
         assert_eq!(
             (e.field.as_str(), e.allowed.as_deref()),
             ("vary", Some("runs ≤ 10000"))
         );
-        let e = JobSpec::new(base(100.0), Some(vec![axis(9000)]), None, None).unwrap_err();
+        let e = JobSpec::new(base(100.0), Some(vec![axis(9000)]), None, None, one()).unwrap_err();
         assert_eq!(
             (e.field.as_str(), e.allowed.as_deref()),
             ("duration", Some("runs × duration ≤ 500000 s"))

@@ -13,12 +13,16 @@
 //! | [`shard`] | `--shard I/N` slices |
 //! | [`merge`] | shard outputs back into the unsharded output |
 //! | [`tune`] | the auto-tuner |
+//! | [`motion`] | motion sets: the motions each point runs, and their aggregate |
+//! | [`edge`] | the binding Kbd edge over a motion set: linear and simulated |
 //! | [`job`] | a server job: its kind, validated work, normalised request and budget |
 
+pub mod edge;
 pub mod grid;
 pub mod job;
 pub mod merge;
 pub mod monte_carlo;
+pub mod motion;
 pub mod output;
 pub mod plan;
 pub mod shard;
@@ -32,6 +36,7 @@ use crate::closed_loop::DT;
 use crate::control::Trajectory;
 use crate::experiment::{Experiment, Report};
 use crate::sim::LANES;
+use motion::{Aggregate, Motion, MotionSet};
 use stability::{Envelope, Stability};
 
 /// One run of a study: its index in the whole study, the values that make it differ from the
@@ -68,6 +73,117 @@ pub struct Outcome {
     pub report: Report,
     /// The trace-based stability verdict.
     pub stability: Stability,
+    /// Each motion's run, when the point ran on a motion set of more than one motion (the
+    /// fields above are then the aggregate: the worst motion's run, its settling time the
+    /// aggregate's); else empty.
+    pub motions: Vec<MotionOutcome>,
+    /// The known Kbd limit this point is past, if any (set by the study that knows them).
+    pub past_edge: Option<edge::EdgeSource>,
+}
+
+/// One motion's run of a point.
+#[derive(Debug, Clone, PartialEq)]
+pub struct MotionOutcome {
+    /// The motion.
+    pub motion: Motion,
+    /// Its metrics and settings echo.
+    pub report: Report,
+    /// Its verdict.
+    pub stability: Stability,
+}
+
+/// How bad a motion's run is, for "the worst motion": diverged, then unstable, then not
+/// settled, then undetermined, then the longer settling time (ties: the first motion).
+fn badness(m: &MotionOutcome) -> (u8, f64) {
+    use crate::metrics::Status;
+    let met = &m.report.metrics;
+    let rank = match m.stability {
+        Stability::Diverged => 5,
+        s if s.is_unstable() => 4,
+        _ if met.sustained_oscillation.is_some() => 3,
+        _ if met.status != Status::Settled => 2,
+        Stability::Undetermined => 1,
+        _ => 0,
+    };
+    (rank, met.settling_time_s.unwrap_or(f64::INFINITY))
+}
+
+/// The index of the worst of `runs` (see [`badness`]).
+pub fn worst(runs: &[MotionOutcome]) -> usize {
+    let mut w = 0;
+    for (i, r) in runs.iter().enumerate() {
+        let (a, b) = (badness(r), badness(&runs[w]));
+        if a.0 > b.0 || (a.0 == b.0 && a.1 > b.1) {
+            w = i;
+        }
+    }
+    w
+}
+
+/// Runs every point of `points` on every motion of `set` (all of them in lockstep batches, in
+/// parallel) and aggregates each point's runs: the worst motion's run at the top, its settling
+/// time replaced by the mean over the motions for [`Aggregate::Mean`] when all settled. A
+/// one-motion set runs the points as they are, with that motion. Results in `points` order;
+/// `progress(n)` counts runs (points × motions).
+pub fn run_motions(
+    points: &[Point],
+    set: &MotionSet,
+    progress: impl Fn(usize) + Sync,
+    cancelled: &(dyn Fn() -> bool + Sync),
+) -> Option<Vec<Outcome>> {
+    let k = set.motions.len();
+    let expanded: Vec<Point> = points
+        .iter()
+        .flat_map(|p| {
+            set.motions.iter().map(move |m| Point {
+                index: p.index,
+                vary: p.vary.clone(),
+                experiment: m.apply(&p.experiment),
+            })
+        })
+        .collect();
+    let runs = run_cancellable(&expanded, progress, cancelled)?;
+    if k == 1 {
+        return Some(runs);
+    }
+    Some(
+        runs.chunks(k)
+            .map(|chunk| {
+                let per: Vec<MotionOutcome> = chunk
+                    .iter()
+                    .zip(&set.motions)
+                    .map(|(o, m)| MotionOutcome {
+                        motion: *m,
+                        report: o.report,
+                        stability: o.stability,
+                    })
+                    .collect();
+                let w = worst(&per);
+                let mut report = per[w].report;
+                if set.aggregate == Aggregate::Mean {
+                    let t: Vec<Option<f64>> = per
+                        .iter()
+                        .map(|m| {
+                            let met = &m.report.metrics;
+                            met.settling_time_s
+                                .filter(|_| met.status == crate::metrics::Status::Settled)
+                        })
+                        .collect();
+                    if let Some(mean) = Aggregate::Mean.of(&t) {
+                        report.metrics.settling_time_s = Some(mean);
+                    }
+                }
+                Outcome {
+                    index: chunk[0].index,
+                    vary: chunk[0].vary.clone(),
+                    report,
+                    stability: per[w].stability,
+                    motions: per,
+                    past_edge: None,
+                }
+            })
+            .collect(),
+    )
 }
 
 /// Runs `points` in lockstep batches of [`LANES`], the batches in parallel; `progress(n)` is
@@ -100,10 +216,19 @@ pub fn run_cancellable(
         .map(|b| b.into_iter().flatten().collect())
 }
 
-/// End of the motion of `e` [s] (the closed loop starts its trajectory from rest at tick 0).
+/// End of the motion of `e` [s] (the closed loop starts its trajectory from rest at tick 0;
+/// from a `start_q` hold, a transfer move first where the trajectory starts elsewhere).
 fn motion_end(e: &Experiment) -> f64 {
-    let p = e.settings.loop_config().plant;
-    Trajectory::of_kind(e.trajectory, [p.l1, p.l2]).duration()
+    let config = e.settings.loop_config();
+    match e.start_q {
+        None => {
+            let p = config.plant;
+            Trajectory::of_kind(e.trajectory, [p.l1, p.l2]).duration()
+        }
+        Some(q) => crate::closed_loop::ClosedLoop::holding(config, q)
+            .start_motion(e.trajectory)
+            .duration(),
+    }
 }
 
 /// Up to [`LANES`] points in one lockstep batch (a short chunk is padded with copies of its
@@ -124,6 +249,8 @@ fn run_batch(chunk: &[Point]) -> Vec<Outcome> {
                 vary: p.vary.clone(),
                 report: reports[l],
                 stability: env[l].verdict(m.status, m.band_m),
+                motions: Vec::new(),
+                past_edge: None,
             }
         })
         .collect()

@@ -7,6 +7,8 @@ use serde::Serialize;
 use serde_json::{Map, Value};
 
 use super::Outcome;
+use super::edge::EdgeSource;
+use super::motion::Motion;
 use super::stability::Stability;
 use crate::experiment::Report;
 use crate::metrics::Status;
@@ -26,9 +28,42 @@ pub struct RunLine<'a> {
     pub vary: Map<String, Value>,
     /// The trace-based verdict.
     pub stability: Stability,
+    /// The known Kbd limit the point is past (`linear` at some motion's end posture, or
+    /// `simulated`), absent when none.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub past_edge: Option<EdgeSource>,
+    /// Each motion's verdict and metrics (motion sets of more than one motion; the top level
+    /// is then the worst motion's run).
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub motions: Vec<MotionRow>,
     /// Metrics and the settings echo.
     #[serde(flatten)]
     pub report: &'a Report,
+}
+
+/// One motion's run of a point, in a run line or result row.
+#[derive(Debug, Clone, PartialEq, Serialize, utoipa::ToSchema)]
+#[schema(as = SweepMotionResult)]
+pub struct MotionRow {
+    /// The motion, e.g. `cubic@1,1`.
+    #[schema(value_type = String, example = "cubic@1,1")]
+    pub motion: Motion,
+    /// Its verdict.
+    pub stability: Stability,
+    /// Its metrics.
+    #[serde(flatten)]
+    pub metrics: crate::metrics::Metrics,
+}
+
+fn motion_rows(o: &Outcome) -> Vec<MotionRow> {
+    o.motions
+        .iter()
+        .map(|m| MotionRow {
+            motion: m.motion,
+            stability: m.stability,
+            metrics: m.report.metrics,
+        })
+        .collect()
 }
 
 impl<'a> RunLine<'a> {
@@ -45,6 +80,8 @@ impl<'a> RunLine<'a> {
             value: one_axis.then(|| o.vary[0].1),
             vary,
             stability: o.stability,
+            past_edge: o.past_edge,
+            motions: motion_rows(o),
             report: &o.report,
         }
     }
@@ -66,6 +103,13 @@ pub struct ResultRow {
     pub vary: std::collections::BTreeMap<String, f64>,
     /// The trace-based stability verdict.
     pub stability: Stability,
+    /// The known Kbd limit the point is past, absent when none.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub past_edge: Option<EdgeSource>,
+    /// Each motion's verdict and metrics (motion sets of more than one motion; the fields
+    /// here are then the worst motion's).
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub motions: Vec<MotionRow>,
     /// The run's metrics (as simulate prints them).
     #[serde(flatten)]
     pub metrics: crate::metrics::Metrics,
@@ -78,6 +122,8 @@ impl ResultRow {
             index: o.index,
             vary: o.vary.iter().cloned().collect(),
             stability: o.stability,
+            past_edge: o.past_edge,
+            motions: motion_rows(o),
             metrics: o.report.metrics,
         }
     }
@@ -94,6 +140,8 @@ pub struct Row {
     pub status: Status,
     /// Stability verdict.
     pub stability: Stability,
+    /// The known Kbd limit the run is past.
+    pub past_edge: Option<EdgeSource>,
     /// Settling time [s], if settled.
     pub settling_time_s: Option<f64>,
     /// Peak |y_b| [m].
@@ -141,6 +189,7 @@ impl Row {
             vary,
             status,
             stability: field(v, "stability")?,
+            past_edge: field(v, "past_edge")?,
             settling_time_s: field(v, "settling_time_s")?,
             peak_base_excursion_m: field(v, "peak_base_excursion_m")?,
             rms_base_after_motion_m: field(v, "rms_base_after_motion_m")?,

@@ -4,12 +4,14 @@
 
 use std::io::Write;
 
+use super::edge::{Edges, edges, linear_edges};
 use super::grid::{self, Axis, StudyError};
 use super::monte_carlo::{MonteCarlo, Target};
+use super::motion::MotionSet;
 use super::output::{Row, RunLine};
 use super::shard::Shard;
 use super::summary::{Kind, StudyInfo, Summary, summarize};
-use super::{Point, run};
+use super::{Outcome, Point, run_motions};
 use crate::experiment::Experiment;
 
 /// Runs built and run at a time (a few hundred lockstep batches: every core stays busy).
@@ -31,6 +33,8 @@ pub struct Plan {
     pub base: Experiment,
     /// What varies.
     pub design: Design,
+    /// The motions each point runs (default: the base's one motion).
+    pub motions: MotionSet,
 }
 
 impl Plan {
@@ -38,6 +42,7 @@ impl Plan {
     pub fn grid(base: Experiment, axes: Vec<Axis>) -> Result<Self, StudyError> {
         grid::validate(&axes, &base.settings)?;
         Ok(Self {
+            motions: MotionSet::single(&base),
             base,
             design: Design::Grid(axes),
         })
@@ -47,9 +52,67 @@ impl Plan {
     pub fn monte_carlo(base: Experiment, mc: MonteCarlo) -> Result<Self, StudyError> {
         let targets = mc.targets(&base.settings)?;
         Ok(Self {
+            motions: MotionSet::single(&base),
             base,
             design: Design::MonteCarlo(mc, targets),
         })
+    }
+
+    /// The same study, each point run on every motion of `set`.
+    pub fn with_motions(mut self, set: MotionSet) -> Result<Self, StudyError> {
+        super::motion::validate(&set.motions, "motions")?;
+        self.motions = set;
+        Ok(self)
+    }
+
+    /// Simulation runs of the whole study: points × motions.
+    pub fn evaluations(&self) -> usize {
+        self.runs() * self.motions.motions.len()
+    }
+
+    /// True when a grid axis is Kbd.
+    fn varies_kbd(&self) -> bool {
+        matches!(&self.design, Design::Grid(a) if a.iter().any(|a| a.param == "kbd"))
+    }
+
+    /// The known Kbd limits of the base over the motions: linear and, when Kbd is varied,
+    /// simulated (a scan; cached); `None` if cancelled.
+    pub fn edges(&self, cancelled: &(dyn Fn() -> bool + Sync)) -> Option<Edges> {
+        if self.varies_kbd() {
+            edges(&self.base, &self.motions, cancelled)
+        } else {
+            Some(linear_edges(&self.base, &self.motions))
+        }
+    }
+
+    /// Runs `points` on the study's motions and flags each past a limit of `known` (the
+    /// base's limits hold for a point whose settings differ from the base's in Kbd only; a
+    /// grid point with other settings gets its own linear limits; a Monte Carlo plant none).
+    pub fn run_points(
+        &self,
+        points: &[Point],
+        known: &Edges,
+        progress: &(dyn Fn(usize) + Sync),
+        cancelled: &(dyn Fn() -> bool + Sync),
+    ) -> Option<Vec<Outcome>> {
+        let mut out = run_motions(points, &self.motions, progress, cancelled)?;
+        for (o, p) in out.iter_mut().zip(points) {
+            let s = p.experiment.settings;
+            if !s.gains.damping {
+                continue;
+            }
+            let mut same = self.base.settings;
+            same.gains.kbd = s.gains.kbd;
+            same.gains.damping = s.gains.damping;
+            o.past_edge = if same == s {
+                known.past(s.gains.kbd)
+            } else if matches!(self.design, Design::Grid(_)) {
+                linear_edges(&p.experiment, &self.motions).past(s.gains.kbd)
+            } else {
+                None
+            };
+        }
+        Some(out)
     }
 
     /// Runs in the whole study.
@@ -115,9 +178,14 @@ impl Plan {
         let all = Shard { index: 0, count: 1 };
         let indices: Vec<usize> = shard.unwrap_or(all).indices(self.runs()).collect();
         let mut rows = Vec::with_capacity(indices.len());
+        let never = || false;
+        let known = self.edges(&never).expect("never cancelled");
         for block in indices.chunks(BLOCK) {
             let points: Vec<Point> = block.iter().map(|&i| self.point(i)).collect();
-            for o in run(&points, progress) {
+            let outcomes = self
+                .run_points(&points, &known, progress, &never)
+                .expect("never cancelled");
+            for o in outcomes {
                 each(&o);
                 writeln!(out, "{}", RunLine::new(&o, self.one_axis()).to_json())?;
                 rows.push(Row::of(&o));

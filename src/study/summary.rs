@@ -83,7 +83,7 @@ pub struct Summary {
     pub shard: Option<Shard>,
     /// Runs summarised here.
     pub values: usize,
-    /// The shortest-settling run, if any settled.
+    /// The shortest-settling run, if any settled, never one past a known Kbd limit.
     pub best: Option<Best>,
     /// Its value (one-axis sweeps).
     #[serde(skip_serializing_if = "Option::is_none")]
@@ -110,6 +110,9 @@ pub struct Summary {
     pub not_settled: usize,
     /// Runs too short after the motion to judge.
     pub undetermined: usize,
+    /// Runs past a known Kbd limit (`past_edge` on their lines): never the best.
+    #[serde(skip_serializing_if = "is_zero")]
+    pub past_edge: usize,
     /// Monte Carlo: fractions of the runs.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub fraction_diverged: Option<f64>,
@@ -122,6 +125,10 @@ pub struct Summary {
     /// Monte Carlo: p50/p95/worst of each metric.
     #[serde(skip_serializing_if = "BTreeMap::is_empty")]
     pub metrics: BTreeMap<&'static str, Percentiles>,
+}
+
+fn is_zero(n: &usize) -> bool {
+    *n == 0
 }
 
 /// Nearest-rank percentiles of `values` (`None` = a diverged / unsettled run, ranked last).
@@ -149,7 +156,7 @@ pub fn summarize(study: &StudyInfo, shard: Option<Shard>, rows: &[Row]) -> Summa
     let settled = |r: &Row| r.status == Status::Settled;
     let best = rows
         .iter()
-        .filter(|r| settled(r))
+        .filter(|r| settled(r) && r.past_edge.is_none())
         .filter_map(|r| r.settling_time_s.map(|t| (*r, t)))
         .min_by(|a, b| a.1.total_cmp(&b.1).then(a.0.index.cmp(&b.0.index)));
     let one_axis =
@@ -183,6 +190,7 @@ pub fn summarize(study: &StudyInfo, shard: Option<Shard>, rows: &[Row]) -> Summa
         unstable: count(&|r| r.stability.is_unstable()),
         not_settled: count(&|r| !settled(r)),
         undetermined: count(&|r| r.stability == super::stability::Stability::Undetermined),
+        past_edge: count(&|r| r.past_edge.is_some()),
         fraction_diverged: None,
         fraction_unstable: None,
         fraction_not_settled: None,

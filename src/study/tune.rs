@@ -12,11 +12,13 @@
 
 use serde::Serialize;
 
+use super::edge::{Binding, EdgeSource, MotionEdge};
 use super::grid::{Axis, StudyError};
 use super::monte_carlo::MonteCarlo;
-use super::stability::{KbdLimit, Stability, kbd_limit};
+use super::motion::MotionSet;
+use super::stability::{KbdLimit, LimitSource, Stability};
 use super::summary::percentiles;
-use super::{Outcome, Point, run_cancellable};
+use super::{Outcome, Point, run_motions};
 use crate::experiment::{Experiment, Report};
 use crate::metrics::Status;
 
@@ -62,17 +64,25 @@ pub struct TuneSpec {
     pub robust: Option<MonteCarlo>,
     /// Refinement rounds after the coarse grid.
     pub rounds: usize,
+    /// The motions every candidate runs (feasible only if every one is stable and settles;
+    /// the objective aggregated over them).
+    pub motions: MotionSet,
 }
 
 /// The stability limit the tuner respected.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct LimitUsed {
     /// The limit, if one was found in the search range of the limit sweep.
     pub limit: Option<KbdLimit>,
     /// The margin asked for.
     pub margin: f64,
-    /// The highest Kbd allowed, (1 − margin) × limit [1/s].
+    /// The highest Kbd allowed, (1 − margin) × limit [1/s] (and below the simulated limit).
     pub kbd_max: Option<f64>,
+    /// The binding limit: the lowest over the motions of the linear limit at each motion's
+    /// end posture and the limit each motion's simulation shows.
+    pub binding: Option<Binding>,
+    /// Each motion's limits.
+    pub edges: Vec<MotionEdge>,
 }
 
 /// The tuner's answer (the last stdout line of `tune`).
@@ -153,8 +163,14 @@ impl Default for TuneOptions {
 }
 
 impl TuneOptions {
-    /// The tuner's spec over `axes` (robustly over `robust` if given); not yet validated.
-    pub fn spec(&self, axes: Vec<Axis>, robust: Option<MonteCarlo>) -> TuneSpec {
+    /// The tuner's spec over `axes` (robustly over `robust` if given) on `motions`; not yet
+    /// validated.
+    pub fn spec(
+        &self,
+        axes: Vec<Axis>,
+        robust: Option<MonteCarlo>,
+        motions: MotionSet,
+    ) -> TuneSpec {
         TuneSpec {
             axes,
             objective: self.objective,
@@ -163,6 +179,7 @@ impl TuneOptions {
             margin: self.margin,
             robust,
             rounds: self.rounds,
+            motions,
         }
     }
 }
@@ -183,6 +200,7 @@ impl TuneSpec {
         if let Some(mc) = &self.robust {
             mc.targets(&base.settings)?;
         }
+        super::motion::validate(&self.motions.motions, "motions")?;
         Ok(())
     }
 }
@@ -204,14 +222,41 @@ fn objective_of(o: Objective, r: &Report) -> Option<f64> {
     }
 }
 
-fn within(spec: &TuneSpec, o: &Outcome) -> bool {
-    let m = &o.report.metrics;
-    o.stability != Stability::Diverged
-        && !o.stability.is_unstable()
+fn within_one(spec: &TuneSpec, stability: Stability, r: &Report) -> bool {
+    let m = &r.metrics;
+    stability != Stability::Diverged
+        && !stability.is_unstable()
         && spec.max_tau.is_none_or(|t| m.max_abs_tau_nm <= t)
         && spec
             .max_tip_dev
             .is_none_or(|t| m.max_tip_dev_from_circle_m.is_none_or(|d| d <= t))
+}
+
+/// Within the constraints; on a motion set, every motion also settles with no sustained
+/// oscillation.
+fn within(spec: &TuneSpec, o: &Outcome) -> bool {
+    if o.motions.is_empty() {
+        return within_one(spec, o.stability, &o.report);
+    }
+    o.motions.iter().all(|m| {
+        let met = &m.report.metrics;
+        within_one(spec, m.stability, &m.report)
+            && met.status == Status::Settled
+            && met.sustained_oscillation.is_none()
+    })
+}
+
+/// The objective of `o`: aggregated over its motions on a motion set.
+fn objective_of_outcome(spec: &TuneSpec, o: &Outcome) -> Option<f64> {
+    if o.motions.is_empty() {
+        return objective_of(spec.objective, &o.report);
+    }
+    let v: Vec<Option<f64>> = o
+        .motions
+        .iter()
+        .map(|m| objective_of(spec.objective, &m.report))
+        .collect();
+    spec.motions.aggregate.of(&v)
 }
 
 /// Runs the tuner from `base`; `progress(round, best so far)` reports each round.
@@ -227,7 +272,7 @@ pub fn tune(
 /// its Monte Carlo plants when robust (rounds after the first have at most
 /// [`REFINE_POINTS`] per axis).
 pub fn max_evaluations(spec: &TuneSpec) -> usize {
-    let per_point = 1 + spec.robust.as_ref().map_or(0, |m| m.runs);
+    let per_point = (1 + spec.robust.as_ref().map_or(0, |m| m.runs)) * spec.motions.motions.len();
     let first = super::grid::runs(&spec.axes);
     let refine: usize = spec
         .axes
@@ -246,10 +291,25 @@ pub fn tune_cancellable(
     cancelled: &(dyn Fn() -> bool + Sync),
 ) -> Option<TuneResult> {
     let varies_kbd = spec.axes.iter().any(|a| a.param == "kbd");
-    let limit_evaluations = 0;
-    // The linear analysis costs no simulation runs.
-    let limit = if varies_kbd { kbd_limit(base) } else { None };
-    let kbd_max = limit.map(|l| (1.0 - spec.margin) * l.kbd);
+    let edges = if varies_kbd {
+        Some(super::edge::edges(base, &spec.motions, cancelled)?)
+    } else {
+        None
+    };
+    let limit_evaluations = edges.as_ref().map_or(0, |e| e.evaluations);
+    let binding = edges.as_ref().and_then(|e| e.binding);
+    let limit = binding.map(|b| KbdLimit {
+        kbd: b.kbd,
+        source: match b.source {
+            EdgeSource::Linear => LimitSource::LinearAnalysis,
+            EdgeSource::Simulated => LimitSource::TraceSweep,
+        },
+        posture: edges
+            .as_ref()
+            .and_then(|e| e.motions.iter().find(|m| m.motion == b.motion))
+            .map(|m| m.end_posture),
+    });
+    let kbd_max = binding.map(|b| ((1.0 - spec.margin) * b.kbd).min(b.last_good));
     let mut axes: Vec<Axis> = spec.axes.clone();
     if let Some(cap) = kbd_max {
         for a in axes.iter_mut().filter(|a| a.param == "kbd") {
@@ -300,7 +360,7 @@ pub fn tune_cancellable(
             a.steps = a.steps.min(REFINE_POINTS);
         }
     }
-    let explanation = explain(spec, best.as_ref(), limit, kbd_max);
+    let explanation = explain(spec, best.as_ref(), binding, edges.as_ref(), kbd_max);
     Some(TuneResult {
         tuned: true,
         objective: spec.objective,
@@ -312,6 +372,8 @@ pub fn tune_cancellable(
             limit,
             margin: spec.margin,
             kbd_max,
+            binding,
+            edges: edges.map(|e| e.motions).unwrap_or_default(),
         },
         evaluations,
         limit_evaluations,
@@ -329,8 +391,8 @@ fn evaluate(
 ) -> Option<Vec<Candidate>> {
     let n = super::grid::runs(axes);
     let nominal: Vec<Point> = (0..n).map(|i| super::grid::point(base, axes, i)).collect();
-    let outcomes = run_cancellable(&nominal, |_| {}, cancelled)?;
-    *evaluations += n;
+    let outcomes = run_motions(&nominal, &spec.motions, |_| {}, cancelled)?;
+    *evaluations += n * spec.motions.motions.len();
     let robust: Option<Vec<Vec<Outcome>>> = match spec.robust.as_ref() {
         None => None,
         Some(mc) => {
@@ -342,8 +404,8 @@ fn evaluate(
                 let pts: Vec<Point> = (0..mc.runs)
                     .map(|i| mc.point(&p.experiment, &targets, i))
                     .collect();
-                *evaluations += pts.len();
-                per.push(run_cancellable(&pts, |_| {}, cancelled)?);
+                *evaluations += pts.len() * spec.motions.motions.len();
+                per.push(run_motions(&pts, &spec.motions, |_| {}, cancelled)?);
             }
             Some(per)
         }
@@ -354,14 +416,14 @@ fn evaluate(
         .map(|(i, o)| {
             let objective = match &robust {
                 None => within(spec, &o)
-                    .then(|| objective_of(spec.objective, &o.report))
+                    .then(|| objective_of_outcome(spec, &o))
                     .flatten(),
                 Some(per) => {
                     let samples = &per[i];
                     let all_ok = within(spec, &o) && samples.iter().all(|s| within(spec, s));
                     let vals: Vec<Option<f64>> = samples
                         .iter()
-                        .map(|s| objective_of(spec.objective, &s.report))
+                        .map(|s| objective_of_outcome(spec, s))
                         .collect();
                     all_ok.then(|| percentiles(&vals).p95).flatten()
                 }
@@ -406,7 +468,8 @@ fn significant(x: f64) -> String {
 fn explain(
     spec: &TuneSpec,
     best: Option<&Candidate>,
-    limit: Option<KbdLimit>,
+    binding: Option<Binding>,
+    edges: Option<&super::edge::Edges>,
     kbd_max: Option<f64>,
 ) -> String {
     let Some(b) = best.filter(|b| b.objective.is_some()) else {
@@ -419,10 +482,22 @@ fn explain(
         .map(|(k, x)| format!("{} {}", display_name(k), significant(*x)))
         .collect::<Vec<_>>()
         .join(", ");
-    let what = match spec.objective {
-        Objective::SettlingTime => format!("settles in {v:.2} s"),
-        Objective::RmsBase => format!("RMS base motion {:.3} mm", v * 1e3),
-        Objective::Peak => format!("peak base excursion {:.3} mm", v * 1e3),
+    let multi = spec.motions.is_multi();
+    let (worst, mean) = match spec.motions.aggregate {
+        super::motion::Aggregate::Worst => ("worst ", ""),
+        super::motion::Aggregate::Mean => ("", "mean "),
+    };
+    let what = match (spec.objective, multi) {
+        (Objective::SettlingTime, false) => format!("settles in {v:.2} s"),
+        (Objective::SettlingTime, true) => format!("{worst}{mean}settling {v:.2} s"),
+        (Objective::RmsBase, _) => format!("{worst}{mean}RMS base motion {:.3} mm", v * 1e3),
+        (Objective::Peak, _) => format!("{worst}{mean}peak base excursion {:.3} mm", v * 1e3),
+    };
+    let what = if multi && !b.nominal.motions.is_empty() {
+        let w = super::worst(&b.nominal.motions);
+        format!("{what} ({})", b.nominal.motions[w].motion.describe())
+    } else {
+        what
     };
     let what = if spec.robust.is_some() {
         format!("{what} (p95 over the Monte Carlo plants)")
@@ -430,13 +505,40 @@ fn explain(
         what
     };
     let kbd = b.values.iter().find(|(k, _)| k == "kbd").map(|x| x.1);
-    let margin = match (kbd, limit) {
-        (Some(k), Some(l)) => format!(
-            ", {:.0} % below the limit {:.1}{}",
-            100.0 * (1.0 - k / l.kbd),
-            l.kbd,
-            kbd_max.map_or(String::new(), |m| format!(" (allowed ≤ {m:.1})"))
-        ),
+    let margin = match (kbd, binding) {
+        (Some(k), Some(l)) => {
+            let source = match l.source {
+                EdgeSource::Linear => {
+                    format!("the linear limit at the end of the {}", l.motion.describe())
+                }
+                EdgeSource::Simulated => {
+                    let sim = edges.and_then(|e| e.simulated_of(&l.motion));
+                    let kind = match sim.map(|s| s.stability) {
+                        Some(Stability::Growing) => "a growing oscillation",
+                        Some(Stability::Diverged) => "a divergence",
+                        _ => "a limit cycle",
+                    };
+                    let quant = if sim.is_some_and(|s| s.quantisation) {
+                        format!(
+                            " of about one base-encoder count ({:.2} mm): the gain is amplifying sensor quantisation",
+                            crate::control::BASE_QUANTUM * 1e3
+                        )
+                    } else {
+                        String::new()
+                    };
+                    format!("{kind} of the {} in simulation{quant}", l.motion.describe())
+                }
+            };
+            format!(
+                "; {:.0} % below the limit {} — {source}{}",
+                100.0 * (1.0 - k / l.kbd),
+                significant(l.kbd),
+                kbd_max.map_or(String::new(), |m| format!(
+                    " (allowed ≤ {})",
+                    significant(m)
+                ))
+            )
+        }
         _ => String::new(),
     };
     format!("{gains}: {what}{margin}")

@@ -9,10 +9,10 @@ use std::time::Duration;
 use tokio::sync::{Semaphore, watch};
 
 use crate::analysis::{self, Locus, Request};
-use crate::server::realtime::handoff::SettingsIn;
-use crate::server::realtime::frames::Frame;
-use crate::server::realtime::hub::Hub;
 use crate::server::protocol::{AnalysisBody, StreamMsg};
+use crate::server::realtime::frames::Frame;
+use crate::server::realtime::handoff::SettingsIn;
+use crate::server::realtime::hub::Hub;
 use crate::settings::Settings;
 
 /// How often the task looks for changed settings or a new hold posture.

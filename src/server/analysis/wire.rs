@@ -4,10 +4,10 @@
 
 use serde_json::Value;
 
-use crate::server::http::body::object;
-use crate::server::http::error::FieldError;
 use crate::analysis::{self, Locus, LocusGrid, MAX_LOCUS_POINTS, Request};
 use crate::limits::{self, KBD};
+use crate::server::http::body::object;
+use crate::server::http::error::FieldError;
 use crate::settings::{Settings, SettingsPatch};
 
 /// The answer of `/api/analysis` and the stream's `analysis` message body.
@@ -133,11 +133,11 @@ impl utoipa::PartialSchema for AnalysisRequestSchema {
                 .enum_values(Some(options))
         };
         let object_builder = crate::server::http::settings_schema::object_builder;
-        let b =     closed()
+        let b = closed()
             .property(
                 "settings",
                 object_builder(None, false, "A settings patch on the current settings.")
-                    .min_properties(None)
+                    .min_properties(None),
             )
             .property(
                 "posture",
@@ -146,11 +146,11 @@ impl utoipa::PartialSchema for AnalysisRequestSchema {
                         ObjectBuilder::new()
                             .schema_type(Type::Number)
                             .minimum(Some(limits::JOINT_ANGLE.min))
-                            .maximum(Some(limits::JOINT_ANGLE.max))
+                            .maximum(Some(limits::JOINT_ANGLE.max)),
                     )
                     .min_items(Some(2))
                     .max_items(Some(2))
-                    .description(Some("Hold posture q [rad] (default: the current hold)"))
+                    .description(Some("Hold posture q [rad] (default: the current hold)")),
             )
             .property(
                 "locus",
@@ -165,17 +165,17 @@ impl utoipa::PartialSchema for AnalysisRequestSchema {
                                 ObjectBuilder::new()
                                     .schema_type(Type::Integer)
                                     .minimum(Some(1))
-                                    .maximum(Some(crate::analysis::MAX_LOCUS_POINTS as f64))
+                                    .maximum(Some(crate::analysis::MAX_LOCUS_POINTS as f64)),
                             )
                             .required("from")
                             .required("to")
-                            .required("n")
+                            .required("n"),
                     )
-                    .item(ObjectBuilder::new().schema_type(Type::Null))
+                    .item(ObjectBuilder::new().schema_type(Type::Null)),
             )
             .property(
                 "along_paths",
-                ObjectBuilder::new().schema_type(Type::Boolean)
+                ObjectBuilder::new().schema_type(Type::Boolean),
             );
         utoipa::openapi::RefOr::T(
             b.description(Some(

@@ -57,7 +57,6 @@ pub struct KickBody {
     pub impulse_ns: f64,
 }
 
-
 /// `PATCH /api/config` answer: the configuration after the change, and whether the run was
 /// reset for it.
 #[derive(Debug, Clone, PartialEq, Serialize, ToSchema)]
@@ -360,6 +359,9 @@ mod tests {
             json!({"trajectory": "cubic"})
         );
         assert_eq!(to(StepBody { ticks: 3 }), json!({"ticks": 3}));
-        assert_eq!(to(KickBody { impulse_ns: -1.5 }), json!({"impulse_ns": -1.5}));
+        assert_eq!(
+            to(KickBody { impulse_ns: -1.5 }),
+            json!({"impulse_ns": -1.5})
+        );
     }
 }

@@ -14,5 +14,5 @@ pub use crate::server::live::limits::*;
 pub use crate::server::live::wire::*;
 pub use crate::server::realtime::frames::*;
 pub use crate::server::stream::wire::*;
-pub use runs::*;
 pub use crate::server::sweeps::wire::*;
+pub use runs::*;

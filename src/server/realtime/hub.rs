@@ -13,10 +13,10 @@ use tokio::sync::broadcast;
 
 use crate::closed_loop::TICKS_PER_SECOND;
 use crate::live::{Batch, Event, Fault, LiveSample, LoopHealth, MetricsReport};
-use crate::server::realtime::handoff::SettingsIn;
 use crate::server::realtime::frames::{Frame, SampleColumns};
-use crate::server::stream::wire::StreamMsg;
+use crate::server::realtime::handoff::SettingsIn;
 use crate::server::realtime::rt::{Latched, Shared};
+use crate::server::stream::wire::StreamMsg;
 
 /// Drain period of the rings (≈ 50 frames/s).
 pub const FRAME_PERIOD: Duration = Duration::from_millis(20);

@@ -30,8 +30,8 @@ macro_rules! named_schema {
 
 mod runs;
 
-pub use crate::server::http::openapi::Statuses;
 pub use crate::server::http::body::NoBody as NoBodySchema;
+pub use crate::server::http::openapi::Statuses;
 pub use runs::{
     NotebookInfoSchema, RunAppliedSchema, RunDeletedSchema, RunIdParam, RunListParams,
     RunListSchema, RunPatchSchema, RunSchema,

@@ -4,12 +4,12 @@
 use serde::Serialize;
 use serde_json::Value;
 
+use crate::control::TrajectoryKind;
+use crate::live::{Event, Fault, LoopHealth, MetricsReport};
 use crate::server::analysis::wire::AnalysisBody;
 use crate::server::live::limits::Limits;
 use crate::server::protocol::runs::NotebookMsg;
 use crate::server::sweeps::wire::SweepProgress;
-use crate::control::TrajectoryKind;
-use crate::live::{Event, Fault, LoopHealth, MetricsReport};
 use crate::settings::Group;
 
 /// The `event` frames, by `kind`.

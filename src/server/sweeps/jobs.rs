@@ -13,16 +13,16 @@ use tokio::sync::broadcast;
 
 use super::wire::{JobStatus, Progress, SweepJobBody, SweepListItem, SweepProgress, SweepResult};
 use crate::notebook::{StudyRecord, StudySource};
-use crate::server::realtime::frames::Frame;
 use crate::server::notebook::Notebook;
 use crate::server::protocol::StreamMsg;
+use crate::server::realtime::frames::Frame;
 use crate::sim::LANES;
+use crate::study::Point;
 use crate::study::job::{JobSpec, Work};
 use crate::study::output::Row;
 use crate::study::stability::KbdLimit;
 use crate::study::summary::{Summary, summarize};
 use crate::study::tune::{TuneResult, tune_cancellable};
-use crate::study::{Point, run_cancellable};
 
 /// Jobs that may wait behind the running one; more get 429.
 pub const MAX_QUEUED: usize = 4;
@@ -351,7 +351,8 @@ impl Jobs {
             Work::Tune(spec) => {
                 let base = job.spec.base;
                 let first = crate::study::grid::runs(&spec.axes);
-                let per_point = 1 + spec.robust.as_ref().map_or(0, |m| m.runs);
+                let per_point =
+                    (1 + spec.robust.as_ref().map_or(0, |m| m.runs)) * spec.motions.motions.len();
                 let refine = crate::study::tune::max_evaluations(spec) / per_point - first;
                 let refine = refine.checked_div(spec.rounds).unwrap_or(0);
                 let r = pool.install(|| {
@@ -409,17 +410,21 @@ impl Jobs {
         let n = plan.runs();
         let mut rows = Vec::with_capacity(n);
         let mut last = Instant::now();
+        // The known limits first (a Kbd grid scans its simulated edge; cached per settings),
+        // so that no row past one is ever the summary's best.
+        let known = pool.install(|| plan.edges(cancelled))?;
+        let per_point = plan.motions.motions.len();
         for start in (0..n).step_by(chunk) {
             let points: Vec<Point> = (start..(start + chunk).min(n))
                 .map(|i| plan.point(i))
                 .collect();
-            let outcomes = pool.install(|| run_cancellable(&points, |_| {}, cancelled))?;
+            let outcomes = pool.install(|| plan.run_points(&points, &known, &|_| {}, cancelled))?;
             let mut s = job.state();
             for o in &outcomes {
                 rows.push(Row::of(o));
                 s.results.push(SweepResult::of(o));
             }
-            s.done = s.results.len();
+            s.done = s.results.len() * per_point;
             drop(s);
             if last.elapsed() >= PROGRESS_EVERY {
                 last = Instant::now();

@@ -23,6 +23,7 @@ use crate::study::job::{
     DEFAULT_JOB_DURATION, DEFAULT_SEED, JOB_DURATION, JobSpec, MAX_AXES, MAX_JOB_RUNS, MAX_SEED,
 };
 use crate::study::monte_carlo::{MonteCarlo, Spread};
+use crate::study::motion::{Aggregate, MotionSet};
 use crate::study::stability::KbdLimit;
 use crate::study::summary::Summary;
 use crate::study::tune::{self, MAX_ROUNDS, Objective, TuneOptions, TuneResult};
@@ -112,6 +113,16 @@ pub struct SweepRequest {
     #[serde(default)]
     #[schema(schema_with = posture_schema)]
     pub start_q: Option<Value>,
+    /// The motions every point runs, e.g. ["cubic@0,0", "cubic@1,1", "circle@0,0"]
+    /// (TRAJECTORY[@Q1,Q2]; `cubic@1,1` is the return cubic). Default: that cycle, the
+    /// dashboard's — unless `trajectory` or `start_q` is given, which names the one motion.
+    #[serde(default, deserialize_with = "present")]
+    #[schema(value_type = Vec<String>, min_items = 1, max_items = 8, example = json!(["cubic@0,0", "cubic@1,1", "circle@0,0"]))]
+    pub motions: Option<Value>,
+    /// How a point's motions make one objective (default worst).
+    #[serde(default, deserialize_with = "present")]
+    #[schema(value_type = Aggregate)]
+    pub aggregate: Option<Value>,
     /// A settings patch on the current settings (the base of every run).
     #[serde(default, deserialize_with = "present")]
     #[schema(schema_with = settings_patch_schema)]
@@ -223,6 +234,11 @@ fn allowed_of(field: &str) -> String {
         "duration" => JOB_DURATION.allowed(),
         "trajectory" => trajectory_names().join(" | "),
         "start_q" => format!("[q1, q2], {}, or null", crate::limits::POSTURE_ALLOWED),
+        "motions" => format!(
+            "1…{} of \"TRAJECTORY[@Q1,Q2]\" (cubic | circle), e.g. [\"cubic@0,0\", \"cubic@1,1\", \"circle@0,0\"]",
+            crate::study::motion::MAX_MOTIONS
+        ),
+        "aggregate" => "worst | mean".into(),
         "settings" => "an object of settings (GET /api/config lists them)".into(),
         "tune" => match field {
             "tune.objective" => "settling_time | rms_base | peak".into(),
@@ -236,7 +252,7 @@ fn allowed_of(field: &str) -> String {
 }
 
 /// Keys of the `POST /api/sweeps` body.
-const SWEEP_REQUEST_KEYS: [&str; 9] = [
+const SWEEP_REQUEST_KEYS: [&str; 11] = [
     "vary",
     "monte_carlo",
     "spread",
@@ -244,6 +260,8 @@ const SWEEP_REQUEST_KEYS: [&str; 9] = [
     "duration",
     "trajectory",
     "start_q",
+    "motions",
+    "aggregate",
     "settings",
     "tune",
 ];
@@ -481,7 +499,48 @@ impl SweepRequest {
         let tune = self.tune()?;
         let vary = self.axes(tune.is_some())?;
         let monte_carlo = self.monte_carlo()?;
-        JobSpec::new(base, vary, monte_carlo, tune).map_err(study_error)
+        let motions = self.motions(&base)?;
+        JobSpec::new(base, vary, monte_carlo, tune, motions).map_err(study_error)
+    }
+
+    /// `motions` and `aggregate`: the set given, else the one motion `trajectory`/`start_q`
+    /// name, else the dashboard's cycle.
+    fn motions(&self, base: &Experiment) -> Result<MotionSet, FieldError> {
+        use crate::study::motion::{Aggregate, Motion};
+        let aggregate = match &self.aggregate {
+            None => Aggregate::Worst,
+            Some(v) => serde_json::from_value(v.clone())
+                .map_err(|_| bad("aggregate", format!("{v} is not an aggregate")))?,
+        };
+        let motions = match &self.motions {
+            Some(Value::Array(items)) => items
+                .iter()
+                .map(|x| {
+                    let text = x
+                        .as_str()
+                        .ok_or_else(|| bad("motions", format!("{x} is not a string")))?;
+                    match Motion::parse_list(text, "motions")
+                        .map_err(study_error)?
+                        .as_slice()
+                    {
+                        [m] => Ok(*m),
+                        _ => Err(bad("motions", format!("{text:?}: one motion per item"))),
+                    }
+                })
+                .collect::<Result<Vec<_>, FieldError>>()?,
+            Some(other) => return Err(bad("motions", format!("{other} is not an array"))),
+            None if self.trajectory.is_some() || self.start_q.is_some() => {
+                vec![Motion::of(base)]
+            }
+            None => MotionSet::default().motions,
+        };
+        if self.motions.is_some() && (self.trajectory.is_some() || self.start_q.is_some()) {
+            return Err(bad(
+                "motions",
+                "give motions, or trajectory/start_q (one motion), not both",
+            ));
+        }
+        Ok(MotionSet { motions, aggregate })
     }
 }
 

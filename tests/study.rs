@@ -36,6 +36,8 @@ fn sorted(text: &str) -> Vec<&str> {
 fn grid_runs_the_cartesian_product_in_order() {
     let text = ok(&run(&[
         "sweep",
+        "--trajectory",
+        "cubic",
         "--vary",
         "kbd=0:120:4",
         "--vary",
@@ -67,6 +69,8 @@ fn monte_carlo_is_seeded_echoed_and_summarised() {
     let args = |seed: &str| {
         run(&[
             "sweep",
+            "--trajectory",
+            "cubic",
             "--monte-carlo",
             "6",
             "--spread",
@@ -147,6 +151,8 @@ fn shards_merge_to_the_unsharded_output(study: &[&str]) {
 fn four_shards_merge_to_the_unsharded_grid() {
     shards_merge_to_the_unsharded_output(&[
         "sweep",
+        "--trajectory",
+        "cubic",
         "--param",
         "kbd",
         "--from",
@@ -164,6 +170,8 @@ fn four_shards_merge_to_the_unsharded_grid() {
 fn four_shards_merge_to_the_unsharded_monte_carlo() {
     shards_merge_to_the_unsharded_output(&[
         "sweep",
+        "--trajectory",
+        "cubic",
         "--monte-carlo",
         "9",
         "--spread",
@@ -181,6 +189,8 @@ fn not_settling_is_not_instability() {
     // summary called it the stability limit; it is merely "not settled".
     let text = ok(&run(&[
         "sweep",
+        "--trajectory",
+        "cubic",
         "--param",
         "kbd",
         "--from",
@@ -248,6 +258,8 @@ fn bad_study_input_exits_2_naming_the_flag() {
 fn tune_respects_the_margin_below_the_linear_limit_at_the_end_posture() {
     let text = ok(&run(&[
         "tune",
+        "--trajectory",
+        "cubic",
         "--vary",
         "kbd=0:200:5",
         "--rounds",
@@ -281,9 +293,9 @@ fn tune_respects_the_margin_below_the_linear_limit_at_the_end_posture() {
         r["settings"]["kbd"], best,
         "the settings echo is the best point's"
     );
-    // Two rounds of five points; the linear limit costs no simulation run.
+    // Two rounds of five points; the simulated edge scan is counted apart.
     assert_eq!(r["evaluations"], 10);
-    assert_eq!(r["limit_evaluations"], 0);
+    assert!(r["limit_evaluations"].as_u64().unwrap() > 0);
     assert!(
         r["explanation"]
             .as_str()
@@ -296,6 +308,8 @@ fn tune_respects_the_margin_below_the_linear_limit_at_the_end_posture() {
 fn tune_without_kbd_needs_no_limit() {
     let text = ok(&run(&[
         "tune",
+        "--trajectory",
+        "cubic",
         "--vary",
         "kp1=20:40:3",
         "--rounds",
@@ -320,6 +334,8 @@ fn tune_without_kbd_needs_no_limit() {
     // Robust: the p95 over four Monte Carlo plants per point, each plant one evaluation.
     let text = ok(&run(&[
         "tune",
+        "--trajectory",
+        "cubic",
         "--vary",
         "kp1=20:40:3",
         "--rounds",
@@ -337,4 +353,27 @@ fn tune_without_kbd_needs_no_limit() {
     assert_eq!(r["robust_runs"], 4);
     assert_eq!(r["evaluations"], 3 + 3 * 4);
     assert!(r["objective_value"].as_f64().unwrap() > 0.0);
+}
+
+#[test]
+fn every_point_runs_on_the_dashboard_cycle_by_default() {
+    let text = ok(&run(&["sweep", "--vary", "kp1=20:40:2", "--duration", "4"]));
+    let l = lines(&text);
+    assert_eq!(l.len(), 3);
+    for line in &l[..2] {
+        let m = line["motions"].as_array().expect("each motion's metrics");
+        let names: Vec<&str> = m.iter().map(|x| x["motion"].as_str().unwrap()).collect();
+        assert_eq!(names, ["cubic@0,0", "cubic@1,1", "circle@0,0"]);
+        assert!(m.iter().all(|x| x.get("settling_time_s").is_some()));
+    }
+    // One motion named: the lines are as before.
+    let text = ok(&run(&[
+        "sweep", "--vary", "kp1=20:40:2", "--duration", "4", "--motions", "cubic@1,1",
+    ]));
+    let l = lines(&text);
+    assert!(l[0].get("motions").is_none());
+    assert_eq!(l[0]["settings"]["start_q"], serde_json::json!([1.0, 1.0]));
+    let out = run(&["sweep", "--vary", "kp1=20:40:2", "--motions", "line@0,0"]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--motions"));
 }

@@ -368,7 +368,13 @@ fn every_point_runs_on_the_dashboard_cycle_by_default() {
     }
     // One motion named: the lines are as before.
     let text = ok(&run(&[
-        "sweep", "--vary", "kp1=20:40:2", "--duration", "4", "--motions", "cubic@1,1",
+        "sweep",
+        "--vary",
+        "kp1=20:40:2",
+        "--duration",
+        "4",
+        "--motions",
+        "cubic@1,1",
     ]));
     let l = lines(&text);
     assert!(l[0].get("motions").is_none());

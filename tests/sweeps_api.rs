@@ -60,8 +60,7 @@ async fn a_grid_job_matches_headless_runs_and_marks_the_limit() {
     let srv = start_with(None);
     let app = &srv.app;
     let (_, l0, _) = call(app, "GET", "/api/state", None).await;
-    let body =
-        json!({"vary": [{"param": "kbd", "from": 0, "to": 150, "steps": 16}], "duration": 20});
+    let body = json!({"vary": [{"param": "kbd", "from": 0, "to": 150, "steps": 16}], "duration": 20, "trajectory": "cubic"});
     let (s, created) = post(app, &body).await;
     assert_eq!(s, StatusCode::ACCEPTED, "{created}");
     assert_eq!(created["kind"], "grid");

@@ -799,7 +799,9 @@ mod tests {
                     "kind": "grid",
                     "vary": [{"param": "kbd", "from": 0.0, "to": 100.0, "steps": 3}],
                     "monte_carlo": null, "duration": 5.0, "trajectory": "cubic",
-                    "start_q": null, "settings": "…", "tune": null
+                    "start_q": [0.0, 0.0],
+                    "motions": ["cubic@0,0", "cubic@1,1", "circle@0,0"],
+                    "aggregate": "worst", "settings": "…", "tune": null
                 },
                 "kbd_limit": null, "results_from": 0, "results": [],
                 "summary": null, "tune": null, "error": null, "notebook_id": null

@@ -176,7 +176,7 @@ async fn bad_jobs_are_422_naming_the_field_and_queue_nothing() {
         (json!({"vary": []}), "vary"),
         (json!({"vary": [axis], "duration": 1e9}), "duration"),
         (
-            json!({"vary": [{"param": "kbd", "from": 0, "to": 100, "steps": 9000}], "duration": 100}),
+            json!({"vary": [{"param": "kbd", "from": 0, "to": 100, "steps": 9000}], "duration": 100, "trajectory": "cubic"}),
             "duration",
         ),
         (
@@ -251,8 +251,7 @@ async fn the_queue_is_bounded_and_delete_cancels() {
     let srv = start_with(None);
     let app = &srv.app;
     // Long enough to still run while the rest is posted and cancelled.
-    let long =
-        json!({"vary": [{"param": "kbd", "from": 0, "to": 100, "steps": 2000}], "duration": 200});
+    let long = json!({"vary": [{"param": "kbd", "from": 0, "to": 100, "steps": 2000}], "duration": 200, "trajectory": "cubic"});
     let mut ids = Vec::new();
     for _ in 0..5 {
         let (s, v) = post(app, &long).await;

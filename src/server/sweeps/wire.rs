@@ -989,6 +989,8 @@ mod tests {
             &d,
         )
         .unwrap();
-        assert_eq!(spec.total(), 3);
+        // 3 points, each on every motion of the default set.
+        let motions = crate::study::motion::DASHBOARD_CYCLE.len();
+        assert_eq!(spec.total(), 3 * motions);
     }
 }

@@ -2,17 +2,11 @@
 
 import { api, kbdStabilityLimit, paperValue, CONFIG_KEYS, GAINS_KEYS } from "./protocol.js";
 import { fmt } from "./chart.js";
-import { POSITIONS, makeScale, parseNumber } from "./slider_scale.js";
+import { POSITIONS, makeScale } from "./slider_scale.js";
+import { rangeError, readNumber, strictField } from "./number_input.js";
 import { $, round, showError } from "./util.js";
 
 const SEND_INTERVAL_MS = 50; // ~20 Hz while dragging
-
-/** "Kd1 = 25 N m s/rad is above the allowed 0–20", or null when `v` is inside `lim`. */
-export function rangeError(label, v, lim) {
-  if (!lim || (v >= lim.min && v <= lim.max)) return null;
-  const unit = lim.unit && lim.unit !== "-" ? ` ${lim.unit}` : "";
-  return `${label} = ${fmt(v, 6)}${unit} is ${v < lim.min ? "below" : "above"} the allowed ${lim.min}–${lim.max}${unit}`;
-}
 
 /** The server's rejection of `label` = `v`, in the user's terms. */
 function rejectionText(label, v, lim, r) {
@@ -64,7 +58,7 @@ export function createControls(state, hooks) {
   }));
   const dampingBox = $("damping");
   // typed values are parsed strictly here ("4o" is an error, not 4): a text field, not type=number
-  for (const c of GAIN_CTRLS) { c.num.type = "text"; c.num.inputMode = "decimal"; c.num.autocomplete = "off"; }
+  for (const c of GAIN_CTRLS) strictField(c.num);
 
   const gainOf = (g, c) => (c.j === null ? g[c.field] : g[c.field][c.j]);
   state.kbdZone = state.kbdZone || { here: null, along: null };
@@ -256,14 +250,9 @@ export function createControls(state, hooks) {
   function commitNumber(c) {
     if (!c.dirty) return;
     c.dirty = false;
-    const raw = c.num.value.trim();
-    const v = parseNumber(raw);
     const lim = state.limits && state.limits.gains[c.field];
-    let msg = null;
-    if (raw === "") msg = `${c.label}: enter a number${lim ? ` (allowed ${lim.min}–${lim.max} ${lim.unit || ""})` : ""}`;
-    else if (!Number.isFinite(v)) msg = `${c.label}: "${raw}" is not a number${lim ? ` (allowed ${lim.min}–${lim.max} ${lim.unit || ""})` : ""}`;
-    else msg = rangeError(c.label, v, lim);
-    if (msg) { c.invalid = true; showError(c.err, c.num, msg.trim()); return; }
+    const { value: v, error } = readNumber(c.num.value, c.label, lim);
+    if (error) { c.invalid = true; showError(c.err, c.num, error); return; }
     showOnSlider(c, v); // the slider shows where the exact typed value is; the typed value is what goes
     queueGain(c, v);
   }
@@ -324,7 +313,7 @@ export function createControls(state, hooks) {
     const el = $(c.id);
     const kind = el.tagName === "SELECT" ? "select" : el.type === "checkbox" ? "check"
       : "nullable" in el.dataset ? "nullable" : "number";
-    if (kind === "number" || kind === "nullable") { el.type = "text"; el.inputMode = "decimal"; el.autocomplete = "off"; }
+    if (kind === "number" || kind === "nullable") strictField(el, el.step === "1");
     return { ...c, kind, el, err: $(`${c.id}-error`), label: labelOf(c.id, c.id.replace(/^cfg-/, "")), invalid: false, dirty: false, lastServer: undefined };
   });
 
@@ -367,16 +356,10 @@ export function createControls(state, hooks) {
     if (c.kind === "check") v = c.el.checked;
     else if (c.kind === "select") v = c.el.value;
     else {
-      const raw = c.el.value.trim();
       const lim = state.limits && state.limits.config[c.key];
-      const allowed = lim ? ` (allowed ${lim.min}–${lim.max}${lim.unit && lim.unit !== "-" ? ` ${lim.unit}` : ""})` : "";
-      if (c.kind === "nullable" && raw === "") v = null;
-      else {
-        v = parseNumber(raw);
-        const msg = raw === "" ? `${c.label}: enter a number${allowed}`
-          : !Number.isFinite(v) ? `${c.label}: "${raw}" is not a number${allowed}` : rangeError(c.label, v, lim);
-        if (msg) { c.invalid = true; showError(c.err, c.el, msg); return; }
-      }
+      const r = readNumber(c.el.value, c.label, lim, { optional: c.kind === "nullable", integer: c.el.inputMode === "numeric" });
+      if (r.error) { c.invalid = true; showError(c.err, c.el, r.error); return; }
+      v = r.value;
     }
     const body = {};
     if (c.j === null) body[c.key] = v;

@@ -13,9 +13,22 @@ const DEFINITIONS = {
   freq: "Damped frequency: from the Schmitt-triggered upward zero crossings of y_b after the motion (2π·crossings/time).",
   zeta: "ζ (log decrement): from the heights of the positive lobes of y_b above the band after the motion, counted from the first upward zero crossing after t_m.",
   tipdev: "Max tip deviation: largest | ‖tip − centre‖ − R | during the circle (circle runs only).",
-  track: "Max tracking error: the largest |q_d − q| of either joint over the run [mrad].",
+  track: "Max tracking error: the largest |q_d − q| of either joint over the run [mrad]. With damping on it always rises: "
+    + "the arm moves on purpose to push the base back (the paper's Fig. 5). It is shown as that cost (amber), and the verdict does not count it as a failure.",
   tau: "Max |τ|: the largest joint torque magnitude of either joint over the run.",
 };
+
+/**
+ * An improvement [%] as it reads best: "+12.3 %", or a factor once live and baseline differ by
+ * 2× or more ("×18 lower", not "−1700.0 %"). `higherBetter`: the metric improves upwards (ζ).
+ */
+export function improvementText(imp, higherBetter = false) {
+  const ratio = higherBetter ? 1 + imp / 100 : 1 - imp / 100; // live / baseline
+  const f = (x) => (x < 10 ? x.toFixed(1) : x.toFixed(0));
+  if (ratio >= 2) return `×${f(ratio)} higher`;
+  if (ratio > 0 && ratio <= 0.5) return `×${f(1 / ratio)} lower`;
+  return `${imp >= 0 ? "+" : "−"}${Math.abs(imp).toFixed(1)} %`;
+}
 
 const mm = (v) => (typeof v === "number" ? v * 1000 : null);
 
@@ -63,15 +76,16 @@ export function createMetricsView(state, baseChart) {
     { t: NaN, label: "", color: "#6b7785" },
   ];
 
-  function setRow(key, live, twin, imp, digits = 3) {
+  /** `cost`: a rise is what damping pays (the arm moves to damp), shown but not marked bad. */
+  function setRow(key, live, twin, imp, digits = 3, { higherBetter = false, cost = false } = {}) {
     const cells = rows[key];
     cells[1].textContent = ok(live) ? fmt(live, digits) : "—";
     cells[2].textContent = ok(twin) ? fmt(twin, digits) : "—";
     const c = cells[3];
     c.className = "";
     if (ok(imp)) {
-      c.textContent = `${imp >= 0 ? "+" : "−"}${Math.abs(imp).toFixed(1)} %`;
-      c.className = imp > 0.5 ? "good" : imp < -0.5 ? "bad" : "";
+      c.textContent = improvementText(imp, higherBetter);
+      c.className = imp > 0.5 ? "good" : imp < -0.5 ? (cost ? "cost" : "bad") : "";
     } else c.textContent = "—";
   }
 
@@ -105,7 +119,7 @@ export function createMetricsView(state, baseChart) {
     setRow("rms", mm(live.rms_base_after_motion_m), mm(twin.rms_base_after_motion_m),
       ok(imp.rms_base) ? imp.rms_base : pct(twin.rms_base_after_motion_m, live.rms_base_after_motion_m, false));
     setRow("freq", live.base_damped_freq_rad_s, twin.base_damped_freq_rad_s, null);
-    setRow("zeta", live.base_zeta_logdec, twin.base_zeta_logdec, pct(twin.base_zeta_logdec, live.base_zeta_logdec, true));
+    setRow("zeta", live.base_zeta_logdec, twin.base_zeta_logdec, pct(twin.base_zeta_logdec, live.base_zeta_logdec, true), 3, { higherBetter: true });
     setRow("tipdev", mm(live.max_tip_dev_from_circle_m), mm(twin.max_tip_dev_from_circle_m),
       pct(twin.max_tip_dev_from_circle_m, live.max_tip_dev_from_circle_m, false));
     const trackOf = (r) => (Array.isArray(r.max_track_err_rad) ? Math.max(...r.max_track_err_rad) : null);

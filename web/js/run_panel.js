@@ -2,6 +2,7 @@
 
 import { api, CONFIG_KEYS, GAINS_KEYS } from "./protocol.js";
 import { fmt } from "./chart.js";
+import { readNumber, strictField } from "./number_input.js";
 import { $, ok, sameValue, showError } from "./util.js";
 
 const GAIN_LABELS = { kp: "Kp", kd: "Kd", kbd: "Kbd", mhat: "mhat" };
@@ -73,15 +74,30 @@ export function createRunPanel(state, hooks) {
     const r = await act(state.paused ? api.resume() : api.pause());
     if (r.ok && r.data && typeof r.data.paused === "boolean") { state.paused = r.data.paused; updateButtons(); }
   });
-  $("btn-step").addEventListener("click", () => act(api.step(Math.round(Number($("step-ticks").value) || 1))));
-  $("btn-kick").addEventListener("click", () => act(api.kick(Number($("kick-impulse").value) || 0)));
+  // a typed value goes only when it reads strictly and is inside the server's range ("4o" is not 4)
+  const stepField = $("step-ticks"), kickField = $("kick-impulse");
+  strictField(stepField, true); strictField(kickField);
+  /** The field's value, or null after showing why it can't go. */
+  function fieldValue(input, errEl, label, lim, integer) {
+    const r = readNumber(input.value, label, lim ? { min: lim.min, max: lim.max, unit: lim.unit } : null, { integer });
+    showError(errEl, input, r.error || "");
+    return r.error ? null : r.value;
+  }
+  const readStep = () => fieldValue(stepField, $("step-ticks-error"), "Step ticks", state.limits && state.limits.step_ticks, true);
+  const readKick = () => fieldValue(kickField, $("kick-impulse-error"), "Kick impulse", state.limits && state.limits.impulse_ns, false);
+  $("btn-step").addEventListener("click", () => { const n = readStep(); if (n !== null) act(api.step(n)); });
+  $("btn-kick").addEventListener("click", () => { const v = readKick(); if (v !== null) act(api.kick(v)); });
+  for (const [input, read, btn] of [[stepField, readStep, "btn-step"], [kickField, readKick, "btn-kick"]]) {
+    input.addEventListener("change", read);
+    input.addEventListener("keydown", (e) => { if (e.key === "Enter") { e.preventDefault(); if (read() !== null) $(btn).click(); } });
+  }
 
   /** Step/impulse ranges and the tick length from `state.limits`. */
   function setupRanges() {
     const { impulse_ns: imp, step_ticks: st, dt } = state.limits;
     const k = $("kick-impulse"), n = $("step-ticks");
-    if (imp) { k.min = imp.min; k.max = imp.max; k.step = imp.step || 0.01; }
-    if (st) { n.min = st.min; n.max = st.max; n.step = st.step || 1; }
+    if (imp) { k.min = imp.min; k.max = imp.max; k.title = `${imp.min}…${imp.max} N s; the sign is the direction`; }
+    if (st) { n.min = st.min; n.max = st.max; n.title = `${st.min}…${st.max} ticks`; }
     $("step-dt").textContent = ok(dt) ? `× ${fmt(dt * 1000, 4)} ms` : "× tick";
   }
 

@@ -1,7 +1,10 @@
 // share.js owns the shareable experiment: reading the URL hash once, showing how its settings differ from the running server's and PATCHing them only when the user says so, keeping the hash in step with the server's settings, the Copy-link button and the CSV download link.
 
 import { api, historyUrl, CONFIG_KEYS, GAINS_KEYS } from "./protocol.js";
-import { $, round, sameValue } from "./util.js";
+import { readNumber } from "./number_input.js";
+import { $, el, round, sameValue } from "./util.js";
+
+const LINK_LABELS = { kp: "Kp", kd: "Kd", kbd: "Kbd", mhat: "mhat" };
 
 /** Config fields whose change rebuilds the plant or the filters, so the run restarts (Settings::needs_reset). */
 const RESETTING = new Set(["filter_hz", "filter_order", "base_stiffness", "base_mass", "base_damping", "friction_scale"]);
@@ -25,18 +28,37 @@ function encode(v) {
   return encodeURIComponent(String(v));
 }
 
-/** Read `s` like `like` (the server's default for that key): pair, boolean, number, nullable number or text; undefined when unreadable. */
-function decode(s, like) {
-  const num = (x) => { const v = Number(x); return x !== "" && Number.isFinite(v) ? v : undefined; };
+/**
+ * Reads link value `s` of `key` like `like` (the server's default for that key), strictly and
+ * inside `lim` (the server's limit, if any): pair, boolean, number, nullable number or one of
+ * `choices`. Returns {value} or {error} in the user's terms.
+ */
+function decode(key, s, like, lim, choices) {
+  const label = LINK_LABELS[key] || key;
+  const range = lim ? { min: lim.min, max: lim.max, unit: lim.unit } : null;
+  const integer = key === "filter_order";
   if (Array.isArray(like)) {
-    const a = s.split(",").map(Number);
-    return a.length === like.length && a.every(Number.isFinite) ? a : undefined;
+    const parts = s.split(",");
+    if (parts.length !== like.length) return { error: `${label} = "${s}" needs ${like.length} values, as in ${key}=${like.join(",")}` };
+    const out = [];
+    for (const [j, x] of parts.entries()) {
+      const r = readNumber(x, `${label}${j + 1}`, range, { integer });
+      if (r.error) return r;
+      out.push(r.value);
+    }
+    return { value: out };
   }
-  if (typeof like === "boolean") return s === "1" || s === "true";
-  if (typeof like === "number") return num(s);
-  if (like === null) return s === "off" || s === "" ? null : num(s);
-  if (typeof like === "string") return s;
-  return undefined;
+  if (typeof like === "boolean") {
+    if (["1", "true", "on"].includes(s)) return { value: true };
+    if (["0", "false", "off"].includes(s)) return { value: false };
+    return { error: `${label} = "${s}" is not on/off (1 or 0)` };
+  }
+  if (typeof like === "number") return readNumber(s, label, range, { integer });
+  if (like === null) return s === "off" ? { value: null } : readNumber(s, label, range, { optional: true });
+  if (typeof like === "string") {
+    return !choices || choices.includes(s) ? { value: s } : { error: `${label} = "${s}" is not one of ${choices.join(", ")}` };
+  }
+  return { error: `${label} can't be set from a link` };
 }
 
 /**
@@ -47,23 +69,29 @@ export function createShare(state, hooks) {
   const status = $("share-status");
   $("download-csv").href = historyUrl(CSV_SECONDS);
 
-  /** The settings in the link (keys the server's defaults know), or null when the hash has none. */
+  /**
+   * The settings in the link (keys the server's defaults know) and what could not be read:
+   * {gains, config, problems: [text]}, or null when the hash has none.
+   */
   function parseHash() {
     const h = location.hash.replace(/^#/, "");
     if (!h) return null;
-    const p = new URLSearchParams(h);
-    const d = state.limits.defaults;
-    const read = (keys) => {
-      const out = {};
-      for (const k of keys) {
-        if (!p.has(k) || !(k in d)) continue;
-        const v = decode(p.get(k), d[k]);
-        if (v !== undefined) out[k] = v;
+    let p;
+    try { p = new URLSearchParams(h); } catch (_) { return { gains: {}, config: {}, problems: ["the link's settings could not be read"] }; }
+    const lim = state.limits, d = lim.defaults;
+    const gains = {}, config = {}, problems = [];
+    for (const [k, raw] of p) {
+      const group = GAINS_KEYS.includes(k) ? gains : CONFIG_KEYS.includes(k) ? config : null;
+      if (k === "token") continue;
+      if (!group || !(k in d)) {
+        const pair = k.replace(/[12]$/, "");
+        problems.push(pair !== k && Array.isArray(d[pair]) ? `"${k}" is not a setting: a pair goes as ${pair}=${d[pair].join(",")}` : `"${k}" is not a setting`);
+        continue;
       }
-      return out;
-    };
-    const gains = read(GAINS_KEYS), config = read(CONFIG_KEYS);
-    return Object.keys(gains).length + Object.keys(config).length ? { gains, config } : null;
+      const r = decode(k, raw, d[k], lim.gains[k] || lim.config[k], lim.enums && lim.enums[k]);
+      if (r.error) problems.push(r.error); else group[k] = r.value;
+    }
+    return Object.keys(gains).length + Object.keys(config).length + problems.length ? { gains, config, problems } : null;
   }
 
   /** Every gain, and the config fields that differ from the server's defaults. */
@@ -111,7 +139,7 @@ export function createShare(state, hooks) {
   /** Asks before the link's settings change the running server (other tabs and scripts share it). */
   function askToApply(parsed, diff) {
     const box = document.createElement("div");
-    box.id = "link-diff"; box.className = "link-diff"; box.setAttribute("role", "group");
+    box.id = "link-diff"; box.className = "link-diff link-banner"; box.setAttribute("role", "dialog");
     box.setAttribute("aria-label", "Settings from the link");
     const p = document.createElement("p");
     p.textContent = "This link carries settings that differ from the running server's. Apply them?";
@@ -143,7 +171,12 @@ export function createShare(state, hooks) {
     no.type = "button"; no.id = "link-ignore"; no.className = "btn"; no.textContent = "Keep the server's";
     row.append(yes, no);
     box.appendChild(row);
-    status.after(box);
+    if (parsed.problems.length) {
+      box.insertBefore(el("p", { class: "hint" }, "Ignored (the page can't use these values):"), table);
+      box.insertBefore(problemList(parsed.problems), table);
+    }
+    document.body.appendChild(box);
+    yes.focus({ preventScroll: true });
     status.textContent = `The link would change ${diff.length} setting${diff.length === 1 ? "" : "s"}; nothing is applied until you choose.`;
     return new Promise((resolve) => {
       yes.addEventListener("click", () => { box.remove(); resolve(true); });
@@ -151,11 +184,32 @@ export function createShare(state, hooks) {
     });
   }
 
+  /** The link's values that were not read, as a list. */
+  function problemList(problems) {
+    const ul = el("ul", { class: "link-problems" });
+    for (const t of problems) ul.appendChild(el("li", {}, t));
+    return ul;
+  }
+
+  /** Says, at the top of the window, which of the link's values were left out (nothing of them is applied). */
+  function showProblems(problems, rest) {
+    const box = el("div", { id: "link-notice", class: "link-diff link-banner", role: "alert" });
+    box.appendChild(el("p", {}, `This link has ${problems.length === 1 ? "a value" : "values"} the page can't use, so ${problems.length === 1 ? "it is" : "they are"} ignored${rest ? "" : " (the server's settings are kept)"}:`));
+    box.appendChild(problemList(problems));
+    const ok = el("button", { type: "button", id: "link-notice-ok", class: "btn" }, "OK");
+    ok.addEventListener("click", () => box.remove());
+    box.appendChild(ok);
+    document.body.appendChild(box);
+    status.textContent = `Ignored from the link: ${problems.join("; ")}.`;
+    status.classList.add("error");
+  }
+
   async function applyHashOnce() {
     const parsed = parseHash();
     if (parsed) {
       const diff = diffOf(parsed);
-      if (!diff.length) status.textContent = "The link's settings are what the server runs.";
+      if (parsed.problems.length && !diff.length) showProblems(parsed.problems, false);
+      else if (!diff.length) status.textContent = "The link's settings are what the server runs.";
       else if (await askToApply(parsed, diff)) await applyParsed(parsed);
       else status.textContent = "Kept the server's settings; the link now shows them.";
     }

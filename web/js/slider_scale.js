@@ -1,4 +1,4 @@
-// slider_scale.js owns the value ↔ slider-position mapping of the gain sliders: a piecewise-linear scale that gives the useful region most of the travel, the resolution a drag rounds to, keyboard steps (Shift: fine), and strict parsing of typed numbers.
+// slider_scale.js owns the value ↔ slider-position mapping of the gain sliders: a piecewise-linear scale that gives the useful region most of the travel, the resolution a drag rounds to, keyboard steps (Shift: fine). Typed numbers are read by number_input.js.
 
 /** Slider positions (the range input runs 0…POSITIONS in integer steps). */
 export const POSITIONS = 1000;
@@ -65,11 +65,4 @@ export function makeScale(limit, useful) {
       return Math.min(max, Math.max(min, snapTo(n, s)));
     },
   };
-}
-
-/** A typed number: plain decimal or exponent notation, nothing else ("4o", "1,5", "" → NaN). */
-export function parseNumber(text) {
-  const s = String(text).trim();
-  if (!/^[+-]?(\d+\.?\d*|\.\d+)([eE][+-]?\d+)?$/.test(s)) return NaN;
-  return Number(s);
 }

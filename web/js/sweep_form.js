@@ -2,6 +2,7 @@
 
 import { currentValue, findSetting as findSettingIn, settable } from "./sweep_settings.js";
 import { labelOf } from "./sweep_words.js";
+import { parseNumber, readNumber, strictField } from "./number_input.js";
 import { el, ok } from "./util.js";
 
 // The Monte Carlo spreads offered, with their defaults (relative half-widths), the tuner's
@@ -22,7 +23,8 @@ function field(id, label, attrs = {}, unit = "") {
 
 /**
  * Builds the form (not yet on the page: `modeRow` and `form` are to be placed by the panel).
- * Returns its elements and {mode (the current one), setMode(m), setupRanges(), body(), clearErrors()}.
+ * Returns its elements and {mode (the current one), setMode(m), setupRanges(), body(), clearErrors(),
+ * validate() (false: a field is wrong, shown on the form)}.
  */
 export function createSweepForm(state) {
   let mode = "sweep";
@@ -190,8 +192,80 @@ export function createSweepForm(state) {
     runBtn.textContent = mode === "tune" ? "Tune" : "Run";
   }
 
+  // every number field reads strictly ("4o" is an error, not 4); the form checks them before a request
+  for (const input of form.querySelectorAll('input[type="number"]')) strictField(input, input.step === "1");
+
+  // ------------------------------------------------------------ checking the fields
+  const shown = (input) => !input.closest("[hidden]");
+  /** Runs the job would make as the fields say (null when a count is unreadable or the tuner decides). */
+  function plannedRuns() {
+    const n = (input) => { const v = parseNumber(input.value); return Number.isInteger(v) && v > 0 ? v : null; };
+    if (mode === "sweep") return n(axes[0].steps);
+    if (mode === "grid") { const a = n(axes[0].steps), b = n(axes[1].steps); return a && b ? a * b : null; }
+    if (mode === "monte_carlo") return n(mcN);
+    return null;
+  }
+
+  /**
+   * Checks every shown number field against the server's limits (each setting's range, the
+   * study budget `limits.studies`): shows each problem by its group and returns false, or true
+   * when the job may go. Nothing is sent on bad input.
+   */
+  function validate() {
+    clearErrors();
+    const st = (state.limits && state.limits.studies) || {};
+    const maxRuns = ok(st.max_runs) ? st.max_runs : undefined, maxSim = ok(st.max_sim_seconds) ? st.max_sim_seconds : undefined;
+    const budget = maxRuns ? `a server job makes at most ${maxRuns} runs` : "";
+    const problems = new Map();
+    const check = (input, errEl, label, lim, opts = {}) => {
+      if (!shown(input)) return null;
+      const r = readNumber(input.value, label, lim, opts);
+      if (r.error) {
+        input.setAttribute("aria-invalid", "true");
+        problems.set(errEl, [...(problems.get(errEl) || []), r.error]);
+        return undefined;
+      }
+      return r.value;
+    };
+    const fraction = { min: 0, max: 0.99 };
+    axes.forEach((a, i) => {
+      if (a.fs.hidden) return;
+      const s = findSetting(a.param.value);
+      const name = labelOf(a.param.value);
+      const lim = s ? { min: s.lim.min, max: s.lim.max, unit: s.lim.unit } : null;
+      const integer = a.param.value === "filter_order";
+      check(a.from, a.err, `From (${name})`, lim, { integer });
+      check(a.to, a.err, `To (${name})`, lim, { integer });
+      check(a.steps, a.err, "Points", { min: 1, max: maxRuns, why: budget || undefined }, { integer: true });
+    });
+    if (mode === "grid" && !problems.size && maxRuns) {
+      const runs = plannedRuns();
+      if (runs > maxRuns) {
+        problems.set(axes[1].err, [`Points: ${axes[0].steps.value} × ${axes[1].steps.value} = ${runs} runs is above the allowed ${maxRuns} (${budget})`]);
+        for (const a of axes) a.steps.setAttribute("aria-invalid", "true");
+      }
+    }
+    if (!mcFs.hidden) {
+      check(mcN, mcErr, "Runs", { min: 1, max: maxRuns, why: budget || undefined }, { integer: true });
+      check(seed, mcErr, "Seed", { min: 0, max: Number.MAX_SAFE_INTEGER }, { integer: true });
+      for (const sp of spreads) check(sp.input, mcErr, `±${sp.name}`, fraction);
+    }
+    if (!tuneFs.hidden) {
+      check(maxTau, tuneErr, "Max |τ|", { min: 0, unit: "N m" }, { optional: true });
+      check(margin, tuneErr, "Margin below the Kbd limit", fraction);
+      check(rounds, tuneErr, "Refinement rounds", { min: 0, max: ok(st.max_rounds) ? st.max_rounds : undefined }, { integer: true });
+    }
+    const runs = plannedRuns();
+    const simMax = maxSim ? maxSim / (runs || 1) : undefined;
+    const why = maxSim ? `the job budget: runs × run length ≤ ${maxSim} s${runs ? `, here ${runs} runs` : ""}` : undefined;
+    const d = check(duration, commonErr, "Run length", { min: 0, max: simMax, unit: "s", why });
+    if (d === 0) { problems.set(commonErr, ["Run length: give more than 0 s"]); duration.setAttribute("aria-invalid", "true"); }
+    for (const [errEl, list] of problems) { errEl.textContent = list.join("; "); errEl.hidden = false; }
+    return problems.size === 0;
+  }
+
   // ------------------------------------------------------------ the request
-  const num = (input) => (input.value.trim() === "" ? null : Number(input.value));
+  const num = (input) => (input.value.trim() === "" ? null : parseNumber(input.value));
 
   function axisOf(i, withSteps) {
     const a = axes[i];
@@ -229,6 +303,6 @@ export function createSweepForm(state) {
     modeRow, form, axes, mcN, seed, spreads, maxTau, margin, rounds, duration, trajectory,
     mcErr, tuneErr, commonErr, formErr, runBtn, cancelBtn, progress, progressText,
     get mode() { return mode; },
-    setMode, setupRanges, body, clearErrors,
+    setMode, setupRanges, body, clearErrors, validate,
   };
 }

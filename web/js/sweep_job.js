@@ -17,7 +17,7 @@ export function createJobFollower(state, panel, { f, view, badge, message, jobLi
 
   f.form.addEventListener("submit", async (ev) => {
     ev.preventDefault();
-    f.clearErrors();
+    if (!f.validate()) return; // the form says what is wrong; nothing is sent
     f.runBtn.disabled = true;
     const r = await request("POST", "/api/sweeps", f.body());
     f.runBtn.disabled = false;

@@ -13,14 +13,12 @@ function worsePct(live, twin) {
   return ok(live) && ok(twin) && twin > 0 ? (100 * (live - twin)) / twin : null;
 }
 
-const maxOf = (a) => (Array.isArray(a) ? Math.max(...a.filter(ok)) : a);
-
 /** "a", "a and b", "a, b and c". */
 function listText(parts) {
   return parts.length <= 1 ? parts.join("") : `${parts.slice(0, -1).join(", ")} and ${parts[parts.length - 1]}`;
 }
 
-/** What the live run pays for its settling compared with the baseline, as phrases ("peak +85 %"). */
+/** What the live run pays for its settling compared with the baseline, as phrases ("peak +85 %"); the joints' tracking error is not one (see below). */
 export function costs(live, twin) {
   const out = [];
   // past double, a factor reads better than "+11277 %"
@@ -32,7 +30,8 @@ export function costs(live, twin) {
   };
   add("peak", live.peak_base_excursion_m, twin.peak_base_excursion_m, 1000, "mm");
   add("RMS", live.rms_base_after_motion_m, twin.rms_base_after_motion_m, 1000, "mm");
-  add("tracking error", maxOf(live.max_track_err_rad), maxOf(twin.max_track_err_rad), 1000, "mrad");
+  // not the tracking error: with damping on the arm moves on purpose to damp the base, so its
+  // tracking error always rises; the table shows it as that cost, the verdict does not count it
   add("max |τ|", live.max_abs_tau_Nm, twin.max_abs_tau_Nm, 1, "N m");
   const over = Array.isArray(live.overshoot_frac) ? live.overshoot_frac : [];
   over.forEach((o, j) => { if (ok(o) && o > OVERSHOOT_FRAC) out.push(`joint ${j + 1} overshoots ${(100 * o).toFixed(0)} %`); });
@@ -67,9 +66,13 @@ export function verdict(m, { settled, status, hold }) {
     const st = ok(imp.settling_time) ? imp.settling_time
       : ok(twin.settling_time_s) && twin.settling_time_s > 0 ? (100 * (twin.settling_time_s - live.settling_time_s)) / twin.settling_time_s : null;
     if (!ok(st)) return { text: "Both runs settled", cls: "neutral" };
-    const head = `${Math.abs(st).toFixed(0)} % ${st >= 0 ? "faster" : "slower"} settling than baseline`
+    // past double, a factor ("×3.3 slower") reads better than "227 % slower"
+    const slow = st < 0 && ok(live.settling_time_s) && ok(twin.settling_time_s) && twin.settling_time_s > 0 ? live.settling_time_s / twin.settling_time_s : 0;
+    const amount = slow >= 2 ? `×${slow < 10 ? slow.toFixed(1) : slow.toFixed(0)}` : `${Math.abs(st).toFixed(0)} %`;
+    const head = `${amount} ${st >= 0 ? "faster" : "slower"} settling than baseline`
       + ` (${fmt(live.settling_time_s, 3)} s vs ${fmt(twin.settling_time_s, 3)} s)`;
-    if (st < 0) return { text: `${head}${but}`, cls: "bad" };
+    // "but" joins a good result to its cost; a slower settling and a cost are both bad
+    if (st < 0) return { text: `${head}${paid.length ? `, and ${listText(paid)}` : ""}`, cls: "bad" };
     return { text: paid.length ? `Settles ${Math.abs(st).toFixed(0)} % faster (${fmt(live.settling_time_s, 3)} s vs ${fmt(twin.settling_time_s, 3)} s)${but}` : head, cls: paid.length ? "tradeoff" : "good" };
   }
   if (liveOk && !twinOk && tm !== null) {

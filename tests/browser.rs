@@ -288,3 +288,11 @@ fn sweeps_panel_in_headless_chromium() {
     let server = common::spawn_server(&["--rerun", "off", "--db", "none", "--sweep-threads", "2"]);
     run_script("sweeps.mjs", &server.url);
 }
+
+/// Every numeric field validates, every number reads well (`tests/browser/inputs.mjs`): bad
+/// values typed into each field show an error and send nothing, a garbage link shows a message,
+/// the link's prompt is in the window, and at 420 px the verdict comes early and no card overflows.
+#[test]
+fn inputs_validate_in_headless_chromium() {
+    against_a_server("inputs_validate_in_headless_chromium", "inputs.mjs");
+}

@@ -10,6 +10,7 @@ import { createStability } from "./stability.js";
 import { createLoopHealth } from "./loop_health.js";
 import { createRunsPanel } from "./runs.js";
 import { createSweeps } from "./sweeps.js";
+import { readNumber } from "./number_input.js";
 import { $, ok, showError } from "./util.js";
 
 const state = {
@@ -66,12 +67,17 @@ const stability = createStability(state, {
 
 /** Control ids whose drags preview the analysis, each with the patch its current value means. */
 function previewFields() {
-  const num = (id) => { const v = Number($(id).value); return $(id).value.trim() !== "" && Number.isFinite(v) ? v : null; };
+  // a preview only of a value the field would send (strict, inside the server's range)
+  const num = (id, key) => {
+    const lim = state.limits && (state.limits.gains[key] || state.limits.config[key]);
+    const r = readNumber($(id).value, key, lim, { integer: key === "filter_order" });
+    return r.error ? null : r.value;
+  };
   const map = {};
-  const scalar = (id, key, src) => { map[id] = { patch: () => { const v = num(src || id); return v === null ? null : { [key]: v }; } }; };
+  const scalar = (id, key, src) => { map[id] = { patch: () => { const v = num(src || id, key); return v === null ? null : { [key]: v }; } }; };
   const pair = (id, key, j, from) => {
     map[id] = { patch: () => {
-      const v = num(id.replace("-slider", "")); const cur = from()[key];
+      const v = num(id.replace("-slider", ""), key); const cur = from()[key];
       if (v === null || !Array.isArray(cur)) return null;
       const p = [...cur]; p[j] = v; return { [key]: p };
     } };

@@ -323,7 +323,7 @@ export function createControls(state, hooks) {
       if (!lim || c.kind === "select" || c.kind === "check") continue;
       c.el.min = lim.min; c.el.max = lim.max;
       const paper = paperValue(lim, c.j ?? 0);
-      c.el.title = `${lim.min}…${lim.max} ${lim.unit || ""}${paper !== null ? ` (paper/default ${paper})` : ""}`;
+      c.el.title = `${lim.min}…${lim.max}${lim.unit && lim.unit !== "-" ? ` ${lim.unit}` : ""}${paper !== null ? ` (paper/default ${paper})` : ""}`;
     }
   }
 

@@ -124,7 +124,11 @@ export function createControls(state, hooks) {
         const parts = [];
         if (typeof along === "number" && along !== here) parts.push(`≳ ${fmt(along, 4)} after the next motion`);
         if (typeof here === "number") parts.push(`≳ ${fmt(here, 4)}${parts.length ? " here" : ""}`);
-        zone.textContent = `unstable ${parts.join(" · ")}`;
+        // the caption sits right-aligned over the whole slider, so a zone that starts late doesn't cut it
+        const caption = document.createElement("span");
+        caption.className = "zone-text";
+        caption.textContent = `unstable ${parts.join(" · ")}`;
+        zone.appendChild(caption);
         wrap.appendChild(zone);
         for (const v of lo) addMark(v, "", "mark-limit");
       }

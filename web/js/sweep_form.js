@@ -256,7 +256,8 @@ export function createSweepForm(state) {
       check(rounds, tuneErr, "Refinement rounds", { min: 0, max: ok(st.max_rounds) ? st.max_rounds : undefined }, { integer: true });
     }
     const runs = plannedRuns();
-    const simMax = maxSim ? maxSim / (runs || 1) : undefined;
+    // past the run count's own maximum, that is the problem to fix first
+    const simMax = maxSim && !(runs > maxRuns) ? maxSim / (runs || 1) : undefined;
     const why = maxSim ? `the job budget: runs × run length ≤ ${maxSim} s${runs ? `, here ${runs} runs` : ""}` : undefined;
     const d = check(duration, commonErr, "Run length", { min: 0, max: simMax, unit: "s", why });
     if (d === 0) { problems.set(commonErr, ["Run length: give more than 0 s"]); duration.setAttribute("aria-invalid", "true"); }

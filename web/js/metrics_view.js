@@ -123,7 +123,7 @@ export function createMetricsView(state, baseChart) {
     setRow("tipdev", mm(live.max_tip_dev_from_circle_m), mm(twin.max_tip_dev_from_circle_m),
       pct(twin.max_tip_dev_from_circle_m, live.max_tip_dev_from_circle_m, false));
     const trackOf = (r) => (Array.isArray(r.max_track_err_rad) ? Math.max(...r.max_track_err_rad) : null);
-    setRow("track", mm(trackOf(live)), mm(trackOf(twin)), pct(trackOf(twin), trackOf(live), false));
+    setRow("track", mm(trackOf(live)), mm(trackOf(twin)), pct(trackOf(twin), trackOf(live), false), 3, { cost: true });
     setRow("tau", live.max_abs_tau_Nm, twin.max_abs_tau_Nm, pct(twin.max_abs_tau_Nm, live.max_abs_tau_Nm, false));
 
     const h = $("headline");

@@ -88,21 +88,23 @@ try {
   await until(async () => (await page.inputValue("#sw-to0")) !== "", 5000, "a default range");
   const g0 = await liveGains();
 
-  // 5. a bad range: the server's message by the field, nothing queued
+  // 5. a bad range: the page's message by the field, with the server's limits; nothing sent or queued
   const jobs0 = (await api("GET", "/api/sweeps")).jobs.length;
   await form("sweep", { "#sw-param0": "kbd", "#sw-from0": 0, "#sw-to0": 5000, "#sw-steps0": 8 });
-  const [bad] = await Promise.all([
-    page.waitForResponse((r) => r.url().endsWith("/api/sweeps") && r.request().method() === "POST"),
-    page.click("#sw-run"),
-  ]);
-  if (bad.status() !== 422) throw new Error(`Kbd to 5000: POST → ${bad.status()}, expected 422`);
-  const badBody = await bad.json();
+  const posted = [];
+  const onReq = (r) => { if (r.url().endsWith("/api/sweeps") && r.method() === "POST") posted.push(r.url()); };
+  page.on("request", onReq);
+  await page.click("#sw-run");
   const shown = await until(async () => {
     const hidden = await page.getAttribute("#sw-error-axis0", "hidden");
     const t = (await page.textContent("#sw-error-axis0")).trim();
     return hidden === null && t ? t : null;
   }, 5000, "the error next to the setting's range");
-  if (!shown.includes(badBody.error)) throw new Error(`shown error ${JSON.stringify(shown)} lacks the server's ${JSON.stringify(badBody.error)}`);
+  await sleep(300);
+  page.off("request", onReq);
+  if (posted.length) throw new Error(`a bad range was POSTed (${posted.length}×)`);
+  const kbdLim = (await api("GET", "/api/limits")).gains.kbd;
+  if (!shown.includes(`5000 1/s is above the allowed ${kbdLim.min}–${kbdLim.max} 1/s`)) throw new Error(`shown error ${JSON.stringify(shown)} lacks the value and the allowed range`);
   if ((await page.getAttribute("#sw-to0", "aria-invalid")) !== "true") throw new Error("the 'to' field is not marked invalid");
   const jobs1 = (await api("GET", "/api/sweeps")).jobs.length;
   if (jobs1 !== jobs0) throw new Error(`a rejected form changed the job list (${jobs0} → ${jobs1})`);

@@ -274,11 +274,16 @@ impl ClosedLoop {
         &self.plant
     }
 
+    /// The posture the current motion ends in and holds (the next motion starts from it) [rad].
+    pub fn hold(&self) -> [f64; 2] {
+        let t = self.time() - self.motion.start_tick as f64 * DT;
+        self.motion.eval(t.max(self.motion.duration())).q
+    }
+
     /// Starts `kind` now from the current hold; if the arm is not at the trajectory's start, a
     /// [`TRANSFER_DURATION`] cubic brings it there first. Returns the new motion.
     pub fn start_motion(&mut self, kind: TrajectoryKind) -> Motion {
-        let t = self.time() - self.motion.start_tick as f64 * DT;
-        let hold = self.motion.eval(t.max(self.motion.duration())).q;
+        let hold = self.hold();
         let l = [self.config.plant.l1, self.config.plant.l2];
         let main = next_trajectory(kind, hold, l);
         let start = main.eval(0.0).q;

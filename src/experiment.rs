@@ -207,12 +207,14 @@ pub(crate) fn write_csv(values: &[f64], out: &mut String) {
     }
 }
 
-/// The `active-damping simulate …` command line of a run: the trajectory, the duration and
-/// every setting as its flag (all of them, so a later change of a default cannot change what
-/// it reproduces). The run notebook's experiment card prints it; a test parses it back.
+/// The `active-damping simulate …` command line of a run: the trajectory, the duration, the
+/// posture it started from (`--start-q`, so a return cubic reproduces as one) and every
+/// setting as its flag (all of them, so a later change of a default cannot change what it
+/// reproduces). The run notebook's experiment card prints it; a test parses it back.
 pub(crate) fn simulate_command(
     trajectory: TrajectoryKind,
     duration: f64,
+    start_q: Option<[f64; 2]>,
     settings: &Settings,
 ) -> String {
     let traj = match trajectory {
@@ -224,6 +226,9 @@ pub(crate) fn simulate_command(
     let duration = ((ticks * DT) * 1e3).round() / 1e3;
     let duration = duration.clamp(limits::DURATION.min, limits::DURATION.max);
     let mut cmd = format!("active-damping simulate --trajectory {traj} --duration {duration}");
+    if let Some(q) = start_q {
+        cmd.push_str(&format!(" --start-q {},{}", q[0], q[1]));
+    }
     let v = settings.to_json();
     for f in &FIELDS {
         cmd.push_str(&format!(

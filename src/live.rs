@@ -85,7 +85,7 @@ pub struct Fault {
 }
 
 /// What started the comparison of the live loop with its twin: a motion or a base kick.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, ToSchema)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, ToSchema)]
 #[serde(rename_all = "lowercase")]
 pub enum RunKind {
     /// The joint cubic.
@@ -225,6 +225,8 @@ pub enum Event {
         t: f64,
         /// Length of the moving part [s].
         duration: f64,
+        /// The posture the motion started from: the previous hold [rad].
+        from: [f64; 2],
         /// The posture the motion ends in and holds [rad].
         hold: [f64; 2],
     },
@@ -251,6 +253,8 @@ pub enum Event {
     Kick {
         /// Impulse along y [N s].
         impulse_ns: f64,
+        /// First sample after the kick.
+        seq: u64,
         /// Simulation time [s].
         t: f64,
     },

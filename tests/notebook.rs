@@ -436,8 +436,15 @@ async fn api_bad_ids_are_404_json_bad_notes_422_and_no_db_is_404() {
     assert_eq!(v["total"], 1, "{v}");
     let (st, _, csv) = common::call(app, "GET", &format!("/api/runs/{id}/csv"), None).await;
     assert_eq!(st, 200);
-    assert!(csv.starts_with("t,y_b,y_b_twin,q1,q2,q1_d,q2_d,tau1,tau2,tip_x,tip_y\n"));
-    assert_eq!(csv.lines().count(), 1 + 201);
+    let (comment, data) = csv.split_once('\n').unwrap();
+    assert!(
+        comment.starts_with(&format!(
+            "# active-damping run {id}: cubic (0,0) → (1,1); start_q 0,0; Kbd 40; "
+        )),
+        "{comment}"
+    );
+    assert!(data.starts_with("t,y_b,y_b_twin,q1,q2,q1_d,q2_d,tau1,tau2,tip_x,tip_y\n"));
+    assert_eq!(data.lines().count(), 1 + 201);
     running.stop().await.unwrap();
 
     let off = start_with(None);
@@ -596,4 +603,76 @@ fn a_run_going_on_at_sigterm_is_recorded_as_shutdown() {
     assert_eq!(r.end, notebook::EndReason::Shutdown);
     assert_eq!(r.motion, active_damping::control::TrajectoryKind::Circle);
     assert!(r.duration_s > 1.0 && r.duration_s < 3.0, "{}", r.duration_s);
+}
+
+/// Issue 19 item 5, against the real binary (≈ 55 s: two live runs, each until its twin
+/// settles): the dashboard's second *cubic* is recorded as the return cubic (1,1) → (0,0) with
+/// its start posture, and its card's command — `--start-q 1,1` included — reproduces its
+/// settling time within 1 % headless.
+#[test]
+fn a_live_return_cubic_says_its_direction_and_its_card_reproduces_it_within_1_percent() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("notebook.sqlite");
+    let server = common::spawn_server(&["--db", path.to_str().unwrap(), "--kbd", "40"]);
+    let port = server.port;
+    let wait_for = |n: u64| {
+        let deadline = Instant::now() + Duration::from_secs(60);
+        loop {
+            let v = get_json(port, "/api/runs?order=asc");
+            if v["total"] == n {
+                break v["runs"][n as usize - 1].clone();
+            }
+            assert!(Instant::now() < deadline, "no run {n} within 60 s: {v}");
+            std::thread::sleep(Duration::from_millis(500));
+        }
+    };
+    for _ in 0..2 {
+        let (st, body) = http(port, "POST", "/api/motion", r#"{"trajectory":"cubic"}"#);
+        assert_eq!(st, 200, "{body}");
+        let n = get_json(port, "/api/runs")["total"].as_u64().unwrap() + 1;
+        wait_for(n);
+    }
+    let runs = get_json(port, "/api/runs?order=asc");
+    let (out, back) = (&runs["runs"][0], &runs["runs"][1]);
+    assert_eq!(out["direction"], "cubic (0,0) → (1,1)", "{out}");
+    assert_eq!(back["direction"], "cubic (1,1) → (0,0)", "{back}");
+    assert_eq!(back["start_q"], json!([1.0, 1.0]));
+    assert_eq!(back["end_q"], json!([0.0, 0.0]));
+    assert_eq!(back["kind"], "cubic");
+    assert_eq!(back["end"], "settled");
+    let live = back["live"]["settling_time_s"].as_f64().unwrap();
+    let id = back["id"].as_i64().unwrap();
+
+    let (st, card) = http(port, "GET", &format!("/api/runs/{id}/card"), "");
+    assert_eq!(st, 200);
+    assert!(
+        card.contains("cubic (1,1) → (0,0)"),
+        "the card names the direction"
+    );
+    let cmd = card
+        .split("<pre><code>")
+        .nth(1)
+        .and_then(|c| c.split("</code></pre>").next())
+        .expect("the card has a command");
+    assert!(cmd.contains(" --start-q 1,1 "), "{cmd}");
+    let args: Vec<&str> = cmd.split(' ').skip(1).collect();
+    let sim = Command::new(env!("CARGO_BIN_EXE_active-damping"))
+        .args(&args)
+        .output()
+        .unwrap();
+    assert!(
+        sim.status.success(),
+        "{cmd}: {}",
+        String::from_utf8_lossy(&sim.stderr)
+    );
+    let report: Value =
+        serde_json::from_str(String::from_utf8_lossy(&sim.stdout).lines().last().unwrap()).unwrap();
+    let headless = report["settling_time_s"].as_f64().unwrap();
+    let off = 100.0 * (headless - live).abs() / live;
+    println!("return cubic at Kbd 40: live {live} s, headless {headless} s ({off:.3} % apart)");
+    assert!(
+        off < 1.0,
+        "live {live} s, headless {headless} s: {off:.2} %"
+    );
+    assert_eq!(report["settings"]["start_q"], json!([1.0, 1.0]));
 }

@@ -290,7 +290,10 @@ fn a_burst_of_200_upgrades_admits_at_most_the_cap() {
         .filter(|(b, _)| b.as_ref() == Some(b"HTTP/1.1 503"))
         .count();
     assert!(admitted <= cap, "{admitted} admitted, cap {cap}");
-    assert!(admitted >= 1 && admitted + refused == 200, "{admitted} + {refused}");
+    assert!(
+        admitted >= 1 && admitted + refused == 200,
+        "{admitted} + {refused}"
+    );
     drop(answers);
 }
 
@@ -333,7 +336,10 @@ fn a_token_with_url_special_characters_works_in_links_and_the_stream() {
             &format!("GET {path} HTTP/1.1\r\nHost: 127.0.0.1:{p}\r\nConnection: close\r\n\r\n"),
         )
     };
-    assert_eq!(status_of(&get(&format!("/api/history?seconds=1&{query}"))), 200);
+    assert_eq!(
+        status_of(&get(&format!("/api/history?seconds=1&{query}"))),
+        200
+    );
     assert_eq!(status_of(&get("/api/history?seconds=1&token=a%2Bb")), 401);
     let resp = raw(
         p,

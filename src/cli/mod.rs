@@ -228,7 +228,7 @@ mod tests {
             },
             ..s
         };
-        let cmd = simulate_command(TrajectoryKind::Circle, 25.5021, &s);
+        let cmd = simulate_command(TrajectoryKind::Circle, 25.5021, Some([1.0, 0.25]), &s);
         let argv: Vec<&str> = cmd.split(' ').skip(1).collect();
         let Some(Command::Simulate(a)) = parse(&argv).unwrap().command else {
             panic!("simulate: {cmd}")
@@ -236,6 +236,7 @@ mod tests {
         let e = a.experiment.experiment().unwrap();
         assert_eq!(e.settings, s);
         assert_eq!(e.trajectory, TrajectoryKind::Circle);
+        assert_eq!(e.start_q, Some([1.0, 0.25]), "{cmd}");
         assert!((e.duration - 25.502).abs() < 1e-9, "{cmd}");
     }
 

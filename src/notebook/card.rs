@@ -300,6 +300,12 @@ fn trim(v: f64, step: f64) -> String {
     format!("{v:.digits$}")
 }
 
+/// The `simulate` command that reproduces a motion run: its trajectory, duration, start
+/// posture (`--start-q`) and every setting at its start.
+pub fn reproduce_command(r: &super::record::RunRecord) -> String {
+    simulate_command(r.motion, r.duration_s, Some(r.start_q), &r.settings)
+}
+
 /// The card of `run` (which must carry its trace).
 pub fn render(run: &StoredRun) -> String {
     let r = &run.record;
@@ -308,13 +314,11 @@ pub fn render(run: &StoredRun) -> String {
     let col = |n: &str| trace.column(n).unwrap_or_default();
     let t = col("t");
     let title = format!(
-        "Run {} — {:?} — {}",
+        "Run {} — {} — {}",
         run.id,
-        r.motion,
+        r.direction,
         gains_label(&r.settings)
-    )
-    .replace("Cubic", "cubic")
-    .replace("Circle", "circle");
+    );
     let mut h = String::with_capacity(64 * 1024);
     let _ = write!(
         h,
@@ -364,8 +368,21 @@ code, pre {{ background: #f6f6f6; padding: 2px 4px; }} pre {{ padding: 8px; whit
         );
     }
     h.push_str("<h2>Metrics</h2>\n<table><tr><th>metric</th><th>live (damping as set)</th><th>baseline (damping off)</th><th>improvement</th></tr>\n");
+    let live_settled = !r.did_not_settle();
     for m in METRIC_ROWS {
         let (lv, tv) = ((m.get)(&r.live), (m.get)(&r.twin));
+        // A run that never settled has no settling time (the tracker's is only "so far").
+        let settling = std::ptr::eq(m, &METRIC_ROWS[0]);
+        let lv_text = if settling && !live_settled {
+            "did not settle".to_string()
+        } else {
+            opt(lv, m.scale, m.digits)
+        };
+        let tv_text = if settling && r.twin.status != crate::metrics::Status::Settled {
+            "did not settle".to_string()
+        } else {
+            opt(tv, m.scale, m.digits)
+        };
         // The improvement the server defines (lower is better): settling, peak, RMS only.
         let imp = (m.improvement)(&r.improvement_pct)
             .filter(|x| x.is_finite())
@@ -380,9 +397,13 @@ code, pre {{ background: #f6f6f6; padding: 2px 4px; }} pre {{ padding: 8px; whit
             "<tr><td>{}{}</td><td>{}</td><td>{}</td><td>{}</td></tr>",
             esc(m.name),
             esc(&unit),
-            opt(lv, m.scale, m.digits),
-            opt(tv, m.scale, m.digits),
-            imp
+            lv_text,
+            tv_text,
+            if settling && !live_settled {
+                String::new()
+            } else {
+                imp
+            }
         );
     }
     let _ = writeln!(
@@ -490,24 +511,33 @@ code, pre {{ background: #f6f6f6; padding: 2px 4px; }} pre {{ padding: 8px; whit
         );
     }
     h.push_str("</table>\n<h2>Reproduce headless</h2>\n");
-    let cmd = simulate_command(r.motion, r.duration_s, &r.settings);
-    let _ = writeln!(h, "<pre><code>{}</code></pre>", esc(&cmd));
     let mut caveats = Vec::new();
-    if !r.start.is_home_at_rest() {
-        caveats.push(format!(
-            "this run started from q = ({:.3}, {:.3}) rad with y_b = {:.3} mm, not at rest at (0, 0) like a headless run, so the headless numbers will differ",
-            r.start.q[0],
-            r.start.q[1],
-            r.start.y_b * 1e3
-        ));
+    if r.kind == crate::live::RunKind::Kick {
+        h.push_str("<p class=\"warn\">A base kick: <code>simulate</code> has no kick, so this run has no headless command.</p>\n");
+    } else {
+        let cmd = reproduce_command(r);
+        let _ = writeln!(h, "<pre><code>{}</code></pre>", esc(&cmd));
+        if !r.start.is_at_rest_at(r.start_q) {
+            caveats.push(format!(
+                "this run started from q = ({:.3}, {:.3}) rad with y_b = {:.3} mm, not at rest at {} like a headless run, so the headless numbers will differ",
+                r.start.q[0],
+                r.start.q[1],
+                r.start.y_b * 1e3,
+                super::record::posture_label(r.start_q)
+            ));
+        }
     }
     if let Some(at) = r.settings_changed_at_s {
         caveats.push(format!(
             "a setting changed {at:.2} s into the run; the command uses the settings at the start"
         ));
     }
-    if caveats.is_empty() {
-        h.push_str("<p class=\"muted\">The run started at rest at (0, 0), as a headless run does: the command gives the same settings, trajectory and duration.</p>\n");
+    if caveats.is_empty() && r.kind != crate::live::RunKind::Kick {
+        let _ = writeln!(
+            h,
+            "<p class=\"muted\">The run started at rest at {}, as the headless run of the command does: it gives the same settings, start posture, trajectory and duration.</p>",
+            esc(&super::record::posture_label(r.start_q))
+        );
     } else {
         for c in caveats {
             let _ = writeln!(h, "<p class=\"warn\">Note: {}.</p>", esc(&c));

@@ -4,9 +4,10 @@
 
 use super::record::{
     EndReason, RunFault, RunRecord, Source, StartState, TRACE_COLUMNS, TRACE_EVERY, Trace,
-    now_rfc3339,
+    direction, end_posture, now_rfc3339,
 };
 use crate::closed_loop::Sample;
+use crate::control::Trajectory;
 use crate::experiment::{Experiment, Report};
 use crate::live::Improvement;
 
@@ -71,10 +72,23 @@ impl HeadlessRecorder {
             row[2] = *y;
         }
         let live = report.metrics;
+        let kind = self.exp.trajectory;
+        let plant = self.exp.settings.loop_config().plant;
+        let l = [plant.l1, plant.l2];
+        let start_q = self
+            .exp
+            .start_q
+            .unwrap_or_else(|| Trajectory::of_kind(kind, l).eval(0.0).q);
+        let end_q = end_posture(kind, start_q, l);
         let record = RunRecord {
             started_at: self.started_at,
             source: Source::Simulate,
-            motion: self.exp.trajectory,
+            kind: kind.into(),
+            motion: kind,
+            start_q,
+            end_q,
+            direction: direction(kind.into(), start_q, end_q, None),
+            kick_impulse_ns: None,
             duration_s: self.last_t,
             end: if self.fault.is_some() {
                 EndReason::Fault

@@ -8,7 +8,7 @@ use utoipa::ToSchema;
 
 use crate::closed_loop::{DT, Sample, TICKS_PER_SECOND};
 use crate::control::TrajectoryKind;
-use crate::live::{Improvement, LiveSample};
+use crate::live::{Improvement, LiveSample, RunKind};
 use crate::metrics::Metrics;
 use crate::settings::{Settings, SettingsPatch, field_named};
 
@@ -50,6 +50,8 @@ pub enum EndReason {
     Fault,
     /// [`MAX_RUN_S`] passed without both settling.
     TimeLimit,
+    /// A base kick started a new comparison (recorded as a run of its own, kind `kick`).
+    Kick,
     /// The server stopped during the run.
     Shutdown,
     /// A headless run reached its duration (or diverged: see `fault`).
@@ -93,8 +95,14 @@ impl StartState {
     /// within 1 mrad, 1 µm and their rates within 1e-3 per second. A headless run of the same
     /// settings then starts from the same state.
     pub fn is_home_at_rest(&self) -> bool {
+        self.is_at_rest_at([0.0, 0.0])
+    }
+
+    /// True when the run started close to rest at the posture `q` [rad] (the tolerances of
+    /// [`StartState::is_home_at_rest`]): `simulate --start-q` then starts from the same state.
+    pub fn is_at_rest_at(&self, q: [f64; 2]) -> bool {
         let small = |x: f64, tol: f64| x.abs() <= tol;
-        self.q.iter().all(|&q| small(q, 1e-3))
+        self.q.iter().zip(q).all(|(&a, b)| small(a - b, 1e-3))
             && self.q_dot.iter().all(|&v| small(v, 0.05))
             && small(self.y_b, 1e-6)
             && small(self.y_b_dot, 1e-3)
@@ -117,8 +125,22 @@ pub struct RunRecord {
     pub started_at: String,
     /// Live loop or headless.
     pub source: Source,
-    /// The trajectory.
+    /// What started the run: a motion (`cubic`, `circle`) or a base kick (`kick`).
+    pub kind: RunKind,
+    /// The trajectory (for a kick: the motion the arm was running or last ran, `cubic` if
+    /// none).
     pub motion: TrajectoryKind,
+    /// The posture the run started from [rad]: the hold the motion left (a return cubic
+    /// starts at (1, 1)), or the posture held when the base was kicked.
+    pub start_q: [f64; 2],
+    /// The posture the run ends in and holds [rad].
+    pub end_q: [f64; 2],
+    /// What the run was, in words: `cubic (1,1) → (0,0)`, `circle (0,0) → (0.93,2.1)`,
+    /// `kick 0.5 N s at (1,1)`.
+    pub direction: String,
+    /// The impulse of a kick [N s] (`null` for a motion).
+    #[schema(required = true)]
+    pub kick_impulse_ns: Option<f64>,
     /// Recorded length, from the motion start to the end [s].
     pub duration_s: f64,
     /// Why the recording ended.
@@ -151,7 +173,12 @@ impl RunRecord {
         Self {
             started_at: "2026-01-01T00:00:00.000Z".into(),
             source: Source::Live,
+            kind: RunKind::Cubic,
             motion: TrajectoryKind::Cubic,
+            start_q: [0.0, 0.0],
+            end_q: [1.0, 1.0],
+            direction: direction(RunKind::Cubic, [0.0, 0.0], [1.0, 1.0], None),
+            kick_impulse_ns: None,
             duration_s: 0.0,
             end: EndReason::Settled,
             settings: Settings::default(),
@@ -162,6 +189,102 @@ impl RunRecord {
             improvement_pct: Improvement::of(&m, &m),
             fault: None,
         }
+    }
+
+    /// The comment lines the run's CSV opens with (`#`, then the data's header): what the run
+    /// was, where it started, its gains and its settling (`did not settle` if it never did).
+    pub fn csv_comment(&self, id: i64) -> String {
+        let q = self.start_q;
+        let settling = match self.live.settling_time_s {
+            Some(s) if !self.did_not_settle() => format!("settling {s} s"),
+            _ => "did not settle".into(),
+        };
+        let changed = self
+            .settings_changed_at_s
+            .map_or(String::new(), |t| format!("; settings changed {t:.2} s in"));
+        format!(
+            "# active-damping run {id}: {}; start_q {},{}; Kbd {}; {settling}{changed}\n",
+            self.direction, q[0], q[1], self.settings.gains.kbd
+        )
+    }
+
+    /// True when the live run never settled (it ended still ringing, oscillating, not
+    /// settled, or diverged): its settling time is no settling time.
+    pub fn did_not_settle(&self) -> bool {
+        self.live.status != crate::metrics::Status::Settled
+            || self.live.sustained_oscillation.is_some()
+            || self.fault.is_some()
+    }
+
+    /// Fills the fields a record written before they existed lacks (`kind`, `start_q`,
+    /// `end_q`, `direction`, `kick_impulse_ns`) from what it has: its motion and the state it
+    /// started in (a posture within 0.01 rad of (1, 1) is taken as the return cubic's start).
+    pub fn upgrade_json(v: &mut Value) {
+        let Some(o) = v.as_object_mut() else {
+            return;
+        };
+        if o.contains_key("direction") {
+            return;
+        }
+        let motion: TrajectoryKind = o
+            .get("motion")
+            .and_then(|m| serde_json::from_value(m.clone()).ok())
+            .unwrap_or(TrajectoryKind::Cubic);
+        let q = o
+            .get("start")
+            .and_then(|s| s.get("q"))
+            .and_then(|q| serde_json::from_value::<[f64; 2]>(q.clone()).ok())
+            .unwrap_or([0.0; 2]);
+        let near =
+            |a: [f64; 2], b: [f64; 2]| (a[0] - b[0]).abs() < 0.01 && (a[1] - b[1]).abs() < 0.01;
+        let start_q = if near(q, [1.0, 1.0]) {
+            [1.0, 1.0]
+        } else {
+            [0.0, 0.0]
+        };
+        let l = {
+            let p = crate::sim::PlantParams::default();
+            [p.l1, p.l2]
+        };
+        let end_q = end_posture(motion, start_q, l);
+        let kind = RunKind::from(motion);
+        o.insert("kind".into(), serde_json::json!(kind));
+        o.insert("start_q".into(), serde_json::json!(start_q));
+        o.insert("end_q".into(), serde_json::json!(end_q));
+        o.insert(
+            "direction".into(),
+            Value::String(direction(kind, start_q, end_q, None)),
+        );
+        o.insert("kick_impulse_ns".into(), Value::Null);
+    }
+}
+
+/// The posture a motion of `kind` from the hold `from` ends in [rad] (as the live loop runs
+/// it: from (1, 1) the cubic goes back to (0, 0)).
+pub fn end_posture(kind: TrajectoryKind, from: [f64; 2], l: [f64; 2]) -> [f64; 2] {
+    let main = crate::closed_loop::next_trajectory(kind, from, l);
+    main.eval(main.duration()).q
+}
+
+/// A posture as the labels write it: `(1,1)`, `(0.93,2.1)` (at most two decimals).
+pub fn posture_label(q: [f64; 2]) -> String {
+    let one = |x: f64| {
+        let s = format!("{:.2}", if x.abs() < 5e-3 { 0.0 } else { x });
+        s.trim_end_matches('0').trim_end_matches('.').to_string()
+    };
+    format!("({},{})", one(q[0]), one(q[1]))
+}
+
+/// What a run was, in words: `cubic (1,1) → (0,0)`, `kick 0.5 N s at (1,1)`.
+pub fn direction(kind: RunKind, from: [f64; 2], to: [f64; 2], impulse_ns: Option<f64>) -> String {
+    match kind {
+        RunKind::Cubic => format!("cubic {} → {}", posture_label(from), posture_label(to)),
+        RunKind::Circle => format!("circle {} → {}", posture_label(from), posture_label(to)),
+        RunKind::Kick => format!(
+            "kick{} at {}",
+            impulse_ns.map_or(String::new(), |i| format!(" {i} N s")),
+            posture_label(from)
+        ),
     }
 }
 

@@ -6,19 +6,27 @@
 //! loop thread) and does no I/O: finished runs go to a callback.
 
 use crate::control::TrajectoryKind;
-use crate::live::{Batch, Event, LiveSample, MetricsReport};
+use crate::live::{Batch, Event, LiveSample, MetricsReport, RunKind};
 use crate::metrics::Status;
 use crate::notebook::record::{
-    EndReason, MAX_RUN_S, RunFault, RunRecord, Source, StartState, TRACE_EVERY, Trace, now_rfc3339,
+    EndReason, MAX_RUN_S, RunFault, RunRecord, Source, StartState, TRACE_EVERY, Trace, direction,
+    now_rfc3339,
 };
 use crate::settings::Settings;
 
 /// Slack on time comparisons between samples and events [s] (a fraction of a tick).
 const EPS: f64 = 1e-9;
 
+/// Where the loop holds the arm after a reset or a fault [rad].
+const HOME: [f64; 2] = [0.0, 0.0];
+
 struct Recording {
     started_at: String,
+    kind: RunKind,
     motion: TrajectoryKind,
+    start_q: [f64; 2],
+    end_q: [f64; 2],
+    impulse_ns: Option<f64>,
     start_seq: u64,
     start_t: f64,
     settings: Settings,
@@ -45,9 +53,11 @@ impl Recording {
         }
     }
 
+    /// The report measures this run (a kick restarts the comparison, so a motion's report
+    /// after it is the kick's).
     fn matches(&self, m: &MetricsReport) -> bool {
-        m.motion == Some(self.motion)
-            && m.motion_start_t
+        m.run == Some(self.kind)
+            && m.run_start_t
                 .is_some_and(|t| (t - self.start_t).abs() < EPS)
     }
 }
@@ -56,6 +66,10 @@ impl Recording {
 pub struct Recorder {
     settings: Settings,
     current: Option<Recording>,
+    /// The posture the loop holds (the next motion's start) [rad].
+    hold: [f64; 2],
+    /// The last motion started since the last reset.
+    motion: Option<TrajectoryKind>,
 }
 
 impl Recorder {
@@ -64,6 +78,29 @@ impl Recorder {
         Self {
             settings,
             current: None,
+            hold: HOME,
+            motion: None,
+        }
+    }
+
+    fn recording(&self, kind: RunKind, seq: u64, t: f64) -> Recording {
+        Recording {
+            started_at: now_rfc3339(),
+            kind,
+            motion: self.motion.unwrap_or(TrajectoryKind::Cubic),
+            start_q: self.hold,
+            end_q: self.hold,
+            impulse_ns: None,
+            start_seq: seq,
+            start_t: t,
+            settings: self.settings,
+            changed_at: None,
+            start: None,
+            trace: Trace::default(),
+            // The run's first sample is at its start time.
+            last_t: t - 1e-6,
+            report: None,
+            fault: None,
         }
     }
 
@@ -83,27 +120,37 @@ impl Recorder {
             };
         for e in &batch.events {
             match *e {
-                Event::MotionStart { motion, seq, t, .. } => {
+                Event::MotionStart {
+                    motion,
+                    seq,
+                    t,
+                    from,
+                    hold,
+                    ..
+                } => {
                     feed(&mut self.current, &mut i, &|s| s.seq < seq);
                     self.end(EndReason::NextMotion, done);
-                    self.current = Some(Recording {
-                        started_at: now_rfc3339(),
-                        motion,
-                        start_seq: seq,
-                        start_t: t,
-                        settings: self.settings,
-                        changed_at: None,
-                        start: None,
-                        trace: Trace::default(),
-                        // The motion's first sample is at its start time.
-                        last_t: t - 1e-6,
-                        report: None,
-                        fault: None,
-                    });
+                    self.motion = Some(motion);
+                    self.hold = from;
+                    let mut r = self.recording(motion.into(), seq, t);
+                    r.end_q = hold;
+                    self.hold = hold;
+                    self.current = Some(r);
+                }
+                Event::Kick {
+                    impulse_ns, seq, t, ..
+                } => {
+                    feed(&mut self.current, &mut i, &|s| s.seq < seq);
+                    self.end(EndReason::Kick, done);
+                    let mut r = self.recording(RunKind::Kick, seq, t);
+                    r.impulse_ns = Some(impulse_ns);
+                    self.current = Some(r);
                 }
                 Event::Reset { seq } => {
                     feed(&mut self.current, &mut i, &|s| s.seq < seq);
                     self.end(EndReason::Reset, done);
+                    self.hold = HOME;
+                    self.motion = None;
                 }
                 Event::Gains { settings, seq, t }
                 | Event::Config {
@@ -133,6 +180,8 @@ impl Recorder {
                         });
                     }
                     self.end(EndReason::Fault, done);
+                    // The loop puts the plant back to rest at home.
+                    self.hold = HOME;
                 }
                 Event::Metrics(m) => {
                     let Some(r) = self.current.as_ref() else {
@@ -141,7 +190,7 @@ impl Recorder {
                     if !r.matches(&m) {
                         continue;
                     }
-                    let now = r.start_t + m.t_motion_s;
+                    let now = r.start_t + m.t_run_s;
                     feed(&mut self.current, &mut i, &|s| s.t <= now + EPS);
                     if let Some(r) = self.current.as_mut() {
                         r.report = Some(m);
@@ -149,7 +198,7 @@ impl Recorder {
                     let finished = |s: Status| s != Status::Running;
                     if m.live.status == Status::Settled && finished(m.twin.status) {
                         self.end(EndReason::Settled, done);
-                    } else if m.t_motion_s >= MAX_RUN_S {
+                    } else if m.t_run_s >= MAX_RUN_S {
                         self.end(EndReason::TimeLimit, done);
                     }
                 }
@@ -175,8 +224,13 @@ impl Recorder {
         let record = RunRecord {
             started_at: r.started_at,
             source: Source::Live,
+            kind: r.kind,
             motion: r.motion,
-            duration_s: m.t_motion_s,
+            start_q: r.start_q,
+            end_q: r.end_q,
+            direction: direction(r.kind, r.start_q, r.end_q, r.impulse_ns),
+            kick_impulse_ns: r.impulse_ns,
+            duration_s: m.t_run_s,
             end: why,
             settings: r.settings,
             settings_changed_at_s: r.changed_at,
@@ -240,6 +294,7 @@ mod tests {
                     seq: 100,
                     t: 0.2,
                     duration: 2.0,
+                    from: [0.0, 0.0],
                     hold: [1.0, 1.0],
                 }],
             },
@@ -298,6 +353,7 @@ mod tests {
             seq,
             t,
             duration: 2.0,
+            from: [0.0, 0.0],
             hold: [1.0, 1.0],
         };
         let kbd60 = Settings::default().with_number("kbd", 60.0).unwrap();
@@ -363,5 +419,48 @@ mod tests {
         assert_eq!(out[1].settings_changed_at_s, None);
         let f = out[2].fault.as_ref().unwrap();
         assert!((f.t_s - 0.9).abs() < 1e-12);
+    }
+
+    #[test]
+    fn a_return_cubic_carries_its_direction_and_a_kick_is_a_run_of_its_own() {
+        let mut rec = Recorder::new(Settings::default());
+        let mut out = Vec::new();
+        let mut done = |r: RunRecord, _t: Trace| out.push(r);
+        let mut kick_report = report(0.6, 0.25, Status::Settled, Status::Settled);
+        kick_report.run = Some(RunKind::Kick);
+        rec.batch(
+            &Batch {
+                samples: samples(0..600, 0.0, 0),
+                events: vec![
+                    Event::MotionStart {
+                        motion: TrajectoryKind::Cubic,
+                        seq: 0,
+                        t: 0.0,
+                        duration: 1.0,
+                        from: [1.0, 1.0],
+                        hold: [0.0, 0.0],
+                    },
+                    Event::Metrics(report(0.0, 0.25, Status::Running, Status::Running)),
+                    Event::Kick {
+                        impulse_ns: 0.5,
+                        seq: 300,
+                        t: 0.6,
+                    },
+                    Event::Metrics(kick_report),
+                ],
+            },
+            &mut done,
+        );
+        assert_eq!(out.len(), 2, "{out:?}");
+        let (back, kick) = (&out[0], &out[1]);
+        assert_eq!(back.end, EndReason::Kick);
+        assert_eq!((back.start_q, back.end_q), ([1.0, 1.0], [0.0, 0.0]));
+        assert_eq!(back.direction, "cubic (1,1) → (0,0)");
+        assert_eq!(back.kind, RunKind::Cubic);
+        assert_eq!(kick.kind, RunKind::Kick);
+        assert_eq!(kick.end, EndReason::Settled);
+        assert_eq!(kick.direction, "kick 0.5 N s at (0,0)");
+        assert_eq!(kick.kick_impulse_ns, Some(0.5));
+        assert_eq!(kick.duration_s, 0.25);
     }
 }

@@ -13,6 +13,7 @@ use thiserror::Error;
 use super::migrations;
 use super::record::{RunRecord, TRACE_COLUMNS, TRACE_HZ, Trace};
 use crate::control::TrajectoryKind;
+use crate::live::RunKind;
 
 /// Most runs one list page returns.
 pub const MAX_PAGE: u32 = 500;
@@ -236,7 +237,11 @@ impl Store {
                 serde_json::to_value(record.source)
                     .ok()
                     .and_then(|v| v.as_str().map(String::from)),
-                name(record.motion),
+                if record.kind == RunKind::Kick {
+                    "kick".to_string()
+                } else {
+                    name(record.motion)
+                },
                 json,
                 note
             ],
@@ -412,10 +417,14 @@ impl Store {
 }
 
 fn parse_record(id: i64, json: &str) -> Result<RunRecord, StoreError> {
-    serde_json::from_str(json).map_err(|e| StoreError::Corrupt {
+    let corrupt = |e: serde_json::Error| StoreError::Corrupt {
         id,
         why: e.to_string(),
-    })
+    };
+    let mut v: Value = serde_json::from_str(json).map_err(corrupt)?;
+    // A run recorded before it carried its kind, posture and direction.
+    RunRecord::upgrade_json(&mut v);
+    serde_json::from_value(v).map_err(corrupt)
 }
 
 fn is_read_only(e: &rusqlite::Error) -> bool {

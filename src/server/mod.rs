@@ -247,15 +247,12 @@ pub async fn run(
     } else {
         addr.ip()
     };
-    let query = opts
-        .token
-        .as_ref()
-        .map_or(String::new(), |t| {
-            // Percent-encoded, so a token with `+`, `/`, `=` or a space survives the browser's
-            // query parsing (`+` would read as a space).
-            let t = percent_encoding::utf8_percent_encode(t, percent_encoding::NON_ALPHANUMERIC);
-            format!("?token={t}")
-        });
+    let query = opts.token.as_ref().map_or(String::new(), |t| {
+        // Percent-encoded, so a token with `+`, `/`, `=` or a space survives the browser's
+        // query parsing (`+` would read as a space).
+        let t = percent_encoding::utf8_percent_encode(t, percent_encoding::NON_ALPHANUMERIC);
+        format!("?token={t}")
+    });
     let db = opts.db.clone();
     let running = start(opts)?;
     if let Some(db) = db {

@@ -32,6 +32,7 @@ impl RrdWriter {
             seq: 0,
             t: 0.0,
             duration,
+            from: traj.eval(0.0).q,
             hold: traj.eval(duration).q,
         };
         Ok(Self {

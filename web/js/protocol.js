@@ -48,8 +48,9 @@ export const METRICS_KEYS = Object.freeze([
 
 /** Fields of a recorded run (`GET /api/runs`; `GET /api/runs/{id}` adds `trace`). */
 export const RUN_KEYS = Object.freeze([
-  "id", "started_at", "source", "motion", "duration_s", "end", "settings", "settings_changed_at_s",
-  "start", "live", "twin", "improvement_pct", "fault", "note", "tags",
+  "id", "started_at", "source", "kind", "motion", "start_q", "end_q", "direction", "kick_impulse_ns",
+  "duration_s", "end", "settings", "settings_changed_at_s", "start", "live", "twin", "improvement_pct",
+  "fault", "note", "tags",
 ]);
 
 /** Fields of `GET /api/sweeps/{id}` (a sweep or tune job). */

@@ -114,13 +114,22 @@ impl Access {
     /// Checks one request: Host, Origin, and (for `/api`) the token. `host_required`: the
     /// request came over a socket as HTTP/1.1, where a Host header is mandatory (in-process
     /// requests, in tests, carry none).
-    pub fn check(&self, uri: &Uri, headers: &HeaderMap, host_required: bool) -> Result<(), Refusal> {
+    pub fn check(
+        &self,
+        uri: &Uri,
+        headers: &HeaderMap,
+        host_required: bool,
+    ) -> Result<(), Refusal> {
         let host = match headers.get(header::HOST) {
             None if host_required => return Err(Refusal::BadHost("a Host header is required")),
             None => None,
             Some(v) => match v.to_str() {
                 Ok(h) if h.is_ascii() && !h.is_empty() => Some(h),
-                _ => return Err(Refusal::BadHost("the Host header is not an ASCII host name")),
+                _ => {
+                    return Err(Refusal::BadHost(
+                        "the Host header is not an ASCII host name",
+                    ));
+                }
             },
         };
         if let Some(h) = host
@@ -257,8 +266,14 @@ mod tests {
         let a = Access::new(&[], None);
         let api: Uri = "/api/gains".parse().unwrap();
         let mut h = HeaderMap::new();
-        h.insert(header::HOST, HeaderValue::from_bytes(b"\xc3\xa9vil").unwrap());
-        h.insert(header::ORIGIN, HeaderValue::from_static("http://evil.example"));
+        h.insert(
+            header::HOST,
+            HeaderValue::from_bytes(b"\xc3\xa9vil").unwrap(),
+        );
+        h.insert(
+            header::ORIGIN,
+            HeaderValue::from_static("http://evil.example"),
+        );
         assert!(matches!(a.check(&api, &h, false), Err(Refusal::BadHost(_))));
         // No Host on a socket's HTTP/1.1 request: 400.
         assert!(matches!(
@@ -281,11 +296,18 @@ mod tests {
         let enc: Uri = "/api/stream?token=a%2Bb%2Fc%3D%20d".parse().unwrap();
         assert_eq!(a.check_in(&enc, &req(h, None, None)), Ok(()));
         let raw_plus: Uri = "/api/stream?token=a+b%2Fc%3D%20d".parse().unwrap();
-        assert_eq!(a.check_in(&raw_plus, &req(h, None, None)), Ok(()), "+ is not a space here");
+        assert_eq!(
+            a.check_in(&raw_plus, &req(h, None, None)),
+            Ok(()),
+            "+ is not a space here"
+        );
         let wrong: Uri = "/api/stream?token=a%2Bb".parse().unwrap();
         assert_eq!(a.check_in(&wrong, &req(h, None, None)), Err(Refusal::Token));
         assert_eq!(
-            a.check_in(&"/api/state".parse().unwrap(), &req(h, None, Some("Bearer a+b/c= d"))),
+            a.check_in(
+                &"/api/state".parse().unwrap(),
+                &req(h, None, Some("Bearer a+b/c= d"))
+            ),
             Ok(())
         );
     }
@@ -300,7 +322,10 @@ mod tests {
             a.check_in(&get, &req(h, None, Some("Bearer nope"))),
             Err(Refusal::Token)
         );
-        assert_eq!(a.check_in(&get, &req(h, None, Some("Bearer s3cret"))), Ok(()));
+        assert_eq!(
+            a.check_in(&get, &req(h, None, Some("Bearer s3cret"))),
+            Ok(())
+        );
         let ws: Uri = "/api/stream?token=s3cret".parse().unwrap();
         assert_eq!(a.check_in(&ws, &req(h, None, None)), Ok(()));
         let page: Uri = "/js/app.js".parse().unwrap();

@@ -361,7 +361,9 @@ fn history_format() -> utoipa::openapi::schema::Object {
         .schema_type(utoipa::openapi::schema::Type::String)
         .enum_values(Some(["csv", "json"]))
         .default(Some("csv".into()))
-        .description(Some("csv (default) or json (the stream's columnar samples shape)"))
+        .description(Some(
+            "csv (default) or json (the stream's columnar samples shape)",
+        ))
         .build()
 }
 

@@ -163,6 +163,7 @@ fn event_frames_golden() {
             seq: 9,
             t: 1.0,
             duration: 2.0,
+            from: [0.0, 0.0],
             hold: [1.0, 1.0],
         }),
         json!({"type": "event", "kind": "motion_start", "motion": "cubic", "seq": 9, "t": 1.0, "duration": 2.0, "hold": [1.0, 1.0]})
@@ -195,6 +196,7 @@ fn event_frames_golden() {
     assert_eq!(
         msg(&Event::Kick {
             impulse_ns: 0.05,
+            seq: 12,
             t: 4.0
         }),
         json!({"type": "event", "kind": "kick", "impulse_ns": 0.05, "t": 4.0})
@@ -480,6 +482,7 @@ fn web_protocol_js_keys_match_the_server() {
             seq: 0,
             t: 0.0,
             duration: 1.0,
+            from: [0.0, 0.0],
             hold: [0.0, 0.0],
         },
         Event::MotionEnd {
@@ -497,6 +500,7 @@ fn web_protocol_js_keys_match_the_server() {
         },
         Event::Kick {
             impulse_ns: 0.0,
+            seq: 0,
             t: 0.0,
         },
         Event::Fault(fault()),

@@ -369,6 +369,7 @@ impl Loop {
                     // The twin starts from exactly the live loop's state, so the comparison is
                     // under identical conditions whatever happened before.
                     r.twin = r.live;
+                    let from = r.live.hold();
                     let m = r.live.start_motion(kind);
                     r.twin.start_motion(kind);
                     let t = r.live.time();
@@ -389,6 +390,7 @@ impl Loop {
                         seq,
                         t,
                         duration: m.duration(),
+                        from,
                         hold: m.main.eval(m.main.duration()).q,
                     });
                 }
@@ -430,8 +432,10 @@ impl Loop {
                     self.run.live.kick(dv);
                     self.run.twin.kick(dv);
                     let _ = reply.send(());
+                    let seq = self.seq();
                     self.emit(Event::Kick {
                         impulse_ns: impulse,
+                        seq,
                         t,
                     });
                 }

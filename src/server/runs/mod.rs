@@ -213,11 +213,16 @@ fn with_headers(
     Ok(res)
 }
 
-/// The run's 50 Hz trace as CSV (`t,y_b,y_b_twin,q1,q2,q1_d,q2_d,tau1,tau2,tip_x,tip_y`).
-#[utoipa::path(get, path = "/api/runs/{id}/csv", operation_id = "run_csv", params(RunIdParam), responses((status = 200, description = "CSV: t [s since the motion start], y_b, y_b_twin [m], q1, q2, q1_d, q2_d [rad], tau1, tau2 [N m], tip_x, tip_y [m] at 50 Hz", content_type = "text/csv"), (status = 404, description = "No such run, or the notebook is off (--db none; `field` is `db`).", body = FieldError), (status = 503, description = "The notebook is busy; try again.", body = FieldError), (status = 500, description = "The database failed (logged).", body = FieldError)))]
+/// The run's 50 Hz trace as CSV: one `#` comment line (run id, direction, start_q, Kbd,
+/// settling), then `t,y_b,y_b_twin,q1,q2,q1_d,q2_d,tau1,tau2,tip_x,tip_y`.
+#[utoipa::path(get, path = "/api/runs/{id}/csv", operation_id = "run_csv", params(RunIdParam), responses((status = 200, description = "CSV: one `#` comment line (run id, direction such as `cubic (1,1) → (0,0)`, start_q, Kbd, settling or `did not settle`), then t [s since the motion start], y_b, y_b_twin [m], q1, q2, q1_d, q2_d [rad], tau1, tau2 [N m], tip_x, tip_y [m] at 50 Hz", content_type = "text/csv"), (status = 404, description = "No such run, or the notebook is off (--db none; `field` is `db`).", body = FieldError), (status = 503, description = "The notebook is busy; try again.", body = FieldError), (status = 500, description = "The database failed (logged).", body = FieldError)))]
 async fn csv(State(app): State<AppState>, Path(id): Path<String>) -> Result<Response, ApiError> {
     let run = fetch(&app, &id, true).await?;
-    let body = run.trace.unwrap_or_default().csv();
+    let body = format!(
+        "{}{}",
+        run.record.csv_comment(run.id),
+        run.trace.unwrap_or_default().csv()
+    );
     with_headers(
         body,
         "text/csv; charset=utf-8",

@@ -32,7 +32,8 @@ pub struct RunBody {
     /// Run id.
     #[schema(minimum = 1)]
     pub id: i64,
-    /// What was recorded (`started_at`, `source`, `motion`, `duration_s`, `end`, `settings`,
+    /// What was recorded (`started_at`, `source`, `kind`, `motion`, `start_q`, `end_q`,
+    /// `direction`, `kick_impulse_ns`, `duration_s`, `end`, `settings`,
     /// `settings_changed_at_s`, `start`, `live`, `twin`, `improvement_pct`, `fault`).
     #[serde(flatten)]
     pub record: RunRecord,
@@ -565,10 +566,14 @@ mod tests {
         let v = serde_json::to_value(run_body(true)).unwrap();
         let want = [
             "end",
+            "direction",
             "duration_s",
+            "end_q",
             "fault",
             "id",
             "improvement_pct",
+            "kick_impulse_ns",
+            "kind",
             "live",
             "motion",
             "note",
@@ -576,6 +581,7 @@ mod tests {
             "settings_changed_at_s",
             "source",
             "start",
+            "start_q",
             "started_at",
             "tags",
             "trace",
@@ -590,6 +596,11 @@ mod tests {
         assert_eq!(v["tags"], json!(["paper"]));
         assert_eq!(v["settings"], default_settings_json());
         assert_eq!(v["motion"], "cubic");
+        assert_eq!(v["kind"], "cubic");
+        assert_eq!(v["start_q"], json!([0.0, 0.0]));
+        assert_eq!(v["end_q"], json!([1.0, 1.0]));
+        assert_eq!(v["direction"], "cubic (0,0) → (1,1)");
+        assert_eq!(v["kick_impulse_ns"], Value::Null);
         assert_eq!(v["source"], "live");
         assert_eq!(v["end"], "settled");
         assert_eq!(v["duration_s"], 0.0);

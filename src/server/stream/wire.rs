@@ -137,6 +137,7 @@ impl StreamMsg {
                 t,
                 duration,
                 hold,
+                ..
             } => ev(EventMsg::MotionStart {
                 motion,
                 seq,
@@ -148,7 +149,7 @@ impl StreamMsg {
             Event::Reset { seq } => ev(EventMsg::Reset { seq, t: 0.0 }),
             Event::Paused { paused: true, t } => ev(EventMsg::Paused { t }),
             Event::Paused { paused: false, t } => ev(EventMsg::Resumed { t }),
-            Event::Kick { impulse_ns, t } => ev(EventMsg::Kick { impulse_ns, t }),
+            Event::Kick { impulse_ns, t, .. } => ev(EventMsg::Kick { impulse_ns, t }),
             Event::Fault(fault) => ev(EventMsg::Fault { fault }),
             Event::Metrics(m) => Self::Metrics(m),
             Event::Health(h) => Self::Loop(health(h)),

@@ -145,6 +145,41 @@ checks.run(async () => {
     if (r.source !== "live" || r.end !== "reset") throw new Error(`newest run: ${r.source} ${r.end}`);
   });
 
+  await check("the verdict names the Kbd it judged and says when Kbd changed since", async () => {
+    await api("PATCH", "/api/gains", { kbd: 20 });
+    await api("POST", "/api/motion", { trajectory: "cubic" });
+    const headline = () => page.$eval("#headline", (h) => h.textContent);
+    await until(async () => { const t = await headline(); return t.endsWith("(for Kbd 20)") ? t : null; }, 5000, "headline (for Kbd 20)");
+    await sleep(1200); // the cubic out is over: the arm holds (1,1)
+    await api("PATCH", "/api/gains", { kbd: 45 });
+    const stale = await until(async () => { const t = await headline(); return t.includes("for Kbd 20; Kbd is now 45: run again to judge it") ? t : null; }, 5000, "headline names the change");
+    console.log(`     ${stale}`);
+    // the next motion is judged for the gains it starts with
+    await api("POST", "/api/motion", { trajectory: "cubic" });
+    await until(async () => { const t = await headline(); return t.endsWith("(for Kbd 45)") ? t : null; }, 5000, "headline (for Kbd 45)");
+    await sleep(1200);
+    await api("POST", "/api/reset");
+  });
+
+  await check("the list shows each cubic's direction, 'did not settle', and marks a run whose Kbd changed mid-run", async () => {
+    await page.waitForFunction(() => document.querySelectorAll("#runs-table tbody tr[data-run]").length === 6, null, { timeout: 10_000 });
+    const runs = (await api("GET", "/api/runs")).runs;
+    const [back, out] = runs;
+    if (back.direction !== "cubic (1,1) → (0,0)" || JSON.stringify(back.start_q) !== "[1,1]") throw new Error(`newest run: ${back.direction} from ${back.start_q}`);
+    if (out.direction !== "cubic (0,0) → (1,1)" || out.settings_changed_at_s === null) throw new Error(`run before: ${out.direction}, changed at ${out.settings_changed_at_s}`);
+    const col = await columnOf("run");
+    const cell = (id) => page.$eval(`#runs-table tr[data-run="${id}"] > :nth-child(${col})`, (td) => ({ text: td.textContent, mixed: td.classList.contains("run-mixed") }));
+    const b = await cell(back.id), o = await cell(out.id);
+    if (!b.text.startsWith("cubic (1,1) → (0,0)") || b.mixed) throw new Error(`return cubic's cell: ${JSON.stringify(b)}`);
+    if (!o.text.startsWith("cubic (0,0) → (1,1)") || !/settings changed/.test(o.text) || !o.mixed) throw new Error(`changed run's cell: ${JSON.stringify(o)}`);
+    const scol = await columnOf("settling");
+    const st = await page.$eval(`#runs-table tr[data-run="${back.id}"] > :nth-child(${scol})`, (td) => td.textContent);
+    if (st !== "did not settle") throw new Error(`a 1 s run reads "${st}" as its settling`);
+    const best = await page.$$eval(`#runs-table tr[data-run="${out.id}"] td.best`, (tds) => tds.length);
+    if (best) throw new Error(`the mixed run is highlighted best in ${best} columns`);
+    console.log(`     ${b.text} | ${o.text}`);
+  });
+
   await check("420 px wide: the table scrolls inside its panel, the page does not overflow", async () => {
     await page.setViewportSize({ width: 420, height: 900 });
     await sleep(500);

@@ -20,6 +20,7 @@ const state = {
   paused: false,
   motion: null,         // last started trajectory
   motionRunning: false,
+  runGains: null,       // the gains at the current run's start (its verdict is for them)
   motionStartT: null,   // sim time of motion_start [s] (event `t`, metrics/hello `motion_start_t`)
   motionDuration: null, // motion_start `duration` [s] (includes a circle's transfer cubic)
   fault: null,
@@ -148,6 +149,8 @@ function handleEvent(ev) {
       if (ev.reset) { controls.showResetNotice(); stream.resolveHeld("reset"); }
       break;
     case EVENT.MOTION_START:
+      // the gains this run (and so its verdict) is for: the events arrive in loop order
+      state.runGains = state.gains ? { ...state.gains } : null;
       state.motion = ev.motion || state.motion; state.motionRunning = true;
       state.motionStartT = ok(ev.t) ? ev.t : null;
       state.motionDuration = ok(ev.duration) ? ev.duration : null;
@@ -162,13 +165,13 @@ function handleEvent(ev) {
     case EVENT.RESET:
       stream.resolveHeld("reset");
       state.motionRunning = false; state.motionStartT = null; state.motionDuration = null;
-      state.motion = null; stream.setPath(null);
+      state.motion = null; stream.setPath(null); state.runGains = null;
       metrics.clear();
       run.setFault(null);
       break;
     case EVENT.PAUSED: state.paused = true; break;
     case EVENT.RESUMED: state.paused = false; break;
-    case EVENT.KICK: run.showKick(ev); return;
+    case EVENT.KICK: state.runGains = state.gains ? { ...state.gains } : null; run.showKick(ev); return;
     case EVENT.FAULT:
       stream.resolveHeld("fault");
       state.motionRunning = false;
@@ -188,6 +191,8 @@ function handleHello(h) {
   const startT = ok(h.motion_start_t) ? h.motion_start_t : null;
   if ((h.motion || null) !== state.motion || startT !== state.motionStartT) { state.motionDuration = null; state.motionRunning = false; }
   state.motion = h.motion || null; stream.setPath(state.motion);
+  // a tab that joins mid-run never saw its start: the gains now are the best it knows
+  if (state.motion && !state.runGains && state.gains) state.runGains = { ...state.gains };
   state.motionStartT = startT;
   state.expectedSeq = null;
   setRerun(h.rerun_url);

@@ -1,7 +1,7 @@
 // metrics_view.js owns the "Is this gain better?" panel: the metrics table and its tooltips, headline (verdict.js), status badge, warnings list, and the band/settling/peak markers and run window of the base chart; "settled" is the server's run status.
 
 import { StripChart, fmt } from "./chart.js";
-import { instabilityText, verdict } from "./verdict.js";
+import { instabilityText, judgedFor, verdict } from "./verdict.js";
 import { $, ok } from "./util.js";
 
 /** What each metric row means (its tooltip). */
@@ -39,8 +39,11 @@ function statusWord(r) {
 }
 
 function settleCell(r) {
-  if (isSettled(r)) return fmt(r.settling_time_s, 3);
   if (r.status === "diverged") return "diverged";
+  // a sustained or growing oscillation is not "in band" whatever its last zero crossing says
+  const o = r.sustained_oscillation;
+  if (o) return `${o.growing ? "growing" : "sustained"} oscillation`;
+  if (isSettled(r)) return fmt(r.settling_time_s, 3);
   if (r.status === "not_settled") return "not settled";
   return ok(r.settling_time_s) ? `in band since ${fmt(r.settling_time_s, 3)}…` : "ringing";
 }
@@ -116,8 +119,11 @@ export function createMetricsView(state, baseChart) {
     const tm = ok(m.t_run_s) ? m.t_run_s : ok(m.t_motion_s) ? m.t_motion_s : null;
     const hold = state.limits && ok(state.limits.settled_hold_s) ? ` for ${fmt(state.limits.settled_hold_s, 3)} s` : "";
     const v = verdict(m, { settled: isSettled, status: statusWord, hold });
-    h.textContent = v.text;
-    h.className = `headline ${v.cls}`;
+    // the verdict is for the gains the run started with, which may not be the ones set now
+    const judged = judgedFor(state.runGains, state.gains);
+    h.textContent = judged ? `${v.text}${judged.text}` : v.text;
+    h.className = `headline ${judged && judged.changed.length ? "stale" : v.cls}`;
+    h.dataset.judged = judged ? judged.label : "";
 
     // band + settling markers on the base chart (settling times are relative to the motion start)
     baseChart.setBand(ok(live.band_m) && live.band_m > 0 ? live.band_m * 1000 : null);

@@ -12,16 +12,27 @@ const num = (v, scale = 1, d = 2) => (ok(v) ? (v * scale).toFixed(d) : "—");
 const pair = (p) => (Array.isArray(p) ? p.join("/") : "—");
 
 /** Table columns: `sort` is the server's sort key; `best` marks the best value per metric. */
+/** The live run never settled (mirrors `RunRecord::did_not_settle`): its settling time is not one. */
+export const didNotSettle = (r) => r.live.status !== "settled" || !!r.live.sustained_oscillation || !!r.fault;
+/** A setting changed during the run: its metrics mix two settings. */
+const mixed = (r) => ok(r.settings_changed_at_s);
+/** What the run was: "cubic (1,1) → (0,0)", plus "(headless)" and a mark when a setting changed mid-run. */
+function runText(r) {
+  const what = r.direction || r.motion;
+  const src = r.source === "simulate" ? " (headless)" : "";
+  return `${what}${src}${mixed(r) ? ` · settings changed ${r.settings_changed_at_s.toFixed(1)} s in` : ""}`;
+}
+
 const COLUMNS = [
   { label: "#", sort: "started_at", text: (r) => String(r.id) },
   { label: "started", sort: "started_at", text: (r) => localTime(r.started_at) },
-  { label: "motion", text: (r) => `${r.motion}${r.source === "simulate" ? " (headless)" : ""}` },
+  { label: "run", text: runText },
   { label: "Kbd [1/s]", sort: "settings.kbd", text: (r) => `${r.settings.kbd}${r.settings.damping ? "" : " (off)"}` },
   { label: "Kp", sort: "settings.kp[0]", text: (r) => pair(r.settings.kp) },
   { label: "Kd", sort: "settings.kd[0]", text: (r) => pair(r.settings.kd) },
-  { label: "settling [s]", sort: "live.settling_time_s", best: "min", value: (r) => r.live.settling_time_s, text: (r) => num(r.live.settling_time_s) },
+  { label: "settling [s]", sort: "live.settling_time_s", best: "min", value: (r) => (didNotSettle(r) ? null : r.live.settling_time_s), text: (r) => (didNotSettle(r) ? "did not settle" : num(r.live.settling_time_s)) },
   { label: "baseline [s]", sort: "twin.settling_time_s", value: (r) => r.twin.settling_time_s, text: (r) => num(r.twin.settling_time_s) },
-  { label: "improvement [%]", sort: "improvement_pct.settling_time", best: "max", value: (r) => r.improvement_pct.settling_time, text: (r) => num(r.improvement_pct.settling_time, 1, 1) },
+  { label: "improvement [%]", sort: "improvement_pct.settling_time", best: "max", value: (r) => (didNotSettle(r) ? null : r.improvement_pct.settling_time), text: (r) => (didNotSettle(r) ? "—" : num(r.improvement_pct.settling_time, 1, 1)) },
   { label: "peak [mm]", sort: "live.peak_base_excursion_m", best: "min", value: (r) => r.live.peak_base_excursion_m, text: (r) => num(r.live.peak_base_excursion_m, 1e3) },
   { label: "RMS after [mm]", sort: "live.rms_base_after_motion_m", best: "min", value: (r) => r.live.rms_base_after_motion_m, text: (r) => num(r.live.rms_base_after_motion_m, 1e3, 3) },
   { label: "ζ", sort: "live.base_zeta_logdec", best: "max", value: (r) => r.live.base_zeta_logdec, text: (r) => num(r.live.base_zeta_logdec, 1, 4) },
@@ -92,7 +103,8 @@ export function createRunsPanel(state, { chart }) {
     const out = new Map();
     COLUMNS.forEach((c, j) => {
       if (!c.best || runs.length < 2) return;
-      const vals = runs.map((r) => c.value(r)).filter(ok);
+      // a run whose settings changed mid-run measured two settings: never "best"
+      const vals = runs.filter((r) => !mixed(r)).map((r) => c.value(r)).filter(ok);
       if (!vals.length) return;
       const best = c.best === "min" ? Math.min(...vals) : Math.max(...vals);
       out.set(j, best);
@@ -104,7 +116,7 @@ export function createRunsPanel(state, { chart }) {
     header();
     const best = bests();
     const rows = runs.map((r) => {
-      const tr = el("tr", { "data-run": String(r.id) });
+      const tr = el("tr", { "data-run": String(r.id), "data-direction": r.direction || "" });
       const box = el("input", { type: "checkbox", class: "run-overlay", title: "overlay this run's y_b" });
       box.checked = overlays.has(r.id);
       box.disabled = !box.checked && overlays.size >= MAX_OVERLAYS;
@@ -119,7 +131,8 @@ export function createRunsPanel(state, { chart }) {
       tr.append(td0);
       COLUMNS.forEach((c, j) => {
         const td = el("td", {}, c.text(r));
-        if (best.has(j) && c.value(r) === best.get(j)) { td.classList.add("best"); td.title = `best ${c.label}`; }
+        if (best.has(j) && !mixed(r) && c.value(r) === best.get(j)) { td.classList.add("best"); td.title = `best ${c.label}`; }
+        if (c.text === runText && mixed(r)) { td.classList.add("run-mixed"); td.title = "a setting changed during this run: its metrics mix two settings (not ranked best)"; }
         tr.append(td);
       });
       const note = el("input", { type: "text", class: "run-note", maxLength: 2000, value: r.note, "aria-label": `note of run ${r.id}` });

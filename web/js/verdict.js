@@ -47,6 +47,28 @@ export function instabilityText(r) {
     + `${ok(o.amplitude_m) ? ` (±${fmt(o.amplitude_m * 1000, 3)} mm)` : ""}`;
 }
 
+const pairText = (p) => (Array.isArray(p) ? p.join("/") : String(p));
+
+/**
+ * Which settings a verdict judged, and what changed since: {label, changed, text}. `judged` are
+ * the gains in force when the run started, `now` the current ones (GainsView objects).
+ * label: "Kbd 45"; changed: ["Kbd is now 70"]; text: the clause the headline ends with.
+ */
+export function judgedFor(judged, now) {
+  if (!judged) return null;
+  const label = `Kbd ${judged.kbd}${judged.damping === false ? " (damping off)" : ""}`;
+  const changed = [];
+  if (now) {
+    if (now.kbd !== judged.kbd) changed.push(`Kbd is now ${now.kbd}`);
+    for (const [key, name] of [["kp", "Kp"], ["kd", "Kd"]]) {
+      if (pairText(now[key]) !== pairText(judged[key])) changed.push(`${name} is now ${pairText(now[key])}`);
+    }
+    if (now.damping !== judged.damping) changed.push(`damping is now ${now.damping ? "on" : "off"}`);
+  }
+  const text = changed.length ? ` — for ${label}; ${listText(changed)}: run again to judge it` : ` (for ${label})`;
+  return { label, changed, text };
+}
+
 /**
  * The headline for a metrics message: {text, cls} with cls "good", "tradeoff", "bad" or
  * "neutral". `status(r)` is the badge word of a run; `settled(r)` whether the server says settled;

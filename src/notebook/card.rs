@@ -587,4 +587,31 @@ mod tests {
         )));
         assert!(html.contains("active-damping simulate --trajectory cubic --duration 4"));
     }
+
+    #[test]
+    fn a_return_cubic_that_never_settled_says_so_and_its_command_has_its_start() {
+        let exp = Experiment {
+            duration: 2.0,
+            start_q: Some([1.0, 1.0]),
+            ..Default::default()
+        };
+        let (_, record, trace) = crate::notebook::headless::record(&exp);
+        assert!(record.did_not_settle(), "2 s is too short to settle");
+        assert_eq!(record.direction, "cubic (1,1) → (0,0)");
+        let run = StoredRun {
+            id: 8,
+            note: String::new(),
+            tags: vec![],
+            record,
+            trace: Some(trace),
+        };
+        let html = render(&run);
+        assert!(html.contains("cubic (1,1) → (0,0)"));
+        assert!(
+            html.contains("<td>did not settle</td>"),
+            "the settling cell"
+        );
+        assert!(html.contains(" --start-q 1,1 "));
+        assert!(run.record.csv_comment(8).contains("did not settle"));
+    }
 }

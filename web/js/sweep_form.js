@@ -94,7 +94,9 @@ export function createSweepForm(state) {
   const commonFs = el("fieldset", { class: "sw-group sw-common" });
   const [fDur, duration] = field("sw-duration", "run length", { type: "number", step: "any", min: "0" }, "s");
   const [fTraj, trajectory] = field("sw-trajectory", "motion", { tag: "select" });
-  for (const [v, t] of [["cubic", "cubic (0,0) → (1,1)"], ["circle", "circle"]]) trajectory.append(el("option", { value: v }, t));
+  // Default: the dashboard's own cycle (the server's default motion set: both cubics and the
+  // circle), so a recommendation holds on every motion the page runs; one motion can be picked.
+  for (const [v, t] of [["", "every dashboard motion (cubic out, cubic back, circle)"], ["cubic", "only the cubic (0,0) → (1,1)"], ["circle", "only the circle"]]) trajectory.append(el("option", { value: v }, t));
   const commonErr = el("p", { class: "error sw-field-error", id: "sw-error-common", role: "alert", hidden: true });
   const commonRow = el("div", { class: "sw-row" });
   commonRow.append(fDur, fTraj);
@@ -276,7 +278,8 @@ export function createSweepForm(state) {
   }
 
   function body() {
-    const b = { duration: num(duration), trajectory: trajectory.value };
+    const b = { duration: num(duration) };
+    if (trajectory.value) b.trajectory = trajectory.value;
     const mc = () => {
       b.monte_carlo = num(mcN);
       b.seed = num(seed);

@@ -15,9 +15,9 @@ const UNSTABLE = new Set(["growing", "sustained", "diverged"]);
 const INK = "#374151", GRID = "#e5e7eb", AXIS = "#9ca3af";
 const C_OK = "#1f6feb", C_NOT = "#d97706", C_BAD = "#dc2626", C_SEL = "#111827";
 
-/** How a result row is judged: "unstable", "not_settled" or "settled". */
+/** How a result row is judged: "unstable" (past a known Kbd limit included), "not_settled" or "settled". */
 export function verdictOf(row) {
-  if (UNSTABLE.has(row.stability) || row.status === "diverged") return "unstable";
+  if (UNSTABLE.has(row.stability) || row.status === "diverged" || row.past_edge) return "unstable";
   if (row.status !== "settled" || !ok(row.settling_time_s)) return "not_settled";
   return "settled";
 }

@@ -29,7 +29,13 @@ export function createSweepResults(state, panel, tune, apply) {
   selection.append(prevBtn, nextBtn, selText, applyBtn);
   prevBtn.addEventListener("click", () => step(-1));
   nextBtn.addEventListener("click", () => step(1));
-  applyBtn.addEventListener("click", () => { const r = selectedRow(); if (r) apply(r.vary, `point ${r.index}`); });
+  applyBtn.addEventListener("click", () => {
+    const r = selectedRow();
+    if (!r) return;
+    // A point past a known Kbd limit is never pre-selected; applying one asks first.
+    if (r.past_edge && !window.confirm(`Point ${r.index} is past the ${r.past_edge === "simulated" ? "simulated" : "linear"} Kbd limit of a dashboard motion: it will oscillate. Apply it anyway?`)) return;
+    apply(r.vary, `point ${r.index}`);
+  });
 
   out.append(seriesRow, canvas, legend, summary, selection, tune.box);
 
@@ -184,7 +190,8 @@ export function createSweepResults(state, panel, tune, apply) {
       const v = valueOf(r, k);
       return `${METRICS[k].label} ${v === null ? (k === "settling_time_s" ? "not settled" : "—") : `${fmtValue(v, METRICS[k].digits)}${METRICS[k].unit ? ` ${METRICS[k].unit}` : ""}`}`;
     });
-    return `${vals}: ${STABILITY_WORDS[r.stability] || r.stability} · ${facts.join(" · ")}`;
+    const edge = r.past_edge ? ` · past the ${r.past_edge} Kbd limit of a dashboard motion` : "";
+    return `${vals}: ${STABILITY_WORDS[r.stability] || r.stability}${edge} · ${facts.join(" · ")}`;
   }
 
   function renderSelection() {

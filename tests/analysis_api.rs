@@ -122,3 +122,51 @@ async fn a_settings_change_pushes_an_analysis_message() {
         }
     }
 }
+
+/// Issue 19 item 4: the server finds the simulated edge of each dashboard motion on its own and
+/// pushes it: the return cubic ends in a limit cycle below its linear limit (93.3 at (0,0)).
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_simulated_edges_of_the_dashboard_motions_are_pushed() {
+    let srv = active_damping::server::start(active_damping::server::ServerOptions {
+        edges: true,
+        ..Default::default()
+    })
+    .unwrap();
+    let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
+    let addr = listener.local_addr().unwrap();
+    let app = srv.app.clone();
+    tokio::spawn(async move { axum::serve(listener, app).await });
+    let (mut ws, _) = tokio_tungstenite::connect_async(format!("ws://{addr}/api/stream"))
+        .await
+        .unwrap();
+    let deadline = tokio::time::Instant::now() + Duration::from_secs(300);
+    let edges = loop {
+        let msg = tokio::time::timeout_at(deadline, ws.next())
+            .await
+            .expect("an edges message within 300 s");
+        let Some(Ok(Message::Text(t))) = msg else {
+            continue;
+        };
+        let v: Value = serde_json::from_str(&t).unwrap();
+        if v["type"] == "edges" && v["computing"] == false {
+            break v["edges"].clone();
+        }
+    };
+    let motions = edges["motions"].as_array().unwrap();
+    let names: Vec<_> = motions.iter().map(|m| m["motion"].clone()).collect();
+    assert_eq!(
+        names,
+        [json!("cubic@0,0"), json!("cubic@1,1"), json!("circle@0,0")]
+    );
+    let back = &motions[1];
+    let (sim, lin) = (
+        back["simulated"]["kbd"].as_f64().unwrap(),
+        back["linear"].as_f64().unwrap(),
+    );
+    assert!(
+        sim < lin && sim < 90.0,
+        "return cubic: simulated {sim}, linear {lin}"
+    );
+    assert_eq!(edges["binding"]["motion"], "cubic@1,1", "{edges}");
+    srv.stop().await.unwrap();
+}

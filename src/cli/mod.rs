@@ -113,6 +113,11 @@ pub struct ServeArgs {
     /// thread's priority (SCHED_IDLE). Default: every core but one, at least one.
     #[arg(long, value_parser = clap::value_parser!(u16).range(1..=256))]
     pub sweep_threads: Option<u16>,
+    /// Find the simulated Kbd edge of each dashboard motion after every settings change (on the
+    /// sweep pool's threads, below the loop's priority), for the slider and the pre-motion
+    /// warning: on or off.
+    #[arg(long, default_value = "on", value_parser = ["on", "off"])]
+    pub edges: String,
     /// Initial settings.
     #[command(flatten)]
     pub settings: SettingsArgs,

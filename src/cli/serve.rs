@@ -82,6 +82,7 @@ pub fn serve(args: ServeArgs) -> anyhow::Result<()> {
             settings,
             db: notebook_path(&args.db).map(|p| p.to_path_buf()),
             sweep_threads: args.sweep_threads.map(usize::from),
+            edges: args.edges == "on",
         };
         let (done_tx, done_rx) = tokio::sync::oneshot::channel::<()>();
         let shutdown = async move {

@@ -95,6 +95,9 @@ pub struct ServerOptions {
     pub db: Option<std::path::PathBuf>,
     /// Threads of the sweep-job pool (`None`: every core but one, at least one).
     pub sweep_threads: Option<usize>,
+    /// Scan the simulated Kbd edges of the dashboard's motions after each settings change
+    /// (default: off here; the binary's `serve --edges` defaults to on).
+    pub edges: bool,
 }
 
 /// A started server core: the loop thread, the hub task and the Rerun sink behind a router.
@@ -182,8 +185,22 @@ pub fn start(opts: ServerOptions) -> anyhow::Result<Running> {
     );
     jobs.start_worker()
         .context("starting the sweep-job worker")?;
+    let edges_stop = close_rx.clone();
+    let edges = if !opts.edges {
+        Arc::default()
+    } else {
+        analysis::edges::start(
+            settings_in.clone(),
+            hub.clone(),
+            opts.sweep_threads
+                .unwrap_or_else(sweeps::jobs::default_threads),
+            move || *edges_stop.borrow(),
+        )
+        .context("starting the simulated-edge watcher")?
+    };
     let state = AppState {
         jobs: jobs.clone(),
+        edges,
         analyst,
         settings: settings_in,
         commands: cmd_tx,

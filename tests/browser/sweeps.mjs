@@ -148,7 +148,8 @@ try {
     return n;
   }, geo.px);
   if (red < 40) throw new Error(`only ${red} red pixels along the limit line`);
-  const apiUnstable = sweep.results.filter((r) => UNSTABLE.has(r.stability));
+  // unstable in the run's own trace, or past a known Kbd edge of a dashboard motion (issue 19)
+  const apiUnstable = sweep.results.filter((r) => UNSTABLE.has(r.stability) || r.past_edge);
   const shownUnstable = Number(await page.getAttribute("#sweep-plot", "data-unstable"));
   if (shownUnstable !== apiUnstable.length) throw new Error(`${shownUnstable} unstable marks, API has ${apiUnstable.length}`);
   if (!apiUnstable.length) throw new Error("no unstable run up to Kbd 150: the sweep does not cross the limit");

@@ -99,6 +99,12 @@ pub fn spawn_server(args: &[&str]) -> Server {
             &["--rerun", "off"][..]
         })
         // Tests never write into the user's real notebook: off unless a test names a file.
+        // The simulated-edge scan costs seconds of CPU per server: on only where a test asks.
+        .args(if args.contains(&"--edges") {
+            &[][..]
+        } else {
+            &["--edges", "off"][..]
+        })
         .args(if args.contains(&"--db") {
             &[][..]
         } else {

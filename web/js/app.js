@@ -218,6 +218,7 @@ function onMessage(msg) {
     case MSG.LOOP: renderLoop(msg); break;
     case MSG.NOTEBOOK: runs.onNotebook(msg); break;
     case MSG.SWEEP: sweeps.onProgress(msg); break;
+    case MSG.EDGES: stability.onEdges(msg); break;
     default: break;
   }
 }

@@ -145,10 +145,10 @@ export function createControls(state, hooks) {
    * at the end posture of the next motion (either may be null). Redraws the zone, the hint and
    * (through the `kbd-zone` event) the warnings.
    */
-  function setUnstableZone(limitHere, limitAlong) {
+  function setUnstableZone(limitHere, limitAlong, alongSimulated = false) {
     const num = (v) => (typeof v === "number" && Number.isFinite(v) ? v : null);
     zoneSet = true;
-    state.kbdZone = { here: num(limitHere), along: num(limitAlong) };
+    state.kbdZone = { here: num(limitHere), along: num(limitAlong), alongSimulated };
     const kbd = GAIN_CTRLS.find((c) => c.field === "kbd");
     if (kbd && kbd.scale && state.limits) drawMarks(kbd);
     updateKbdHint();
@@ -164,7 +164,7 @@ export function createControls(state, hooks) {
     if (!lims.length) return;
     const lo = Math.min(...lims);
     const where = along !== null && along !== here
-      ? `stability limit ≈ ${fmt(along, 4)} at the next motion's end posture${here !== null ? `, ≈ ${fmt(here, 4)} here` : ""}`
+      ? `stability limit ≈ ${fmt(along, 4)} ${state.kbdZone.alongSimulated ? "for the next motion (a limit cycle in simulation)" : "at the next motion's end posture"}${here !== null ? `, ≈ ${fmt(here, 4)} here` : ""}`
       : `stability limit ≈ ${fmt(lo, 4)}`;
     hint.textContent = `1/s (SI${typeof literal === "number" && literal > lo ? `; the paper's ${literal} is past this plant's ${where}` : `; ${where}`})`;
   }

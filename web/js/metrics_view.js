@@ -202,7 +202,9 @@ export function createMetricsView(state, baseChart) {
       const here = ok(zone.here) ? zone.here : null, along = ok(zone.along) ? zone.along : null;
       if (g.damping && cfg.damping_sign !== "paper") {
         if (here !== null && g.kbd > here) w.push(`Kbd = ${g.kbd} 1/s is past the stability limit ≈ ${fmt(here, 4)} here: expect a growing oscillation`);
-        if (along !== null && g.kbd > along && along !== here) w.push(`Kbd = ${g.kbd} 1/s is past the stability limit ≈ ${fmt(along, 4)} at the next motion's end posture: the next motion will end in a growing oscillation`);
+        if (along !== null && g.kbd > along && along !== here) w.push(zone.alongSimulated
+          ? `Kbd = ${g.kbd} 1/s is above ${fmt(along, 4)}, where the next motion ends in a limit cycle in simulation`
+          : `Kbd = ${g.kbd} 1/s is past the stability limit ≈ ${fmt(along, 4)} at the next motion's end posture: the next motion will end in a growing oscillation`);
       }
       for (const [key, name, what] of [["kp", "Kp", "no position feedback: the joint sags and does not track"], ["kd", "Kd", "no joint damping: expect the joint to ring"]]) {
         (g[key] || []).forEach((v, j) => { if (v === 0) w.push(`${name}${j + 1} = 0: ${what}`); });

@@ -12,6 +12,7 @@ export const MSG = Object.freeze({
   ANALYSIS: "analysis",
   NOTEBOOK: "notebook",
   SWEEP: "sweep",
+  EDGES: "edges",
 });
 
 /** Fields of an `analysis` frame (and `GET/POST /api/analysis`) the page reads, besides `type`. */

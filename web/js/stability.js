@@ -25,6 +25,26 @@ export function createStability(state, hooks) {
   let current = null;   // the live analysis (stream / GET)
   let preview = null;   // a what-if shown while dragging, null otherwise
   let measured = null;  // the last run's live metrics
+  let edges = null;     // the simulated edges of the dashboard's motions (stream `edges`)
+
+  /** The simulated edge of the next `motion` from the analysed posture, or null (none known,
+   * a scan running, or that motion is not one of the dashboard's cycle from here). */
+  function simEdge(motion) {
+    const a = current;
+    if (!a || !edges || edges.computing || !edges.edges) return null;
+    for (const m of edges.edges.motions || []) {
+      const [kind, at] = String(m.motion).split("@");
+      const [x, y] = (at || "").split(",").map(Number);
+      if (kind === motion && Math.abs(x - a.posture[0]) < 0.01 && Math.abs(y - a.posture[1]) < 0.01 && m.simulated) return m.simulated;
+    }
+    return null;
+  }
+  const motionWords = (motion) => {
+    const a = current;
+    if (motion === "cubic" && a && Math.abs(a.posture[0] - 1) < 0.01 && Math.abs(a.posture[1] - 1) < 0.01) return "the return cubic";
+    return `the ${motion}`;
+  };
+  const simText = (motion, kbd, sim) => `Kbd ${fmtNum(kbd, 1)} is above ${fmtNum(sim.kbd, 1)}, where ${motionWords(motion)} ends in ${sim.stability === "sustained" ? "a limit cycle" : "a growing oscillation"} in simulation${sim.quantisation ? " (about one base-encoder count, 1.57 mm: the gain amplifies sensor quantisation)" : ""}.`;
   let inFlight = false, queued = null, lastSent = 0, previewTimer = null;
 
   function setText(id, text) { const el = $(id); if (el) el.textContent = text; }
@@ -32,6 +52,19 @@ export function createStability(state, hooks) {
   function limitsOf(a) {
     const along = a && a.kbd_limit_along;
     return { here: a ? a.kbd_limit : null, cubic: along ? along.cubic : null, circle: along ? along.circle : null };
+  }
+
+  /** The kind of the next motion (the one last run, as the slider's mark assumes). */
+  const nextKind = () => (state.motion === "circle" ? "circle" : "cubic");
+  /** The lowest edge of the next motion: the linear limit at its end posture or its simulated
+   * limit from here, whichever is lower; {kbd: null} when neither is known. */
+  function nextEdge(a) {
+    const ends = a.motion_ends || {};
+    const k = nextKind();
+    const lin = ends[k] && ok(ends[k].kbd_limit) ? ends[k].kbd_limit : null;
+    const sim = simEdge(k);
+    if (sim && (lin === null || sim.kbd < lin)) return { kbd: sim.kbd, simulated: true };
+    return { kbd: lin, simulated: false };
   }
 
   function render() {
@@ -52,6 +85,7 @@ export function createStability(state, hooks) {
     let margin;
     if (!a.stable) margin = "unstable now";
     else if (!damping) margin = "damping off: Kbd has no effect";
+    else if (ok(kbd) && kbd > 0 && ok(nextEdge(a).kbd)) margin = `Kbd can rise ×${(nextEdge(a).kbd / kbd).toFixed(2)} before the next ${nextKind()}'s edge (${nextEdge(a).simulated ? "a limit cycle in simulation" : "the linear limit at its end posture"})`;
     else if (ok(a.kbd_margin)) margin = `Kbd can rise ×${a.kbd_margin.toFixed(2)} before the loop goes unstable here`;
     else if (L.here === null) margin = "stable over the whole Kbd range here";
     else margin = "Kbd 0: any Kbd below the limit is stable";
@@ -66,6 +100,10 @@ export function createStability(state, hooks) {
     } else if (damping && ok(kbd) && a.motion_ends) {
       for (const [name, end] of Object.entries(a.motion_ends)) {
         if (end && ok(end.kbd_limit) && kbd >= end.kbd_limit) w.push(`Kbd ${fmtNum(kbd, 1)} is past the limit ${fmtNum(end.kbd_limit, 1)} at the posture the next ${name} ends in, (${fmtNum(end.posture[0])}, ${fmtNum(end.posture[1])}) rad: that run will end in a sustained or growing oscillation.`);
+        else {
+          const sim = simEdge(name);
+          if (sim && kbd >= sim.kbd) w.push(simText(name, kbd, sim));
+        }
       }
     }
     warn.textContent = w.join(" ");
@@ -76,8 +114,8 @@ export function createStability(state, hooks) {
     setText("st-ends", `${endText("cubic")} · ${endText("circle")}`);
     // the slider's second mark: the limit where the next run of the current kind ends
     const traj = state.motion === "circle" ? "circle" : "cubic";
-    const next = ends[traj] && ok(ends[traj].kbd_limit) ? ends[traj].kbd_limit : null;
-    hooks.setUnstableZone(L.here, next);
+    const ne = nextEdge(a);
+    hooks.setUnstableZone(L.here, ne.kbd, ne.simulated);
     draw(a);
   }
 
@@ -231,6 +269,7 @@ export function createStability(state, hooks) {
 
   return {
     onAnalysis(msg) { current = msg; if (!inFlight && !queued) preview = null; render(); },
+    onEdges(msg) { edges = msg; if (current) render(); },
     async refresh() {
       const r = await request("GET", "/api/analysis");
       if (r.ok && r.data) { current = r.data; render(); }
@@ -247,6 +286,8 @@ export function createStability(state, hooks) {
       if (end && ok(end.kbd_limit) && a.settings.kbd >= end.kbd_limit) {
         return `Before you run the ${motion}: Kbd ${a.settings.kbd} is past the predicted stability limit ${end.kbd_limit.toFixed(1)} at its end posture (${fmtNum(end.posture[0])}, ${fmtNum(end.posture[1])}) rad; the run will end in a sustained or growing oscillation.`;
       }
+      const sim = simEdge(motion);
+      if (sim && a.settings.kbd >= sim.kbd) return `Before you run ${motionWords(motion)}: ${simText(motion, a.settings.kbd, sim)}`;
       return null;
     },
   };

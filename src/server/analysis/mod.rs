@@ -2,6 +2,7 @@
 //! of a patch or another posture. The cache and its task are in `cache`, the wire in `wire`.
 
 pub(crate) mod cache;
+pub(crate) mod edges;
 pub(crate) mod wire;
 
 use axum::body::Bytes;

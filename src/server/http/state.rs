@@ -17,6 +17,8 @@ use crate::telemetry::RerunInfo;
 /// What the handlers share.
 #[derive(Clone)]
 pub struct AppState {
+    /// The simulated Kbd edges of the dashboard's motions.
+    pub edges: Arc<crate::server::analysis::edges::EdgeWatch>,
     /// The live stability analysis.
     pub analyst: Arc<crate::server::analysis::cache::Analyst>,
     /// Settings to the loop (last value wins).

@@ -120,7 +120,10 @@ async fn client(app: AppState, mut socket: WebSocket, _slot: Slot) {
     let mut ping = tokio::time::interval(PING_EVERY);
     ping.reset();
     let mut last_heard = Instant::now();
-    if send(&mut socket, hello(&app)).await {
+    let edges = app.edges.latest().map(|m| StreamMsg::Edges(m).to_text());
+    if send(&mut socket, hello(&app)).await
+        && (edges.is_none() || send(&mut socket, edges.unwrap_or_default()).await)
+    {
         loop {
             tokio::select! {
                 frame = rx.recv() => {

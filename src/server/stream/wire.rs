@@ -6,6 +6,7 @@ use serde_json::Value;
 
 use crate::control::TrajectoryKind;
 use crate::live::{Event, Fault, LoopHealth, MetricsReport};
+use crate::server::analysis::edges::EdgesMsg;
 use crate::server::analysis::wire::AnalysisBody;
 use crate::server::live::limits::Limits;
 use crate::server::runs::wire::NotebookMsg;
@@ -108,6 +109,8 @@ pub enum StreamMsg {
     Notebook(NotebookMsg),
     /// A sweep job's progress.
     Sweep(SweepProgress),
+    /// The simulated and linear Kbd edges of the dashboard's motions (after a settings change).
+    Edges(EdgesMsg),
 }
 
 impl StreamMsg {

@@ -436,7 +436,7 @@ impl Jobs {
 
 /// Puts the calling thread below every normal thread: `SCHED_IDLE` (runs only on a core
 /// nothing else wants), else the lowest nice value. Best effort: a failure is logged once.
-fn below_the_loop() {
+pub(crate) fn below_the_loop() {
     #[cfg(target_os = "linux")]
     // SAFETY: plain syscalls on the calling thread (pid 0), with a valid parameter struct.
     unsafe {

@@ -296,3 +296,14 @@ fn sweeps_panel_in_headless_chromium() {
 fn inputs_validate_in_headless_chromium() {
     against_a_server("inputs_validate_in_headless_chromium", "inputs.mjs");
 }
+
+/// The simulated Kbd edge on the dashboard (`tests/browser/edges.mjs`, issue 19): at (1,1)
+/// with Kbd 90 the pre-motion warning names the return cubic's limit cycle in simulation.
+#[test]
+fn simulated_edge_warning_in_headless_chromium() {
+    let Some(_turn) = turn("simulated_edge_warning_in_headless_chromium") else {
+        return;
+    };
+    let server = common::spawn_server(&["--rerun", "off", "--edges", "on"]);
+    run_script("edges.mjs", &server.url);
+}

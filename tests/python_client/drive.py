@@ -217,7 +217,8 @@ def runs():
 
 
 def sweep():
-    body = {"vary": [{"param": "kbd", "from": 20, "to": 80, "steps": 3}], "duration": 3}
+    # one motion (the default set is the dashboard's three: 3 points × 3 runs)
+    body = {"vary": [{"param": "kbd", "from": 20, "to": 80, "steps": 3}], "duration": 3, "trajectory": "cubic"}
     created = call("POST", "/api/sweeps", status=202, body=body)
     check(val(attr(created, "kind")) == "grid", f"kind {attr(created, 'kind')!r}")
     check(attr(created, "total") == 3, f"total {attr(created, 'total')}")

@@ -62,7 +62,7 @@ const share = createShare(state, {
 });
 
 const stability = createStability(state, {
-  setUnstableZone: (here, along) => { if (controls.setUnstableZone) controls.setUnstableZone(here, along); updateRunWarning(); },
+  setUnstableZone: (here, along, simulated) => { if (controls.setUnstableZone) controls.setUnstableZone(here, along, simulated); updateRunWarning(); },
   previewFields: () => previewFields(),
 });
 

@@ -48,11 +48,29 @@ pub fn routes() -> Router<AppState> {
         SweepList,
         StudyList,
         StoredStudy,
+        StudyDetail,
         StudyDeleted
     )),
     modifiers(&Statuses)
 )]
 pub struct SweepsDoc;
+
+/// `GET /api/studies/{id}`'s answer: a [`StoredStudy`] that always carries its runs (the
+/// list's entries share the type but leave them out).
+struct StudyDetail;
+
+impl utoipa::PartialSchema for StudyDetail {
+    fn schema() -> utoipa::openapi::RefOr<utoipa::openapi::schema::Schema> {
+        use utoipa::openapi::schema::{AllOfBuilder, ObjectBuilder};
+        AllOfBuilder::new()
+            .item(utoipa::openapi::Ref::from_schema_name("Study"))
+            .item(ObjectBuilder::new().required("results"))
+            .description(Some("A recorded study with its runs."))
+            .into()
+    }
+}
+
+impl utoipa::ToSchema for StudyDetail {}
 
 fn no_job(id: &str) -> ApiError {
     ApiError::NotFound(FieldError::new(
@@ -248,7 +266,7 @@ async fn studies(
 }
 
 /// One recorded study with its runs.
-#[utoipa::path(get, path = "/api/studies/{id}", operation_id = "get_study", params(StudyIdParam), responses((status = 200, body = StoredStudy), (status = 404, description = "No such study, or the notebook is off.", body = FieldError), (status = 503, description = "The notebook is busy; try again.", body = FieldError), (status = 500, description = "The database failed (logged).", body = FieldError)))]
+#[utoipa::path(get, path = "/api/studies/{id}", operation_id = "get_study", params(StudyIdParam), responses((status = 200, body = StudyDetail), (status = 404, description = "No such study, or the notebook is off.", body = FieldError), (status = 503, description = "The notebook is busy; try again.", body = FieldError), (status = 500, description = "The database failed (logged).", body = FieldError)))]
 async fn study(
     State(app): State<AppState>,
     Path(id): Path<String>,

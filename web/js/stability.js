@@ -44,7 +44,8 @@ export function createStability(state, hooks) {
     if (motion === "cubic" && a && Math.abs(a.posture[0] - 1) < 0.01 && Math.abs(a.posture[1] - 1) < 0.01) return "the return cubic";
     return `the ${motion}`;
   };
-  const simText = (motion, kbd, sim) => `Kbd ${fmtNum(kbd, 1)} is above ${fmtNum(sim.kbd, 1)}, where ${motionWords(motion)} ends in ${sim.stability === "sustained" ? "a limit cycle" : "a growing oscillation"} in simulation${sim.quantisation ? " (about one base-encoder count, 1.57 mm: the gain amplifies sensor quantisation)" : ""}.`;
+  const kbdText = (x) => (Number.isInteger(x) ? String(x) : fmtNum(x, 1));
+  const simText = (motion, kbd, sim) => `Kbd ${kbdText(kbd)} is above ${kbdText(sim.kbd)}, where ${motionWords(motion)} ends in ${sim.stability === "sustained" ? "a limit cycle" : "a growing oscillation"} in simulation${sim.quantisation ? " (about one base-encoder count, 1.57 mm: the gain amplifies sensor quantisation)" : ""}.`;
   let inFlight = false, queued = null, lastSent = 0, previewTimer = null;
 
   function setText(id, text) { const el = $(id); if (el) el.textContent = text; }

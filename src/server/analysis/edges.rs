@@ -6,30 +6,18 @@
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
-use serde::Serialize;
-
 use crate::experiment::Experiment;
+use crate::server::analysis::wire::EdgesMsg;
 use crate::server::realtime::frames::Frame;
 use crate::server::realtime::handoff::SettingsIn;
 use crate::server::realtime::hub::Hub;
 use crate::server::stream::wire::StreamMsg;
 use crate::settings::Settings;
-use crate::study::edge::{self, Edges};
+use crate::study::edge;
 use crate::study::motion::MotionSet;
 
 /// How often the watcher looks for a settings change.
 const POLL: Duration = Duration::from_millis(200);
-
-/// The `edges` stream message: the simulated and linear edges of the dashboard's motions for
-/// the settings in force (Kbd aside), or `computing` while a scan runs.
-#[derive(Debug, Clone, PartialEq, Serialize)]
-pub struct EdgesMsg {
-    /// A scan for the current settings is running; `edges` is then the previous settings'
-    /// (or `null`).
-    pub computing: bool,
-    /// Each motion's linear limit at its end posture and simulated limit, and the lowest.
-    pub edges: Option<Edges>,
-}
 
 /// The latest edges message, for clients that connect after it was pushed.
 #[derive(Default)]

@@ -2,6 +2,7 @@
 //! [`crate::analysis::Report`] (the analysis flattened, plus the settings it is for); the
 //! stream pushes the same as `{"type": "analysis", …}`; the what-if request body is parsed here.
 
+use serde::Serialize;
 use serde_json::Value;
 
 use crate::analysis::{self, Locus, LocusGrid, MAX_LOCUS_POINTS, Request};
@@ -190,4 +191,15 @@ impl utoipa::ToSchema for AnalysisRequestSchema {
     fn name() -> std::borrow::Cow<'static, str> {
         std::borrow::Cow::Borrowed("AnalysisRequest")
     }
+}
+
+/// The `edges` stream message: the simulated and linear edges of the dashboard's motions for
+/// the settings in force (Kbd aside), or `computing` while a scan runs.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct EdgesMsg {
+    /// A scan for the current settings is running; `edges` is then the previous settings'
+    /// (or `null`).
+    pub computing: bool,
+    /// Each motion's linear limit at its end posture and simulated limit, and the lowest.
+    pub edges: Option<crate::study::edge::Edges>,
 }

@@ -457,7 +457,7 @@ fn web_protocol_js_keys_match_the_server() {
         json!("samples"),
         serde_json::to_value(StreamMsg::Notebook(NotebookMsg::example())).unwrap()["type"].clone(),
         serde_json::to_value(StreamMsg::Sweep(sweep_progress())).unwrap()["type"].clone(),
-        serde_json::to_value(StreamMsg::Edges(crate::server::analysis::edges::EdgesMsg {
+        serde_json::to_value(StreamMsg::Edges(crate::server::analysis::wire::EdgesMsg {
             computing: true,
             edges: None,
         }))

@@ -6,8 +6,8 @@ use serde_json::Value;
 
 use crate::control::TrajectoryKind;
 use crate::live::{Event, Fault, LoopHealth, MetricsReport};
-use crate::server::analysis::edges::EdgesMsg;
 use crate::server::analysis::wire::AnalysisBody;
+use crate::server::analysis::wire::EdgesMsg;
 use crate::server::live::limits::Limits;
 use crate::server::runs::wire::NotebookMsg;
 use crate::server::sweeps::wire::SweepProgress;

@@ -98,13 +98,7 @@ async fn bad_what_ifs_are_422_naming_the_field() {
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_settings_change_pushes_an_analysis_message() {
     let srv = start();
-    let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
-    let addr = listener.local_addr().unwrap();
-    let app = srv.app.clone();
-    tokio::spawn(async move { axum::serve(listener, app).await });
-    let (mut ws, _) = tokio_tungstenite::connect_async(format!("ws://{addr}/api/stream"))
-        .await
-        .unwrap();
+    let mut ws = stream_of(&srv.app).await;
     let (s, _, _) = call(&srv.app, "PATCH", "/api/gains", Some(r#"{"kbd": 77}"#)).await;
     assert_eq!(s, StatusCode::OK);
     let deadline = tokio::time::Instant::now() + Duration::from_secs(10);
@@ -132,13 +126,7 @@ async fn the_simulated_edges_of_the_dashboard_motions_are_pushed() {
         ..Default::default()
     })
     .unwrap();
-    let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
-    let addr = listener.local_addr().unwrap();
-    let app = srv.app.clone();
-    tokio::spawn(async move { axum::serve(listener, app).await });
-    let (mut ws, _) = tokio_tungstenite::connect_async(format!("ws://{addr}/api/stream"))
-        .await
-        .unwrap();
+    let mut ws = stream_of(&srv.app).await;
     let deadline = tokio::time::Instant::now() + Duration::from_secs(300);
     let edges = loop {
         let msg = tokio::time::timeout_at(deadline, ws.next())
@@ -169,4 +157,18 @@ async fn the_simulated_edges_of_the_dashboard_motions_are_pushed() {
     );
     assert_eq!(edges["binding"]["motion"], "cubic@1,1", "{edges}");
     srv.stop().await.unwrap();
+}
+
+/// Serves `app` on an ephemeral port and opens its stream.
+async fn stream_of(
+    app: &axum::Router,
+) -> tokio_tungstenite::WebSocketStream<tokio_tungstenite::MaybeTlsStream<tokio::net::TcpStream>> {
+    let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
+    let addr = listener.local_addr().unwrap();
+    let app = app.clone();
+    tokio::spawn(async move { axum::serve(listener, app).await });
+    let (ws, _) = tokio_tungstenite::connect_async(format!("ws://{addr}/api/stream"))
+        .await
+        .unwrap();
+    ws
 }

@@ -1,12 +1,13 @@
 #!/bin/bash
 # One shard of an active-damping study per Slurm array task. Submit with deploy/slurm/submit.sh
-# (which also queues the merge); by hand:
-#   sbatch --array=0-63 deploy/slurm/sweep.sbatch --monte-carlo 100000 --spread mhat=0.3 --seed 1
-# Every task runs `active-damping sweep ARGS --shard I/N` with I = the array index and N = the
-# array size, and writes $OUT_DIR/shard-I.jsonl (renamed into place only when complete).
+# (which sizes the tasks to the nodes, records the study for --resume and queues the merge); by
+# hand, every resource given on the command line (it overrides the #SBATCH lines):
+#   SHARDS=64 OUT_DIR=mc sbatch --array=0-63 --cpus-per-task=4 --mem=2G \
+#       deploy/slurm/sweep.sbatch --monte-carlo 100000 --spread mhat=0.3 --seed 1
+# Every task runs `active-damping sweep ARGS --shard I/N` with I = the array index and N =
+# $SHARDS (default: the array size), and writes $OUT_DIR/shard-I.jsonl, renamed into place only
+# when complete. No CPU or memory request here: a fixed one would pend on a smaller node.
 #SBATCH --job-name=ad-sweep
-#SBATCH --cpus-per-task=4
-#SBATCH --mem=2G
 #SBATCH --time=02:00:00
 #SBATCH --output=ad-sweep-%A_%a.log
 set -euo pipefail

@@ -3,7 +3,8 @@
 # playwright-core (drives it; no browser download), the Rerun reader (rerun-sdk 0.36.3),
 # schemathesis 4.32.5 (tests/openapi.rs fuzzes the server against its OpenAPI document) and
 # openapi-python-client 0.29.1 (tests/python_client.rs generates a client from that document
-# and drives the server with it; it brings the httpx and attrs the client imports).
+# and drives the server with it; it brings the httpx and attrs the client imports), and Debian's
+# slurm-wlm and munge (tests/slurm.rs starts a private one-node cluster with them).
 # Idempotent: skips what is already there.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -11,6 +12,12 @@ cd "$(dirname "$0")/.."
 if ! command -v chromium >/dev/null 2>&1; then
   apt-get update -qq
   DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium >/dev/null
+fi
+
+if ! command -v sbatch >/dev/null 2>&1 || [ ! -x /usr/sbin/slurmctld ] || [ ! -x /usr/sbin/slurmd ] \
+  || [ ! -x /usr/sbin/munged ]; then
+  apt-get update -qq
+  DEBIAN_FRONTEND=noninteractive apt-get install -y -qq slurm-wlm munge >/dev/null
 fi
 
 if [ ! -d tests/browser/node_modules/playwright-core ]; then

@@ -15,12 +15,14 @@ const BIN: &str = env!("CARGO_BIN_EXE_active-damping");
 /// scheduling adds a few seconds per job).
 const STUDY_TIMEOUT: Duration = Duration::from_secs(240);
 
-/// A small grid (8 runs) and a small Monte Carlo study (8 plants), seconds each.
+/// A small grid (8 runs) and a small Monte Carlo study (8 plants), well under a second each.
+/// The grid has no Kbd axis: one would add the simulated-edge scan (≈ 2 s of CPU) to every
+/// shard, which tests/study.rs already covers, and the point here is the cluster path.
 const GRID: &[&str] = &[
     "--vary",
-    "kbd=0:120:4",
+    "kp1=20:40:4",
     "--vary",
-    "kp1=20:40:2",
+    "kd1=0.6:1.0:2",
     "--duration",
     "2",
     "--motions",

@@ -442,9 +442,12 @@ fn sharded_studies_on_a_real_slurm_equal_the_unsharded_run_and_a_failed_shard_re
     let monte_carlo = unsharded(MONTE_CARLO);
     assert_result(&mc_dir, &monte_carlo, "Monte Carlo");
 
-    // Shard 2 fails once (a binary that exits 3 for it while a marker file exists): the merge
-    // is cancelled, not left waiting; --resume re-runs shard 2 alone and merges.
+    // Shard 2 fails once: a binary that, for shard 2, waits for a "go" file and then exits 3
+    // while a "fail" marker exists. Until "go", the study is certainly still in the queue, so
+    // --resume must refuse; after it the merge is cancelled, not left waiting, and --resume
+    // re-runs shard 2 alone and merges.
     let marker = studies.join("fail shard 2");
+    let go = studies.join("go shard 2");
     std::fs::write(&marker, "").unwrap();
     let flaky = studies.join("flaky binary");
     let quote = |p: &Path| format!("'{}'", p.display().to_string().replace('\'', r"'\''"));
@@ -453,9 +456,11 @@ fn sharded_studies_on_a_real_slurm_equal_the_unsharded_run_and_a_failed_shard_re
         format!(
             "#!/bin/sh\n\
              case \" $* \" in *' --shard 2/4 '*)\n\
+             \x20 while [ ! -e {go} ]; do sleep 0.2; done\n\
              \x20 if [ -e {m} ]; then rm {m}; echo 'failing shard 2 on purpose' >&2; exit 3; fi;;\n\
              esac\n\
              exec {bin} \"$@\"\n",
+            go = quote(&go),
             m = quote(&marker),
             bin = quote(bin),
         ),
@@ -470,8 +475,16 @@ fn sharded_studies_on_a_real_slurm_equal_the_unsharded_run_and_a_failed_shard_re
         .collect();
     let out = cluster.submit(&flaky, &[], &args);
     assert_submitted(&out);
+    let early = cluster.submit(&flaky, &[], &["--resume", retry_dir.to_str().unwrap()]);
+    assert_eq!(early.status.code(), Some(1), "{early:?}");
+    assert!(
+        String::from_utf8_lossy(&early.stderr).contains("still queued or running"),
+        "{early:?}"
+    );
+    std::fs::write(&go, "").unwrap();
     cluster.wait_idle();
     let (_, merges) = jobs(&retry_dir);
+    assert_eq!(merges.len(), 1, "the refused --resume queued nothing");
     assert_eq!(
         cluster.job_field(&merges[0], "JobState"),
         "CANCELLED",

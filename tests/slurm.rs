@@ -73,6 +73,25 @@ fn free_port() -> u16 {
         .port()
 }
 
+/// A daemon's command: it dies with the test (SIGKILL when the test's thread ends), so a test
+/// killed before its Drop guard runs leaves no cluster behind.
+fn daemon(program: &Path) -> Command {
+    use std::os::unix::process::CommandExt;
+    let mut c = Command::new(program);
+    // SAFETY: the closure runs in the forked child before exec and only calls prctl, which is
+    // async-signal-safe; it touches no memory of the parent.
+    unsafe {
+        c.pre_exec(|| {
+            if libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGKILL) == 0 {
+                Ok(())
+            } else {
+                Err(std::io::Error::last_os_error())
+            }
+        });
+    }
+    c
+}
+
 fn text(out: &Output) -> String {
     String::from_utf8_lossy(&out.stdout).into_owned()
 }
@@ -119,7 +138,7 @@ impl Cluster {
         std::fs::write(&key, random).unwrap();
         std::fs::set_permissions(&key, std::fs::Permissions::from_mode(0o400)).unwrap();
         let socket = d.join("munge/munge.socket");
-        let child = Command::new(munged)
+        let child = daemon(munged)
             .arg("--foreground")
             .arg("--force")
             .arg(format!("--key-file={}", key.display()))
@@ -204,7 +223,7 @@ impl Cluster {
             ("slurmctld", slurmctld, &["-D", "-i"][..]),
             ("slurmd", slurmd, &["-D"][..]),
         ] {
-            let child = Command::new(program)
+            let child = daemon(program)
                 .args(args)
                 .env("SLURM_CONF", &cluster.conf)
                 .stdin(Stdio::null())

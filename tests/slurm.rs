@@ -2,7 +2,8 @@
 //! slurmd on a generated slurm.conf in a temp dir, free ports), submits sharded studies through
 //! `deploy/slurm/submit.sh` and checks each merged result byte for byte against the unsharded
 //! run, then fails a shard, sees the merge cancelled and recovers with `submit.sh --resume`.
-//! Without Slurm it skips loudly outside CI and fails in CI (`.ci/setup.sh` installs it).
+//! Also runs the shell commands of the Kubernetes manifests (no cluster needed). Without Slurm
+//! (or python3 with PyYAML) a test skips loudly outside CI and fails in CI (`.ci/setup.sh`).
 
 use std::net::TcpListener;
 use std::os::unix::fs::PermissionsExt;
@@ -537,4 +538,38 @@ fn sharded_studies_on_a_real_slurm_equal_the_unsharded_run_and_a_failed_shard_re
     assert_submitted(&out);
     assert!(text(&out).contains("nothing to resume"), "{out:?}");
     assert_eq!(jobs(&retry_dir).1.len(), 2, "no third merge");
+}
+
+/// The Kubernetes manifests cannot run here (no cluster), but their shell commands can:
+/// tests/slurm/k8s_commands.py runs the Indexed Job's shard command for each index, the merge
+/// Job's command and its init container's wait loop (with a stand-in kubectl) from the YAML
+/// itself, and checks the unsharded bytes, the removed old result and the wait's exit codes.
+#[test]
+fn the_kubernetes_manifests_commands_shard_merge_and_wait() {
+    let python_yaml = Command::new("python3")
+        .args(["-c", "import yaml"])
+        .stdin(Stdio::null())
+        .output()
+        .is_ok_and(|o| o.status.success());
+    if !python_yaml {
+        let why = "python3 with PyYAML is missing (`bash .ci/setup.sh` installs schemathesis, which brings it)";
+        assert!(!in_ci(), "CI is set and {why}");
+        eprintln!("SKIPPED the k8s commands test: {why}");
+        return;
+    }
+    let work = tempfile::tempdir().unwrap();
+    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/slurm/k8s_commands.py");
+    let out = Command::new("python3")
+        .arg(script)
+        .arg(BIN)
+        .arg(work.path())
+        .stdin(Stdio::null())
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}{}",
+        text(&out),
+        String::from_utf8_lossy(&out.stderr)
+    );
 }

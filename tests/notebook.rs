@@ -443,7 +443,13 @@ async fn api_bad_ids_are_404_json_bad_notes_422_and_no_db_is_404() {
         )),
         "{comment}"
     );
-    assert!(data.starts_with("t,y_b,y_b_twin,q1,q2,q1_d,q2_d,tau1,tau2,tip_x,tip_y\n"));
+    // Each column with its unit, worded as the history CSV words it (issue 23).
+    assert!(
+        data.starts_with(
+            "t [s],y_b [m],y_b_twin [m],q1 [rad],q2 [rad],q1_d [rad],q2_d [rad],tau1 [N m],tau2 [N m],tip_x [m],tip_y [m]\n"
+        ),
+        "{data:.200}"
+    );
     assert_eq!(data.lines().count(), 1 + 201);
     running.stop().await.unwrap();
 

@@ -78,6 +78,8 @@ pub const IO_TIMEOUT: Duration = Duration::from_secs(30);
 pub const SHUTDOWN_GRACE: Duration = Duration::from_millis(500);
 /// `/api/history` bodies built at once; more get 429.
 pub const HISTORY_CONCURRENCY: usize = 2;
+/// Large answers (job results, studies, runs, CSV, history) sent at once; more get 429.
+pub use http::large::LARGE_ANSWERS;
 
 /// Server options beyond the listener.
 #[derive(Debug, Clone, Default)]
@@ -208,6 +210,9 @@ pub fn start(opts: ServerOptions) -> anyhow::Result<Running> {
         shared: shared.clone(),
         access: Arc::new(http::access::Access::new(&opts.allow_hosts, opts.token)),
         history_permits: Arc::new(Semaphore::new(HISTORY_CONCURRENCY)),
+        large: Arc::new(http::large::Large::new(LARGE_ANSWERS)),
+        study_snapshots: Arc::default(),
+        run_snapshots: Arc::default(),
         shutdown: close_rx,
         rerun: Arc::new(rerun_info),
         notebook,

@@ -80,6 +80,15 @@ pub enum ApiError {
     },
     /// Too many expensive requests at once; retry after this many seconds.
     TooMany(u64),
+    /// `limit` answers of one kind (`what`) are being sent already; retry after `retry` s.
+    Saturated {
+        /// What is limited (plural).
+        what: &'static str,
+        /// How many may be in flight.
+        limit: usize,
+        /// `Retry-After` [s].
+        retry: u64,
+    },
     /// The loop did not answer (queue full or stopped).
     Unavailable(&'static str),
     /// A bug on our side; the message is logged, the client gets a generic one.
@@ -128,13 +137,22 @@ impl IntoResponse for ApiError {
                 ),
             ),
             Self::TooMany(retry) => {
-                let body = FieldError::general(format!(
-                    "too many requests of this kind at once; retry in {retry} s"
-                ));
-                let mut res = (StatusCode::TOO_MANY_REQUESTS, Json(body)).into_response();
-                res.headers_mut()
-                    .insert(header::RETRY_AFTER, header::HeaderValue::from(retry));
-                return res;
+                return too_many(
+                    FieldError::general(format!(
+                        "too many requests of this kind at once; retry in {retry} s"
+                    )),
+                    retry,
+                );
+            }
+            Self::Saturated { what, limit, retry } => {
+                return too_many(
+                    FieldError {
+                        error: format!("{limit} {what} are being sent already; retry in {retry} s"),
+                        field: None,
+                        allowed: Some(format!("at most {limit} at once")),
+                    },
+                    retry,
+                );
             }
             Self::Unavailable(why) => (StatusCode::SERVICE_UNAVAILABLE, FieldError::general(why)),
             Self::Internal(why) => {
@@ -147,6 +165,14 @@ impl IntoResponse for ApiError {
         };
         (status, Json(body)).into_response()
     }
+}
+
+/// 429 with `body` and `Retry-After: retry`.
+fn too_many(body: FieldError, retry: u64) -> Response {
+    let mut res = (StatusCode::TOO_MANY_REQUESTS, Json(body)).into_response();
+    res.headers_mut()
+        .insert(header::RETRY_AFTER, header::HeaderValue::from(retry));
+    res
 }
 
 #[cfg(test)]

@@ -33,6 +33,12 @@ pub struct AppState {
     pub access: Arc<Access>,
     /// At most this many `/api/history` bodies are built at once.
     pub history_permits: Arc<tokio::sync::Semaphore>,
+    /// At most this many large answers are sent at once (`http::large`).
+    pub large: Arc<crate::server::http::large::Large>,
+    /// The studies being sent (`GET /api/studies/{id}`'s bytes), shared by their readers.
+    pub study_snapshots: Arc<Snapshots<i64>>,
+    /// The runs being sent (`GET /api/runs/{id}` and its CSV: id, is-CSV), shared likewise.
+    pub run_snapshots: Arc<Snapshots<(i64, bool)>>,
     /// Tells WebSocket tasks to close at shutdown.
     pub shutdown: watch::Receiver<bool>,
     /// Rerun mode and viewer URL, for `GET /api/rerun`.
@@ -42,6 +48,9 @@ pub struct AppState {
     /// Sweep and tune jobs.
     pub jobs: Arc<crate::server::sweeps::jobs::Jobs>,
 }
+
+/// Answers by key as their readers share them while they are sent (`None`: no such thing).
+pub type Snapshots<K> = crate::server::http::large::Shared<K, Option<axum::body::Bytes>>;
 
 pub(crate) async fn ask<T>(
     app: &AppState,

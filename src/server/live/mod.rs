@@ -10,8 +10,8 @@ use std::sync::atomic::Ordering;
 use axum::body::Bytes;
 use axum::extract::rejection::BytesRejection;
 use axum::extract::{Query, State};
-use axum::http::{StatusCode, header};
-use axum::response::{IntoResponse, Response};
+use axum::http::StatusCode;
+use axum::response::Response;
 use axum::routing::{get, post};
 use axum::{Json, Router};
 use serde::{Deserialize, Serialize};
@@ -22,6 +22,7 @@ use crate::closed_loop::SAMPLE_HZ;
 use crate::live::{Fault, LoopHealth, MetricsReport};
 use crate::server::http::body::{ApiResult, NoBody, json_body, no_body};
 use crate::server::http::error::{ApiError, FieldError};
+use crate::server::http::large;
 use crate::server::http::settings_schema as schema;
 use crate::server::http::state::{AppState, ask};
 use crate::server::realtime::frames::{HISTORY_HEADER, SampleColumns, history_row};
@@ -31,9 +32,6 @@ use crate::settings::{Group, Settings, SettingsPatch};
 use crate::telemetry::RerunInfo;
 use limits::Limits;
 use wire::{ConfigChanged, MetricsBody, State as StateBody};
-
-/// `/api/history` bodies go out in chunks of this size [bytes].
-const HISTORY_CHUNK: usize = 64 * 1024;
 
 /// The live-control routes (under `/api`).
 pub(crate) fn routes() -> Router<AppState> {
@@ -371,7 +369,7 @@ fn history_format() -> utoipa::openapi::schema::Object {
 const _: () = assert!(HISTORY_SECONDS == 90);
 
 /// The last `seconds` (≤ 90) of samples as CSV (seq, server time, run, spec §9 columns + y_b_twin, each header with its unit), or as columnar JSON.
-#[utoipa::path(get, path = "/api/history", params(HistoryQuery), responses((status = 429, description = "Too many history downloads at once; see Retry-After.", body = FieldError), (status = 200, description = "CSV (seq, server time, run, spec §9 columns + y_b_twin, each header with its unit), or with format=json the columnar samples", content(("text/csv"), ("application/json"))), (status = 400, description = "seconds out of range or not a number, format not one of the options, or an unknown parameter.", body = FieldError)))]
+#[utoipa::path(get, path = "/api/history", params(HistoryQuery), responses((status = 429, description = "Too many history downloads, or large answers, at once; see Retry-After.", body = FieldError), (status = 200, description = "CSV (seq, server time, run, spec §9 columns + y_b_twin, each header with its unit), or with format=json the columnar samples", content(("text/csv"), ("application/json"))), (status = 400, description = "seconds out of range or not a number, format not one of the options, or an unknown parameter.", body = FieldError)))]
 async fn history(
     State(app): State<AppState>,
     q: Result<Query<HistoryQuery>, axum::extract::rejection::QueryRejection>,
@@ -406,6 +404,7 @@ async fn history(
         .clone()
         .try_acquire_owned()
         .map_err(|_| ApiError::TooMany(1))?;
+    let large_permit = app.large.admit()?;
     let n = (secs * SAMPLE_HZ).round() as usize;
     let rows: Vec<_> = {
         let s = app.hub.lock();
@@ -427,32 +426,37 @@ async fn history(
     .await
     .map_err(|e| ApiError::Internal(format!("history task: {e}")))?
     .map_err(ApiError::Internal)?;
-    // Sent in chunks; the permit goes with the body, so a client that reads slowly holds one
-    // of the few and the next asks get 429 instead of pinning another ~10 MB each.
-    let body = Bytes::from(body);
-    let chunks = (0..body.len().div_ceil(HISTORY_CHUNK)).map(move |i| {
-        let _held = &permit;
-        let end = ((i + 1) * HISTORY_CHUNK).min(body.len());
-        Ok::<_, std::convert::Infallible>(body.slice(i * HISTORY_CHUNK..end))
-    });
-    let body = axum::body::Body::from_stream(futures_util::stream::iter(chunks));
-    let headers: &[(header::HeaderName, &str)] = if json {
-        &[(header::CONTENT_TYPE, "application/json")]
+    // Sent as a large answer: the permits go with the body, so a client that reads slowly
+    // holds one of the few and the next asks get 429 instead of pinning another ~10 MB each.
+    let (content_type, disposition) = if json {
+        ("application/json", None)
     } else {
-        &[
-            (header::CONTENT_TYPE, "text/csv; charset=utf-8"),
-            (
-                header::CONTENT_DISPOSITION,
-                "attachment; filename=\"active-damping-history.csv\"",
-            ),
-        ]
+        (
+            "text/csv; charset=utf-8",
+            Some("attachment; filename=\"active-damping-history.csv\"".to_string()),
+        )
     };
-    let mut res = body.into_response();
-    for (k, v) in headers {
-        res.headers_mut()
-            .insert(k.clone(), header::HeaderValue::from_static(v));
+    large::respond(
+        large_permit,
+        content_type,
+        disposition,
+        History {
+            bytes: large::Slices(Bytes::from(body)),
+            _built: permit,
+        },
+    )
+}
+
+/// A history body and the permit it was built under.
+struct History {
+    bytes: large::Slices,
+    _built: tokio::sync::OwnedSemaphorePermit,
+}
+
+impl large::Producer for History {
+    fn fill(&mut self, out: &mut Vec<u8>) -> Result<bool, String> {
+        self.bytes.fill(out)
     }
-    Ok(res)
 }
 
 /// Rerun mode and viewer URL.

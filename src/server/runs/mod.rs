@@ -25,12 +25,15 @@ use self::wire::{
     NotebookInfo, RunApplied, RunBody, RunDeleted, RunIdParam, RunList, RunListParams, RunPatch,
     SortOrder, UtoipaGaps,
 };
+use crate::notebook::record::TRACE_COLUMNS;
 use crate::notebook::{ListQuery, Store, StoreError, StoredRun, card, sort_of};
 use crate::server::http::body::NoBody;
 use crate::server::http::body::{json_body, no_body};
 use crate::server::http::error::{ApiError, FieldError};
+use crate::server::http::large::{self, LARGE_429};
 use crate::server::http::openapi::Statuses;
 use crate::server::http::state::AppState;
+use crate::server::realtime::frames::HISTORY_HEADER;
 use crate::settings::SettingsPatch;
 
 /// The `/api/runs` routes (merged into the API router).
@@ -153,13 +156,68 @@ async fn list(
     }))
 }
 
-/// One run with its 50 Hz trace.
-#[utoipa::path(get, path = "/api/runs/{id}", operation_id = "get_run", params(RunIdParam), responses((status = 200, body = RunBody), (status = 404, description = "No such run, or the notebook is off (--db none; `field` is `db`).", body = FieldError), (status = 503, description = "The notebook is busy; try again.", body = FieldError), (status = 500, description = "The database failed (logged).", body = FieldError)))]
-async fn one(
-    State(app): State<AppState>,
-    Path(id): Path<String>,
-) -> Result<Json<RunBody>, ApiError> {
-    Ok(Json(fetch(&app, &id, true).await?.into()))
+/// One run with its 50 Hz trace, streamed as a large answer (its readers share one copy).
+#[utoipa::path(get, path = "/api/runs/{id}", operation_id = "get_run", params(RunIdParam), responses((status = 200, body = RunBody), (status = 404, description = "No such run, or the notebook is off (--db none; `field` is `db`).", body = FieldError), (status = 429, description = LARGE_429, body = FieldError), (status = 503, description = "The notebook is busy; try again.", body = FieldError), (status = 500, description = "The database failed (logged).", body = FieldError)))]
+async fn one(State(app): State<AppState>, Path(id): Path<String>) -> Result<Response, ApiError> {
+    let (permit, bytes) = snapshot(&app, &id, false).await?;
+    large::respond(permit, "application/json", None, large::Slices(bytes))
+}
+
+/// A place among the large answers and the run's bytes (JSON, or with `csv` its CSV), shared
+/// with the other readers of the same run.
+async fn snapshot(app: &AppState, id: &str, csv: bool) -> Result<(large::Permit, Bytes), ApiError> {
+    notebook_of(app)?;
+    let n = run_id(id)?;
+    let permit = app.large.admit()?;
+    let cell = app
+        .run_snapshots
+        .get((n, csv), || async {
+            let nb = notebook_of(app)?;
+            let Some(run) = run_store(nb, move |s| s.get(n, true)).await? else {
+                return Ok(None);
+            };
+            let bytes = tokio::task::spawn_blocking(move || {
+                if csv {
+                    Ok(run_csv(&run).into_bytes())
+                } else {
+                    serde_json::to_vec(&RunBody::from(run)).map_err(|e| e.to_string())
+                }
+            })
+            .await
+            .map_err(|e| ApiError::Internal(format!("run task: {e}")))?
+            .map_err(ApiError::Internal)?;
+            Ok::<_, ApiError>(Some(Bytes::from(bytes)))
+        })
+        .await?;
+    let bytes = cell.get().cloned().flatten().ok_or_else(|| not_found(id))?;
+    Ok((permit, bytes))
+}
+
+/// The run's CSV: its `#` comment line, then its trace with a header giving each column its
+/// unit the way `GET /api/history`'s does.
+fn run_csv(run: &StoredRun) -> String {
+    let trace = run.trace.clone().unwrap_or_default().csv();
+    let rows = trace.split_once('\n').map_or("", |(_, rows)| rows);
+    format!(
+        "{}{}\n{rows}",
+        run.record.csv_comment(run.id),
+        trace_header()
+    )
+}
+
+/// The trace's CSV header: each of [`TRACE_COLUMNS`] with the unit the history header
+/// ([`HISTORY_HEADER`], the one declaration of the columns' units) gives it.
+pub(crate) fn trace_header() -> String {
+    TRACE_COLUMNS
+        .iter()
+        .map(|&c| {
+            HISTORY_HEADER
+                .split(',')
+                .find(|h| h.split(" [").next() == Some(c))
+                .unwrap_or(c)
+        })
+        .collect::<Vec<_>>()
+        .join(",")
 }
 
 /// Set a run's note and/or tags (`{"note": "…", "tags": ["…"]}`).
@@ -176,6 +234,7 @@ async fn annotate(
     let run = run_store(nb, move |s| s.annotate(n, note.as_deref(), tags.as_deref()))
         .await?
         .ok_or_else(|| not_found(&id))?;
+    forget(&app, n);
     Ok(Json(run.into()))
 }
 
@@ -189,13 +248,21 @@ async fn remove(
     no_body(body)?;
     let nb = notebook_of(&app)?;
     let n = run_id(&id)?;
-    if !run_store(nb, move |s| s.delete(n)).await? {
+    let deleted = run_store(nb, move |s| s.delete(n)).await?;
+    forget(&app, n);
+    if !deleted {
         return Err(not_found(&id));
     }
     Ok(Json(RunDeleted {
         id: n,
         deleted: true,
     }))
+}
+
+/// The next reader of run `n` reads it afresh (after a change or a delete).
+fn forget(app: &AppState, n: i64) {
+    app.run_snapshots.forget(&(n, false));
+    app.run_snapshots.forget(&(n, true));
 }
 
 fn with_headers(
@@ -214,19 +281,18 @@ fn with_headers(
 }
 
 /// The run's 50 Hz trace as CSV: one `#` comment line (run id, direction, start_q, Kbd,
-/// settling), then `t,y_b,y_b_twin,q1,q2,q1_d,q2_d,tau1,tau2,tip_x,tip_y`.
-#[utoipa::path(get, path = "/api/runs/{id}/csv", operation_id = "run_csv", params(RunIdParam), responses((status = 200, description = "CSV: one `#` comment line (run id, direction such as `cubic (1,1) → (0,0)`, start_q, Kbd, settling or `did not settle`), then t [s since the motion start], y_b, y_b_twin [m], q1, q2, q1_d, q2_d [rad], tau1, tau2 [N m], tip_x, tip_y [m] at 50 Hz", content_type = "text/csv"), (status = 404, description = "No such run, or the notebook is off (--db none; `field` is `db`).", body = FieldError), (status = 503, description = "The notebook is busy; try again.", body = FieldError), (status = 500, description = "The database failed (logged).", body = FieldError)))]
+/// settling), then `t [s],y_b [m],y_b_twin [m],q1 [rad],…,tip_y [m]`; streamed as a large answer.
+#[utoipa::path(get, path = "/api/runs/{id}/csv", operation_id = "run_csv", params(RunIdParam), responses((status = 200, description = "CSV: one `#` comment line (run id, direction such as `cubic (1,1) → (0,0)`, start_q, Kbd, settling or `did not settle`), then a header with each column's unit as in GET /api/history (`t [s],y_b [m],y_b_twin [m],q1 [rad],q2 [rad],q1_d [rad],q2_d [rad],tau1 [N m],tau2 [N m],tip_x [m],tip_y [m]`; t is the time since the motion start) and one row per 20 ms", content_type = "text/csv"), (status = 404, description = "No such run, or the notebook is off (--db none; `field` is `db`).", body = FieldError), (status = 429, description = LARGE_429, body = FieldError), (status = 503, description = "The notebook is busy; try again.", body = FieldError), (status = 500, description = "The database failed (logged).", body = FieldError)))]
 async fn csv(State(app): State<AppState>, Path(id): Path<String>) -> Result<Response, ApiError> {
-    let run = fetch(&app, &id, true).await?;
-    let body = format!(
-        "{}{}",
-        run.record.csv_comment(run.id),
-        run.trace.unwrap_or_default().csv()
-    );
-    with_headers(
-        body,
+    let (permit, bytes) = snapshot(&app, &id, true).await?;
+    large::respond(
+        permit,
         "text/csv; charset=utf-8",
-        format!("attachment; filename=\"active-damping-run-{}.csv\"", run.id),
+        Some(format!(
+            "attachment; filename=\"active-damping-run-{}.csv\"",
+            run_id(&id)?
+        )),
+        large::Slices(bytes),
     )
 }
 

@@ -122,6 +122,25 @@ impl Job {
         }
     }
 
+    /// The job's answer from `since` on without its results, and the range of results it
+    /// lists (read in slices with [`Job::with_results`]: they are only ever appended to).
+    pub fn head(&self, since: usize) -> (SweepJobBody, std::ops::Range<usize>) {
+        let mut body = self.body(usize::MAX);
+        let end = body.results_from;
+        body.results_from = since.min(end);
+        let range = body.results_from..end;
+        (body, range)
+    }
+
+    /// `f` of the results in `range` (under the job's lock: keep it short).
+    pub fn with_results<R>(
+        &self,
+        range: std::ops::Range<usize>,
+        f: impl FnOnce(&[SweepResult]) -> R,
+    ) -> R {
+        f(&self.state().results[range])
+    }
+
     fn list_item(&self) -> SweepListItem {
         let s = self.state();
         SweepListItem {

@@ -12,6 +12,7 @@ use axum::body::Bytes;
 use axum::extract::rejection::BytesRejection;
 use axum::extract::{Path, Query, State};
 use axum::http::StatusCode;
+use axum::response::Response;
 use axum::routing::get;
 use axum::{Json, Router};
 use utoipa::openapi::Required;
@@ -23,6 +24,7 @@ use crate::notebook::{StoreError, StoredStudy, store::MAX_PAGE};
 use crate::server::http::body::NoBody as NoBodySchema;
 use crate::server::http::body::json_body;
 use crate::server::http::error::{ApiError, FieldError};
+use crate::server::http::large::{self, LARGE_429};
 use crate::server::http::openapi::Statuses;
 use crate::server::http::state::AppState;
 use jobs::{MAX_QUEUED, Refused};
@@ -153,16 +155,26 @@ fn since(q: &BTreeMap<String, String>) -> Result<usize, ApiError> {
 }
 
 /// One job: status, progress and the results from `since` on (the summary or the tuner's
-/// answer once done).
-#[utoipa::path(get, path = "/api/sweeps/{id}", operation_id = "get_sweep", params(JobIdParam, SinceParam), responses((status = 200, body = SweepJobBody), (status = 400, description = "A bad query parameter.", body = FieldError), (status = 404, description = "No such job.", body = FieldError)))]
+/// answer once done), streamed as a large answer.
+#[utoipa::path(get, path = "/api/sweeps/{id}", operation_id = "get_sweep", params(JobIdParam, SinceParam), responses((status = 200, body = SweepJobBody), (status = 400, description = "A bad query parameter.", body = FieldError), (status = 404, description = "No such job.", body = FieldError), (status = 429, description = LARGE_429, body = FieldError)))]
 async fn one(
     State(app): State<AppState>,
     Path(id): Path<String>,
     Query(q): Query<BTreeMap<String, String>>,
-) -> Result<Json<SweepJobBody>, ApiError> {
+) -> Result<Response, ApiError> {
     let from = since(&q)?;
     let job = app.jobs.get(job_id(&id)?).ok_or_else(|| no_job(&id))?;
-    Ok(Json(job.body(from)))
+    let permit = app.large.admit()?;
+    let (head, range) = job.head(from);
+    let first = range.start;
+    let rows = large::json_with_rows(&head, "results", range, move |r, out| {
+        job.with_results(r.clone(), |rows| {
+            rows.iter()
+                .zip(r)
+                .try_for_each(|(row, i)| large::json_element(row, i == first, out))
+        })
+    })?;
+    large::respond(permit, "application/json", None, rows)
 }
 
 /// Cancels a job (queued: at once; running: within one lock-step batch); answers the job as
@@ -265,18 +277,32 @@ async fn studies(
     Ok(Json(StudyList { studies, total }))
 }
 
-/// One recorded study with its runs.
-#[utoipa::path(get, path = "/api/studies/{id}", operation_id = "get_study", params(StudyIdParam), responses((status = 200, body = StudyDetail), (status = 404, description = "No such study, or the notebook is off.", body = FieldError), (status = 503, description = "The notebook is busy; try again.", body = FieldError), (status = 500, description = "The database failed (logged).", body = FieldError)))]
-async fn study(
-    State(app): State<AppState>,
-    Path(id): Path<String>,
-) -> Result<Json<StoredStudy>, ApiError> {
+/// One recorded study with its runs, streamed as a large answer (its readers share one copy).
+#[utoipa::path(get, path = "/api/studies/{id}", operation_id = "get_study", params(StudyIdParam), responses((status = 200, body = StudyDetail), (status = 404, description = "No such study, or the notebook is off.", body = FieldError), (status = 429, description = LARGE_429, body = FieldError), (status = 503, description = "The notebook is busy; try again.", body = FieldError), (status = 500, description = "The database failed (logged).", body = FieldError)))]
+async fn study(State(app): State<AppState>, Path(id): Path<String>) -> Result<Response, ApiError> {
     notebook(&app)?;
     let n = study_id(&id)?;
-    on_store(&app, move |s| s.get_study(n))
-        .await?
-        .map(Json)
-        .ok_or_else(|| no_study(&id))
+    let permit = app.large.admit()?;
+    let bytes = app
+        .study_snapshots
+        .get(n, || async {
+            let Some(study) = on_store(&app, move |s| s.get_study(n)).await? else {
+                return Ok(None);
+            };
+            // Tens of ms for a 10,000-run study: off the async workers.
+            let bytes = tokio::task::spawn_blocking(move || serde_json::to_vec(&study))
+                .await
+                .map_err(|e| ApiError::Internal(format!("study task: {e}")))?
+                .map_err(|e| ApiError::Internal(e.to_string()))?;
+            Ok::<_, ApiError>(Some(Bytes::from(bytes)))
+        })
+        .await?;
+    let bytes = bytes
+        .get()
+        .cloned()
+        .flatten()
+        .ok_or_else(|| no_study(&id))?;
+    large::respond(permit, "application/json", None, large::Slices(bytes))
 }
 
 /// Deletes a recorded study.
@@ -290,6 +316,7 @@ async fn delete_study(
     notebook(&app)?;
     let n = study_id(&id)?;
     if on_store(&app, move |s| s.delete_study(n)).await? {
+        app.study_snapshots.forget(&n);
         Ok(Json(StudyDeleted {
             id: n,
             deleted: true,

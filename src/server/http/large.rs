@@ -225,8 +225,11 @@ fn empty_array_at(json: &[u8], key: &str) -> Option<usize> {
 /// afresh (after a change or a delete); [`FRESH`] bounds how stale a shared copy can be when
 /// something else changes the thing.
 pub struct Shared<K, V> {
-    held: Mutex<HashMap<K, (Instant, Weak<OnceCell<V>>)>>,
+    held: Mutex<HashMap<K, Held<V>>>,
 }
+
+/// When a snapshot was loaded, and the snapshot while a reader holds it.
+type Held<V> = (Instant, Weak<OnceCell<V>>);
 
 /// How long after its load a snapshot is handed to new readers.
 pub const FRESH: Duration = Duration::from_secs(2);

@@ -4,8 +4,10 @@
 //! server's resident memory (`VmRSS` of /proc/PID/status) before and while they wait, the
 //! statuses they got (200 / 429) and how fast `/api/health` answers meanwhile.
 //!
-//! `cargo run --example slow_readers -- [BINARY] [READERS]` (default `target/debug/active-damping`,
-//! 60 readers). Pass an older build as BINARY to compare before and after a change.
+//! `cargo run --example slow_readers -- [BINARY] [READERS] [job|study]` (default
+//! `target/debug/active-damping`, 60 readers, `job`). Pass an older build as BINARY to compare
+//! before and after a change. With `study` the server records into a fresh notebook in the
+//! temporary directory and the readers ask for the job's study (`GET /api/studies/{id}`).
 
 use std::io::{BufRead, BufReader, Read, Write};
 use std::net::TcpStream;
@@ -27,9 +29,9 @@ impl Drop for Server {
     }
 }
 
-fn start(binary: &str) -> anyhow::Result<Server> {
+fn start(binary: &str, db: &str) -> anyhow::Result<Server> {
     let mut child = Command::new(binary)
-        .args(["serve", "--port", "0", "--rerun", "off", "--db", "none"])
+        .args(["serve", "--port", "0", "--rerun", "off", "--db", db])
         .args(["--edges", "off"])
         .stdin(Stdio::null())
         .stdout(Stdio::piped())
@@ -129,7 +131,17 @@ fn main() -> anyhow::Result<()> {
         .next()
         .unwrap_or_else(|| "target/debug/active-damping".into());
     let readers: usize = args.next().map_or(Ok(60), |n| n.parse())?;
-    let srv = start(&binary)?;
+    let study = args.next().as_deref() == Some("study");
+    let db = std::env::temp_dir().join(format!("slow_readers-{}.sqlite", std::process::id()));
+    let _ = std::fs::remove_file(&db);
+    let srv = start(
+        &binary,
+        if study {
+            db.to_str().expect("a UTF-8 path")
+        } else {
+            "none"
+        },
+    )?;
     let (port, pid) = (srv.port, srv.child.id());
 
     let job = r#"{"vary": [{"param": "kbd", "from": 0, "to": 150, "steps": 10000}], "duration": 0.01, "trajectory": "cubic"}"#;
@@ -143,12 +155,18 @@ fn main() -> anyhow::Result<()> {
         .ok_or_else(|| anyhow::anyhow!("no id in {created}"))?;
     let path = format!("/api/sweeps/{id}");
     let t0 = Instant::now();
-    let size = loop {
+    let (path, size) = loop {
         let (_, body) = request(port, "GET", &path, "")?;
         let v: Value = serde_json::from_str(&body)?;
         if v["status"] != "running" && v["status"] != "queued" {
             anyhow::ensure!(v["status"] == "done", "the job ended {}", v["status"]);
-            break body.len();
+            if !study {
+                break (path, body.len());
+            }
+            let path = format!("/api/studies/{}", v["notebook_id"]);
+            let (status, body) = request(port, "GET", &path, "")?;
+            anyhow::ensure!(status == 200, "GET {path} answered {status}");
+            break (path, body.len());
         }
         anyhow::ensure!(t0.elapsed() < Duration::from_secs(600), "job not done");
         std::thread::sleep(Duration::from_millis(500));
@@ -189,5 +207,10 @@ fn main() -> anyhow::Result<()> {
     println!("after they closed: {after:.1} MB");
     println!("statuses: {statuses:?}");
     println!("/api/health: {health_before:.1} ms before, {health_during:.1} ms with the readers");
+    drop(srv);
+    let _ = std::fs::remove_file(&db);
+    for tail in ["-wal", "-shm"] {
+        let _ = std::fs::remove_file(format!("{}{tail}", db.display()));
+    }
     Ok(())
 }

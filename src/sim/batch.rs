@@ -3,10 +3,12 @@
 //! The scalar [`Plant`](super::Plant) is the one-lane case of this code, so a lane of a batch and
 //! a scalar run of the same plant give bit-identical states. Pure: no allocation, no threads.
 //!
-//! Why not SIMD intrinsics (`wide::f64x4`): its vector sin/cos/exp round differently from the
-//! scalar libm, and the encoders' quantiser turns an ulp into a count now and then, so a batched
-//! run would no longer equal the scalar run. Here the transcendental functions stay libm's, one
-//! lane at a time, and everything else vectorises.
+//! Why not SIMD intrinsics (`wide::f64x4`) or libm: their sin/cos/exp round differently from
+//! each other (and glibc picks an FMA variant on some CPUs), and the encoders' quantiser turns
+//! an ulp into a count now and then, so a batched run, or a run on another node, would no longer
+//! equal the scalar run. Here sin_cos and tanh are `fmath.rs`'s plain arithmetic, the same for
+//! one lane or eight, vectorised with the rest; an AVX2 copy of the lane loop is chosen at run
+//! time where the CPU has it.
 //!
 //! Cost per RK4 substep and lane: two `sin_cos` (at the step's start; the later stages shift
 //! them by the angle-sum identities), eight tanh (the Coulomb terms), four cofactor solves.
@@ -14,6 +16,7 @@
 // Lane loops index several arrays by the same lane on purpose: that is what LLVM vectorises.
 #![allow(clippy::needless_range_loop)]
 
+use super::fmath::{sin_cos, tanh};
 use super::params::{Derived, PlantParams};
 
 /// RK4 substeps per controller sample (spec §4: 10, i.e. h = 0.2 ms at 500 Hz).
@@ -64,17 +67,6 @@ type Lanes<const L: usize> = [f64; L];
 /// limits) call libm. At 0.05 the series' remainder is below 1e-21.
 const SMALL_SHIFT: f64 = 0.05;
 
-/// tanh of the Coulomb term; ±1 past |x| = 20, where libm's tanh rounds to ±1 too (the
-/// difference from 1 is below 1e-17), so the result is libm's bit for bit, without the call.
-#[inline(always)]
-fn coulomb(x: f64) -> f64 {
-    if x.abs() > 20.0 {
-        1.0f64.copysign(x)
-    } else {
-        x.tanh()
-    }
-}
-
 /// (sin d, cos d − 1) by their Taylor series (|d| ≤ [`SMALL_SHIFT`]).
 #[inline(always)]
 fn small_sin_cosm1(d: f64) -> (f64, f64) {
@@ -106,8 +98,8 @@ impl<const L: usize> Trig<L> {
             c2: [0.0; L],
         };
         for l in 0..L {
-            (t.s1[l], t.c1[l]) = x[1][l].sin_cos();
-            (t.s2[l], t.c2[l]) = x[2][l].sin_cos();
+            (t.s1[l], t.c1[l]) = sin_cos(x[1][l]);
+            (t.s2[l], t.c2[l]) = sin_cos(x[2][l]);
         }
         t
     }
@@ -134,8 +126,8 @@ impl<const L: usize> Trig<L> {
             for l in 0..L {
                 let (d1, d2) = (dx[1][l] * f, dx[2][l] * f);
                 if !(d1.abs() <= SMALL_SHIFT && d2.abs() <= SMALL_SHIFT) {
-                    (t.s1[l], t.c1[l]) = x_stage[1][l].sin_cos();
-                    (t.s2[l], t.c2[l]) = x_stage[2][l].sin_cos();
+                    (t.s1[l], t.c1[l]) = sin_cos(x_stage[1][l]);
+                    (t.s2[l], t.c2[l]) = sin_cos(x_stage[2][l]);
                 }
             }
         }
@@ -194,13 +186,26 @@ impl<const L: usize> PlantBatch<L> {
         tau: &[Lanes<L>; 2],
     ) -> [Lanes<L>; 3] {
         let (s1, c1, s2, c2) = (&t.s1, &t.c1, &t.s2, &t.c2);
-        // The remaining transcendental calls, lane by lane (libm's, so every lane rounds like
-        // a scalar run).
+        // The Coulomb tanh pair. Past |x| = 20 tanh is ±1 exactly, so when every lane is there
+        // (a moving arm) the polynomial is skipped; the result is the same either way.
         let mut f1 = [0.0; L];
         let mut f2 = [0.0; L];
+        let mut saturated = true;
         for l in 0..L {
-            f1[l] = coulomb(v[1][l] / self.v_s[l]);
-            f2[l] = coulomb(v[2][l] / self.v_s[l]);
+            f1[l] = v[1][l] / self.v_s[l];
+            f2[l] = v[2][l] / self.v_s[l];
+            saturated &= f1[l].abs() > 20.0 && f2[l].abs() > 20.0;
+        }
+        if saturated {
+            for l in 0..L {
+                f1[l] = 1.0f64.copysign(f1[l]);
+                f2[l] = 1.0f64.copysign(f2[l]);
+            }
+        } else {
+            for l in 0..L {
+                f1[l] = tanh(f1[l]);
+                f2[l] = tanh(f2[l]);
+            }
         }
         let mut out = [[0.0; L]; 3];
         for l in 0..L {
@@ -243,11 +248,31 @@ impl<const L: usize> PlantBatch<L> {
     }
 
     /// One classical RK4 step of length `h` [s] of every lane, torques `tau[j][l]` [N m] held.
-    /// The sines and cosines are libm's at the step's start; the three later stages, whose
+    /// The sines and cosines are [`sin_cos`]'s at the step's start; the three later stages, whose
     /// angles differ from it by at most h·|q̇| (≤ 0.02 rad inside the divergence limits), get
     /// theirs from the angle-sum identities and a Taylor series of the small shift.
-    #[inline(always)]
+    ///
+    /// Where the CPU has AVX2 a batch runs a copy of this code compiled for it (four f64 per
+    /// instruction instead of two); without FMA contraction, which Rust never does, its
+    /// `+ − × ÷` round exactly like the baseline SSE2 copy, so the result is the same bits.
     pub fn rk4(&self, s: &mut StateBatch<L>, tau: &[Lanes<L>; 2], h: f64) {
+        #[cfg(target_arch = "x86_64")]
+        if L > 1 && std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU has AVX2 (detected just above), all `rk4_avx2` requires.
+            unsafe { self.rk4_avx2(s, tau, h) };
+            return;
+        }
+        self.rk4_lanes(s, tau, h);
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    fn rk4_avx2(&self, s: &mut StateBatch<L>, tau: &[Lanes<L>; 2], h: f64) {
+        self.rk4_lanes(s, tau, h);
+    }
+
+    #[inline(always)]
+    fn rk4_lanes(&self, s: &mut StateBatch<L>, tau: &[Lanes<L>; 2], h: f64) {
         let (x, v) = (s.x, s.v);
         let t0 = Trig::new(&x);
         let k1v = self.acceleration_at(&t0, &x, &v, tau);
@@ -274,10 +299,72 @@ impl<const L: usize> PlantBatch<L> {
 
     /// Advances every lane one controller sample of `dt` [s] with zero-order-hold torques, in
     /// [`SUBSTEPS`] RK4 substeps.
+    /// [`SUBSTEPS`] RK4 substeps (AVX2 where the CPU has it, as for [`rk4`](Self::rk4)).
     pub fn step(&self, s: &mut StateBatch<L>, tau: &[Lanes<L>; 2], dt: f64) {
+        #[cfg(target_arch = "x86_64")]
+        if L > 1 && std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU has AVX2 (detected just above), all `step_avx2` requires.
+            unsafe { self.step_avx2(s, tau, dt) };
+            return;
+        }
+        self.step_lanes(s, tau, dt);
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    fn step_avx2(&self, s: &mut StateBatch<L>, tau: &[Lanes<L>; 2], dt: f64) {
+        self.step_lanes(s, tau, dt);
+    }
+
+    /// The baseline x86-64 (SSE2) copy of [`step`](Self::step), whatever the CPU.
+    #[inline(always)]
+    fn step_lanes(&self, s: &mut StateBatch<L>, tau: &[Lanes<L>; 2], dt: f64) {
         let h = dt / SUBSTEPS as f64;
         for _ in 0..SUBSTEPS {
-            self.rk4(s, tau, h);
+            self.rk4_lanes(s, tau, h);
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    #[cfg(target_arch = "x86_64")]
+    fn avx2_lanes_give_the_baseline_bits() {
+        if !std::arch::is_x86_feature_detected!("avx2") {
+            eprintln!("SKIP: this CPU has no AVX2");
+            return;
+        }
+        let params: [PlantParams; 8] = std::array::from_fn(|l| PlantParams {
+            base_stiffness: 30.0 + 2.0 * l as f64,
+            ..PlantParams::default().with_friction_scale(0.3 + 0.2 * l as f64)
+        });
+        let batch = PlantBatch::new(&params);
+        let mut a = StateBatch::<8>::default();
+        for l in 0..8 {
+            let f = l as f64;
+            a.x[1][l] = -2.0 + 0.6 * f;
+            a.x[2][l] = 1.5 - 0.4 * f;
+            a.v[1][l] = [0.0, 0.001, -0.3, 2.0, -9.0, 0.01, 30.0, -0.005][l];
+            a.v[2][l] = [0.0, -0.002, 0.5, -1.0, 7.0, 0.0, -40.0, 0.2][l];
+        }
+        let mut b = a;
+        let tau = [
+            std::array::from_fn(|l| 0.3 - 0.1 * l as f64),
+            std::array::from_fn(|l| -0.2 + 0.07 * l as f64),
+        ];
+        for _ in 0..200 {
+            batch.step_lanes(&mut a, &tau, 0.002);
+            // SAFETY: AVX2 was detected at the top of the test.
+            unsafe { batch.step_avx2(&mut b, &tau, 0.002) };
+        }
+        for i in 0..3 {
+            for l in 0..8 {
+                assert_eq!(a.x[i][l].to_bits(), b.x[i][l].to_bits(), "x{i} lane {l}");
+                assert_eq!(a.v[i][l].to_bits(), b.v[i][l].to_bits(), "v{i} lane {l}");
+            }
         }
     }
 }

@@ -25,6 +25,7 @@
 use nalgebra::{Matrix3, Vector2, Vector3};
 
 use super::batch::{PlantBatch, StateBatch};
+use super::fmath::sin_cos;
 use super::params::{Derived, PlantParams};
 
 /// The sines and cosines of q1, q2 and q1 + q2 that M(q) and h share; q1 + q2 from the
@@ -40,8 +41,8 @@ struct Trig {
 
 impl Trig {
     fn new(q: [f64; 2]) -> Self {
-        let (s1, c1) = q[0].sin_cos();
-        let (s2, c2) = q[1].sin_cos();
+        let (s1, c1) = sin_cos(q[0]);
+        let (s2, c2) = sin_cos(q[1]);
         Self {
             s1,
             c1,
@@ -219,11 +220,9 @@ impl Plant {
     /// World-frame tip position (tip_x, tip_y) [m] for the state `s` (spec §1).
     pub fn tip(&self, s: &PlantState) -> [f64; 2] {
         let p = &self.params;
-        let (q1, q2) = (s.x[1], s.x[2]);
-        [
-            p.l1 * q1.cos() + p.l2 * (q1 + q2).cos(),
-            s.x[0] + p.l1 * q1.sin() + p.l2 * (q1 + q2).sin(),
-        ]
+        let (s1, c1) = sin_cos(s.x[1]);
+        let (s12, c12) = sin_cos(s.x[1] + s.x[2]);
+        [p.l1 * c1 + p.l2 * c12, s.x[0] + p.l1 * s1 + p.l2 * s12]
     }
 }
 

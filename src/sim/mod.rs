@@ -3,6 +3,7 @@
 
 mod batch;
 mod dynamics;
+pub mod fmath;
 mod params;
 
 pub use batch::{LANES, PlantBatch, SUBSTEPS, StateBatch};

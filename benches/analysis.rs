@@ -27,7 +27,7 @@ fn main() {
             black_box(analysis::analyze(black_box(&s), &req));
         }
         let ms = start.elapsed().as_secs_f64() * 1e3 / n as f64;
-        println!("{name}: {ms:.2} ms per analysis (budget 20 ms, one core)");
+        println!("{name}: {ms:.2} ms per analysis (budget 20 ms, goal ≤ 10 ms, one core)");
     }
 }
 

@@ -27,13 +27,14 @@ fn main() {
     }
     let wall = start.elapsed().as_secs_f64();
     println!(
-        "scalar closed loop (one run, one core, 10 RK4 substeps/tick): {:.0} simulated s per wall s ({} × {} s in {:.3} s)",
+        "scalar closed loop (one run, one core, 10 RK4 substeps/tick): {:.0} simulated s per wall s ({} × {} s in {:.3} s; goal ≥ 1500)",
         runs as f64 * e.duration / wall,
         runs,
         e.duration,
         wall
     );
     // Four different runs (Kbd 0, 40, 80, 120) in one lane batch, one core.
+    println!("lane loop: {}", lane_loop());
     let lanes: [Experiment; LANES] = std::array::from_fn(|l| {
         let mut x = Experiment::default();
         x.settings.gains.kbd = 40.0 * l as f64;
@@ -69,11 +70,26 @@ fn main() {
     black_box(study::run(&points, |_| {}));
     let wall = start.elapsed().as_secs_f64();
     println!(
-        "sweep (400 × 10 s, lane batches on {} threads): {:.0} simulated s per wall s ({:.3} s)",
+        "sweep (400 × 10 s, lane batches on {} threads): {:.0} simulated s per wall s ({:.3} s; goal ≥ 6000 on 2 cores)",
         rayon::current_num_threads(),
         n as f64 * 10.0 / wall,
         wall
     );
+}
+
+/// Which copy of the lane loop `PlantBatch` picks on this CPU.
+#[cfg(target_arch = "x86_64")]
+fn lane_loop() -> &'static str {
+    if std::arch::is_x86_feature_detected!("avx2") {
+        "AVX2 (chosen at run time)"
+    } else {
+        "baseline SSE2"
+    }
+}
+
+#[cfg(not(target_arch = "x86_64"))]
+fn lane_loop() -> &'static str {
+    "portable"
 }
 
 #[divan::bench]

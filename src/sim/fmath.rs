@@ -8,8 +8,8 @@
 //! |x| ≤ 1e5 rad (where the reduction by π/2 rounds once more); `tanh` within 3 ulp (measured:
 //! the small-|x| form E/(E + 2) rounds three times; libm's own error is up to 1 ulp).
 
-/// 2/π.
-const FRAC_2_PI: f64 = 6.366_197_723_675_814e-1;
+use std::f64::consts::{FRAC_2_PI, LOG2_E};
+
 /// π/2 in three parts (fdlibm's pio2_1, pio2_2, pio2_3): the first two have 33 significant
 /// bits, so k·part is exact for |k| < 2^20.
 const PIO2_1: f64 = 1.570_796_326_734_125_6;
@@ -62,7 +62,6 @@ pub fn sin_cos(x: f64) -> (f64, f64) {
 /// ln 2 in two parts (fdlibm's ln2_hi, with 32 significant bits, and ln2_lo).
 const LN2_HI: f64 = 6.931_471_803_691_238e-1;
 const LN2_LO: f64 = 1.908_214_929_270_587_7e-10;
-const LOG2_E: f64 = 1.442_695_040_888_963_4;
 
 /// Taylor coefficients 1/n! for n = 2…20 (the remainder past u^20 is below 2^−60 of e^u − 1
 /// for 0 ≤ u ≤ 1.1, and smaller still for |r| ≤ ln2/2).

@@ -7,6 +7,8 @@ use rusqlite_migration::{M, Migrations};
 /// Version 1: runs (the summary as JSON, with the columns the list filters on), their tags and
 /// their traces. Version 2: an index for the trajectory filter and the newest-first order.
 /// Version 3: studies (sweep, Monte Carlo and tune jobs) with their runs in brief.
+/// Version 4: the server's jobs, from the moment each is accepted (its spec, state and
+/// progress), so a restart finds them and their ids are never given out again.
 const STEPS: &[&str] = &[
     "CREATE TABLE runs (
         id INTEGER PRIMARY KEY AUTOINCREMENT,
@@ -41,6 +43,20 @@ const STEPS: &[&str] = &[
         results TEXT NOT NULL CHECK (json_valid(results))
     );
     CREATE INDEX studies_started_at ON studies (started_at);",
+    "CREATE TABLE jobs (
+        id INTEGER PRIMARY KEY AUTOINCREMENT,
+        created_at TEXT NOT NULL,
+        kind TEXT NOT NULL,
+        status TEXT NOT NULL,
+        done INTEGER NOT NULL DEFAULT 0,
+        total INTEGER NOT NULL,
+        results INTEGER NOT NULL DEFAULT 0,
+        request TEXT NOT NULL CHECK (json_valid(request)),
+        error TEXT,
+        study_id INTEGER,
+        study_error TEXT
+    );
+    CREATE INDEX jobs_status ON jobs (status);",
 ];
 
 /// Every migration, oldest first.

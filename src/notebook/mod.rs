@@ -6,10 +6,11 @@
 //! Files: `record` (what a run is), `store` (the file: open, insert, list, annotate, delete),
 //! `migrations` (the schema), `recorder` (cuts the live loop's batches into runs), `card` (the
 //! self-contained HTML card), `headless` (recording a `simulate` run), `studies` (sweep, Monte
-//! Carlo and tune jobs).
+//! Carlo and tune jobs), `jobs` (the server's jobs from the moment each is accepted).
 
 pub mod card;
 pub mod headless;
+pub mod jobs;
 pub mod migrations;
 pub mod record;
 pub mod recorder;

@@ -70,6 +70,8 @@ pub struct Recorder {
     hold: [f64; 2],
     /// The last motion started since the last reset.
     motion: Option<TrajectoryKind>,
+    /// Runs that ended before their first metrics report (not recorded).
+    skipped: u64,
 }
 
 impl Recorder {
@@ -80,7 +82,14 @@ impl Recorder {
             current: None,
             hold: HOME,
             motion: None,
+            skipped: 0,
         }
+    }
+
+    /// Runs not recorded since the start because they ended before their first metrics
+    /// report (250 ms of motion): nothing measured them yet.
+    pub fn skipped(&self) -> u64 {
+        self.skipped
     }
 
     fn recording(&self, kind: RunKind, seq: u64, t: f64) -> Recording {
@@ -217,8 +226,10 @@ impl Recorder {
         let Some(r) = self.current.take() else {
             return;
         };
-        // A run shorter than one metrics report (250 ms) has nothing to compare yet.
+        // A run shorter than one metrics report (250 ms) has nothing to compare yet: it is
+        // not recorded, and counted as skipped.
         let Some(m) = r.report else {
+            self.skipped += 1;
             return;
         };
         let record = RunRecord {
@@ -341,6 +352,52 @@ mod tests {
         assert!((trace.rows[0][0] - 0.002).abs() < 1e-12);
         assert!((trace.rows[1][0] - trace.rows[0][0] - 0.02).abs() < 1e-12);
         assert_eq!(r.settings_changed_at_s, None);
+    }
+
+    #[test]
+    fn a_motion_ended_before_its_first_report_is_skipped_and_counted() {
+        let mut rec = Recorder::new(Settings::default());
+        let mut out = Vec::new();
+        let start = |seq, t| Event::MotionStart {
+            motion: TrajectoryKind::Cubic,
+            seq,
+            t,
+            duration: 2.0,
+            from: [0.0, 0.0],
+            hold: [1.0, 1.0],
+        };
+        // A motion cut off after 100 ms by the next one: nothing measured it.
+        rec.batch(
+            &Batch {
+                samples: samples(0..50, 0.0, 0),
+                events: vec![start(0, 0.0), start(50, 0.1)],
+            },
+            &mut |r, _| out.push(r),
+        );
+        rec.batch(
+            &Batch {
+                samples: samples(50..300, 0.1, 50),
+                events: vec![Event::Metrics(report(
+                    0.1,
+                    0.5,
+                    Status::Settled,
+                    Status::Settled,
+                ))],
+            },
+            &mut |r, _| out.push(r),
+        );
+        assert_eq!(out.len(), 1, "the second motion is recorded");
+        assert_eq!(rec.skipped(), 1, "the first is counted as skipped");
+        // The server stops 100 ms into a motion: skipped too.
+        rec.batch(
+            &Batch {
+                samples: samples(300..350, 0.6, 300),
+                events: vec![start(300, 0.6)],
+            },
+            &mut |r, _| out.push(r),
+        );
+        rec.finish(&mut |r, _| out.push(r));
+        assert_eq!((out.len(), rec.skipped()), (1, 2));
     }
 
     #[test]

@@ -57,7 +57,7 @@ export const RUN_KEYS = Object.freeze([
 /** Fields of `GET /api/sweeps/{id}` (a sweep or tune job). */
 export const SWEEP_JOB_KEYS = Object.freeze([
   "id", "kind", "status", "progress", "created_at", "elapsed_s", "request", "kbd_limit",
-  "results_from", "results", "summary", "tune", "error", "notebook_id",
+  "results_from", "results", "summary", "tune", "error", "notebook_id", "notebook_error",
 ]);
 
 /** Fields of a `sweep` frame (a job's progress), besides `type`. */

@@ -69,8 +69,10 @@ export function createJobFollower(state, panel, { f, view, badge, message, jobLi
       if (isFinal(b.status)) {
         jobList.refreshSoon();
         if (me.selected === null && b.summary && b.summary.best) me.selected = b.summary.best.index;
-        message.textContent = b.status === "done" ? `Job ${me.id} done in ${fmtValue(b.elapsed_s, 1)} s${b.notebook_id ? ` (study ${b.notebook_id} in the notebook)` : ""}.`
-          : b.status === "failed" ? `Job ${me.id} failed: ${b.error || "unknown error"}` : `Job ${me.id} cancelled after ${b.progress.done} runs.`;
+        message.textContent = b.status === "done" ? `Job ${me.id} done in ${fmtValue(b.elapsed_s, 1)} s${b.notebook_id ? ` (study ${b.notebook_id} in the notebook)` : b.notebook_error ? ` — not saved in the notebook: ${b.notebook_error}` : ""}.`
+          : b.status === "failed" ? `Job ${me.id} failed: ${b.error || "unknown error"}`
+          : b.status === "interrupted" ? `Job ${me.id} was interrupted by a server restart after ${b.progress.done} runs.`
+          : `Job ${me.id} cancelled after ${b.progress.done} runs.`;
       }
       updateProgress();
       view.render();

@@ -9,7 +9,7 @@ export const STABILITY_WORDS = { stable: "stable", growing: "unstable (growing)"
 
 export const labelOf = (name) => LABELS[name] || name;
 export const pct = (f) => (ok(f) ? `${Math.round(f * 1000) / 10} %` : "—");
-export const isFinal = (s) => s === "done" || s === "cancelled" || s === "failed";
+export const isFinal = (s) => s === "done" || s === "cancelled" || s === "failed" || s === "interrupted";
 
 /** The unit of setting `name` ("" when it has none). */
 export function unitOf(state, name) { const s = findSetting(state, name); return s && s.lim.unit && s.lim.unit !== "-" ? s.lim.unit : ""; }

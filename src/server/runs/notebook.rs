@@ -1,8 +1,9 @@
 //! The run notebook in the server: the database thread that writes finished runs (fed by a
 //! bounded queue from the hub, so a slow disk costs queued runs, never a tick), the
-//! connection the `/api/runs` handlers use off the async workers, and the status both report
-//! (`GET /api/runs`, the stream's `notebook` message). A write that fails later (full disk,
-//! file made read-only) is logged and announced; the loop keeps running.
+//! connection the `/api/runs` handlers use off the async workers, the sweep-job worker's
+//! connection (job rows, studies), and the status they all report (`GET /api/runs`,
+//! `GET /api/notebook`, the stream's `notebook` message). A write that fails later (full
+//! disk, file made read-only) is counted, logged and announced; the loop keeps running.
 
 use std::path::Path;
 use std::sync::mpsc::{Receiver, SyncSender, TrySendError, sync_channel};
@@ -13,8 +14,9 @@ use std::time::{Duration, Instant};
 use tokio::sync::{Semaphore, broadcast};
 
 use crate::live::Batch;
+use crate::notebook::jobs::{JobProgress, JobRow};
 use crate::notebook::recorder::Recorder;
-use crate::notebook::{RunRecord, Store, StoreError, Trace};
+use crate::notebook::{RunRecord, Store, StoreError, StudyRecord, Trace};
 use crate::server::realtime::frames::Frame;
 use crate::server::runs::wire::{NotebookEvent, NotebookMsg, NotebookStatus};
 use crate::server::stream::wire::StreamMsg;
@@ -31,6 +33,9 @@ pub struct Notebook {
     /// One request at a time on the handlers' connection (SQLite serialises anyway); the
     /// others wait at most [`READ_WAIT`] without holding a blocking thread.
     permit: Semaphore,
+    /// The sweep-job worker's connection (job rows and studies), so a job's writes never
+    /// wait behind a handler's read.
+    jobs: Mutex<Store>,
     status: Mutex<NotebookStatus>,
     frames: broadcast::Sender<Frame>,
 }
@@ -57,6 +62,15 @@ impl Notebook {
                     s.last_error = error.clone();
                 }
                 NotebookEvent::Dropped => s.dropped += 1,
+                NotebookEvent::Skipped => s.skipped += 1,
+                NotebookEvent::StudyRecorded => {
+                    s.studies_recorded += 1;
+                    s.last_error = None;
+                }
+                NotebookEvent::StudyFailed => {
+                    s.studies_failed += 1;
+                    s.last_error = error.clone();
+                }
             }
             s.clone()
         };
@@ -96,21 +110,59 @@ impl Notebook {
 }
 
 impl Notebook {
-    /// Stores a finished study from a blocking thread (the sweep-job worker): waits for the
-    /// handlers' connection, then writes in one transaction.
+    fn jobs(&self) -> std::sync::MutexGuard<'_, Store> {
+        self.jobs.lock().unwrap_or_else(|e| e.into_inner())
+    }
+
+    /// Stores a finished study from a blocking thread (the sweep-job worker) in one
+    /// transaction; counted and announced either way (`study_recorded`, `study_failed`), like
+    /// a run's write.
     pub fn record_study(
         &self,
-        record: &crate::notebook::StudyRecord,
+        record: &StudyRecord,
         results: &serde_json::Value,
     ) -> Result<i64, StoreError> {
-        let mut s = self.store.lock().unwrap_or_else(|e| e.into_inner());
-        s.insert_study(record, results)
+        let r = self.jobs().insert_study(record, results);
+        match &r {
+            Ok(id) => self.update(NotebookEvent::StudyRecorded, Some(*id), None),
+            Err(e) => {
+                tracing::warn!("run notebook: could not record a study: {e}");
+                self.update(NotebookEvent::StudyFailed, None, Some(e.to_string()));
+            }
+        }
+        r
+    }
+
+    /// A job just accepted, as a row (blocking: call it off the async workers); its id.
+    pub fn new_job(
+        &self,
+        created_at: &str,
+        kind: &str,
+        status: &str,
+        total: usize,
+        request: &serde_json::Value,
+    ) -> Result<i64, StoreError> {
+        self.jobs()
+            .insert_job(created_at, kind, status, total, request)
+    }
+
+    /// Writes a job's state and progress (blocking).
+    pub fn save_job(&self, id: i64, status: &str, p: &JobProgress) -> Result<(), StoreError> {
+        self.jobs().update_job(id, status, p)
+    }
+
+    /// At start: the jobs the last server left queued or running, now `interrupted` (the
+    /// newest `limit`, newest first).
+    pub fn interrupted_jobs(&self, limit: usize) -> Result<Vec<JobRow>, StoreError> {
+        self.jobs().interrupt_jobs(limit)
     }
 }
 
 /// The hub's side: the recorder and the queue to the database thread.
 pub struct RecordTap {
     recorder: Recorder,
+    /// The recorder's skipped runs already counted in the status.
+    skipped: u64,
     tx: SyncSender<(RunRecord, Trace)>,
     notebook: Arc<Notebook>,
 }
@@ -120,12 +172,22 @@ impl RecordTap {
     pub fn batch(&mut self, batch: &Batch) {
         let (tx, nb) = (&self.tx, &self.notebook);
         self.recorder.batch(batch, &mut |r, t| queue(tx, nb, r, t));
+        self.count_skipped();
+    }
+
+    fn count_skipped(&mut self) {
+        while self.skipped < self.recorder.skipped() {
+            self.skipped += 1;
+            tracing::debug!("run notebook: a motion ended before its first report; not recorded");
+            self.notebook.update(NotebookEvent::Skipped, None, None);
+        }
     }
 
     /// The server is stopping: queue the run still going, if any.
     pub fn finish(&mut self) {
         let (tx, nb) = (&self.tx, &self.notebook);
         self.recorder.finish(&mut |r, t| queue(tx, nb, r, t));
+        self.count_skipped();
     }
 }
 
@@ -165,9 +227,11 @@ pub fn start(
 ) -> Result<Started, StoreError> {
     let writer = Store::open(path)?;
     let reader = Store::open(path)?;
+    let jobs = Store::open(path)?;
     let notebook = Arc::new(Notebook {
         store: Arc::new(Mutex::new(reader)),
         permit: Semaphore::new(1),
+        jobs: Mutex::new(jobs),
         status: Mutex::new(NotebookStatus {
             path: path.display().to_string(),
             ..Default::default()
@@ -186,6 +250,7 @@ pub fn start(
     Ok(Started {
         tap: RecordTap {
             recorder: Recorder::new(settings),
+            skipped: 0,
             tx,
             notebook: notebook.clone(),
         },

@@ -123,7 +123,14 @@ pub struct NotebookStatus {
     pub dropped: u64,
     /// Runs the database refused (full disk, read-only file, I/O error).
     pub failed: u64,
-    /// The last write error, until a write succeeds again.
+    /// Motions not recorded because they ended before their first metrics report (250 ms):
+    /// a motion interrupted at once by the next one, a reset or a fault.
+    pub skipped: u64,
+    /// Studies (finished sweep, Monte Carlo and tune jobs) written since the server started.
+    pub studies_recorded: u64,
+    /// Studies the database refused (the job says why in its `notebook_error`).
+    pub studies_failed: u64,
+    /// The last write error (run or study), until a write succeeds again.
     #[schema(required = true)]
     pub last_error: Option<String>,
 }
@@ -420,6 +427,12 @@ pub enum NotebookEvent {
     Failed,
     /// A run was dropped: the database thread was behind.
     Dropped,
+    /// A motion ended before its first metrics report (250 ms): not recorded, counted.
+    Skipped,
+    /// A finished job's study was written (`id`: the study's).
+    StudyRecorded,
+    /// A finished job's study could not be written (`error`); the job says so too.
+    StudyFailed,
 }
 
 /// The stream's `notebook` message.
@@ -427,10 +440,10 @@ pub enum NotebookEvent {
 pub struct NotebookMsg {
     /// What happened.
     pub event: NotebookEvent,
-    /// The run written (`recorded` only).
+    /// The run written (`recorded`) or the study written (`study_recorded`).
     #[schema(required = true)]
     pub id: Option<i64>,
-    /// Why it failed (`failed` only).
+    /// Why it failed (`failed`, `study_failed`).
     #[schema(required = true)]
     pub error: Option<String>,
     /// The notebook's state after it.
@@ -517,6 +530,9 @@ impl NotebookMsg {
                 recorded: 1,
                 dropped: 0,
                 failed: 0,
+                skipped: 0,
+                studies_recorded: 0,
+                studies_failed: 0,
                 last_error: None,
             },
         }
@@ -660,7 +676,8 @@ mod tests {
         assert_eq!(v["order"], "asc");
         assert_eq!(
             v["notebook"],
-            json!({"path": "/tmp/n.sqlite", "recorded": 1, "dropped": 0, "failed": 0, "last_error": null})
+            json!({"path": "/tmp/n.sqlite", "recorded": 1, "dropped": 0, "failed": 0, "skipped": 0,
+                   "studies_recorded": 0, "studies_failed": 0, "last_error": null})
         );
     }
 
@@ -677,7 +694,8 @@ mod tests {
         assert_eq!(
             serde_json::to_value(on).unwrap(),
             json!({"enabled": true, "status": {"path": "/tmp/n.sqlite", "recorded": 1,
-                   "dropped": 0, "failed": 2, "last_error": "disk full"}})
+                   "dropped": 0, "failed": 2, "skipped": 0, "studies_recorded": 0,
+                   "studies_failed": 0, "last_error": "disk full"}})
         );
         let off = NotebookInfo {
             enabled: false,
@@ -694,7 +712,8 @@ mod tests {
         assert_eq!(
             serde_json::to_value(StreamMsg::Notebook(NotebookMsg::example())).unwrap(),
             json!({"type": "notebook", "event": "recorded", "id": 3, "error": null,
-                   "status": {"path": "/tmp/n.sqlite", "recorded": 1, "dropped": 0, "failed": 0, "last_error": null}})
+                   "status": {"path": "/tmp/n.sqlite", "recorded": 1, "dropped": 0, "failed": 0, "skipped": 0,
+                   "studies_recorded": 0, "studies_failed": 0, "last_error": null}})
         );
         let failed = NotebookMsg {
             event: NotebookEvent::Failed,
@@ -707,10 +726,14 @@ mod tests {
             (&v["event"], &v["id"], &v["error"]),
             (&json!("failed"), &Value::Null, &json!("disk full"))
         );
-        assert_eq!(
-            serde_json::to_value(NotebookEvent::Dropped).unwrap(),
-            "dropped"
-        );
+        for (e, name) in [
+            (NotebookEvent::Dropped, "dropped"),
+            (NotebookEvent::Skipped, "skipped"),
+            (NotebookEvent::StudyRecorded, "study_recorded"),
+            (NotebookEvent::StudyFailed, "study_failed"),
+        ] {
+            assert_eq!(serde_json::to_value(e).unwrap(), name);
+        }
     }
 
     #[test]

@@ -2,7 +2,10 @@
 //! [`MAX_QUEUED`] waiting, the last [`KEEP_FINISHED`] finished ones kept), the worker thread
 //! that runs them one at a time on a pool of its own below the loop's priority (`SCHED_IDLE`,
 //! else nice 19; `cores − 1` threads by default), their progress on the stream, and their
-//! record in the run notebook. The 500 Hz loop never touches any of it.
+//! record in the run notebook: a row from the moment a job is accepted (its id is the row's,
+//! so ids never repeat across restarts), its state and progress as it goes, its study when it
+//! is done; a job the last server left unfinished reads `interrupted`. The 500 Hz loop never
+//! touches any of it.
 
 use std::collections::VecDeque;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
@@ -11,14 +14,17 @@ use std::time::{Duration, Instant};
 
 use tokio::sync::broadcast;
 
+use serde_json::Value;
+
 use super::wire::{JobStatus, Progress, SweepJobBody, SweepListItem, SweepProgress, SweepResult};
+use crate::notebook::jobs::{JobProgress, JobRow};
 use crate::notebook::{StudyRecord, StudySource};
 use crate::server::protocol::StreamMsg;
 use crate::server::realtime::frames::Frame;
 use crate::server::runs::notebook::Notebook;
 use crate::sim::LANES;
 use crate::study::Point;
-use crate::study::job::{JobSpec, Work};
+use crate::study::job::{JobKind, JobSpec, Work};
 use crate::study::output::Row;
 use crate::study::stability::KbdLimit;
 use crate::study::summary::{Summary, summarize};
@@ -52,6 +58,10 @@ struct JobState {
     tune: Option<TuneResult>,
     error: Option<String>,
     notebook_id: Option<i64>,
+    /// Why the study could not be recorded.
+    notebook_error: Option<String>,
+    /// A write of the job's row failed already (logged once, not at every progress step).
+    save_failed: bool,
     /// The linear Kbd limit for the base at the motion's end posture (computed when the job
     /// starts, on the job's thread).
     kbd_limit: Option<KbdLimit>,
@@ -59,10 +69,15 @@ struct JobState {
 
 /// One job.
 pub struct Job {
-    /// Its id, from 1.
+    /// Its id: its notebook row's (from 1, never repeated), or from 1 per server without one.
     pub id: u64,
-    /// What it runs.
-    pub spec: JobSpec,
+    /// Grid, Monte Carlo or tune.
+    pub kind: JobKind,
+    /// What it runs; `None` for a job read back from the notebook (interrupted, never run
+    /// again).
+    spec: Option<JobSpec>,
+    /// The normalised request, serialised once.
+    request: Value,
     /// When it was posted (RFC 3339).
     pub created_at: String,
     cancel: AtomicBool,
@@ -101,7 +116,7 @@ impl Job {
         let from = since.min(s.results.len());
         SweepJobBody {
             id: self.id,
-            kind: self.spec.kind(),
+            kind: self.kind,
             status: s.status(),
             progress: s.progress(),
             created_at: self.created_at.clone(),
@@ -111,7 +126,7 @@ impl Job {
                     .duration_since(t0)
                     .as_secs_f64()
             }),
-            request: self.spec.request.clone(),
+            request: self.request.clone(),
             kbd_limit: s.kbd_limit,
             results_from: from,
             results: s.results[from..].to_vec(),
@@ -119,14 +134,57 @@ impl Job {
             tune: s.tune.clone(),
             error: s.error.clone(),
             notebook_id: s.notebook_id,
+            notebook_error: s.notebook_error.clone(),
         }
+    }
+
+    /// What the notebook's row holds of it.
+    fn row(&self) -> (JobStatus, JobProgress) {
+        let s = self.state();
+        (
+            s.status(),
+            JobProgress {
+                done: s.done,
+                total: s.total,
+                results: s.results.len(),
+                error: s.error.clone(),
+                study_id: s.notebook_id,
+                study_error: s.notebook_error.clone(),
+            },
+        )
+    }
+
+    /// A job of the last server's, read back from its row.
+    fn restored(row: JobRow) -> Option<Self> {
+        let kind = [JobKind::Grid, JobKind::MonteCarlo, JobKind::Tune]
+            .into_iter()
+            .find(|k| k.name() == row.kind)?;
+        let status = JobStatus::named(&row.status)?;
+        let p = row.progress;
+        Some(Self {
+            id: u64::try_from(row.id).ok()?,
+            kind,
+            spec: None,
+            request: row.request,
+            created_at: row.created_at,
+            cancel: AtomicBool::new(true),
+            state: Mutex::new(JobState {
+                status: Some(status),
+                done: p.done,
+                total: p.total,
+                error: p.error,
+                notebook_id: p.study_id,
+                notebook_error: p.study_error,
+                ..Default::default()
+            }),
+        })
     }
 
     fn list_item(&self) -> SweepListItem {
         let s = self.state();
         SweepListItem {
             id: self.id,
-            kind: self.spec.kind(),
+            kind: self.kind,
             status: s.status(),
             progress: s.progress(),
             created_at: self.created_at.clone(),
@@ -137,7 +195,7 @@ impl Job {
         let s = self.state();
         StreamMsg::Sweep(SweepProgress {
             id: self.id,
-            kind: self.spec.kind(),
+            kind: self.kind,
             status: s.status(),
             progress: s.progress(),
             results: s.results.len(),
@@ -152,7 +210,13 @@ pub enum Refused {
     QueueFull,
     /// The server is stopping.
     Stopping,
+    /// The notebook could not store the job's row (logged): a job it cannot keep is not
+    /// accepted.
+    Notebook,
 }
+
+/// What an unfinished job's `error` says once the server has stopped under it.
+const INTERRUPTED: &str = "interrupted: the server stopped before the job finished";
 
 #[derive(Default)]
 struct Table {
@@ -175,14 +239,34 @@ pub struct Jobs {
 }
 
 impl Jobs {
-    /// The job table; [`Jobs::start_worker`] starts running what is posted.
+    /// The job table; [`Jobs::start_worker`] starts running what is posted. With a notebook,
+    /// the jobs the last server left queued or running are marked `interrupted` there and
+    /// held (the newest [`KEEP_FINISHED`]), so `GET /api/sweeps` shows them.
     pub fn new(
         threads: usize,
         frames: broadcast::Sender<Frame>,
         notebook: Option<Arc<Notebook>>,
     ) -> Arc<Self> {
+        let mut table = Table::default();
+        if let Some(nb) = &notebook {
+            match nb.interrupted_jobs(KEEP_FINISHED) {
+                Ok(rows) => {
+                    if !rows.is_empty() {
+                        tracing::warn!(
+                            "sweep jobs: {} job(s) of the last server were left unfinished; \
+                             they read `interrupted`",
+                            rows.len()
+                        );
+                    }
+                    // Oldest first, as the table holds them.
+                    let held = rows.into_iter().rev().filter_map(Job::restored);
+                    table.jobs.extend(held.map(Arc::new));
+                }
+                Err(e) => tracing::warn!("sweep jobs: could not read the last server's jobs: {e}"),
+            }
+        }
         Arc::new(Self {
-            table: Mutex::new(Table::default()),
+            table: Mutex::new(table),
             wake: Condvar::new(),
             next_id: AtomicU64::new(1),
             threads: threads.max(1),
@@ -205,10 +289,32 @@ impl Jobs {
             return Err(Refused::QueueFull);
         }
         let total = spec.total();
+        let created_at = crate::notebook::record::now_rfc3339();
+        let request = json(&spec.request);
+        let kind = spec.kind();
+        // The row first: its id is the job's, and a job the notebook cannot keep is refused.
+        let id = match &self.notebook {
+            Some(nb) => nb
+                .new_job(
+                    &created_at,
+                    kind.name(),
+                    JobStatus::Queued.name(),
+                    total,
+                    &request,
+                )
+                .map_err(|e| {
+                    tracing::warn!("sweep jobs: the run notebook could not store a job: {e}");
+                    Refused::Notebook
+                })
+                .and_then(|id| u64::try_from(id).map_err(|_| Refused::Notebook))?,
+            None => self.next_id.fetch_add(1, Ordering::Relaxed),
+        };
         let job = Arc::new(Job {
-            id: self.next_id.fetch_add(1, Ordering::Relaxed),
-            spec,
-            created_at: crate::notebook::record::now_rfc3339(),
+            id,
+            kind,
+            spec: Some(spec),
+            request,
+            created_at,
             cancel: AtomicBool::new(false),
             state: Mutex::new(JobState {
                 status: Some(JobStatus::Queued),
@@ -221,7 +327,7 @@ impl Jobs {
         trim(&mut t);
         drop(t);
         self.wake.notify_all();
-        self.announce(&job);
+        self.tell(&job);
         Ok(job)
     }
 
@@ -253,12 +359,14 @@ impl Jobs {
             s.finished = Some(Instant::now());
             drop(s);
             drop(t);
-            self.announce(&job);
+            self.tell(&job);
         }
         Some(job)
     }
 
-    /// Stops the worker: cancels everything queued or running.
+    /// Stops the worker: everything queued or running is stopped and reads `interrupted`
+    /// (the running job within one lock-step batch, its row written by the worker; the
+    /// queued ones' rows are marked at the next start, so stopping never waits for the disk).
     pub fn stop(&self) {
         let mut t = self.table();
         t.stopping = true;
@@ -266,18 +374,49 @@ impl Jobs {
         for j in t.jobs.iter() {
             j.cancel.store(true, Ordering::Relaxed);
             if ids.contains(&j.id) {
-                j.state().status = Some(JobStatus::Cancelled);
+                let mut s = j.state();
+                s.status = Some(JobStatus::Interrupted);
+                s.error = Some(INTERRUPTED.into());
             }
         }
         drop(t);
         self.wake.notify_all();
     }
 
+    fn stopping(&self) -> bool {
+        self.table().stopping
+    }
+
+    /// Announces the job on the stream only.
     fn announce(&self, job: &Job) {
         // Nobody listening is fine.
         let _ = self
             .frames
             .send(Frame::Text(job.progress_msg().to_text().into()));
+    }
+
+    /// Writes the job's row (blocking) and announces it: at every status change and with the
+    /// throttled progress, so a restart finds what it had done.
+    fn tell(&self, job: &Job) {
+        self.save(job);
+        self.announce(job);
+    }
+
+    fn save(&self, job: &Job) {
+        let Some(nb) = &self.notebook else {
+            return;
+        };
+        let (status, progress) = job.row();
+        let Ok(id) = i64::try_from(job.id) else {
+            return;
+        };
+        if let Err(e) = nb.save_job(id, status.name(), &progress) {
+            let mut s = job.state();
+            if !s.save_failed {
+                s.save_failed = true;
+                tracing::warn!("sweep jobs: could not write job {}'s row: {e}", job.id);
+            }
+        }
     }
 
     /// Starts the worker thread and its pool.
@@ -308,7 +447,7 @@ impl Jobs {
                         s.error = Some(format!("internal error: {why}"));
                         s.finished = Some(Instant::now());
                         drop(s);
-                        jobs.announce(&job);
+                        jobs.tell(&job);
                     }
                 }
             })
@@ -340,14 +479,18 @@ impl Jobs {
     }
 
     fn execute(&self, job: &Arc<Job>, pool: &rayon::ThreadPool) {
-        self.announce(job);
+        // Only jobs posted to this server are queued; one read back has nothing to run.
+        let Some(job_spec) = &job.spec else {
+            return;
+        };
+        self.tell(job);
         // The linear analysis (tens of ms), here at the job's priority, not per request.
-        job.state().kbd_limit = crate::study::stability::kbd_limit(&job.spec.base);
+        job.state().kbd_limit = crate::study::stability::kbd_limit(&job_spec.base);
         let cancelled = || job.cancelled();
-        let finished = match &job.spec.work {
+        let finished = match &job_spec.work {
             Work::Study(plan) => self.run_study(job, plan, pool, &cancelled),
             Work::Tune(spec) => {
-                let base = job.spec.base;
+                let base = job_spec.base;
                 let first = crate::study::grid::runs(&spec.axes);
                 let per_point =
                     (1 + spec.robust.as_ref().map_or(0, |m| m.runs)) * spec.motions.motions.len();
@@ -359,7 +502,7 @@ impl Jobs {
                         spec,
                         |round, _, _| {
                             job.state().done = (first + round * refine) * per_point;
-                            self.announce(job);
+                            self.tell(job);
                         },
                         &cancelled,
                     )
@@ -372,27 +515,37 @@ impl Jobs {
                 })
             }
         };
-        // Recorded first, so a client that sees `done` also sees its `notebook_id`.
-        let notebook_id = match (&finished, &self.notebook) {
+        // Recorded first, so a client that sees `done` also sees its `notebook_id` (or why
+        // there is none: the failure is counted and announced by the notebook, and said here).
+        let recorded = match (&finished, &self.notebook) {
             (Some(()), Some(nb)) => {
                 let (record, results) = study_record(&job.body(0));
-                nb.record_study(&record, &results)
-                    .map_err(|e| {
-                        tracing::warn!("run notebook: could not record sweep job {}: {e}", job.id)
-                    })
-                    .ok()
+                Some(nb.record_study(&record, &results).map_err(|e| {
+                    tracing::warn!("run notebook: could not record sweep job {}: {e}", job.id);
+                    e.to_string()
+                }))
             }
             _ => None,
         };
+        // Read before the job's lock: the table's is always taken first.
+        let stopping = self.stopping();
         let mut s = job.state();
         s.finished = Some(Instant::now());
-        s.notebook_id = notebook_id;
+        match recorded {
+            Some(Ok(id)) => s.notebook_id = Some(id),
+            Some(Err(e)) => s.notebook_error = Some(e),
+            None => {}
+        }
         s.status = Some(match finished {
             Some(()) => JobStatus::Done,
+            None if stopping => {
+                s.error = Some(INTERRUPTED.into());
+                JobStatus::Interrupted
+            }
             None => JobStatus::Cancelled,
         });
         drop(s);
-        self.announce(job);
+        self.tell(job);
     }
 
     /// Runs a grid or Monte Carlo in chunks (so results and progress arrive as it goes and a
@@ -426,7 +579,7 @@ impl Jobs {
             drop(s);
             if last.elapsed() >= PROGRESS_EVERY {
                 last = Instant::now();
-                self.announce(job);
+                self.tell(job);
             }
         }
         job.state().summary = Some(summarize(&plan.info(), None, &rows));

@@ -89,7 +89,7 @@ fn job_id(id: &str) -> Result<u64, ApiError> {
 
 /// Queues a grid, Monte Carlo or tune job over the current settings (plus a patch); 202
 /// with its id. Runs below the loop's priority, one job at a time.
-#[utoipa::path(post, path = "/api/sweeps", operation_id = "create_sweep", request_body = SweepRequest, responses((status = 202, body = SweepCreated), (status = 400, description = "Malformed JSON or an unreadable body.", body = FieldError), (status = 422, description = "An unknown field, a setting or range out of bounds, or a job over the server's budget; nothing queued.", body = FieldError), (status = 429, description = "The job queue is full; retry when a job finishes.", body = FieldError), (status = 503, description = "The server is stopping.", body = FieldError)))]
+#[utoipa::path(post, path = "/api/sweeps", operation_id = "create_sweep", request_body = SweepRequest, responses((status = 202, body = SweepCreated), (status = 400, description = "Malformed JSON or an unreadable body.", body = FieldError), (status = 422, description = "An unknown field, a setting or range out of bounds, or a job over the server's budget; nothing queued.", body = FieldError), (status = 429, description = "The job queue is full; retry when a job finishes.", body = FieldError), (status = 503, description = "The server is stopping, or the run notebook cannot store the job.", body = FieldError)))]
 async fn create(
     State(app): State<AppState>,
     body: Result<Bytes, BytesRejection>,
@@ -98,10 +98,18 @@ async fn create(
     let spec = SweepRequest::from_json(&v)
         .and_then(|r| r.job(&app.settings.get()))
         .map_err(ApiError::Unprocessable)?;
-    let job = app.jobs.submit(spec).map_err(|r| match r {
-        Refused::QueueFull => ApiError::TooMany(5),
-        Refused::Stopping => ApiError::Unavailable("the server is stopping"),
-    })?;
+    // Off the async workers: accepting a job writes its notebook row.
+    let jobs = app.jobs.clone();
+    let job = tokio::task::spawn_blocking(move || jobs.submit(spec))
+        .await
+        .map_err(|e| ApiError::Internal(format!("job submission failed: {e}")))?
+        .map_err(|r| match r {
+            Refused::QueueFull => ApiError::TooMany(5),
+            Refused::Stopping => ApiError::Unavailable("the server is stopping"),
+            Refused::Notebook => ApiError::Unavailable(
+                "the run notebook cannot store the job (full disk or read-only file; see the server's log); nothing queued",
+            ),
+        })?;
     let body = job.body(usize::MAX);
     Ok((
         StatusCode::ACCEPTED,
@@ -174,7 +182,13 @@ async fn cancel(
     body: Result<Bytes, BytesRejection>,
 ) -> Result<Json<SweepJobBody>, ApiError> {
     crate::server::http::body::no_body(body)?;
-    let job = app.jobs.cancel(job_id(&id)?).ok_or_else(|| no_job(&id))?;
+    let n = job_id(&id)?;
+    // Off the async workers: a cancelled job's row is written.
+    let jobs = app.jobs.clone();
+    let job = tokio::task::spawn_blocking(move || jobs.cancel(n))
+        .await
+        .map_err(|e| ApiError::Internal(format!("job cancel failed: {e}")))?
+        .ok_or_else(|| no_job(&id))?;
     Ok(Json(job.body(usize::MAX)))
 }
 

@@ -563,12 +563,46 @@ pub enum JobStatus {
     Cancelled,
     /// Stopped by an error (`error` says which).
     Failed,
+    /// Queued or running when the server stopped (killed, SIGTERM, crash): read back from
+    /// the notebook after the restart, with the runs it had finished counted in `progress`
+    /// (their results are not kept). Never resumed.
+    Interrupted,
 }
 
 impl JobStatus {
+    /// Every status, in the order of a job's life.
+    pub const ALL: [Self; 6] = [
+        Self::Queued,
+        Self::Running,
+        Self::Done,
+        Self::Cancelled,
+        Self::Failed,
+        Self::Interrupted,
+    ];
+
     /// True once the job will not change any more.
     pub fn is_final(self) -> bool {
-        matches!(self, Self::Done | Self::Cancelled | Self::Failed)
+        matches!(
+            self,
+            Self::Done | Self::Cancelled | Self::Failed | Self::Interrupted
+        )
+    }
+
+    /// Its name on the wire and in the notebook's job rows.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Queued => "queued",
+            Self::Running => "running",
+            Self::Done => "done",
+            Self::Cancelled => "cancelled",
+            Self::Failed => "failed",
+            Self::Interrupted => "interrupted",
+        }
+    }
+
+    /// The status named `name` (a notebook row's).
+    pub fn named(name: &str) -> Option<Self> {
+        Self::ALL.into_iter().find(|s| s.name() == name)
     }
 }
 
@@ -618,9 +652,10 @@ pub struct SweepJobBody {
     pub created_at: String,
     /// Wall time it has run (or ran) [s], `null` while queued.
     pub elapsed_s: Option<f64>,
-    /// The request with every default filled in and the full base settings.
+    /// The request with every default filled in and the full base settings (a
+    /// [`crate::study::job::JobRequest`], serialised once when the job is accepted).
     #[schema(value_type = Object)]
-    pub request: crate::study::job::JobRequest,
+    pub request: Value,
     /// The Kbd stability limit of the linear analysis for the base settings at the motion's
     /// end posture (what a Kbd axis is marked with), if one exists in the Kbd range; `null`
     /// until the job starts.
@@ -640,6 +675,9 @@ pub struct SweepJobBody {
     pub error: Option<String>,
     /// Its id in the run notebook's studies, once recorded.
     pub notebook_id: Option<i64>,
+    /// Why its study could not be recorded (full disk, read-only file…): the job is `done`,
+    /// its answer is here, but the notebook does not have it. `null` otherwise.
+    pub notebook_error: Option<String>,
 }
 
 /// One job in `GET /api/sweeps`.
@@ -752,7 +790,7 @@ mod tests {
             progress: Progress { done: 3, total: 3 },
             created_at: "2026-12-14T10:00:00Z".into(),
             elapsed_s: Some(1.5),
-            request: spec.request.clone(),
+            request: serde_json::to_value(&spec.request).unwrap(),
             kbd_limit: None,
             results_from: 0,
             results: vec![],
@@ -760,6 +798,7 @@ mod tests {
             tune: None,
             error: None,
             notebook_id: None,
+            notebook_error: None,
         }
     }
 
@@ -804,7 +843,8 @@ mod tests {
                     "aggregate": "worst", "settings": "…", "tune": null
                 },
                 "kbd_limit": null, "results_from": 0, "results": [],
-                "summary": null, "tune": null, "error": null, "notebook_id": null
+                "summary": null, "tune": null, "error": null, "notebook_id": null,
+                "notebook_error": null
             })
         );
         let tune = parse_sweep_request(

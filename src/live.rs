@@ -174,6 +174,9 @@ pub struct LoopHealth {
     pub dropped: u64,
     /// Connected stream clients.
     pub clients: u64,
+    /// Stream clients refused since start (the server's cap was reached; a warning is logged at
+    /// the 1st, 2nd, 4th, 8th … refusal, not a line per client).
+    pub refused_clients: u64,
     /// Loop paused.
     pub paused: bool,
 }

@@ -355,6 +355,44 @@ fn start_with(db: Option<&Path>) -> server::Running {
     .unwrap()
 }
 
+/// Issue 21: a motion that ends before its first metrics report (250 ms) is not recorded,
+/// and says so: `skipped` in the notebook's status (and `GET /api/runs`), and a `skipped`
+/// event; the motion after it is recorded as usual.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_motion_cut_off_before_250_ms_is_counted_as_skipped() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("nb.sqlite");
+    let running = start_with(Some(&path));
+    let app = &running.app;
+    let motion = Some(r#"{"trajectory":"cubic"}"#);
+    let (s, v, _) = common::call(app, "POST", "/api/motion", motion).await;
+    assert_eq!(s, 200, "{v}");
+    // Straight away (well under 250 ms of motion, however loaded the machine: the loop's
+    // time only runs slower), the next one cuts it off.
+    let (s, v, _) = common::call(
+        app,
+        "POST",
+        "/api/motion",
+        Some(r#"{"trajectory":"circle"}"#),
+    )
+    .await;
+    assert_eq!(s, 200, "{v}");
+    let st = common::eventually(10.0, || async {
+        let (_, v, _) = common::call(app, "GET", "/api/notebook", None).await;
+        (v["status"]["skipped"] == 1).then_some(v)
+    })
+    .await
+    .expect("the cut-off motion is counted as skipped");
+    assert_eq!(st["status"]["recorded"], 0, "{st}");
+    let (_, runs, _) = common::call(app, "GET", "/api/runs", None).await;
+    assert_eq!(
+        (&runs["total"], &runs["notebook"]["skipped"]),
+        (&serde_json::json!(0), &serde_json::json!(1)),
+        "{runs}"
+    );
+    running.stop().await.unwrap();
+}
+
 #[tokio::test]
 async fn api_bad_ids_are_404_json_bad_notes_422_and_no_db_is_404() {
     let dir = tempfile::tempdir().unwrap();

@@ -2,7 +2,9 @@
 //! of the same settings, its summary marks the stability limit; Monte Carlo is seeded; the
 //! tuner keeps its margin; bad jobs are 422 naming the field and queue nothing; the queue is
 //! bounded (429) and DELETE cancels; finished jobs land in the notebook's studies; the stream
-//! carries `sweep` progress; the loop keeps ticking meanwhile.
+//! carries `sweep` progress; the loop keeps ticking meanwhile. Jobs are durable: after a
+//! `kill -9` or SIGTERM they read `interrupted` and ids never repeat; a study the disk cannot
+//! take is counted and said in the job.
 
 mod common;
 
@@ -39,7 +41,7 @@ async fn finished(app: &Router, id: u64, secs: u64) -> Value {
     loop {
         let (s, v, _) = call(app, "GET", &format!("/api/sweeps/{id}"), None).await;
         assert_eq!(s, StatusCode::OK, "{v}");
-        if ["done", "cancelled", "failed"].contains(&v["status"].as_str().unwrap()) {
+        if ["done", "cancelled", "failed", "interrupted"].contains(&v["status"].as_str().unwrap()) {
             return v;
         }
         assert!(
@@ -394,4 +396,234 @@ async fn monte_carlo_is_seeded_tune_keeps_its_margin_and_both_land_in_the_notebo
         (StatusCode::NOT_FOUND, json!("id"))
     );
     srv.stop().await.unwrap();
+}
+
+/// A request to a spawned server: its status and JSON body (plain or chunked).
+fn http_json(port: u16, method: &str, path: &str, body: &str) -> (u16, Value) {
+    let resp = common::raw_bytes(
+        port,
+        &format!(
+            "{method} {path} HTTP/1.1\r\nHost: 127.0.0.1:{port}\r\nContent-Type: application/json\r\nContent-Length: {}\r\nConnection: close\r\n\r\n{body}",
+            body.len()
+        ),
+    );
+    let split = resp
+        .windows(4)
+        .position(|w| w == b"\r\n\r\n")
+        .unwrap_or(resp.len());
+    let head = String::from_utf8_lossy(&resp[..split]).to_ascii_lowercase();
+    let mut rest = &resp[(split + 4).min(resp.len())..];
+    let body = if head.contains("transfer-encoding: chunked") {
+        let mut out = Vec::new();
+        while let Some(eol) = rest.windows(2).position(|w| w == b"\r\n") {
+            let len = std::str::from_utf8(&rest[..eol]).unwrap_or("0");
+            let n =
+                usize::from_str_radix(len.split(';').next().unwrap_or("0").trim(), 16).unwrap_or(0);
+            if n == 0 || rest.len() < eol + 2 + n {
+                break;
+            }
+            out.extend_from_slice(&rest[eol + 2..eol + 2 + n]);
+            rest = &rest[(eol + 4 + n).min(rest.len())..];
+        }
+        out
+    } else {
+        rest.to_vec()
+    };
+    (
+        common::status_of(&String::from_utf8_lossy(&resp[..split])),
+        serde_json::from_slice(&body).unwrap_or(Value::Null),
+    )
+}
+
+/// Polls job `id` of a spawned server until `ok` holds of its body (at most `secs`).
+fn wait_job(port: u16, id: u64, secs: u64, what: &str, ok: impl Fn(&Value) -> bool) -> Value {
+    let deadline = std::time::Instant::now() + Duration::from_secs(secs);
+    loop {
+        let (s, v) = http_json(port, "GET", &format!("/api/sweeps/{id}?since=999999"), "");
+        if s == 200 && ok(&v) {
+            return v;
+        }
+        assert!(
+            std::time::Instant::now() < deadline,
+            "job {id}: not {what} in {secs} s: {s} {v}"
+        );
+        std::thread::sleep(Duration::from_millis(100));
+    }
+}
+
+fn post_spawned(port: u16, body: &Value) -> u64 {
+    let (s, v) = http_json(port, "POST", "/api/sweeps", &body.to_string());
+    assert_eq!(s, 202, "{v}");
+    v["id"].as_u64().unwrap()
+}
+
+/// Issue 21: a job running or queued when the server is killed (`kill -9`) or stopped
+/// (SIGTERM) reads `interrupted` after the restart, with the runs it had finished counted;
+/// the next job's id is larger than every earlier one.
+#[test]
+fn jobs_left_by_kill_9_or_sigterm_read_interrupted_and_ids_never_repeat() {
+    let dir = tempfile::tempdir().unwrap();
+    let db = dir.path().join("nb.sqlite");
+    let args = ["--db", db.to_str().unwrap(), "--sweep-threads", "1"];
+    let long = json!({"vary": [{"param": "kbd", "from": 0, "to": 100, "steps": 2000}],
+                      "duration": 20, "trajectory": "cubic"});
+
+    // kill -9 with one job running (some runs done, progress written) and one queued.
+    let mut srv = common::spawn_server(&args);
+    let a = post_spawned(srv.port, &long);
+    let b = post_spawned(srv.port, &long);
+    wait_job(srv.port, a, 300, "past its first runs", |v| {
+        v["progress"]["done"].as_u64().unwrap() > 0
+    });
+    // Progress is written with each progress message (every 250 ms).
+    std::thread::sleep(Duration::from_millis(800));
+    let (_, seen) = http_json(
+        srv.port,
+        "GET",
+        &format!("/api/sweeps/{a}?since=999999"),
+        "",
+    );
+    let done_seen = seen["progress"]["done"].as_u64().unwrap();
+    srv.child.kill().unwrap();
+    srv.child.wait().unwrap();
+    drop(srv);
+
+    let mut srv = common::spawn_server(&args);
+    let (s, list) = http_json(srv.port, "GET", "/api/sweeps", "");
+    assert_eq!(s, 200, "{list}");
+    let status_in_list = |list: &Value, id: u64| {
+        list["jobs"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .find(|j| j["id"] == id)
+            .map(|j| j["status"].clone())
+    };
+    for id in [a, b] {
+        assert_eq!(
+            status_in_list(&list, id),
+            Some(json!("interrupted")),
+            "{list}"
+        );
+    }
+    let (s, va) = http_json(srv.port, "GET", &format!("/api/sweeps/{a}"), "");
+    assert_eq!(s, 200, "{va}");
+    assert_eq!(va["status"], "interrupted", "{va}");
+    let done = va["progress"]["done"].as_u64().unwrap();
+    assert!(
+        done >= 1 && done <= done_seen,
+        "{done} of {done_seen} seen before the kill"
+    );
+    assert_eq!(va["progress"]["total"], 2000);
+    assert!(
+        va["error"].as_str().unwrap().contains("interrupted"),
+        "{va}"
+    );
+    assert_eq!(va["request"]["vary"][0]["steps"], 2000, "the spec is kept");
+    let (_, vb) = http_json(srv.port, "GET", &format!("/api/sweeps/{b}"), "");
+    assert_eq!(
+        (&vb["status"], &vb["progress"]["done"]),
+        (&json!("interrupted"), &json!(0))
+    );
+
+    // SIGTERM (an orderly stop) while a job runs: interrupted too, not `cancelled`.
+    let c = post_spawned(srv.port, &long);
+    assert!(c > b, "a new id after the restart: {c} after {a}, {b}");
+    wait_job(srv.port, c, 300, "running", |v| v["status"] == "running");
+    // SAFETY: a signal to our own child, by its pid.
+    assert_eq!(
+        unsafe { libc::kill(srv.child.id() as i32, libc::SIGTERM) },
+        0
+    );
+    srv.child.wait().unwrap();
+    drop(srv);
+
+    let srv = common::spawn_server(&args);
+    let (_, vc) = http_json(srv.port, "GET", &format!("/api/sweeps/{c}"), "");
+    assert_eq!(vc["status"], "interrupted", "{vc}");
+    let (_, list) = http_json(srv.port, "GET", "/api/sweeps", "");
+    for id in [a, b, c] {
+        assert_eq!(
+            status_in_list(&list, id),
+            Some(json!("interrupted")),
+            "{list}"
+        );
+    }
+    let d = post_spawned(
+        srv.port,
+        &json!({"vary": [{"param": "kbd", "from": 0, "to": 100, "steps": 2}],
+                                           "duration": 1, "trajectory": "cubic"}),
+    );
+    assert!(d > c, "{d} after {c}");
+}
+
+/// Issue 21: a study the disk cannot take (here a file-size limit on the server process,
+/// so SQLite's writes past it fail as on a full disk) does not finish as a silent `done`
+/// with `notebook_id: null`: the job says why in `notebook_error`, and the notebook's status
+/// counts it (`studies_failed`) with the error.
+#[test]
+fn a_study_the_disk_cannot_take_is_counted_and_said_in_the_job() {
+    use std::os::unix::process::CommandExt;
+    const LIMIT: u64 = 1 << 20;
+    let dir = tempfile::tempdir().unwrap();
+    let db = dir.path().join("nb.sqlite");
+    let srv = common::spawn_server_with(
+        &["--db", db.to_str().unwrap(), "--sweep-threads", "2"],
+        |cmd| {
+            // SAFETY: async-signal-safe calls only, between fork and exec.
+            unsafe {
+                cmd.pre_exec(|| {
+                    // A write past the limit then fails with EFBIG instead of killing us.
+                    libc::signal(libc::SIGXFSZ, libc::SIG_IGN);
+                    let lim = libc::rlimit {
+                        rlim_cur: LIMIT,
+                        rlim_max: LIMIT,
+                    };
+                    if libc::setrlimit(libc::RLIMIT_FSIZE, &lim) != 0 {
+                        return Err(std::io::Error::last_os_error());
+                    }
+                    Ok(())
+                });
+            }
+        },
+    );
+    // A small study first: recorded.
+    let small = post_spawned(
+        srv.port,
+        &json!({"vary": [{"param": "kp1", "from": 50, "to": 150, "steps": 3}],
+                                               "duration": 1, "trajectory": "cubic"}),
+    );
+    let v = wait_job(srv.port, small, 120, "done", |v| v["status"] == "done");
+    assert!(v["notebook_id"].as_i64().is_some(), "{v}");
+    assert!(v["notebook_error"].is_null(), "{v}");
+    // Many runs: their results are more than the file may grow by.
+    let big = post_spawned(
+        srv.port,
+        &json!({"vary": [{"param": "kp1", "from": 50, "to": 150, "steps": 10000}],
+                                             "duration": 0.5, "trajectory": "cubic"}),
+    );
+    let v = wait_job(srv.port, big, 600, "final", |v| {
+        ["done", "failed", "cancelled"].contains(&v["status"].as_str().unwrap_or(""))
+    });
+    assert_eq!(
+        v["status"], "done",
+        "the job's answer is still there: {}",
+        v["error"]
+    );
+    assert!(v["summary"].is_object());
+    assert!(v["notebook_id"].is_null(), "{}", v["notebook_id"]);
+    let why = v["notebook_error"]
+        .as_str()
+        .unwrap_or_else(|| panic!("no notebook_error: {v}"));
+    assert!(!why.is_empty());
+    let (s, nb) = http_json(srv.port, "GET", "/api/notebook", "");
+    assert_eq!(s, 200, "{nb}");
+    let st = &nb["status"];
+    assert_eq!(
+        (&st["studies_recorded"], &st["studies_failed"]),
+        (&json!(1), &json!(1)),
+        "{nb}"
+    );
+    assert_eq!(st["last_error"].as_str(), Some(why), "{nb}");
+    eprintln!("study record failure: {why}");
 }

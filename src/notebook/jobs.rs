@@ -89,17 +89,12 @@ impl Store {
     }
 
     /// Marks every job still queued or running as [`INTERRUPTED`] (the server that held them
-    /// is gone) and returns the newest `limit` of those, newest first.
+    /// is gone) and returns the newest `limit` interrupted jobs (marked now or by an earlier
+    /// start, or by the server itself as it stopped), newest first.
     pub fn interrupt_jobs(&mut self, limit: usize) -> Result<Vec<JobRow>, StoreError> {
         let tx = self
             .connection_mut()
             .transaction_with_behavior(rusqlite::TransactionBehavior::Immediate)?;
-        let ids: Vec<i64> = {
-            let mut stmt =
-                tx.prepare("SELECT id FROM jobs WHERE status IN (?1, ?2) ORDER BY id DESC")?;
-            stmt.query_map(params![UNFINISHED[0], UNFINISHED[1]], |r| r.get(0))?
-                .collect::<Result<_, _>>()?
-        };
         tx.execute(
             "UPDATE jobs SET status = ?1, error = COALESCE(error, ?2) WHERE status IN (?3, ?4)",
             params![
@@ -109,16 +104,17 @@ impl Store {
                 UNFINISHED[1]
             ],
         )?;
-        let mut rows = Vec::new();
-        {
+        let rows: Vec<(JobRow, String)> = {
             let mut stmt = tx.prepare(
                 "SELECT id, created_at, kind, status, done, total, results, request, error, \
-                 study_id, study_error FROM jobs WHERE id = ?1",
+                 study_id, study_error FROM jobs WHERE status = ?1 ORDER BY id DESC LIMIT ?2",
             )?;
-            for id in ids.into_iter().take(limit) {
-                rows.push(stmt.query_row([id], row_of)?);
-            }
-        }
+            stmt.query_map(
+                params![INTERRUPTED, i64::try_from(limit).unwrap_or(i64::MAX)],
+                row_of,
+            )?
+            .collect::<Result<_, _>>()?
+        };
         tx.commit()?;
         rows.into_iter()
             .map(|(row, request)| {
@@ -196,7 +192,8 @@ mod tests {
                 .unwrap()
                 .contains("interrupted")
         );
-        assert!(s.interrupt_jobs(10).unwrap().is_empty(), "only once");
+        let again = s.interrupt_jobs(10).unwrap();
+        assert_eq!(again, rows, "read back again at the next start, unchanged");
         let d = s.insert_job("t3", "grid", "queued", 1, &req).unwrap();
         assert!(d > c && c > b && b > a, "{a} {b} {c} {d}");
     }

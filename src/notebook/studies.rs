@@ -18,6 +18,36 @@ pub enum StudySource {
     Cli,
 }
 
+/// What a study is, in the notebook's words.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, utoipa::ToSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum StudyKind {
+    /// A 1-D sweep: one varied parameter (a grid of one axis).
+    Sweep,
+    /// A grid of two or three varied parameters.
+    Grid,
+    /// Monte Carlo samples around the base.
+    MonteCarlo,
+    /// The auto-tuner.
+    Tune,
+}
+
+/// The kind a study is stored and shown as: a `grid` that varies one parameter is a
+/// `sweep`. Applied when a study is written and when it is read, so rows written as `grid`
+/// by earlier versions read as `sweep` too. `request` is the stored request: the server's
+/// (`vary`) or the CLI's (`study.vary`).
+pub fn shown_kind(kind: &str, request: &Value) -> String {
+    let axes = request["vary"]
+        .as_array()
+        .or_else(|| request["study"]["vary"].as_array())
+        .map_or(0, Vec::len);
+    if kind == "grid" && axes == 1 {
+        "sweep".into()
+    } else {
+        kind.into()
+    }
+}
+
 /// One study as stored.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, utoipa::ToSchema)]
 pub struct StudyRecord {
@@ -25,8 +55,9 @@ pub struct StudyRecord {
     pub started_at: String,
     /// Server job or CLI.
     pub source: StudySource,
-    /// `grid`, `monte_carlo` or `tune`.
-    #[schema(value_type = crate::study::job::JobKind)]
+    /// `sweep` (one varied parameter), `grid` (two or three), `monte_carlo` or `tune` (see
+    /// [`shown_kind`]).
+    #[schema(value_type = StudyKind)]
     pub kind: String,
     /// Runs it made.
     pub runs: usize,
@@ -82,7 +113,7 @@ impl Store {
                 serde_json::to_value(record.source)
                     .ok()
                     .and_then(|v| v.as_str().map(String::from)),
-                record.kind,
+                shown_kind(&record.kind, &record.request),
                 record.runs as i64,
                 text(&record.request)?,
                 text(&record.answer)?,
@@ -165,14 +196,15 @@ fn parse(
     results: Option<Value>,
 ) -> Result<StoredStudy, StoreError> {
     let json = |s: &str| serde_json::from_str::<Value>(s).map_err(|e| corrupt(id, e));
+    let request = json(&request)?;
     Ok(StoredStudy {
         id,
         record: StudyRecord {
             started_at,
             source: serde_json::from_value(Value::String(source)).map_err(|e| corrupt(id, e))?,
-            kind,
+            kind: shown_kind(&kind, &request),
             runs: runs.max(0) as usize,
-            request: json(&request)?,
+            request,
             answer: json(&answer)?,
         },
         results,
@@ -192,7 +224,7 @@ mod tests {
             source: StudySource::Cli,
             kind: kind.into(),
             runs: 2,
-            request: serde_json::json!({"vary": [{"param": "kbd"}]}),
+            request: serde_json::json!({"vary": [{"param": "kbd"}, {"param": "kp1"}]}),
             answer: serde_json::json!({"summary": true, "best_value": 40.0}),
         };
         let rows = serde_json::json!([{"index": 0}, {"index": 1}]);
@@ -208,8 +240,42 @@ mod tests {
         assert!(list[0].results.is_none());
         let got = s.get_study(a).unwrap().unwrap();
         assert_eq!(got.record, rec("2026-12-14T10:00:00Z", "grid"));
-        assert_eq!(got.results, Some(rows));
+        assert_eq!(got.results, Some(rows.clone()));
         assert!(s.delete_study(a).unwrap());
+        // A grid of one axis is a sweep: stored so, and an older row stored as `grid` reads so.
+        let one = |req| StudyRecord {
+            request: req,
+            ..rec("2026-12-14T12:00:00Z", "grid")
+        };
+        let server = s
+            .insert_study(&one(serde_json::json!({"vary": [{"param": "kbd"}]})), &rows)
+            .unwrap();
+        let cli = s
+            .insert_study(
+                &one(serde_json::json!({"study": {"vary": [{"param": "kbd"}]}})),
+                &rows,
+            )
+            .unwrap();
+        let two = s
+            .insert_study(
+                &one(serde_json::json!({"vary": [{"param": "kbd"}, {"param": "kp1"}]})),
+                &rows,
+            )
+            .unwrap();
+        let stored = |id: i64| -> String {
+            s.connection()
+                .query_row("SELECT kind FROM studies WHERE id = ?1", [id], |r| r.get(0))
+                .unwrap()
+        };
+        assert_eq!(
+            [stored(server), stored(cli), stored(two)],
+            ["sweep", "sweep", "grid"]
+        );
+        s.connection()
+            .execute("UPDATE studies SET kind = 'grid' WHERE id = ?1", [server])
+            .unwrap();
+        assert_eq!(s.get_study(server).unwrap().unwrap().record.kind, "sweep");
+        assert_eq!(s.get_study(two).unwrap().unwrap().record.kind, "grid");
         assert!(!s.delete_study(a).unwrap());
         assert!(s.get_study(a).unwrap().is_none());
     }

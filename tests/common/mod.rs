@@ -91,8 +91,14 @@ impl Drop for Server {
 /// Starts `active-damping serve --port 0 --rerun off --db none ARGS` (a `--rerun` or `--db` in
 /// ARGS replaces that default) and waits for its `Dashboard:` line; the one way every test starts the binary.
 pub fn spawn_server(args: &[&str]) -> Server {
-    let mut child = Command::new(env!("CARGO_BIN_EXE_active-damping"))
-        .args(["serve", "--port", "0"])
+    spawn_server_with(args, |_| {})
+}
+
+/// [`spawn_server`], with `setup` given the command last (e.g. an environment variable, a
+/// file for stderr, a resource limit).
+pub fn spawn_server_with(args: &[&str], setup: impl FnOnce(&mut Command)) -> Server {
+    let mut cmd = Command::new(env!("CARGO_BIN_EXE_active-damping"));
+    cmd.args(["serve", "--port", "0"])
         .args(if args.contains(&"--rerun") {
             &[][..]
         } else {
@@ -113,9 +119,9 @@ pub fn spawn_server(args: &[&str]) -> Server {
         .args(args)
         .stdin(Stdio::null())
         .stdout(Stdio::piped())
-        .stderr(Stdio::null())
-        .spawn()
-        .expect("server binary starts");
+        .stderr(Stdio::null());
+    setup(&mut cmd);
+    let mut child = cmd.spawn().expect("server binary starts");
     let stdout = child.stdout.take().expect("piped stdout");
     // Read lines on a thread so a server that prints nothing cannot hang the test, and keep
     // draining afterwards so the child never blocks on a full pipe.
@@ -193,6 +199,16 @@ pub fn raw(port: u16, request: &str) -> String {
     let mut resp = Vec::new();
     let _ = s.read_to_end(&mut resp);
     String::from_utf8_lossy(&resp).to_string()
+}
+
+/// [`raw`], as bytes.
+pub fn raw_bytes(port: u16, request: &str) -> Vec<u8> {
+    let mut s = TcpStream::connect(("127.0.0.1", port)).unwrap();
+    s.set_read_timeout(Some(Duration::from_secs(10))).unwrap();
+    s.write_all(request.as_bytes()).unwrap();
+    let mut resp = Vec::new();
+    let _ = s.read_to_end(&mut resp);
+    resp
 }
 
 /// The status code of a raw answer.

@@ -65,7 +65,7 @@ export const SWEEP_PROGRESS_KEYS = Object.freeze(["id", "kind", "status", "progr
 
 /** Fields of a `loop` frame the page reads. */
 export const LOOP_KEYS = Object.freeze([
-  "type", "rate_hz", "ticks", "overruns", "sim_time_s", "realtime_factor", "jitter_us", "dropped", "clients", "paused",
+  "type", "rate_hz", "ticks", "overruns", "sim_time_s", "realtime_factor", "jitter_us", "dropped", "clients", "refused_clients", "paused",
 ]);
 
 /**

@@ -265,11 +265,13 @@ fn metrics_and_loop_golden() {
         },
         dropped: 0,
         clients: 0,
+        refused_clients: 0,
         paused: false,
     };
     let v: Value = serde_json::from_str(
         &StreamMsg::of_event(&Event::Health(h), |h| LoopHealth {
             clients: 2,
+            refused_clients: 5,
             dropped: 4,
             ..h
         })
@@ -280,7 +282,7 @@ fn metrics_and_loop_golden() {
         v,
         json!({"type": "loop", "rate_hz": 500.0, "ticks": 10, "overruns": 1, "sim_time_s": 0.02,
                    "realtime_factor": 1.0, "jitter_us": {"p50": 1.0, "p99": 2.0, "max": 3.0},
-                   "dropped": 4, "clients": 2, "paused": false})
+                   "dropped": 4, "clients": 2, "refused_clients": 5, "paused": false})
     );
 }
 

@@ -55,6 +55,8 @@ pub struct Hub {
     pub frames: broadcast::Sender<Frame>,
     /// Connected WebSocket clients.
     pub clients: Arc<AtomicU64>,
+    /// WebSocket clients refused since start (the cap was reached).
+    pub refused: AtomicU64,
     /// Batches the telemetry sink could not take.
     pub sink_dropped: AtomicU64,
 }
@@ -70,6 +72,7 @@ impl Hub {
             }),
             frames,
             clients: Arc::new(AtomicU64::new(0)),
+            refused: AtomicU64::new(0),
             sink_dropped: AtomicU64::new(0),
         })
     }
@@ -83,6 +86,7 @@ impl Hub {
     pub fn health(&self, shared: &Shared) -> LoopHealth {
         let mut h = self.lock().health;
         h.clients = self.clients.load(Ordering::Relaxed);
+        h.refused_clients = self.refused.load(Ordering::Relaxed);
         h.dropped =
             shared.dropped.load(Ordering::Relaxed) + self.sink_dropped.load(Ordering::Relaxed);
         h
@@ -239,6 +243,7 @@ fn publish(hub: &Hub, shared: &Shared, batch: &Batch) {
             let live = hub.health(shared);
             LoopHealth {
                 clients: live.clients,
+                refused_clients: live.refused_clients,
                 dropped: live.dropped,
                 ..h
             }

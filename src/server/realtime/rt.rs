@@ -594,6 +594,7 @@ impl Loop {
             },
             dropped: self.p.shared.dropped.load(Ordering::Relaxed),
             clients: 0,
+            refused_clients: 0,
             paused: self.paused,
         };
         self.window_start = now;

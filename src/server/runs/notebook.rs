@@ -151,8 +151,8 @@ impl Notebook {
         self.jobs().update_job(id, status, p)
     }
 
-    /// At start: the jobs the last server left queued or running, now `interrupted` (the
-    /// newest `limit`, newest first).
+    /// At start: the jobs the last server left queued or running marked `interrupted`; the
+    /// newest `limit` interrupted jobs, newest first.
     pub fn interrupted_jobs(&self, limit: usize) -> Result<Vec<JobRow>, StoreError> {
         self.jobs().interrupt_jobs(limit)
     }

@@ -53,7 +53,7 @@ async fn stream(State(app): State<AppState>, ws: WebSocketUpgrade) -> Response {
     // upgrade that never completes) is dropped.
     let Some(slot) = Slot::take(&app.hub.clients) else {
         // Counted; a warning at the 1st, 2nd, 4th, 8th … refusal, not a line per client.
-        let n = REFUSED.fetch_add(1, Ordering::Relaxed) + 1;
+        let n = app.hub.refused.fetch_add(1, Ordering::Relaxed) + 1;
         if n.is_power_of_two() {
             tracing::warn!(
                 "{n} stream client(s) refused so far: the cap of {MAX_STREAM_CLIENTS} is reached"
@@ -65,9 +65,6 @@ async fn stream(State(app): State<AppState>, ws: WebSocketUpgrade) -> Response {
         .max_frame_size(MAX_CLIENT_MESSAGE)
         .on_upgrade(move |socket| client(app, socket, slot))
 }
-
-/// Stream clients refused since start (the cap was reached).
-static REFUSED: AtomicU64 = AtomicU64::new(0);
 
 /// One of the [`MAX_STREAM_CLIENTS`] stream slots, held while a client is connected.
 struct Slot(Arc<AtomicU64>);

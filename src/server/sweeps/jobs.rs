@@ -240,8 +240,8 @@ pub struct Jobs {
 
 impl Jobs {
     /// The job table; [`Jobs::start_worker`] starts running what is posted. With a notebook,
-    /// the jobs the last server left queued or running are marked `interrupted` there and
-    /// held (the newest [`KEEP_FINISHED`]), so `GET /api/sweeps` shows them.
+    /// the jobs the last server left queued or running are marked `interrupted` there, and
+    /// the newest [`KEEP_FINISHED`] interrupted jobs are held, so `GET /api/sweeps` shows them.
     pub fn new(
         threads: usize,
         frames: broadcast::Sender<Frame>,
@@ -252,8 +252,8 @@ impl Jobs {
             match nb.interrupted_jobs(KEEP_FINISHED) {
                 Ok(rows) => {
                     if !rows.is_empty() {
-                        tracing::warn!(
-                            "sweep jobs: {} job(s) of the last server were left unfinished; \
+                        tracing::info!(
+                            "sweep jobs: {} job(s) of earlier servers were left unfinished; \
                              they read `interrupted`",
                             rows.len()
                         );

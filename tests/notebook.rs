@@ -321,9 +321,10 @@ fn sweep_and_tune_db_record_their_studies() {
     let (list, total) = store.list_studies(10, 0).unwrap();
     assert_eq!(total, 2);
     let (tune, sweep) = (&list[0], &list[1]);
+    // Issue 23: a one-axis sweep is a `sweep`, not a `grid`.
     assert_eq!(
         (tune.record.kind.as_str(), sweep.record.kind.as_str()),
-        ("tune", "grid")
+        ("tune", "sweep")
     );
     assert_eq!(sweep.record.answer, summary, "the summary line as printed");
     assert_eq!(tune.record.answer, tuned, "the tuner's line as printed");

@@ -564,7 +564,7 @@ fn jobs_left_by_kill_9_or_sigterm_read_interrupted_and_ids_never_repeat() {
 #[test]
 fn a_study_the_disk_cannot_take_is_counted_and_said_in_the_job() {
     use std::os::unix::process::CommandExt;
-    const LIMIT: u64 = 1 << 20;
+    const LIMIT: u64 = 256 << 10;
     let dir = tempfile::tempdir().unwrap();
     let db = dir.path().join("nb.sqlite");
     let srv = common::spawn_server_with(
@@ -599,7 +599,7 @@ fn a_study_the_disk_cannot_take_is_counted_and_said_in_the_job() {
     // Many runs: their results are more than the file may grow by.
     let big = post_spawned(
         srv.port,
-        &json!({"vary": [{"param": "kp1", "from": 50, "to": 150, "steps": 10000}],
+        &json!({"vary": [{"param": "kp1", "from": 50, "to": 150, "steps": 1000}],
                                              "duration": 0.5, "trajectory": "cubic"}),
     );
     let v = wait_job(srv.port, big, 600, "final", |v| {

@@ -157,10 +157,12 @@ export function createRunsPanel(state, { chart }) {
   }
 
   function showStatus(nb) {
-    status.textContent = `${total} run${total === 1 ? "" : "s"}${nb && nb.path ? ` · ${nb.path}` : ""}`;
+    const skipped = nb && nb.skipped ? ` · ${nb.skipped} motion(s) under 250 ms not recorded` : "";
+    status.textContent = `${total} run${total === 1 ? "" : "s"}${nb && nb.path ? ` · ${nb.path}` : ""}${skipped}`;
     const problems = [];
-    if (nb && nb.last_error) problems.push(`could not record a run: ${nb.last_error}`);
+    if (nb && nb.last_error) problems.push(`the last write failed: ${nb.last_error}`);
     if (nb && nb.dropped) problems.push(`${nb.dropped} run(s) dropped (database behind)`);
+    if (nb && nb.studies_failed) problems.push(`${nb.studies_failed} sweep job result(s) not saved`);
     warn.textContent = problems.length ? `Run notebook: ${problems.join("; ")} — the loop keeps running.` : "";
     warn.hidden = !problems.length;
   }

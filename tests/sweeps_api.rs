@@ -531,10 +531,8 @@ fn jobs_left_by_kill_9_or_sigterm_read_interrupted_and_ids_never_repeat() {
     assert!(c > b, "a new id after the restart: {c} after {a}, {b}");
     wait_job(srv.port, c, 300, "running", |v| v["status"] == "running");
     // SAFETY: a signal to our own child, by its pid.
-    assert_eq!(
-        unsafe { libc::kill(srv.child.id() as i32, libc::SIGTERM) },
-        0
-    );
+    let sent = unsafe { libc::kill(srv.child.id() as i32, libc::SIGTERM) };
+    assert_eq!(sent, 0);
     srv.child.wait().unwrap();
     drop(srv);
 

@@ -321,9 +321,10 @@ fn sweep_and_tune_db_record_their_studies() {
     let (list, total) = store.list_studies(10, 0).unwrap();
     assert_eq!(total, 2);
     let (tune, sweep) = (&list[0], &list[1]);
+    // Issue 23: a one-axis sweep is a `sweep`, not a `grid`.
     assert_eq!(
         (tune.record.kind.as_str(), sweep.record.kind.as_str()),
-        ("tune", "grid")
+        ("tune", "sweep")
     );
     assert_eq!(sweep.record.answer, summary, "the summary line as printed");
     assert_eq!(tune.record.answer, tuned, "the tuner's line as printed");
@@ -353,6 +354,44 @@ fn start_with(db: Option<&Path>) -> server::Running {
         ..Default::default()
     })
     .unwrap()
+}
+
+/// Issue 21: a motion that ends before its first metrics report (250 ms) is not recorded,
+/// and says so: `skipped` in the notebook's status (and `GET /api/runs`), and a `skipped`
+/// event; the motion after it is recorded as usual.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_motion_cut_off_before_250_ms_is_counted_as_skipped() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("nb.sqlite");
+    let running = start_with(Some(&path));
+    let app = &running.app;
+    let motion = Some(r#"{"trajectory":"cubic"}"#);
+    let (s, v, _) = common::call(app, "POST", "/api/motion", motion).await;
+    assert_eq!(s, 200, "{v}");
+    // Straight away (well under 250 ms of motion, however loaded the machine: the loop's
+    // time only runs slower), the next one cuts it off.
+    let (s, v, _) = common::call(
+        app,
+        "POST",
+        "/api/motion",
+        Some(r#"{"trajectory":"circle"}"#),
+    )
+    .await;
+    assert_eq!(s, 200, "{v}");
+    let st = common::eventually(10.0, || async {
+        let (_, v, _) = common::call(app, "GET", "/api/notebook", None).await;
+        (v["status"]["skipped"] == 1).then_some(v)
+    })
+    .await
+    .expect("the cut-off motion is counted as skipped");
+    assert_eq!(st["status"]["recorded"], 0, "{st}");
+    let (_, runs, _) = common::call(app, "GET", "/api/runs", None).await;
+    assert_eq!(
+        (&runs["total"], &runs["notebook"]["skipped"]),
+        (&serde_json::json!(0), &serde_json::json!(1)),
+        "{runs}"
+    );
+    running.stop().await.unwrap();
 }
 
 #[tokio::test]

@@ -57,7 +57,7 @@ export const RUN_KEYS = Object.freeze([
 /** Fields of `GET /api/sweeps/{id}` (a sweep or tune job). */
 export const SWEEP_JOB_KEYS = Object.freeze([
   "id", "kind", "status", "progress", "created_at", "elapsed_s", "request", "kbd_limit",
-  "results_from", "results", "summary", "tune", "error", "notebook_id",
+  "results_from", "results", "summary", "tune", "error", "notebook_id", "notebook_error",
 ]);
 
 /** Fields of a `sweep` frame (a job's progress), besides `type`. */
@@ -65,7 +65,7 @@ export const SWEEP_PROGRESS_KEYS = Object.freeze(["id", "kind", "status", "progr
 
 /** Fields of a `loop` frame the page reads. */
 export const LOOP_KEYS = Object.freeze([
-  "type", "rate_hz", "ticks", "overruns", "sim_time_s", "realtime_factor", "jitter_us", "dropped", "clients", "paused",
+  "type", "rate_hz", "ticks", "overruns", "sim_time_s", "realtime_factor", "jitter_us", "dropped", "clients", "refused_clients", "paused",
 ]);
 
 /**

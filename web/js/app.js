@@ -11,7 +11,7 @@ import { createLoopHealth } from "./loop_health.js";
 import { createRunsPanel } from "./runs.js";
 import { createSweeps } from "./sweeps.js";
 import { readNumber } from "./number_input.js";
-import { $, ok, showError } from "./util.js";
+import { $, ok, setText, showError } from "./util.js";
 
 const state = {
   limits: null,         // the server's limits (hello / GET /api/limits, see normalizeLimits); null until then
@@ -225,12 +225,12 @@ function onMessage(msg) {
 
 // ---------------------------------------------------------------- header: link, loop health, Rerun
 function renderLoop(l) {
-  $("lh-rate").textContent = ok(l.rate_hz) ? l.rate_hz.toFixed(1) : "—";
-  $("lh-simtime").textContent = ok(l.sim_time_s) ? l.sim_time_s.toFixed(1) : "—";
+  setText($("lh-rate"), ok(l.rate_hz) ? l.rate_hz.toFixed(1) : "—");
+  setText($("lh-simtime"), ok(l.sim_time_s) ? l.sim_time_s.toFixed(1) : "—");
   const j = l.jitter_us || {};
-  $("lh-jitter").textContent = `${ok(j.p99) ? j.p99.toFixed(1) : "—"} / ${ok(j.max) ? j.max.toFixed(0) : "—"}`;
-  $("lh-overruns").textContent = ok(l.overruns) ? String(l.overruns) : "—";
-  $("lh-dropped").textContent = ok(l.dropped) ? String(l.dropped) : "—";
+  setText($("lh-jitter"), `${ok(j.p99) ? j.p99.toFixed(1) : "—"} / ${ok(j.max) ? j.max.toFixed(0) : "—"}`);
+  setText($("lh-overruns"), ok(l.overruns) ? String(l.overruns) : "—");
+  setText($("lh-dropped"), ok(l.dropped) ? String(l.dropped) : "—");
   loopHealth.update(l, state.limits ? state.limits.dt : null);
 }
 

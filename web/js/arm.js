@@ -1,10 +1,17 @@
 // arm.js owns the top-view animation of the arm on its spring-mounted base (spec §1 world frame: x right, y = base axis drawn up).
 
+import { schedule, scheduleLazy, watchVisibility } from "./frame.js";
+
 const L1 = 0.285, L2 = 0.285;       // link lengths [m] (spec §2)
 export const CIRCLE = { cx: 0.30, cy: 0.0, r: 0.2 }; // circle path [m] (spec §7.2)
 const TRAIL = 3000;                  // 6 s of tip trail at 500 Hz
 const VIEW = { x0: -0.32, x1: 0.66, y0: -0.56, y1: 0.62 }; // world window [m]
 const WALL_Y = -0.50, SPRING_X = -0.15, BLOCK = { x0: -0.25, x1: 0.05, h: 0.05 };
+
+/** The angles a pose is drawn from. */
+const Q = ["q1", "q2", "q1_d", "q2_d"];
+/** The y_b read-out [mm]. */
+const mmText = (y) => (Number.isFinite(y) ? (y * 1000).toFixed(2) : "—");
 
 export class ArmView {
   constructor(canvas) {
@@ -16,8 +23,8 @@ export class ArmView {
     this.tx = new Float64Array(TRAIL); this.ty = new Float64Array(TRAIL); this.tyb = new Float64Array(TRAIL);
     this.head = 0; this.count = 0;
     this.w = 0; this.h = 0; this.dpr = 1;
-    this.raf = 0;
-    this.draw = this.draw.bind(this);
+    this.onScreen = true; // frame.js
+    this.drawn = null;    // the pose the last draw showed, and its scale [px/m]
     // the cubic's desired tip path: q1 = q2 = a, a from 0 to 1 (spec §7.1), forward kinematics
     this.cubicPath = new Float64Array(2 * 61);
     for (let i = 0; i <= 60; i++) {
@@ -26,6 +33,7 @@ export class ArmView {
       this.cubicPath[2 * i + 1] = L1 * Math.sin(a) + L2 * Math.sin(2 * a);
     }
     new ResizeObserver(() => this.resize()).observe(canvas);
+    watchVisibility(this, canvas);
     this.resize();
   }
 
@@ -40,7 +48,7 @@ export class ArmView {
     }
   }
 
-  invalidate() { if (!this.raf) this.raf = requestAnimationFrame(this.draw); }
+  invalidate() { schedule(this, true); }
   setExaggeration(x) { this.ex = x; this.invalidate(); }
   setPath(p) { this.path = p; this.invalidate(); }
   clear() { this.count = 0; this.head = 0; this.invalidate(); }
@@ -60,11 +68,15 @@ export class ArmView {
     s.q1 = cols.q1 ? cols.q1[j] : 0; s.q2 = cols.q2 ? cols.q2[j] : 0;
     s.q1_d = cols.q1_d ? cols.q1_d[j] : s.q1; s.q2_d = cols.q2_d ? cols.q2_d[j] : s.q2;
     s.has = true;
-    this.invalidate();
+    // a pose that moves nothing by half a pixel (and the same y_b read-out) only aged the trail
+    const d = this.drawn, ex = this.ex;
+    const px = (a, b) => Number.isFinite(a) !== Number.isFinite(b) || Math.abs(a - b) * d.sc >= 0.5;
+    if (!d || px(s.y_b * ex, d.y_b * ex) || [L1 + L2, L1 + L2, L1 + L2, L1 + L2].some((l, k) => px(l * s[Q[k]], l * d[Q[k]]))
+      || mmText(s.y_b) !== mmText(d.y_b)) schedule(this);
+    else scheduleLazy(this);
   }
 
   draw() {
-    this.raf = 0;
     if (!this.w) return;
     const ctx = this.ctx, W = this.w, H = this.h;
     ctx.setTransform(this.dpr, 0, 0, this.dpr, 0, 0);
@@ -77,6 +89,7 @@ export class ArmView {
     const Y = (y) => oy - y * sc;
     const s = this.s, ex = this.ex;
     const yb = Number.isFinite(s.y_b) ? s.y_b * ex : 0;
+    this.drawn = { sc, y_b: s.y_b, q1: s.q1, q2: s.q2, q1_d: s.q1_d, q2_d: s.q2_d };
 
     // wall + rail + neutral mark
     ctx.strokeStyle = "#52606d"; ctx.lineWidth = 2;
@@ -142,8 +155,7 @@ export class ArmView {
 
     // read-outs
     ctx.fillStyle = "#1f2933"; ctx.font = "600 13px system-ui, sans-serif"; ctx.textBaseline = "top"; ctx.textAlign = "left";
-    const mm = Number.isFinite(s.y_b) ? (s.y_b * 1000).toFixed(2) : "—";
-    ctx.fillText(`y_b = ${mm} mm`, 8, 6);
+    ctx.fillText(`y_b = ${mmText(s.y_b)} mm`, 8, 6);
     ctx.font = "12px system-ui, sans-serif"; ctx.fillStyle = "#52606d"; ctx.textAlign = "right";
     ctx.fillText(`base drawn ×${ex}`, W - 8, 7);
     // 0.1 m scale bar

@@ -36,6 +36,11 @@ export class StripChart extends CanvasChart {
     this.colMin = null; this.colMax = null;
     this.readLines = new Array(this.series.length + 1);
     this.readColors = new Array(this.series.length + 1);
+    // what the last draw showed: each series' newest value and the y scale [px per unit]
+    this.ref = new Float64Array(this.series.length).fill(NaN);
+    this.refSy = 0;
+    this.appendedTotal = 0; // samples ever appended (the y-range cache's sample numbers)
+    this.yRange = null;
   }
 
   /** Append samples i0..i1-1 of a columnar frame; `cols.t` is the sim time. */
@@ -43,6 +48,9 @@ export class StripChart extends CanvasChart {
     const tcol = cols.t;
     if (!tcol) return;
     const cap = this.capacity;
+    // a sample that moves its trace by half a pixel or more from what was drawn last redraws at once
+    const ref = this.ref, sy = this.refSy;
+    let moved = this.count === 0 || !(sy > 0);
     for (let i = i0; i < i1; i++) {
       const h = this.head;
       this.t[h] = tcol[i];
@@ -50,13 +58,16 @@ export class StripChart extends CanvasChart {
         const ser = this.series[s];
         const col = cols[ser.key];
         const v = col ? col[i] : NaN;
-        this.vals[s][h] = (v === null || v === undefined) ? NaN : v * ser.scale;
+        const y = (v === null || v === undefined) ? NaN : v * ser.scale;
+        this.vals[s][h] = y;
+        if (!moved && (Number.isFinite(y) !== Number.isFinite(ref[s]) || Math.abs(y - ref[s]) * sy >= 0.5)) moved = true;
       }
       if (this.runStart !== null && tcol[i] >= this.runStart) this.extend(h);
       this.head = (h + 1) % cap;
       if (this.count < cap) this.count++;
+      this.appendedTotal++;
     }
-    this.appended();
+    this.appended(moved);
   }
 
   /** The run's extremes take in physical sample k. */
@@ -114,7 +125,11 @@ export class StripChart extends CanvasChart {
   }
 
   setBand(half) { if (half !== this.band) { this.band = half; this.invalidate(); } }
-  setMarkers(list) { this.markers = list; this.invalidate(); }
+  setMarkers(list) {
+    const key = list.map((m) => `${m.t}|${m.label}|${m.color}`).join("\n");
+    if (list === this.markers && key === this.markersKey) return;
+    this.markers = list; this.markersKey = key; this.invalidate();
+  }
 
   /** Logical index of the first sample with t >= t0 (binary search; t is monotonic within a run). */
   lowerBound(t0) {
@@ -127,7 +142,7 @@ export class StripChart extends CanvasChart {
   }
 
   draw() {
-    const ctx = this.begin();
+    const ctx = this.begin(true);
     if (!ctx) return;
     const W = this.w, H = this.h;
     const L = 62, R = 14, T = 30, B = 40;
@@ -136,17 +151,23 @@ export class StripChart extends CanvasChart {
     const [x0, x1] = this.timeRange();
     const i0 = this.count ? Math.max(0, this.lowerBound(x0) - 1) : 0;
 
-    // y range over the visible window
-    let ymin = Infinity, ymax = -Infinity;
+    // y range over the visible window; a window that only gained samples extends the last range
+    // (sample numbers count every append, so they survive the ring dropping its oldest)
+    const vis = this.series.map((q) => q.visible).join();
+    const a0 = this.appendedTotal - this.count + i0, a1 = this.appendedTotal;
+    const yr = this.yRange;
+    let ymin = Infinity, ymax = -Infinity, from = i0;
+    if (yr && yr.gen === this.gen && yr.vis === vis && yr.a0 === a0 && yr.a1 <= a1) { ymin = yr.min; ymax = yr.max; from = i0 + (yr.a1 - a0); }
     for (let s = 0; s < this.series.length; s++) {
       if (!this.series[s].visible) continue;
       const v = this.vals[s];
-      for (let i = i0; i < this.count; i++) {
+      for (let i = from; i < this.count; i++) {
         const y = v[this.idx(i)];
         if (y < ymin) ymin = y;
         if (y > ymax) ymax = y;
       }
     }
+    this.yRange = { gen: this.gen, vis, a0, a1, min: ymin, max: ymax };
     if (this.band !== null && Number.isFinite(this.band)) {
       ymin = Math.min(ymin, -this.band); ymax = Math.max(ymax, this.band);
     }
@@ -165,11 +186,33 @@ export class StripChart extends CanvasChart {
     ymin = Math.floor(ymin / ystep) * ystep; ymax = Math.ceil(ymax / ystep) * ystep;
 
     const sx = pw / (x1 - x0), sy = ph / (ymax - ymin);
+    this.refSy = sy;
+    for (let s = 0; s < this.series.length; s++) this.ref[s] = this.count ? this.vals[s][this.idx(this.count - 1)] : NaN;
     const X = (t) => L + (t - x0) * sx;
     const Y = (v) => T + ph - (v - ymin) * sy;
     const ds = this.canvas.dataset; // the axes, for tests
-    ds.x0 = String(x0); ds.x1 = String(x1); ds.ymin = String(ymin); ds.ymax = String(ymax);
-    if (Number.isFinite(this.peak.v) && this.coversRunStart()) { ds.peak = String(this.peak.v); ds.peakT = String(this.peak.t); } else { delete ds.peak; delete ds.peakT; }
+    const set = (k, v) => { if (ds[k] !== v) ds[k] = v; };
+    set("x0", String(x0)); set("x1", String(x1)); set("ymin", String(ymin)); set("ymax", String(ymax));
+    if (Number.isFinite(this.peak.v) && this.coversRunStart()) { set("peak", String(this.peak.v)); set("peakT", String(this.peak.t)); } else { delete ds.peak; delete ds.peakT; }
+
+    // Only new samples since the last draw, same axes and decorations: redraw just the columns
+    // they touch (everything is drawn as before, clipped), so a frame costs a strip, not the chart.
+    const tNew = this.count ? this.t[this.idx(this.count - 1)] : NaN;
+    const sig = [W, H, this.dpr, x0, x1, ymin, ymax, this.band, this.markersKey, this.series.map((q) => q.visible).join(),
+      this.peak.v, this.peak.t, this.overlaysGen, this.overlays && this.overlays.length ? this.overlayX0(x0) : "", this.gen, this.count > 0].join("|");
+    const last = this.drawnAt;
+    let clip = null;
+    if (last && last.sig === sig && !this.hover && !last.hover && tNew >= last.t) {
+      const xa = Math.max(0, Math.floor(X(last.t)) - 4), xb = Math.min(W, Math.ceil(X(tNew)) + 4);
+      if (xb - xa < pw / 2) clip = [xa, xb];
+    }
+    this.drawnAt = { sig, t: tNew, hover: !!this.hover };
+    // a clipped draw strokes the series from a few columns left of the clip on
+    const iDraw = clip ? Math.max(i0, this.lowerBound(x0 + (clip[0] - 3 - L) / sx) - 1) : i0;
+    if (clip) {
+      ctx.save(); ctx.beginPath(); ctx.rect(clip[0], 0, clip[1] - clip[0], H); ctx.clip();
+      ctx.clearRect(clip[0], 0, clip[1] - clip[0], H);
+    } else ctx.clearRect(0, 0, W, H);
 
     // grid + ticks
     ctx.font = FONT_SMALL; ctx.lineWidth = 1;
@@ -223,7 +266,7 @@ export class StripChart extends CanvasChart {
       // one column per device pixel: first, min and max in time order, last
       const dpr = this.dpr;
       let col = -1e9, cmin = 0, cmax = 0, clast = 0, minFirst = true, started = false;
-      for (let i = i0; i < this.count; i++) {
+      for (let i = iDraw; i < this.count; i++) {
         const k = this.idx(i);
         const y = v[k];
         if (!Number.isFinite(y)) continue;
@@ -336,6 +379,7 @@ export class StripChart extends CanvasChart {
       }
       this.drawReadout(ctx, hv.x, hv.y, lines, colors, n);
     }
+    if (clip) ctx.restore();
   }
 }
 
@@ -348,6 +392,7 @@ Object.assign(StripChart.prototype, {
    */
   setOverlays(list, origin) {
     this.overlays = list || [];
+    this.overlaysGen = (this.overlaysGen || 0) + 1;
     this.overlayOrigin = origin || (() => null);
     this.invalidate();
   },
@@ -415,13 +460,19 @@ export class XYChart extends CanvasChart {
     const cx = cols[this.opts.xKey], cy = cols[this.opts.yKey], ct = cols.t;
     if (!cx || !cy || !ct) return;
     const sc = this.opts.scale || 1;
+    // a point off the last drawn one by half a pixel, or outside the drawn data's box, redraws at once
+    const r = this.refBox;
+    let moved = this.count === 0 || !r;
     for (let i = i0; i < i1; i++) {
       const h = this.head;
-      this.t[h] = ct[i]; this.xs[h] = cx[i] * sc; this.ys[h] = cy[i] * sc;
+      const x = cx[i] * sc, y = cy[i] * sc;
+      this.t[h] = ct[i]; this.xs[h] = x; this.ys[h] = y;
       this.head = (h + 1) % this.capacity;
       if (this.count < this.capacity) this.count++;
+      if (!moved && Number.isFinite(x) && Number.isFinite(y)
+        && (x < r.xmin || x > r.xmax || y < r.ymin || y > r.ymax || Math.abs(x - r.x) * r.s >= 0.5 || Math.abs(y - r.y) * r.s >= 0.5)) moved = true;
     }
-    this.appended();
+    this.appended(moved);
   }
 
   setReference(points) { this.ref = points; this.invalidate(); }
@@ -456,6 +507,8 @@ export class XYChart extends CanvasChart {
     const X = (x) => L + pw / 2 + (x - cxm) * s;
     const Y = (y) => T + ph / 2 - (y - cym) * s;
     const vx0 = cxm - pw / 2 / s, vx1 = cxm + pw / 2 / s, vy0 = cym - ph / 2 / s, vy1 = cym + ph / 2 / s;
+    const kl = this.count ? this.idx(this.count - 1) : -1;
+    this.refBox = kl < 0 ? null : { xmin, xmax, ymin, ymax, s, x: this.xs[kl], y: this.ys[kl] };
 
     const step = niceStep(Math.max(vx1 - vx0, vy1 - vy0), Math.max(3, Math.floor(Math.max(pw, ph) / 60)));
     const d = decimalsFor(step);

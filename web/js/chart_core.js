@@ -1,5 +1,7 @@
 // chart_core.js owns the chart plumbing shared by chart.js: fonts/colours, tick steps, number formatting, and the CanvasChart base (DPR-aware sizing, redraw scheduling, ring-buffer indexing, legend, hover read-out).
 
+import { schedule, scheduleLazy, watchVisibility } from "./frame.js";
+
 export const FONT = "12px system-ui, -apple-system, 'Segoe UI', Roboto, sans-serif";
 export const FONT_SMALL = "11px system-ui, -apple-system, 'Segoe UI', Roboto, sans-serif";
 export const AXIS = "#1f2933";
@@ -39,11 +41,11 @@ export class CanvasChart {
     this.hover = null; // {x, y} in CSS px or null
     this.legendBoxes = [];
     this.dirty = true;
-    this.raf = 0;
-    this.draw = this.draw.bind(this);
+    this.onScreen = true; // frame.js: false while the canvas is scrolled out of view
 
     this.resizeObs = new ResizeObserver(() => this.resize());
     this.resizeObs.observe(canvas);
+    watchVisibility(this, canvas);
     canvas.addEventListener("pointermove", (e) => {
       const r = canvas.getBoundingClientRect();
       this.hover = this.hover || { x: 0, y: 0 };
@@ -75,22 +77,33 @@ export class CanvasChart {
     }
   }
 
+  /** Redraw in the next frame (frame.js), off-screen too: what is shown changed (axes, overlays, hover, size). */
   invalidate() {
     this.dirty = true;
-    if (!this.raf) this.raf = requestAnimationFrame(this.draw);
+    schedule(this, true);
+  }
+
+  /** Redraw within a second: the new samples moved no trace by a pixel, only the picture aged. */
+  invalidateLazy() {
+    this.dirty = true;
+    scheduleLazy(this);
   }
 
   /** Physical index of logical sample i (0 = oldest). */
   idx(i) { return (this.head - this.count + i + this.capacity) % this.capacity; }
 
-  clear() { this.head = 0; this.count = 0; this.canvas.dataset.points = "0"; this.invalidate(); }
+  clear() { this.head = 0; this.count = 0; this.gen = (this.gen || 0) + 1; this.canvas.dataset.points = "0"; this.invalidate(); }
 
-  /** Invalidate after new samples; the count and time span are on the canvas as data-points/-t-first/-t-last (for tests). */
-  appended() {
+  /**
+   * After new samples: redraw in the next frame if they `moved` a trace by a pixel or more, else
+   * lazily. The count and time span are on the canvas as data-points/-t-first/-t-last (for tests).
+   */
+  appended(moved = true) {
     const ds = this.canvas.dataset;
     ds.points = String(this.count);
     if (this.count) { ds.tFirst = String(this.t[this.idx(0)]); ds.tLast = String(this.t[this.idx(this.count - 1)]); }
-    this.invalidate();
+    this.dirty = true;
+    if (moved) schedule(this); else scheduleLazy(this);
   }
 
   lastT() { return this.count ? this.t[this.idx(this.count - 1)] : 0; }
@@ -139,13 +152,13 @@ export class CanvasChart {
     }
   }
 
-  begin() {
-    this.raf = 0;
+  /** The context for a draw (null: nothing to draw); cleared unless `keep` (the caller clears what it redraws). */
+  begin(keep = false) {
     if (!this.dirty || this.w === 0) return null;
     this.dirty = false;
     const ctx = this.ctx;
     ctx.setTransform(this.dpr, 0, 0, this.dpr, 0, 0);
-    ctx.clearRect(0, 0, this.w, this.h);
+    if (!keep) ctx.clearRect(0, 0, this.w, this.h);
     return ctx;
   }
 }

@@ -47,7 +47,7 @@ export function createLoopHealth(root) {
     };
     mark("lh-jitter", jitterBad ? "bad" : "ok");
     mark("lh-overruns", overrunsBad ? "bad" : overrunsWarn ? "warn" : "ok");
-    root.dataset.level = level;
+    if (root.dataset.level !== level) root.dataset.level = level;
     return level;
   }
   return { update };

@@ -2,7 +2,7 @@
 
 import { StripChart, fmt } from "./chart.js";
 import { instabilityText, judgedFor, verdict } from "./verdict.js";
-import { $, ok } from "./util.js";
+import { $, ok, setText } from "./util.js";
 
 /** What each metric row means (its tooltip). */
 const DEFINITIONS = {
@@ -80,16 +80,12 @@ export function createMetricsView(state, baseChart) {
   ];
 
   /** `cost`: a rise is what damping pays (the arm moves to damp), shown but not marked bad. */
-  function setRow(key, live, twin, imp, digits = 3, { higherBetter = false, cost = false } = {}) {
+  function setRow(key, live, twin, imp, digits = 3, { higherBetter = false, cost = false, texts = null } = {}) {
     const cells = rows[key];
-    cells[1].textContent = ok(live) ? fmt(live, digits) : "—";
-    cells[2].textContent = ok(twin) ? fmt(twin, digits) : "—";
-    const c = cells[3];
-    c.className = "";
-    if (ok(imp)) {
-      c.textContent = improvementText(imp, higherBetter);
-      c.className = imp > 0.5 ? "good" : imp < -0.5 ? (cost ? "cost" : "bad") : "";
-    } else c.textContent = "—";
+    setText(cells[1], texts ? texts[0] : ok(live) ? fmt(live, digits) : "—");
+    setText(cells[2], texts ? texts[1] : ok(twin) ? fmt(twin, digits) : "—");
+    if (ok(imp)) setText(cells[3], improvementText(imp, higherBetter), imp > 0.5 ? "good" : imp < -0.5 ? (cost ? "cost" : "bad") : "");
+    else setText(cells[3], "—", "");
   }
 
   function render(m) {
@@ -109,13 +105,12 @@ export function createMetricsView(state, baseChart) {
     const badge = $("metrics-status");
     const tr = ok(m.t_run_s) ? m.t_run_s : m.t_motion_s;
     const since = ok(tr) ? ` · ${tr.toFixed(1)} s since the ${kind === "kick" ? "kick" : "start"}` : "";
-    badge.textContent = `${kind}: live ${unstable ? "unstable" : statusWord(live)} · baseline ${statusWord(twin)}${since}`;
-    badge.className = `badge badge-${status === "diverged" || unstable ? "diverged" : liveOk ? "settled" : "running"}`;
+    setText(badge, `${kind}: live ${unstable ? "unstable" : statusWord(live)} · baseline ${statusWord(twin)}${since}`,
+      `badge badge-${status === "diverged" || unstable ? "diverged" : liveOk ? "settled" : "running"}`);
 
     const st = liveOk && twinOk ? (ok(imp.settling_time) ? imp.settling_time : pct(twin.settling_time_s, live.settling_time_s, false)) : null;
-    setRow("settling", null, null, st);
+    setRow("settling", null, null, st, 3, { texts: [settleCell(live), settleCell(twin)] });
     const sc = rows.settling;
-    sc[1].textContent = settleCell(live); sc[2].textContent = settleCell(twin);
     sc[1].classList.toggle("pending", !liveOk); sc[2].classList.toggle("pending", !twinOk);
     setRow("peak", mm(live.peak_base_excursion_m), mm(twin.peak_base_excursion_m),
       ok(imp.peak) ? imp.peak : pct(twin.peak_base_excursion_m, live.peak_base_excursion_m, false));
@@ -135,9 +130,9 @@ export function createMetricsView(state, baseChart) {
     const v = verdict(m, { settled: isSettled, status: statusWord, hold });
     // the verdict is for the gains the run started with, which may not be the ones set now
     const judged = judgedFor(state.runGains, state.gains);
-    h.textContent = judged ? `${v.text}${judged.text}` : v.text;
-    h.className = `headline ${judged && judged.changed.length ? "stale" : v.cls}`;
-    h.dataset.judged = judged ? judged.label : "";
+    setText(h, judged ? `${v.text}${judged.text}` : v.text, `headline ${judged && judged.changed.length ? "stale" : v.cls}`);
+    const label = judged ? judged.label : "";
+    if (h.dataset.judged !== label) h.dataset.judged = label;
 
     // band + settling markers on the base chart (settling times are relative to the motion start)
     baseChart.setBand(ok(live.band_m) && live.band_m > 0 ? live.band_m * 1000 : null);

@@ -48,7 +48,8 @@ export function createStability(state, hooks) {
   const simText = (motion, kbd, sim) => `Kbd ${kbdText(kbd)} is above ${kbdText(sim.kbd)}, where ${motionWords(motion)} ends in ${sim.stability === "sustained" ? "a limit cycle" : "a growing oscillation"} in simulation${sim.quantisation ? " (about one base-encoder count, 1.57 mm: the gain amplifies sensor quantisation)" : ""}.`;
   let inFlight = false, queued = null, lastSent = 0, previewTimer = null;
 
-  function setText(id, text) { const el = $(id); if (el) el.textContent = text; }
+  function setText(id, text) { const el = $(id); if (el && el.textContent !== text) el.textContent = text; }
+  let drawn = { a: null, w: 0, h: 0 }; // what the pole plot shows: it redraws only for a new analysis or size
 
   function limitsOf(a) {
     const along = a && a.kbd_limit_along;
@@ -117,7 +118,10 @@ export function createStability(state, hooks) {
     const traj = state.motion === "circle" ? "circle" : "cubic";
     const ne = nextEdge(a);
     hooks.setUnstableZone(L.here, ne.kbd, ne.simulated);
-    draw(a);
+    if (drawn.a !== a || drawn.w !== canvas.clientWidth || drawn.h !== canvas.clientHeight) {
+      drawn = { a, w: canvas.clientWidth, h: canvas.clientHeight };
+      draw(a);
+    }
   }
 
   // --------------------------------------------------------------- pole plot (s-plane, upper half)
@@ -156,9 +160,14 @@ export function createStability(state, hooks) {
     g.strokeStyle = "#dc2626"; g.lineWidth = 1.5;
     g.beginPath(); g.moveTo(X(0), Y(0)); g.lineTo(X(0), 6); g.stroke();
     g.lineWidth = 1; g.fillStyle = "#374151";
-    g.fillText("Re s [1/s]", w - 70, h - 8);
-    g.fillText("Im s [rad/s]", pad + 2, h - pad - 4 - (h - pad - 6));
-    for (const re of [-60, -40, -20, 0]) g.fillText(String(re), X(re) - 8, h - pad + 12);
+    // the axis titles on rows of their own: "Re s" under the tick labels, "Im s" above the plot
+    g.textAlign = "right"; g.textBaseline = "alphabetic";
+    g.fillText("Re s [1/s]", w - 6, h - 3);
+    g.textAlign = "left";
+    g.fillText("Im s [rad/s]", pad + 4, 13);
+    g.textAlign = "center";
+    for (const re of [-60, -40, -20, 0]) g.fillText(String(re), X(re), h - pad + 12);
+    g.textAlign = "left";
     for (const im of [20, 40]) g.fillText(String(im), 4, Y(im) + 4);
     // root locus, faint
     const locus = (a.locus || []);
@@ -190,7 +199,7 @@ export function createStability(state, hooks) {
       if (m.kind === "base") { g.strokeStyle = "#111827"; g.stroke(); }
     }
     g.fillStyle = "#6b7280";
-    if (off) g.fillText(`${off} faster mode${off > 1 ? "s" : ""} off-scale`, pad + 4, 26);
+    if (off) g.fillText(`${off} faster mode${off > 1 ? "s" : ""} off-scale`, pad + 4, 28);
     drawBaseZoom(g, a, locus, w, h);
     canvas.dataset.poles = String((a.modes || []).length - off);
     const base = a.base_mode && a.base_mode.s;
@@ -276,7 +285,10 @@ export function createStability(state, hooks) {
       if (r.ok && r.data) { current = r.data; render(); }
     },
     measured(msg) {
-      if (msg && msg.live && ok(msg.live.base_zeta_logdec)) { measured = msg.live; render(); }
+      if (!msg || !msg.live || !ok(msg.live.base_zeta_logdec)) return;
+      const changed = !measured || measured.base_zeta_logdec !== msg.live.base_zeta_logdec || measured.base_damped_freq_rad_s !== msg.live.base_damped_freq_rad_s;
+      measured = msg.live;
+      if (changed) render();
     },
     /** A warning before starting `motion`, or null: Kbd past the predicted limit where it ends. */
     warningFor(motion) {

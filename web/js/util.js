@@ -8,6 +8,12 @@ export const ok = (v) => typeof v === "number" && Number.isFinite(v);
 /** Strip float noise for display and links (10 significant digits). */
 export const round = (v) => (ok(v) ? Number(v.toPrecision(10)) : v);
 
+/** Sets `el`'s text (and, if given, class) only when it differs: an unchanged read-out costs no style or paint. */
+export function setText(el, text, cls) {
+  if (el.textContent !== text) el.textContent = text;
+  if (cls !== undefined && el.className !== cls) el.className = cls;
+}
+
 /** Show (or, with empty `text`, hide) an inline error; marks `input` aria-invalid while shown. */
 export function showError(el, input, text) {
   if (text) { el.textContent = text; el.hidden = false; } else { el.textContent = ""; el.hidden = true; }

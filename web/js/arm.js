@@ -91,19 +91,10 @@ export class ArmView {
     const yb = Number.isFinite(s.y_b) ? s.y_b * ex : 0;
     this.drawn = { sc, y_b: s.y_b, q1: s.q1, q2: s.q2, q1_d: s.q1_d, q2_d: s.q2_d };
 
-    // wall + rail + neutral mark
-    ctx.strokeStyle = "#52606d"; ctx.lineWidth = 2;
-    ctx.beginPath(); ctx.moveTo(X(BLOCK.x0 - 0.02), Y(WALL_Y)); ctx.lineTo(X(BLOCK.x1 + 0.02), Y(WALL_Y)); ctx.stroke();
-    ctx.lineWidth = 1;
-    for (let x = BLOCK.x0 - 0.02; x < BLOCK.x1 + 0.02; x += 0.03) {
-      ctx.beginPath(); ctx.moveTo(X(x), Y(WALL_Y)); ctx.lineTo(X(x - 0.02), Y(WALL_Y - 0.03)); ctx.stroke();
-    }
-    ctx.strokeStyle = "#cbd2d9"; ctx.setLineDash([3, 4]);
-    ctx.beginPath(); ctx.moveTo(X(BLOCK.x0 - 0.015), Y(WALL_Y)); ctx.lineTo(X(BLOCK.x0 - 0.015), Y(0.5));
-    ctx.moveTo(X(BLOCK.x1 + 0.015), Y(WALL_Y)); ctx.lineTo(X(BLOCK.x1 + 0.015), Y(0.5)); ctx.stroke();
-    ctx.setLineDash([]);
-    ctx.strokeStyle = "#7b8794";
-    ctx.beginPath(); ctx.moveTo(X(BLOCK.x0 - 0.04), Y(0)); ctx.lineTo(X(BLOCK.x0 - 0.015), Y(0)); ctx.stroke();
+    // the parts that do not move (wall, rails, desired path, scale, labels): one cached layer
+    const key = `${W}|${H}|${this.dpr}|${this.path}|${ex}`;
+    if (!this.bg || this.bgKey !== key) { this.bgKey = key; this.bg = this.drawStatic(X, Y, sc, W, H, ex); }
+    ctx.save(); ctx.setTransform(1, 0, 0, 1, 0, 0); ctx.drawImage(this.bg, 0, 0); ctx.restore();
 
     // zig-zag spring from the wall to the block
     const y0s = WALL_Y, y1s = yb - BLOCK.h, coils = 12, amp = 0.025;
@@ -121,19 +112,6 @@ export class ArmView {
     ctx.fillStyle = "#d9e2ec"; ctx.strokeStyle = "#334e68"; ctx.lineWidth = 1.5;
     ctx.fillRect(X(BLOCK.x0), Y(yb + BLOCK.h), (BLOCK.x1 - BLOCK.x0) * sc, 2 * BLOCK.h * sc);
     ctx.strokeRect(X(BLOCK.x0), Y(yb + BLOCK.h), (BLOCK.x1 - BLOCK.x0) * sc, 2 * BLOCK.h * sc);
-
-    // desired tip path (fixed in the world; the base at rest sits at y = 0)
-    ctx.strokeStyle = "#9aa5b1"; ctx.lineWidth = 1.5; ctx.setLineDash([6, 4]);
-    ctx.beginPath();
-    if (this.path === "circle") {
-      ctx.arc(X(CIRCLE.cx), Y(CIRCLE.cy), CIRCLE.r * sc, 0, 2 * Math.PI);
-    } else if (this.path === "cubic") {
-      const p = this.cubicPath;
-      for (let i = 0; i < p.length; i += 2) {
-        if (i === 0) ctx.moveTo(X(p[i]), Y(p[i + 1])); else ctx.lineTo(X(p[i]), Y(p[i + 1]));
-      }
-    }
-    ctx.stroke(); ctx.setLineDash([]);
 
     // tip trail, drawn with the same base exaggeration as the arm
     if (this.count > 1) {
@@ -156,7 +134,42 @@ export class ArmView {
     // read-outs
     ctx.fillStyle = "#1f2933"; ctx.font = "600 13px system-ui, sans-serif"; ctx.textBaseline = "top"; ctx.textAlign = "left";
     ctx.fillText(`y_b = ${mmText(s.y_b)} mm`, 8, 6);
-    ctx.font = "12px system-ui, sans-serif"; ctx.fillStyle = "#52606d"; ctx.textAlign = "right";
+  }
+
+  /** The still parts of the picture on their own canvas (redrawn only when the size, path or exaggeration change). */
+  drawStatic(X, Y, sc, W, H, ex) {
+    const c = document.createElement("canvas");
+    c.width = this.canvas.width; c.height = this.canvas.height;
+    const ctx = c.getContext("2d");
+    ctx.setTransform(this.dpr, 0, 0, this.dpr, 0, 0);
+    // wall + rail + neutral mark
+    ctx.strokeStyle = "#52606d"; ctx.lineWidth = 2;
+    ctx.beginPath(); ctx.moveTo(X(BLOCK.x0 - 0.02), Y(WALL_Y)); ctx.lineTo(X(BLOCK.x1 + 0.02), Y(WALL_Y)); ctx.stroke();
+    ctx.lineWidth = 1;
+    for (let x = BLOCK.x0 - 0.02; x < BLOCK.x1 + 0.02; x += 0.03) {
+      ctx.beginPath(); ctx.moveTo(X(x), Y(WALL_Y)); ctx.lineTo(X(x - 0.02), Y(WALL_Y - 0.03)); ctx.stroke();
+    }
+    ctx.strokeStyle = "#cbd2d9"; ctx.setLineDash([3, 4]);
+    ctx.beginPath(); ctx.moveTo(X(BLOCK.x0 - 0.015), Y(WALL_Y)); ctx.lineTo(X(BLOCK.x0 - 0.015), Y(0.5));
+    ctx.moveTo(X(BLOCK.x1 + 0.015), Y(WALL_Y)); ctx.lineTo(X(BLOCK.x1 + 0.015), Y(0.5)); ctx.stroke();
+    ctx.setLineDash([]);
+    ctx.strokeStyle = "#7b8794";
+    ctx.beginPath(); ctx.moveTo(X(BLOCK.x0 - 0.04), Y(0)); ctx.lineTo(X(BLOCK.x0 - 0.015), Y(0)); ctx.stroke();
+
+    // desired tip path (fixed in the world; the base at rest sits at y = 0)
+    ctx.strokeStyle = "#9aa5b1"; ctx.lineWidth = 1.5; ctx.setLineDash([6, 4]);
+    ctx.beginPath();
+    if (this.path === "circle") {
+      ctx.arc(X(CIRCLE.cx), Y(CIRCLE.cy), CIRCLE.r * sc, 0, 2 * Math.PI);
+    } else if (this.path === "cubic") {
+      const p = this.cubicPath;
+      for (let i = 0; i < p.length; i += 2) {
+        if (i === 0) ctx.moveTo(X(p[i]), Y(p[i + 1])); else ctx.lineTo(X(p[i]), Y(p[i + 1]));
+      }
+    }
+    ctx.stroke(); ctx.setLineDash([]);
+
+    ctx.font = "12px system-ui, sans-serif"; ctx.fillStyle = "#52606d"; ctx.textAlign = "right"; ctx.textBaseline = "top";
     ctx.fillText(`base drawn ×${ex}`, W - 8, 7);
     // 0.1 m scale bar
     const bx = W - 8 - 0.1 * sc, by = H - 14;
@@ -169,6 +182,7 @@ export class ArmView {
     const ax = 14, ay = H - 14;
     ctx.beginPath(); ctx.moveTo(ax, ay); ctx.lineTo(ax + 26, ay); ctx.moveTo(ax, ay); ctx.lineTo(ax, ay - 26); ctx.stroke();
     ctx.textBaseline = "middle"; ctx.fillText("x", ax + 30, ay); ctx.textBaseline = "bottom"; ctx.fillText("y", ax - 3, ay - 28);
+    return c;
   }
 
   drawArm(ctx, X, Y, yb, q1, q2, color, width, joints) {

@@ -20,7 +20,7 @@ const JOB_MS = 120000; // jobs run below the loop's priority; generous for a deb
 
 const UNSTABLE = new Set(["growing", "sustained", "diverged"]);
 const close = (a, b, tol) => Math.abs(a - b) <= tol;
-const shownNum = (v) => String(Number(v.toFixed(4))); // how the panel writes a setting's value
+const shownNum = (v) => String(Number(v.toPrecision(4))); // how the panel writes a setting's value (web/js/util.js gainText)
 
 const errors = [];
 const browser = await chromium.launch({

@@ -64,6 +64,7 @@ const share = createShare(state, {
 const stability = createStability(state, {
   setUnstableZone: (here, along, simulated) => { if (controls.setUnstableZone) controls.setUnstableZone(here, along, simulated); updateRunWarning(); },
   previewFields: () => previewFields(),
+  holdPosture: (q) => run.setHold(q),
 });
 
 /** Control ids whose drags preview the analysis, each with the patch its current value means. */

@@ -17,7 +17,8 @@ const strips = new Set();
  * opts: {series:[{name,key,color,scale,dash,width}], xLabel, yLabel, unit, window [s], capacity, minSpan,
  * peakLabel(value, t) (draws the run's peak of series 0)}.
  * Without a run the chart shows the last `window` seconds. With a run (StripChart.setRunStart)
- * it shows the run from its start, growing to RUN_WINDOW_S, then scrolls; the y-axis always
+ * it shows the run from its start, growing to RUN_WINDOW_S, then scrolls (not while notebook
+ * overlays are shown: they start at the run start); the y-axis always
  * includes the run's extremes, so the peak stays in range after it scrolled off.
  */
 export class StripChart extends CanvasChart {
@@ -119,7 +120,9 @@ export class StripChart extends CanvasChart {
       const x0 = rs - RUN_LEAD_S;
       return [x0, x0 + Math.max(this.window, tLast - x0)];
     }
-    if (rs !== null && tLast >= rs) return [tLast - RUN_WINDOW_S, tLast];
+    // notebook overlays are drawn from the run start: while they are shown the window keeps it
+    // (growing past RUN_WINDOW_S) instead of scrolling them out of view
+    if (rs !== null && tLast >= rs) return [this.overlays && this.overlays.length ? Math.min(tLast - RUN_WINDOW_S, rs - RUN_LEAD_S) : tLast - RUN_WINDOW_S, tLast];
     const x1 = Math.max(this.window, tLast);
     return [x1 - this.window, x1];
   }

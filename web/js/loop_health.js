@@ -1,4 +1,4 @@
-// loop_health.js owns how the header's loop-health read-out is judged: amber when overruns rise, red when they rise fast or the p99 jitter exceeds a period; the tooltips that say what each number means.
+// loop_health.js owns how the header's loop-health read-out is judged: amber when overruns rise, red when they rise fast or the p99 jitter exceeds a period; the tooltips and the hint that say what each number and colour means and what to do.
 
 import { ok } from "./util.js";
 
@@ -16,13 +16,29 @@ const TIPS = {
   "lh-missed": "Samples this page missed (it lagged behind the stream).",
 };
 
+/** What the read-out measures, and what amber and red mean (the whole read-out's tooltip). */
+const ABOUT = "Loop health: how punctually the server's 500 Hz simulation loop runs on this machine (not how well the arm is damped). "
+  + "Amber: some ticks started late in the last 10 s; red: many per second, or the p99 lateness exceeds a period. "
+  + "Either means the machine is busy (other programs, builds, too many browser tabs). "
+  + "The simulation stays exact (it steps a fixed dt and catches up late ticks); only the live view and the real-time pace slip. "
+  + "To clear it: close or pause other heavy programs, or run the server on a quieter machine.";
+
+/** The line shown next to the read-out while it is amber or red. */
+const HINT = {
+  warn: "loop late now and then: the machine is busy; results are still exact (hover for more)",
+  bad: "loop falling behind: the machine is busy; close other heavy programs (results are still exact; hover for more)",
+};
+
 /** Judges the `loop` frames. Returns { update(loopMsg, dtSeconds) }: sets the classes and tooltips. */
 export function createLoopHealth(root) {
   for (const [id, tip] of Object.entries(TIPS)) {
     const el = document.getElementById(id);
     const row = el && el.closest("div");
-    if (row) row.title = tip;
+    if (row) row.title = `${tip}\n\n${ABOUT}`;
   }
+  root.title = ABOUT;
+  const hint = document.getElementById("lh-hint");
+  if (hint) hint.title = ABOUT;
   let prev = null, lastRise = -Infinity;
   function update(l, dt) {
     const now = performance.now() / 1000;
@@ -47,7 +63,10 @@ export function createLoopHealth(root) {
     };
     mark("lh-jitter", jitterBad ? "bad" : "ok");
     mark("lh-overruns", overrunsBad ? "bad" : overrunsWarn ? "warn" : "ok");
-    if (root.dataset.level !== level) root.dataset.level = level;
+    if (root.dataset.level !== level) {
+      root.dataset.level = level;
+      if (hint) { hint.textContent = HINT[level] || ""; hint.hidden = !HINT[level]; hint.className = `lh-hint lh-hint-${level}`; }
+    }
     return level;
   }
   return { update };

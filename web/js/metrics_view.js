@@ -2,7 +2,7 @@
 
 import { StripChart, fmt } from "./chart.js";
 import { instabilityText, judgedFor, verdict } from "./verdict.js";
-import { $, ok, setText } from "./util.js";
+import { $, gainText, ok, setText } from "./util.js";
 
 /** What each metric row means (its tooltip). */
 const DEFINITIONS = {
@@ -196,10 +196,10 @@ export function createMetricsView(state, baseChart) {
       const zone = state.kbdZone || {};
       const here = ok(zone.here) ? zone.here : null, along = ok(zone.along) ? zone.along : null;
       if (g.damping && cfg.damping_sign !== "paper") {
-        if (here !== null && g.kbd > here) w.push(`Kbd = ${g.kbd} 1/s is past the stability limit ≈ ${fmt(here, 4)} here: expect a growing oscillation`);
+        if (here !== null && g.kbd > here) w.push(`Kbd = ${gainText(g.kbd)} 1/s is past the stability limit ≈ ${fmt(here, 4)} here: expect a growing oscillation`);
         if (along !== null && g.kbd > along && along !== here) w.push(zone.alongSimulated
-          ? `Kbd = ${g.kbd} 1/s is above ${fmt(along, 4)}, where the next motion ends in a limit cycle in simulation`
-          : `Kbd = ${g.kbd} 1/s is past the stability limit ≈ ${fmt(along, 4)} at the next motion's end posture: the next motion will end in a growing oscillation`);
+          ? `Kbd = ${gainText(g.kbd)} 1/s is above ${fmt(along, 4)}, where the next motion ends in a limit cycle in simulation`
+          : `Kbd = ${gainText(g.kbd)} 1/s is past the stability limit ≈ ${fmt(along, 4)} at the next motion's end posture: the next motion will end in a growing oscillation`);
       }
       for (const [key, name, what] of [["kp", "Kp", "no position feedback: the joint sags and does not track"], ["kd", "Kd", "no joint damping: expect the joint to ring"]]) {
         (g[key] || []).forEach((v, j) => { if (v === 0) w.push(`${name}${j + 1} = 0: ${what}`); });

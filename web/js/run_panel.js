@@ -3,7 +3,7 @@
 import { api, CONFIG_KEYS, GAINS_KEYS } from "./protocol.js";
 import { fmt } from "./chart.js";
 import { readNumber, strictField } from "./number_input.js";
-import { $, ok, sameValue, showError } from "./util.js";
+import { $, gainText, ok, sameValue, showError } from "./util.js";
 
 const GAIN_LABELS = { kp: "Kp", kd: "Kd", kbd: "Kbd", mhat: "mhat" };
 
@@ -20,7 +20,7 @@ export function settingsDiff(s, limits, kbdLimit) {
     const lim = limits.gains[key] || limits.config[key];
     const unit = lim && lim.unit && lim.unit !== "-" ? ` ${lim.unit}` : "";
     const name = GAIN_LABELS[key] || key;
-    const one = (v) => (v === null ? "off" : typeof v === "number" ? fmt(v, 6) : String(v));
+    const one = (v) => (v === null ? "off" : typeof v === "number" ? gainText(v) : String(v));
     if (Array.isArray(s[key])) {
       s[key].forEach((v, j) => { if (!Array.isArray(d[key]) || v !== d[key][j]) out.push(`${name}${j + 1} = ${one(v)}${unit}`); });
     } else {
@@ -34,8 +34,10 @@ export function settingsDiff(s, limits, kbdLimit) {
 /**
  * hooks.setPath(motion) draws a motion's reference path; hooks.showFaultMetrics() puts the metrics
  * panel in its diverged state; hooks.setControlsEnabled(on) enables the gain/config inputs.
- * Returns { setupRanges, updateButtons, updateStatus, setFault, showKick }.
+ * Returns { setupRanges, updateButtons, updateStatus, setFault, showKick, setHold }.
  */
+const round2 = (x) => String(Number(x.toFixed(2)));
+
 export function createRunPanel(state, hooks) {
   const runError = $("run-error");
 
@@ -165,5 +167,21 @@ export function createRunPanel(state, hooks) {
     updateButtons();
   }
 
-  return { setupRanges, updateButtons, updateStatus, setFault, showKick };
+  /**
+   * The cubic button says where the next cubic goes from the hold posture `q` [rad] (the server's
+   * rule, closed_loop::next_trajectory): back from (1, 1) to (0, 0), else to (1, 1), with a
+   * transfer cubic to (0, 0) first when the arm holds elsewhere.
+   */
+  function setHold(q) {
+    if (!Array.isArray(q) || !q.every(ok)) return;
+    const at = (a, b) => Math.abs(q[0] - a) < 1e-3 && Math.abs(q[1] - b) < 1e-3;
+    const p = `(${q.map((x) => round2(x)).join(", ")})`;
+    const text = at(1, 1) ? "Joint-space cubic from the hold (1, 1) back to (0, 0) in 1 s"
+      : at(0, 0) ? "Joint-space cubic from the hold (0, 0) to (1, 1) in 1 s"
+      : `From the hold ${p}: a transfer cubic to (0, 0), then the joint-space cubic (0, 0) → (1, 1) in 1 s`;
+    const b = $("btn-cubic");
+    if (b.title !== text) b.title = text;
+  }
+
+  return { setupRanges, updateButtons, updateStatus, setFault, showKick, setHold };
 }

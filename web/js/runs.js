@@ -1,7 +1,7 @@
 // runs.js owns the run-notebook panel: the table of recorded runs (newest first, sortable by any metric column on the server, best per metric highlighted, note editable), the overlay of up to four recorded runs' y_b on the base chart, and each run's apply / card / CSV / delete actions.
 
 import { request, tokenUrl } from "./protocol.js";
-import { $, el, ok } from "./util.js";
+import { $, el, gainText, ok } from "./util.js";
 
 /** Overlay colours: distinct from the live (blue) and baseline (grey) traces. */
 const PALETTE = ["#d62728", "#2ca02c", "#9467bd", "#e67e00"];
@@ -9,7 +9,7 @@ const MAX_OVERLAYS = PALETTE.length;
 const PAGE = 200;
 
 const num = (v, scale = 1, d = 2) => (ok(v) ? (v * scale).toFixed(d) : "—");
-const pair = (p) => (Array.isArray(p) ? p.join("/") : "—");
+const pair = (p) => (Array.isArray(p) ? p.map(gainText).join("/") : "—");
 
 /** Table columns: `sort` is the server's sort key; `best` marks the best value per metric. */
 /** The live run never settled (mirrors `RunRecord::did_not_settle`): its settling time is not one. */
@@ -27,7 +27,7 @@ const COLUMNS = [
   { label: "#", sort: "started_at", text: (r) => String(r.id) },
   { label: "started", sort: "started_at", text: (r) => localTime(r.started_at) },
   { label: "run", text: runText },
-  { label: "Kbd [1/s]", sort: "settings.kbd", text: (r) => `${r.settings.kbd}${r.settings.damping ? "" : " (off)"}` },
+  { label: "Kbd [1/s]", sort: "settings.kbd", text: (r) => `${gainText(r.settings.kbd)}${r.settings.damping ? "" : " (off)"}` },
   { label: "Kp", sort: "settings.kp[0]", text: (r) => pair(r.settings.kp) },
   { label: "Kd", sort: "settings.kd[0]", text: (r) => pair(r.settings.kd) },
   { label: "settling [s]", sort: "live.settling_time_s", best: "min", value: (r) => (didNotSettle(r) ? null : r.live.settling_time_s), text: (r) => (didNotSettle(r) ? "did not settle" : num(r.live.settling_time_s)) },
@@ -48,7 +48,7 @@ function localTime(iso) {
 /** Short gains label for legends: `#3 Kbd 40, Kp 30/30, Kd 0.8/0.6`. */
 export function runLabel(r) {
   const s = r.settings;
-  return `#${r.id} Kbd ${s.kbd}${s.damping ? "" : " (off)"}, Kp ${pair(s.kp)}, Kd ${pair(s.kd)}`;
+  return `#${r.id} Kbd ${gainText(s.kbd)}${s.damping ? "" : " (off)"}, Kp ${pair(s.kp)}, Kd ${pair(s.kd)}`;
 }
 
 /**

@@ -1,7 +1,7 @@
 // stability.js owns the Stability panel: the server's linear analysis (stream `analysis` messages, GET/POST /api/analysis) as predicted-vs-measured base ζ and ω_d, the Kbd limit and margin, warnings, and the s-plane pole plot with the root locus of Kbd; previews what-ifs while a control is dragged.
 
 import { request, ANALYSIS_KEYS } from "./protocol.js";
-import { $, ok } from "./util.js";
+import { $, gainText, ok } from "./util.js";
 
 const PREVIEW_MIN_MS = 30; // at most one preview in flight, and no more often than this
 const KIND_COLOUR = {
@@ -17,7 +17,8 @@ const fmtNum = (v, d = 2) => (ok(v) ? v.toFixed(d) : "—");
 
 /**
  * The Stability panel. hooks.setUnstableZone(limitHere, limitAlong) marks the Kbd slider;
- * hooks.previewFields() lists the control ids whose drags are previewed with their setting name.
+ * hooks.previewFields() lists the control ids whose drags are previewed with their setting name;
+ * hooks.holdPosture(q) gets the analysed hold posture [rad].
  * Returns { onAnalysis(msg), refresh(), measured(metricsMsg), warningFor(motion) }.
  */
 export function createStability(state, hooks) {
@@ -44,7 +45,7 @@ export function createStability(state, hooks) {
     if (motion === "cubic" && a && Math.abs(a.posture[0] - 1) < 0.01 && Math.abs(a.posture[1] - 1) < 0.01) return "the return cubic";
     return `the ${motion}`;
   };
-  const kbdText = (x) => (Number.isInteger(x) ? String(x) : fmtNum(x, 1));
+  const kbdText = (x) => (Number.isInteger(x) ? String(x) : gainText(x));
   const simText = (motion, kbd, sim) => `Kbd ${kbdText(kbd)} is above ${kbdText(sim.kbd)}, where ${motionWords(motion)} ends in ${sim.stability === "sustained" ? "a limit cycle" : "a growing oscillation"} in simulation${sim.quantisation ? " (about one base-encoder count, 1.57 mm: the gain amplifies sensor quantisation)" : ""}.`;
   let inFlight = false, queued = null, lastSent = 0, previewTimer = null;
 
@@ -118,6 +119,7 @@ export function createStability(state, hooks) {
     const traj = state.motion === "circle" ? "circle" : "cubic";
     const ne = nextEdge(a);
     hooks.setUnstableZone(L.here, ne.kbd, ne.simulated);
+    if (current && hooks.holdPosture) hooks.holdPosture(current.posture);
     if (drawn.a !== a || drawn.w !== canvas.clientWidth || drawn.h !== canvas.clientHeight) {
       drawn = { a, w: canvas.clientWidth, h: canvas.clientHeight };
       draw(a);
@@ -199,7 +201,8 @@ export function createStability(state, hooks) {
       if (m.kind === "base") { g.strokeStyle = "#111827"; g.stroke(); }
     }
     g.fillStyle = "#6b7280";
-    if (off) g.fillText(`${off} faster mode${off > 1 ? "s" : ""} off-scale`, pad + 4, 28);
+    // on the bottom row, left of "Re s" (the top rows hold the ζ labels)
+    if (off) g.fillText(`${off} faster mode${off > 1 ? "s" : ""} off-scale`, 4, h - 3);
     drawBaseZoom(g, a, locus, w, h);
     canvas.dataset.poles = String((a.modes || []).length - off);
     const base = a.base_mode && a.base_mode.s;
@@ -297,7 +300,7 @@ export function createStability(state, hooks) {
       if (!a.stable) return "The loop is predicted unstable at the current posture.";
       const end = a.motion_ends && a.motion_ends[motion];
       if (end && ok(end.kbd_limit) && a.settings.kbd >= end.kbd_limit) {
-        return `Before you run the ${motion}: Kbd ${a.settings.kbd} is past the predicted stability limit ${end.kbd_limit.toFixed(1)} at its end posture (${fmtNum(end.posture[0])}, ${fmtNum(end.posture[1])}) rad; the run will end in a sustained or growing oscillation.`;
+        return `Before you run the ${motion}: Kbd ${gainText(a.settings.kbd)} is past the predicted stability limit ${end.kbd_limit.toFixed(1)} at its end posture (${fmtNum(end.posture[0])}, ${fmtNum(end.posture[1])}) rad; the run will end in a sustained or growing oscillation.`;
       }
       const sim = simEdge(motion);
       if (sim && a.settings.kbd >= sim.kbd) return `Before you run ${motionWords(motion)}: ${simText(motion, a.settings.kbd, sim)}`;

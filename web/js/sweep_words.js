@@ -1,8 +1,7 @@
 // sweep_words.js owns the Sweep & tune panel's wording of values: setting labels, units, percentages, stability verdicts and which job statuses are final. No DOM, no requests.
 
 import { findSetting } from "./sweep_settings.js";
-import { ok } from "./util.js";
-import { fmtValue } from "./sweep_plots.js";
+import { gainText, ok } from "./util.js";
 
 const LABELS = { kbd: "Kbd", kp1: "Kp1", kp2: "Kp2", kd1: "Kd1", kd2: "Kd2" };
 export const STABILITY_WORDS = { stable: "stable", growing: "unstable (growing)", sustained: "unstable (sustained oscillation)", diverged: "diverged", undetermined: "undetermined (too short to judge)" };
@@ -16,4 +15,4 @@ export function unitOf(state, name) { const s = findSetting(state, name); return
 /** "[unit]", or "" when the setting has none. */
 export function unitText(state, name) { const u = unitOf(state, name); return u ? `[${u}]` : ""; }
 /** "Kbd 80 1/s". */
-export const withUnit = (state, name, v) => `${labelOf(name)} ${fmtValue(v, 4)}${unitOf(state, name) ? ` ${unitOf(state, name)}` : ""}`;
+export const withUnit = (state, name, v) => `${labelOf(name)} ${gainText(v)}${unitOf(state, name) ? ` ${unitOf(state, name)}` : ""}`;

@@ -5,6 +5,9 @@ export const $ = (id) => document.getElementById(id);
 /** A finite number. */
 export const ok = (v) => typeof v === "number" && Number.isFinite(v);
 
+/** A gain or setting as the page writes it in text: 4 significant digits ("92.8", not "92.79912180370756"). */
+export const gainText = (v) => (ok(v) ? String(Number(v.toPrecision(4))) : String(v));
+
 /** Strip float noise for display and links (10 significant digits). */
 export const round = (v) => (ok(v) ? Number(v.toPrecision(10)) : v);
 

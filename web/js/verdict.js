@@ -1,7 +1,7 @@
 // verdict.js owns the headline of the "Is this gain better?" panel: one sentence that weighs settling time against peak, RMS, tracking error, max |τ| and overshoot of the live run vs the baseline, names an instability, and says whether it is good, a trade-off or bad. Pure (no DOM).
 
 import { fmt } from "./chart.js";
-import { ok } from "./util.js";
+import { gainText, ok } from "./util.js";
 
 /** A cost counts when the live run is worse than the baseline by more than this [%]. */
 export const WORSE_PCT = 10;
@@ -46,7 +46,7 @@ export function instabilityText(r) {
     + `${ok(o.amplitude_m) ? ` (±${fmt(o.amplitude_m * 1000, 3)} mm)` : ""}`;
 }
 
-const pairText = (p) => (Array.isArray(p) ? p.join("/") : String(p));
+const pairText = (p) => (Array.isArray(p) ? p.map(gainText).join("/") : gainText(p));
 
 /**
  * Which settings a verdict judged, and what changed since: {label, changed, text}. `judged` are
@@ -55,10 +55,10 @@ const pairText = (p) => (Array.isArray(p) ? p.join("/") : String(p));
  */
 export function judgedFor(judged, now) {
   if (!judged) return null;
-  const label = `Kbd ${judged.kbd}${judged.damping === false ? " (damping off)" : ""}`;
+  const label = `Kbd ${gainText(judged.kbd)}${judged.damping === false ? " (damping off)" : ""}`;
   const changed = [];
   if (now) {
-    if (now.kbd !== judged.kbd) changed.push(`Kbd is now ${now.kbd}`);
+    if (now.kbd !== judged.kbd) changed.push(`Kbd is now ${gainText(now.kbd)}`);
     for (const [key, name] of [["kp", "Kp"], ["kd", "Kd"]]) {
       if (pairText(now[key]) !== pairText(judged[key])) changed.push(`${name} is now ${pairText(now[key])}`);
     }

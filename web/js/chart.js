@@ -8,6 +8,8 @@ export { fmt };
 export const RUN_WINDOW_S = 60;
 /** Samples a strip chart keeps: RUN_WINDOW_S at 500 Hz, with room for the lead-in. */
 const STRIP_CAPACITY = 32768;
+/** The run's window grows and scrolls in steps of this [s]. */
+const RUN_STEP_S = 5;
 /** Shown before the run start [s]. */
 const RUN_LEAD_S = 1;
 const strips = new Set();
@@ -116,13 +118,19 @@ export class StripChart extends CanvasChart {
     const tLast = this.lastT();
     // a late joiner shows the run from its first sample
     const rs = this.runStart === null ? null : this.coversRunStart() ? this.runStart : Math.max(this.runStart, this.t[this.idx(0)] + RUN_LEAD_S);
+    // the run's window grows, then scrolls, in RUN_STEP_S steps: between steps a frame only adds
+    // samples, so it redraws just their columns (draw())
+    const step = (d) => Math.ceil(d / RUN_STEP_S - 1e-9) * RUN_STEP_S;
     if (rs !== null && tLast >= rs && tLast - rs <= RUN_WINDOW_S) {
       const x0 = rs - RUN_LEAD_S;
-      return [x0, x0 + Math.max(this.window, tLast - x0)];
+      return [x0, x0 + Math.max(this.window, step(tLast - x0))];
     }
-    // notebook overlays are drawn from the run start: while they are shown the window keeps it
-    // (growing past RUN_WINDOW_S) instead of scrolling them out of view
-    if (rs !== null && tLast >= rs) return [this.overlays && this.overlays.length ? Math.min(tLast - RUN_WINDOW_S, rs - RUN_LEAD_S) : tLast - RUN_WINDOW_S, tLast];
+    if (rs !== null && tLast >= rs) {
+      const x1 = rs + step(tLast - rs);
+      // notebook overlays are drawn from the run start: while they are shown the window keeps it
+      // (growing past RUN_WINDOW_S) instead of scrolling them out of view
+      return [this.overlays && this.overlays.length ? Math.min(x1 - RUN_WINDOW_S, rs - RUN_LEAD_S) : x1 - RUN_WINDOW_S, x1];
+    }
     const x1 = Math.max(this.window, tLast);
     return [x1 - this.window, x1];
   }

@@ -1,6 +1,6 @@
 // lib.mjs owns what the browser scripts share: their command line, the API client, polling,
 // launching Chromium, and the numbered-check runner with its budget and clean exit.
-// Imported by dashboard.mjs, truth.mjs, runs.mjs, stability.mjs and rerun_viewer.mjs.
+// Imported by dashboard.mjs, truth.mjs, runs.mjs, stability.mjs, rerun_viewer.mjs and page_cpu.mjs.
 
 import { chromium } from "playwright-core";
 import { mkdtempSync, mkdirSync, rmSync } from "node:fs";

@@ -9,11 +9,11 @@
 // `web/` (the API and the stream still go to the server), so one server measures several page
 // versions side by side in one sitting, e.g. main's page against this one:
 //
-//   git -C /work/main archive main web | tar -x -C /tmp/before
+//   mkdir -p /tmp/before && git archive main web | tar -x -C /tmp/before
 //   node tests/browser/page_cpu.mjs http://127.0.0.1:8080/ before=/tmp/before/web after=web
 //
-// Without NAME=WEB_DIR it measures the embedded page ("embedded"). Options (env): SECONDS (each
-// window, default 10), ROUNDS (default 1; the variants alternate each round).
+// Without NAME=WEB_DIR it measures the embedded page ("embedded"). Options (env): SECONDS_EACH
+// (each window [s], default 10), ROUNDS (default 1; the variants alternate each round).
 // The server should run nothing else (no sweep) and the machine load is printed with the figures.
 
 import { readFileSync, existsSync, statSync } from "node:fs";
@@ -32,7 +32,7 @@ const variants = process.argv.slice(3).map((a) => {
   return { name: m[1], dir: resolve(m[2]) };
 });
 if (!variants.length) variants.push({ name: "embedded", dir: null });
-const SECONDS = Number(process.env.SECONDS_EACH || process.env.SECONDS || 10);
+const SECONDS = Number(process.env.SECONDS_EACH || 10);
 const ROUNDS = Number(process.env.ROUNDS || 1);
 const api = apiAt(url);
 
@@ -105,6 +105,8 @@ async function atRest() {
 
 const fmtRow = (r) => `${r.cores.toFixed(3)} core (script ${r.script.toFixed(3)}, style+layout ${r.layout.toFixed(3)}), ${r.fps.toFixed(1)} fps, ${r.load}`;
 
+// a page whose files Playwright fulfils counts as a public origin: Chromium's local-network
+// checks would then block its WebSocket to 127.0.0.1
 const { ctx, close } = await launchPersistent("page-cpu-", { args: [...CHROMIUM_ARGS, "--disable-features=LocalNetworkAccessChecks,PrivateNetworkAccessSendPreflights,BlockInsecurePrivateNetworkRequests"], viewport: { width: 1400, height: 900 } });
 const results = [];
 try {

@@ -115,14 +115,19 @@ export class ArmView {
 
     // tip trail, drawn with the same base exaggeration as the arm
     if (this.count > 1) {
-      ctx.strokeStyle = "rgba(214, 69, 65, 0.75)"; ctx.lineWidth = 1.5;
+      // opaque (the old 75 % red on white) and one point per pixel: a software canvas strokes
+      // a long translucent path slowly
+      ctx.strokeStyle = "#e07370"; ctx.lineWidth = 1.5;
       ctx.beginPath();
-      let started = false;
+      let started = false, lx = 0, ly = 0;
       for (let i = 0; i < this.count; i += 2) {
         const k = (this.head - this.count + i + TRAIL) % TRAIL;
         const x = this.tx[k], y = this.ty[k] + this.tyb[k] * (ex - 1);
         if (!Number.isFinite(x) || !Number.isFinite(y)) continue;
-        if (!started) { ctx.moveTo(X(x), Y(y)); started = true; } else ctx.lineTo(X(x), Y(y));
+        const px = X(x), py = Y(y);
+        if (!started) { ctx.moveTo(px, py); started = true; lx = px; ly = py; continue; }
+        if (Math.abs(px - lx) < 1 && Math.abs(py - ly) < 1 && i + 2 < this.count) continue;
+        ctx.lineTo(px, py); lx = px; ly = py;
       }
       ctx.stroke();
     }

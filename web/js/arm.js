@@ -72,8 +72,10 @@ export class ArmView {
     const d = this.drawn, ex = this.ex;
     const px = (a, b) => Number.isFinite(a) !== Number.isFinite(b) || Math.abs(a - b) * d.sc >= 0.5;
     if (!d || px(s.y_b * ex, d.y_b * ex) || [L1 + L2, L1 + L2, L1 + L2, L1 + L2].some((l, k) => px(l * s[Q[k]], l * d[Q[k]]))
-      || mmText(s.y_b) !== mmText(d.y_b)) schedule(this);
-    else scheduleLazy(this);
+      || mmText(s.y_b) !== mmText(d.y_b)) { this.stillFor = 0; schedule(this); return; }
+    // still: the trail ages until every point in it is a still one, then nothing changes at all
+    this.stillFor = (this.stillFor || 0) + (i1 - i0);
+    if (this.stillFor <= TRAIL + 2 * (i1 - i0)) scheduleLazy(this);
   }
 
   draw() {

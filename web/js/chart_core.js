@@ -1,4 +1,4 @@
-// chart_core.js owns the chart plumbing shared by chart.js: fonts/colours, tick steps, number formatting, and the CanvasChart base (DPR-aware sizing, redraw scheduling, ring-buffer indexing, legend, hover read-out).
+// chart_core.js owns the chart plumbing shared by chart.js: fonts/colours, tick steps, number formatting, and the CanvasChart base (DPR-aware sizing, dirty flags handed to frame.js, ring-buffer indexing, legend, hover read-out).
 
 import { schedule, scheduleLazy, watchVisibility } from "./frame.js";
 
@@ -26,7 +26,7 @@ export function fmt(v, digits = 4) {
   return Number(v.toPrecision(digits)).toString();
 }
 
-/** Shared canvas plumbing: DPR-aware sizing, dirty flag + requestAnimationFrame, pointer tracking, legend. */
+/** Shared canvas plumbing: DPR-aware sizing, dirty flag + frame.js scheduling, pointer tracking, legend. */
 export class CanvasChart {
   constructor(canvas, opts) {
     this.canvas = canvas;

@@ -173,10 +173,9 @@ export function createMetricsView(state, baseChart) {
     StripChart.setRunStart(null);
     for (const key of Object.keys(rows)) setRow(key, null, null, null);
     rows.settling[1].classList.remove("pending"); rows.settling[2].classList.remove("pending");
-    const badge = $("metrics-status");
-    badge.textContent = "no run yet"; badge.className = "badge";
-    const h = $("headline");
-    h.textContent = "Start a run to compare against the damping-off baseline."; h.className = "headline neutral";
+    // the server reports an empty run 4 times a second while nothing runs: rewrite nothing then
+    setText($("metrics-status"), "no run yet", "badge");
+    setText($("headline"), "Start a run to compare against the damping-off baseline.", "headline neutral");
     markers.length = 0; baseChart.setMarkers(markers); baseChart.setBand(null);
     updateWarnings();
   }

@@ -1,10 +1,17 @@
 // arm.js owns the top-view animation of the arm on its spring-mounted base (spec §1 world frame: x right, y = base axis drawn up).
 
+import { schedule, scheduleLazy, watchVisibility } from "./frame.js";
+
 const L1 = 0.285, L2 = 0.285;       // link lengths [m] (spec §2)
 export const CIRCLE = { cx: 0.30, cy: 0.0, r: 0.2 }; // circle path [m] (spec §7.2)
 const TRAIL = 3000;                  // 6 s of tip trail at 500 Hz
 const VIEW = { x0: -0.32, x1: 0.66, y0: -0.56, y1: 0.62 }; // world window [m]
 const WALL_Y = -0.50, SPRING_X = -0.15, BLOCK = { x0: -0.25, x1: 0.05, h: 0.05 };
+
+/** The angles a pose is drawn from. */
+const Q = ["q1", "q2", "q1_d", "q2_d"];
+/** The y_b read-out [mm]. */
+const mmText = (y) => (Number.isFinite(y) ? (y * 1000).toFixed(2) : "—");
 
 export class ArmView {
   constructor(canvas) {
@@ -16,8 +23,8 @@ export class ArmView {
     this.tx = new Float64Array(TRAIL); this.ty = new Float64Array(TRAIL); this.tyb = new Float64Array(TRAIL);
     this.head = 0; this.count = 0;
     this.w = 0; this.h = 0; this.dpr = 1;
-    this.raf = 0;
-    this.draw = this.draw.bind(this);
+    this.onScreen = true; // frame.js
+    this.drawn = null;    // the pose the last draw showed, and its scale [px/m]
     // the cubic's desired tip path: q1 = q2 = a, a from 0 to 1 (spec §7.1), forward kinematics
     this.cubicPath = new Float64Array(2 * 61);
     for (let i = 0; i <= 60; i++) {
@@ -26,6 +33,7 @@ export class ArmView {
       this.cubicPath[2 * i + 1] = L1 * Math.sin(a) + L2 * Math.sin(2 * a);
     }
     new ResizeObserver(() => this.resize()).observe(canvas);
+    watchVisibility(this, canvas);
     this.resize();
   }
 
@@ -40,7 +48,7 @@ export class ArmView {
     }
   }
 
-  invalidate() { if (!this.raf) this.raf = requestAnimationFrame(this.draw); }
+  invalidate() { schedule(this, true); }
   setExaggeration(x) { this.ex = x; this.invalidate(); }
   setPath(p) { this.path = p; this.invalidate(); }
   clear() { this.count = 0; this.head = 0; this.invalidate(); }
@@ -60,11 +68,17 @@ export class ArmView {
     s.q1 = cols.q1 ? cols.q1[j] : 0; s.q2 = cols.q2 ? cols.q2[j] : 0;
     s.q1_d = cols.q1_d ? cols.q1_d[j] : s.q1; s.q2_d = cols.q2_d ? cols.q2_d[j] : s.q2;
     s.has = true;
-    this.invalidate();
+    // a pose that moves nothing by half a pixel (and the same y_b read-out) only aged the trail
+    const d = this.drawn, ex = this.ex;
+    const px = (a, b) => Number.isFinite(a) !== Number.isFinite(b) || Math.abs(a - b) * d.sc >= 0.5;
+    if (!d || px(s.y_b * ex, d.y_b * ex) || [L1 + L2, L1 + L2, L1 + L2, L1 + L2].some((l, k) => px(l * s[Q[k]], l * d[Q[k]]))
+      || mmText(s.y_b) !== mmText(d.y_b)) { this.stillFor = 0; schedule(this); return; }
+    // still: the trail ages until every point in it is a still one, then nothing changes at all
+    this.stillFor = (this.stillFor || 0) + (i1 - i0);
+    if (this.stillFor <= TRAIL + 2 * (i1 - i0)) scheduleLazy(this);
   }
 
   draw() {
-    this.raf = 0;
     if (!this.w) return;
     const ctx = this.ctx, W = this.w, H = this.h;
     ctx.setTransform(this.dpr, 0, 0, this.dpr, 0, 0);
@@ -77,20 +91,12 @@ export class ArmView {
     const Y = (y) => oy - y * sc;
     const s = this.s, ex = this.ex;
     const yb = Number.isFinite(s.y_b) ? s.y_b * ex : 0;
+    this.drawn = { sc, y_b: s.y_b, q1: s.q1, q2: s.q2, q1_d: s.q1_d, q2_d: s.q2_d };
 
-    // wall + rail + neutral mark
-    ctx.strokeStyle = "#52606d"; ctx.lineWidth = 2;
-    ctx.beginPath(); ctx.moveTo(X(BLOCK.x0 - 0.02), Y(WALL_Y)); ctx.lineTo(X(BLOCK.x1 + 0.02), Y(WALL_Y)); ctx.stroke();
-    ctx.lineWidth = 1;
-    for (let x = BLOCK.x0 - 0.02; x < BLOCK.x1 + 0.02; x += 0.03) {
-      ctx.beginPath(); ctx.moveTo(X(x), Y(WALL_Y)); ctx.lineTo(X(x - 0.02), Y(WALL_Y - 0.03)); ctx.stroke();
-    }
-    ctx.strokeStyle = "#cbd2d9"; ctx.setLineDash([3, 4]);
-    ctx.beginPath(); ctx.moveTo(X(BLOCK.x0 - 0.015), Y(WALL_Y)); ctx.lineTo(X(BLOCK.x0 - 0.015), Y(0.5));
-    ctx.moveTo(X(BLOCK.x1 + 0.015), Y(WALL_Y)); ctx.lineTo(X(BLOCK.x1 + 0.015), Y(0.5)); ctx.stroke();
-    ctx.setLineDash([]);
-    ctx.strokeStyle = "#7b8794";
-    ctx.beginPath(); ctx.moveTo(X(BLOCK.x0 - 0.04), Y(0)); ctx.lineTo(X(BLOCK.x0 - 0.015), Y(0)); ctx.stroke();
+    // the parts that do not move (wall, rails, desired path, scale, labels): one cached layer
+    const key = `${W}|${H}|${this.dpr}|${this.path}|${ex}`;
+    if (!this.bg || this.bgKey !== key) { this.bgKey = key; this.bg = this.drawStatic(X, Y, sc, W, H, ex); }
+    ctx.save(); ctx.setTransform(1, 0, 0, 1, 0, 0); ctx.drawImage(this.bg, 0, 0); ctx.restore();
 
     // zig-zag spring from the wall to the block
     const y0s = WALL_Y, y1s = yb - BLOCK.h, coils = 12, amp = 0.025;
@@ -109,6 +115,54 @@ export class ArmView {
     ctx.fillRect(X(BLOCK.x0), Y(yb + BLOCK.h), (BLOCK.x1 - BLOCK.x0) * sc, 2 * BLOCK.h * sc);
     ctx.strokeRect(X(BLOCK.x0), Y(yb + BLOCK.h), (BLOCK.x1 - BLOCK.x0) * sc, 2 * BLOCK.h * sc);
 
+    // tip trail, drawn with the same base exaggeration as the arm
+    if (this.count > 1) {
+      // opaque (the old 75 % red on white) and one point per pixel: a software canvas strokes
+      // a long translucent path slowly
+      ctx.strokeStyle = "#e07370"; ctx.lineWidth = 1.5;
+      ctx.beginPath();
+      let started = false, lx = 0, ly = 0;
+      for (let i = 0; i < this.count; i += 2) {
+        const k = (this.head - this.count + i + TRAIL) % TRAIL;
+        const x = this.tx[k], y = this.ty[k] + this.tyb[k] * (ex - 1);
+        if (!Number.isFinite(x) || !Number.isFinite(y)) continue;
+        const px = X(x), py = Y(y);
+        if (!started) { ctx.moveTo(px, py); started = true; lx = px; ly = py; continue; }
+        if (Math.abs(px - lx) < 1 && Math.abs(py - ly) < 1 && i + 2 < this.count) continue;
+        ctx.lineTo(px, py); lx = px; ly = py;
+      }
+      ctx.stroke();
+    }
+
+    // desired arm (ghost) and the arm
+    this.drawArm(ctx, X, Y, yb, s.q1_d, s.q2_d, "rgba(82, 96, 109, 0.35)", 3, false);
+    this.drawArm(ctx, X, Y, yb, s.q1, s.q2, "#1d4e89", 6, true);
+
+    // read-outs
+    ctx.fillStyle = "#1f2933"; ctx.font = "600 13px system-ui, sans-serif"; ctx.textBaseline = "top"; ctx.textAlign = "left";
+    ctx.fillText(`y_b = ${mmText(s.y_b)} mm`, 8, 6);
+  }
+
+  /** The still parts of the picture on their own canvas (redrawn only when the size, path or exaggeration change). */
+  drawStatic(X, Y, sc, W, H, ex) {
+    const c = document.createElement("canvas");
+    c.width = this.canvas.width; c.height = this.canvas.height;
+    const ctx = c.getContext("2d");
+    ctx.setTransform(this.dpr, 0, 0, this.dpr, 0, 0);
+    // wall + rail + neutral mark
+    ctx.strokeStyle = "#52606d"; ctx.lineWidth = 2;
+    ctx.beginPath(); ctx.moveTo(X(BLOCK.x0 - 0.02), Y(WALL_Y)); ctx.lineTo(X(BLOCK.x1 + 0.02), Y(WALL_Y)); ctx.stroke();
+    ctx.lineWidth = 1;
+    for (let x = BLOCK.x0 - 0.02; x < BLOCK.x1 + 0.02; x += 0.03) {
+      ctx.beginPath(); ctx.moveTo(X(x), Y(WALL_Y)); ctx.lineTo(X(x - 0.02), Y(WALL_Y - 0.03)); ctx.stroke();
+    }
+    ctx.strokeStyle = "#cbd2d9"; ctx.setLineDash([3, 4]);
+    ctx.beginPath(); ctx.moveTo(X(BLOCK.x0 - 0.015), Y(WALL_Y)); ctx.lineTo(X(BLOCK.x0 - 0.015), Y(0.5));
+    ctx.moveTo(X(BLOCK.x1 + 0.015), Y(WALL_Y)); ctx.lineTo(X(BLOCK.x1 + 0.015), Y(0.5)); ctx.stroke();
+    ctx.setLineDash([]);
+    ctx.strokeStyle = "#7b8794";
+    ctx.beginPath(); ctx.moveTo(X(BLOCK.x0 - 0.04), Y(0)); ctx.lineTo(X(BLOCK.x0 - 0.015), Y(0)); ctx.stroke();
+
     // desired tip path (fixed in the world; the base at rest sits at y = 0)
     ctx.strokeStyle = "#9aa5b1"; ctx.lineWidth = 1.5; ctx.setLineDash([6, 4]);
     ctx.beginPath();
@@ -122,29 +176,7 @@ export class ArmView {
     }
     ctx.stroke(); ctx.setLineDash([]);
 
-    // tip trail, drawn with the same base exaggeration as the arm
-    if (this.count > 1) {
-      ctx.strokeStyle = "rgba(214, 69, 65, 0.75)"; ctx.lineWidth = 1.5;
-      ctx.beginPath();
-      let started = false;
-      for (let i = 0; i < this.count; i += 2) {
-        const k = (this.head - this.count + i + TRAIL) % TRAIL;
-        const x = this.tx[k], y = this.ty[k] + this.tyb[k] * (ex - 1);
-        if (!Number.isFinite(x) || !Number.isFinite(y)) continue;
-        if (!started) { ctx.moveTo(X(x), Y(y)); started = true; } else ctx.lineTo(X(x), Y(y));
-      }
-      ctx.stroke();
-    }
-
-    // desired arm (ghost) and the arm
-    this.drawArm(ctx, X, Y, yb, s.q1_d, s.q2_d, "rgba(82, 96, 109, 0.35)", 3, false);
-    this.drawArm(ctx, X, Y, yb, s.q1, s.q2, "#1d4e89", 6, true);
-
-    // read-outs
-    ctx.fillStyle = "#1f2933"; ctx.font = "600 13px system-ui, sans-serif"; ctx.textBaseline = "top"; ctx.textAlign = "left";
-    const mm = Number.isFinite(s.y_b) ? (s.y_b * 1000).toFixed(2) : "—";
-    ctx.fillText(`y_b = ${mm} mm`, 8, 6);
-    ctx.font = "12px system-ui, sans-serif"; ctx.fillStyle = "#52606d"; ctx.textAlign = "right";
+    ctx.font = "12px system-ui, sans-serif"; ctx.fillStyle = "#52606d"; ctx.textAlign = "right"; ctx.textBaseline = "top";
     ctx.fillText(`base drawn ×${ex}`, W - 8, 7);
     // 0.1 m scale bar
     const bx = W - 8 - 0.1 * sc, by = H - 14;
@@ -157,6 +189,7 @@ export class ArmView {
     const ax = 14, ay = H - 14;
     ctx.beginPath(); ctx.moveTo(ax, ay); ctx.lineTo(ax + 26, ay); ctx.moveTo(ax, ay); ctx.lineTo(ax, ay - 26); ctx.stroke();
     ctx.textBaseline = "middle"; ctx.fillText("x", ax + 30, ay); ctx.textBaseline = "bottom"; ctx.fillText("y", ax - 3, ay - 28);
+    return c;
   }
 
   drawArm(ctx, X, Y, yb, q1, q2, color, width, joints) {

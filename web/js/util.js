@@ -5,8 +5,17 @@ export const $ = (id) => document.getElementById(id);
 /** A finite number. */
 export const ok = (v) => typeof v === "number" && Number.isFinite(v);
 
+/** A gain or setting as the page writes it in text: 4 significant digits ("92.8", not "92.79912180370756"). */
+export const gainText = (v) => (ok(v) ? String(Number(v.toPrecision(4))) : String(v));
+
 /** Strip float noise for display and links (10 significant digits). */
 export const round = (v) => (ok(v) ? Number(v.toPrecision(10)) : v);
+
+/** Sets `el`'s text (and, if given, class) only when it differs: an unchanged read-out costs no style or paint. */
+export function setText(el, text, cls) {
+  if (el.textContent !== text) el.textContent = text;
+  if (cls !== undefined && el.className !== cls) el.className = cls;
+}
 
 /** Show (or, with empty `text`, hide) an inline error; marks `input` aria-invalid while shown. */
 export function showError(el, input, text) {

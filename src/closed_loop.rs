@@ -3,7 +3,7 @@
 //! the divergence rule of spec §10. Both the live server and the headless runner drive this.
 
 use crate::control::{
-    Controller, ControllerConfig, ControllerModel, Gains, Reference, Sensors, Trajectory,
+    Controller, ControllerConfig, ControllerModel, Gains, Reference, Sensors, Shaper, Trajectory,
     TrajectoryKind,
 };
 use crate::metrics::MetricsInput;
@@ -35,6 +35,8 @@ pub struct LoopConfig {
     pub quantize: bool,
     /// True plant parameters (what-ifs change these; the controller keeps its nominal model).
     pub plant: PlantParams,
+    /// Input shaper every motion's reference goes through (default: none).
+    pub shaper: Shaper,
 }
 
 impl Default for LoopConfig {
@@ -43,6 +45,7 @@ impl Default for LoopConfig {
             controller: ControllerConfig::default(),
             quantize: true,
             plant: PlantParams::default(),
+            shaper: Shaper::none(),
         }
     }
 }
@@ -128,12 +131,15 @@ pub struct Motion {
     pub transfer: Option<Trajectory>,
     /// The trajectory proper.
     pub main: Trajectory,
+    /// The input shaper on the whole reference (transfer and trajectory): the motion ends
+    /// [`Shaper::duration`] later.
+    pub shaper: Shaper,
 }
 
 impl Motion {
     /// Time from the motion start to the end of the moving part [s] (the metrics' t_m).
     pub fn duration(&self) -> f64 {
-        self.transfer.map_or(0.0, |t| t.duration()) + self.main.duration()
+        self.transfer.map_or(0.0, |t| t.duration()) + self.main.duration() + self.shaper.duration()
     }
 
     /// Time from the start of the motion to the start of the main trajectory [s].
@@ -142,6 +148,10 @@ impl Motion {
     }
 
     fn eval(&self, t: f64) -> Reference {
+        self.shaper.shape(t, |t| self.eval_unshaped(t))
+    }
+
+    fn eval_unshaped(&self, t: f64) -> Reference {
         match self.transfer {
             Some(tr) if t < tr.duration() => tr.eval(t),
             _ => self.main.eval(t - self.main_offset()),
@@ -198,6 +208,7 @@ impl ClosedLoop {
             start_tick: 0,
             transfer: None,
             main,
+            shaper: config.shaper,
         };
         Self::at_rest(config, motion)
     }
@@ -209,6 +220,7 @@ impl ClosedLoop {
             start_tick: 0,
             transfer: None,
             main: Trajectory::Hold { q },
+            shaper: config.shaper,
         };
         Self::at_rest(config, motion)
     }
@@ -298,6 +310,7 @@ impl ClosedLoop {
             start_tick: self.tick,
             transfer,
             main,
+            shaper: self.config.shaper,
         };
         self.motion
     }

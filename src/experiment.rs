@@ -5,7 +5,7 @@
 use serde::Serialize;
 use serde_json::Value;
 
-use crate::closed_loop::{ClosedLoop, DT, Sample};
+use crate::closed_loop::{ClosedLoop, DT, LoopConfig, Motion, Sample};
 use crate::control::{Gains, TrajectoryKind};
 use crate::limits;
 use crate::metrics::{Metrics, MetricsTracker};
@@ -75,6 +75,40 @@ impl Experiment {
         }
     }
 
+    /// The closed-loop configuration of this experiment: the settings' loop, its input shaper
+    /// designed (where `shaper_wd` / `shaper_zeta` are left to the analysis) from the nominal
+    /// plant's base mode at the posture the motion ends in.
+    pub fn loop_config(&self) -> LoopConfig {
+        let mut config = self.settings.loop_config();
+        if self.settings.shaper_needs_mode() {
+            let end = self.closed_loop_with(config).0.hold();
+            let mode = crate::analysis::shaper_mode(&self.settings, end);
+            config.shaper = self.settings.shaper_design(mode);
+        }
+        config
+    }
+
+    /// The loop at tick 0 and the motion it runs.
+    pub(crate) fn closed_loop(&self) -> (ClosedLoop, Motion) {
+        self.closed_loop_with(self.loop_config())
+    }
+
+    fn closed_loop_with(&self, config: LoopConfig) -> (ClosedLoop, Motion) {
+        // From rest at the trajectory's start, or (`start_q`) from a hold, as the live server
+        // runs it: the return cubic from (1, 1), a transfer cubic first where needed.
+        match self.start_q {
+            None => {
+                let cl = ClosedLoop::new(config, self.trajectory);
+                (cl, *cl.motion())
+            }
+            Some(q) => {
+                let mut cl = ClosedLoop::holding(config, q);
+                let m = cl.start_motion(self.trajectory);
+                (cl, m)
+            }
+        }
+    }
+
     /// Number of rows the run records: samples k = 0 … N with t_N = duration.
     pub(crate) fn rows(&self) -> u64 {
         (self.duration / DT).round() as u64 + 1
@@ -106,26 +140,14 @@ pub(crate) struct Run {
 impl Run {
     /// The experiment at rest at tick 0.
     pub fn new(e: &Experiment) -> Self {
-        let config = e.settings.loop_config();
-        // From rest at the trajectory's start, or (`start_q`) from a hold, as the live server
-        // runs it: the return cubic from (1, 1), a transfer cubic first where needed.
-        let (cl, motion) = match e.start_q {
-            None => {
-                let cl = ClosedLoop::new(config, e.trajectory);
-                (cl, *cl.motion())
-            }
-            Some(q) => {
-                let mut cl = ClosedLoop::holding(config, q);
-                let m = cl.start_motion(e.trajectory);
-                (cl, m)
-            }
-        };
+        let (cl, motion) = e.closed_loop();
         let t_m = motion.duration();
         let circle = (e.trajectory == TrajectoryKind::Circle).then_some(motion.main_offset());
         Self {
             cl,
             gains: e.settings.gains(),
-            metrics: MetricsTracker::new(t_m, circle, DT),
+            metrics: MetricsTracker::new(t_m, circle, DT)
+                .with_abs_band(e.settings.settling_band_abs_mm * 1e-3),
             rows_left: e.rows(),
             echo: e.echo(),
         }

@@ -80,6 +80,16 @@ limit!(BASE_STIFFNESS, "base_stiffness", 1.0, 10000.0, "N/m", 0.1);
 limit!(BASE_MASS, "base_mass", 0.1, 100.0, "kg", 0.1);
 limit!(BASE_DAMPING, "base_damping", 0.0, 1000.0, "N s/m", 0.01);
 limit!(FRICTION_SCALE, "friction_scale", 0.0, 10.0, "-", 0.05);
+limit!(SHAPER_WD, "shaper_wd", 0.1, 1000.0, "rad/s", 0.01);
+limit!(SHAPER_ZETA, "shaper_zeta", 0.0, 0.99, "-", 0.001);
+limit!(
+    SETTLING_BAND_ABS_MM,
+    "settling_band_abs_mm",
+    0.001,
+    500.0,
+    "mm",
+    0.1
+);
 limit!(DURATION, "duration", 0.002, 3600.0, "s", 1.0);
 limit!(IMPULSE, "impulse_ns", -5.0, 5.0, "N s", 0.01);
 limit!(STEP_TICKS, "ticks", 1.0, 5000.0, "-", 1.0);

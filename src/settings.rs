@@ -13,7 +13,7 @@ use serde_json::{Map, Value};
 use thiserror::Error;
 
 use crate::closed_loop::LoopConfig;
-use crate::control::{ControllerConfig, Gains};
+use crate::control::{ControllerConfig, Gains, Shaper, ShaperKind};
 use crate::limits::{self, Limit};
 use crate::sim::PlantParams;
 
@@ -44,6 +44,16 @@ pub struct Settings {
     pub base_damping: f64,
     /// Multiplier of the joint friction the controller does not know [-] (default: 1).
     pub friction_scale: f64,
+    /// Input shaper on the reference: off (default), zv, zvd or ei.
+    pub shaper: ShaperKind,
+    /// Damped frequency ω_d the shaper is designed for [rad/s] (default: `None`, the base
+    /// mode of the nominal plant from the analysis, at the motion's final posture).
+    pub shaper_wd: Option<f64>,
+    /// Damping ratio ζ the shaper is designed for [-] (default: `None`, from the analysis like
+    /// `shaper_wd`).
+    pub shaper_zeta: Option<f64>,
+    /// Half-width of the absolute settling band of `settling_time_abs_s` [mm] (default: 1).
+    pub settling_band_abs_mm: f64,
 }
 
 impl Default for Settings {
@@ -59,6 +69,10 @@ impl Default for Settings {
             base_damping: p.base_damping,
             // A multiplier: 1 is the nominal friction of `PlantParams::default()`.
             friction_scale: 1.0,
+            shaper: ShaperKind::Off,
+            shaper_wd: None,
+            shaper_zeta: None,
+            settling_band_abs_mm: crate::metrics::ABS_BAND_M * 1e3,
         }
     }
 }
@@ -126,7 +140,7 @@ pub struct Field {
 }
 
 /// Every field of [`Settings`], in declaration order.
-pub const FIELDS: [Field; 16] = [
+pub const FIELDS: [Field; 20] = [
     field("kp", Group::Gains, Domain::Pair(limits::KP), "Kp1,Kp2"),
     field("kd", Group::Gains, Domain::Pair(limits::KD), "Kd1,Kd2"),
     field(
@@ -202,6 +216,30 @@ pub const FIELDS: [Field; 16] = [
         Group::Config,
         Domain::Number(limits::FRICTION_SCALE),
         "Multiplier of the joint friction the controller does not know",
+    ),
+    field(
+        "shaper",
+        Group::Config,
+        Domain::Choice(&["off", "zv", "zvd", "ei"]),
+        "Input shaper on the reference: off (default), zv, zvd or ei (the motion lengthens by it)",
+    ),
+    field(
+        "shaper_wd",
+        Group::Config,
+        Domain::OptionalNumber(limits::SHAPER_WD),
+        "Damped frequency the shaper is designed for (off = the nominal plant's base mode from the analysis)",
+    ),
+    field(
+        "shaper_zeta",
+        Group::Config,
+        Domain::OptionalNumber(limits::SHAPER_ZETA),
+        "Damping ratio the shaper is designed for (off = the nominal plant's base mode from the analysis)",
+    ),
+    field(
+        "settling_band_abs_mm",
+        Group::Config,
+        Domain::Number(limits::SETTLING_BAND_ABS_MM),
+        "Half-width of the absolute settling band of settling_time_abs_s",
     ),
 ];
 
@@ -411,6 +449,27 @@ impl Settings {
             controller: self.controller,
             quantize: self.quantize,
             plant,
+            shaper: self.shaper_design(None),
+        }
+    }
+
+    /// True when the shaper is on and its ω_d or ζ is left to the analysis: then the layer
+    /// that runs the loop computes the nominal plant's base mode and passes it to
+    /// [`shaper_design`](Self::shaper_design) ([`loop_config`](Self::loop_config) alone does
+    /// not shape such a reference).
+    pub fn shaper_needs_mode(&self) -> bool {
+        self.shaper != ShaperKind::Off && (self.shaper_wd.is_none() || self.shaper_zeta.is_none())
+    }
+
+    /// The shaper these settings ask for: ω_d and ζ from `shaper_wd` / `shaper_zeta` where
+    /// given, else from `mode` = (ω_d [rad/s], ζ), the base mode the caller computed; no
+    /// shaping when it is off or a value is still missing.
+    pub fn shaper_design(&self, mode: Option<(f64, f64)>) -> Shaper {
+        let wd = self.shaper_wd.or(mode.map(|m| m.0));
+        let zeta = self.shaper_zeta.or(mode.map(|m| m.1));
+        match (wd, zeta) {
+            (Some(wd), Some(zeta)) => Shaper::design(self.shaper, wd, zeta),
+            _ => Shaper::none(),
         }
     }
 
@@ -582,7 +641,7 @@ mod tests {
             json!({"kp": [30.0, 30.0], "kd": [0.8, 0.6], "kbd": 40.0, "damping": true})
         );
         let c = Settings::default().view(Group::Config);
-        assert_eq!(c.as_object().unwrap().len(), 12);
+        assert_eq!(c.as_object().unwrap().len(), 16);
     }
 
     #[test]

@@ -1,16 +1,19 @@
 //! Live stability analysis of the sampled closed loop (pure): the linearisation of the real
 //! tick about a hold posture ([`linear`]), its modes ([`modes`]), the Kbd stability limit at the
-//! posture and along each trajectory, and the root locus of Kbd ([`limit`]).
+//! posture and along each trajectory, the root locus of Kbd ([`limit`]), and the mode an
+//! input shaper is designed for ([`shaping`]).
 
 pub mod limit;
 pub mod linear;
 pub mod modes;
+pub mod shaping;
 
 use serde::Serialize;
 
 pub use limit::{KBD_TOLERANCE, LocusPoint, kbd_limit, root_locus};
 pub use linear::{ASSUMPTIONS, LinearLoop};
 pub use modes::{Mode, ModeKind};
+pub use shaping::shaper_mode;
 
 /// The posture check (declared in `limits`, with its range), for callers that know it here.
 pub use crate::limits::check_posture;

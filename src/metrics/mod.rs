@@ -13,6 +13,10 @@ use oscillation::{Scan, ScanResult};
 
 /// Settling band as a fraction of the run's peak base excursion (spec §8).
 pub const SETTLING_FRACTION: f64 = 0.05;
+/// Default half-width of the absolute settling band of `settling_time_abs_s` [m] (1 mm). The
+/// spec's band is relative to the run's own peak, so a run that halves its peak also halves
+/// its band; this one is the same for every run, so shapers and laws can be compared by it.
+pub const ABS_BAND_M: f64 = 1e-3;
 /// Longest stretch after the end of the motion kept for the frequency and ζ estimates [s].
 pub const TRACE_SECONDS: f64 = 120.0;
 /// Moves shorter than this do not get an overshoot [rad].
@@ -69,6 +73,15 @@ pub struct Metrics {
     pub peak_base_excursion_m: f64,
     /// Half-width of the settling band, 5 % of the peak [m].
     pub band_m: f64,
+    /// Time after which |y| stays within the absolute band `band_abs_m` [s] (so far, while
+    /// running; `None` while outside it, or diverged).
+    pub settling_time_abs_s: Option<f64>,
+    /// Half-width of the absolute settling band [m] (default: 1 mm, the setting
+    /// `settling_band_abs_mm`).
+    pub band_abs_m: f64,
+    /// Residual vibration energy: ∫ y² dt over t ≥ t_m [m² s] (the signal energy of the base
+    /// displacement after the motion; `None` before the motion ends).
+    pub residual_energy_m2s: Option<f64>,
     /// RMS of y over t ≥ t_m [m].
     pub rms_base_after_motion_m: Option<f64>,
     /// RMS joint tracking error over the whole run [rad].
@@ -109,6 +122,9 @@ pub struct MetricsTracker {
     peak: f64,
     last_exceed_next_t: Option<f64>,
     outside_now: bool,
+    band_abs: f64,
+    last_exceed_abs_next_t: Option<f64>,
+    outside_abs_now: bool,
     sum_y2_after: f64,
     n_after: u64,
     sum_e2: [f64; 2],
@@ -142,6 +158,13 @@ impl MetricsTracker {
         }
     }
 
+    /// The same tracker with an absolute settling band of half-width `band_m` [m] (default
+    /// [`ABS_BAND_M`]); [`reset`](Self::reset) keeps it.
+    pub fn with_abs_band(mut self, band_m: f64) -> Self {
+        self.band_abs = band_m;
+        self
+    }
+
     /// Starts over for a new run, keeping the trace buffer (no allocation): the live loop
     /// resets its trackers in place on every motion, reset and fault.
     pub fn reset(&mut self, t_motion: f64, circle_from: Option<f64>) {
@@ -149,6 +172,7 @@ impl MetricsTracker {
         trace.clear();
         *self = Self {
             trace,
+            band_abs: self.band_abs,
             ..Self::empty(t_motion, circle_from, self.dt, self.trace_cap)
         };
     }
@@ -162,6 +186,9 @@ impl MetricsTracker {
             peak: 0.0,
             last_exceed_next_t: None,
             outside_now: false,
+            band_abs: ABS_BAND_M,
+            last_exceed_abs_next_t: None,
+            outside_abs_now: false,
             sum_y2_after: 0.0,
             n_after: 0,
             sum_e2: [0.0; 2],
@@ -199,6 +226,10 @@ impl MetricsTracker {
         self.outside_now = ay > SETTLING_FRACTION * self.peak;
         if self.outside_now {
             self.last_exceed_next_t = Some(s.t + self.dt);
+        }
+        self.outside_abs_now = ay > self.band_abs;
+        if self.outside_abs_now {
+            self.last_exceed_abs_next_t = Some(s.t + self.dt);
         }
         if s.t >= self.t_motion - 1e-9 {
             self.sum_y2_after += s.y * s.y;
@@ -253,6 +284,16 @@ impl MetricsTracker {
         }
     }
 
+    /// Absolute-band settling time so far [s]; `None` while the latest sample is outside the
+    /// absolute band.
+    pub fn settling_time_abs(&self) -> Option<f64> {
+        if self.samples == 0 || self.outside_abs_now {
+            None
+        } else {
+            Some(self.last_exceed_abs_next_t.unwrap_or(0.0))
+        }
+    }
+
     /// The metrics of a run that goes on: `settled` once the motion has ended and the base
     /// has stayed inside the band for `hold` [s] (a damped period or two), else `running`.
     pub fn report_running(&self, hold: f64) -> Metrics {
@@ -288,6 +329,11 @@ impl MetricsTracker {
             },
             peak_base_excursion_m: self.peak,
             band_m: band,
+            settling_time_abs_s: self
+                .settling_time_abs()
+                .filter(|_| self.diverged_at.is_none()),
+            band_abs_m: self.band_abs,
+            residual_energy_m2s: (self.n_after > 0).then(|| self.sum_y2_after * self.dt),
             rms_base_after_motion_m: (self.n_after > 0)
                 .then(|| (self.sum_y2_after / self.n_after as f64).sqrt()),
             rms_track_err_rad: [(self.sum_e2[0] / n).sqrt(), (self.sum_e2[1] / n).sqrt()],
@@ -408,6 +454,38 @@ mod tests {
         let peak = ys.iter().fold(0.0f64, |a, y| a.max(y.abs()));
         let last = ys.iter().rposition(|y| y.abs() > 0.05 * peak).unwrap();
         assert_eq!(m.settling_time(), Some((last + 1) as f64 * 0.002));
+    }
+
+    #[test]
+    fn absolute_band_settling_and_residual_energy() {
+        // A ring-down from 10 mm: the 5 % band is 0.5 mm, the absolute band 1 mm or 3 mm.
+        let (omega, zeta) = (2.85, 0.05);
+        let mut m = MetricsTracker::new(1.0, None, 0.002);
+        ringdown(omega, zeta, &mut m, 40.0);
+        let r = m.report(true);
+        assert_eq!(r.band_abs_m, ABS_BAND_M);
+        let t_abs = r.settling_time_abs_s.unwrap();
+        let t_rel = r.settling_time_s.unwrap();
+        // The envelope 10 mm e^{−ζω(t−1)} reaches 1 mm at 1 + ln 10/(ζω) ≈ 17.2 s; the last
+        // lobe above the band ends within one half period before that.
+        let envelope = 1.0 + 10f64.ln() / (zeta * omega);
+        assert!(t_abs <= envelope && t_abs > envelope - 1.2, "{t_abs}");
+        assert!(t_abs < t_rel, "{t_abs} {t_rel}");
+        let mut wide = MetricsTracker::new(1.0, None, 0.002).with_abs_band(3e-3);
+        ringdown(omega, zeta, &mut wide, 40.0);
+        assert!(wide.report(true).settling_time_abs_s.unwrap() < t_abs);
+        wide.reset(1.0, None);
+        assert_eq!(wide.report(true).band_abs_m, 3e-3, "reset keeps the band");
+        // ∫ y² dt of A e^{−ζωt} cos(ω_d t) is ≈ A²/(4ζω) for light damping.
+        let e = r.residual_energy_m2s.unwrap();
+        let expect = 0.01f64.powi(2) / (4.0 * zeta * omega);
+        assert!((e / expect - 1.0).abs() < 0.05, "{e} vs {expect}");
+        // Nothing after the motion yet: no energy; diverged: no absolute settling either.
+        let mut early = MetricsTracker::new(5.0, None, 0.002);
+        ringdown(omega, zeta, &mut early, 1.0);
+        assert_eq!(early.report(true).residual_energy_m2s, None);
+        early.diverged(1.0);
+        assert_eq!(early.report(true).settling_time_abs_s, None);
     }
 
     #[test]

@@ -33,7 +33,6 @@ pub mod tune;
 use rayon::prelude::*;
 
 use crate::closed_loop::DT;
-use crate::control::Trajectory;
 use crate::experiment::{Experiment, Report};
 use crate::sim::LANES;
 use motion::{Aggregate, Motion, MotionSet};
@@ -217,18 +216,10 @@ pub fn run_cancellable(
 }
 
 /// End of the motion of `e` [s] (the closed loop starts its trajectory from rest at tick 0;
-/// from a `start_q` hold, a transfer move first where the trajectory starts elsewhere).
+/// from a `start_q` hold, a transfer move first where the trajectory starts elsewhere; an
+/// input shaper lengthens either).
 fn motion_end(e: &Experiment) -> f64 {
-    let config = e.settings.loop_config();
-    match e.start_q {
-        None => {
-            let p = config.plant;
-            Trajectory::of_kind(e.trajectory, [p.l1, p.l2]).duration()
-        }
-        Some(q) => crate::closed_loop::ClosedLoop::holding(config, q)
-            .start_motion(e.trajectory)
-            .duration(),
-    }
+    e.closed_loop().1.duration()
 }
 
 /// Up to [`LANES`] points in one lockstep batch (a short chunk is padded with copies of its

@@ -7,7 +7,7 @@ use std::process::ExitCode;
 use clap::Parser;
 
 use active_damping::cli::{
-    self, Cli, Command, MergeArgs, ServeArgs, SweepArgs, TuneArgs, experiment_or_exit,
+    self, Cli, Command, CompareArgs, MergeArgs, ServeArgs, SweepArgs, TuneArgs, experiment_or_exit,
     notebook_path, study_run, usage_error,
 };
 
@@ -23,6 +23,7 @@ fn main() -> ExitCode {
         Command::Analyze(args) => cli::analyze(args),
         Command::Merge(args) => merge(args),
         Command::Tune(args) => tune(args),
+        Command::Compare(args) => compare(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
@@ -54,4 +55,12 @@ fn tune(args: TuneArgs) -> anyhow::Result<()> {
         .spec(&base)
         .unwrap_or_else(|(flag, msg)| usage_error(&flag, &msg));
     study_run::tune(&base, &spec, args.db.as_ref().and_then(notebook_path))
+}
+
+fn compare(args: CompareArgs) -> anyhow::Result<()> {
+    let base = experiment_or_exit(&args.experiment);
+    let spec = args
+        .spec(&base)
+        .unwrap_or_else(|(flag, msg)| usage_error(&flag, &msg));
+    cli::compare(&base, &spec)
 }

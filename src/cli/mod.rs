@@ -1,13 +1,14 @@
-//! Command-line interface (clap): `serve` (the default), `simulate`, `sweep`, `merge`, `tune`
-//! and `analyze`: the command tree, the flags and their range checks, and each command's
-//! driver, which only wires flags to outputs (the work lives in `experiment`, `study`,
+//! Command-line interface (clap): `serve` (the default), `simulate`, `sweep`, `merge`, `tune`,
+//! `analyze` and `compare`: the command tree, the flags and their range checks, and each
+//! command's driver, which only wires flags to outputs (the work lives in `experiment`, `study`,
 //! `analysis`, `telemetry` and `server`). Files: `settings_args` (one flag per setting, generated
 //! from [`crate::settings::FIELDS`]), `experiment_args` (trajectory, duration, posture;
-//! `simulate` and `analyze`), `study_args` (`sweep`, `merge`, `tune`); the drivers `serve`,
-//! `simulate`, `analyze` and what they share (`shared`); this file: the command tree and the
-//! `serve` flags.
+//! `simulate` and `analyze`), `study_args` (`sweep`, `merge`, `tune`), `compare_args`
+//! (`compare`); the drivers `serve`, `simulate`, `analyze` and what they share (`shared`); this
+//! file: the command tree and the `serve` flags.
 
 mod analyze;
+mod compare_args;
 mod experiment_args;
 mod serve;
 mod settings_args;
@@ -24,6 +25,7 @@ use clap::{Args, Parser, Subcommand};
 use crate::telemetry::{RerunMode, RerunOptions};
 
 pub use analyze::analyze;
+pub use compare_args::{CompareArgs, run as compare};
 pub use experiment_args::{AnalyzeArgs, ExperimentArgs, SimulateArgs, TrajectoryArg};
 pub use serve::serve;
 pub use settings_args::SettingsArgs;
@@ -66,6 +68,10 @@ pub enum Command {
     /// last stdout line is the answer as JSON.
     #[command(allow_negative_numbers = true)]
     Tune(TuneArgs),
+    /// Damping strategies side by side (settings patches: laws, shapers, gains) on the motion
+    /// set, nominal and over Monte Carlo plants; a table, then the answer as JSON (last line).
+    #[command(allow_negative_numbers = true)]
+    Compare(CompareArgs),
 }
 
 /// `serve` flags.

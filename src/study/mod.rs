@@ -4,6 +4,7 @@
 //!
 //! | module | owns |
 //! |---|---|
+//! | [`compare`] | candidates (settings patches) side by side: nominal, Monte Carlo, sorted |
 //! | [`grid`] | `--vary NAME=FROM:TO:N` axes and their cartesian product |
 //! | [`monte_carlo`] | `--spread NAME=F,…` and the seeded samples |
 //! | [`stability`] | the trace-based verdict and the Kbd limit plug-in |
@@ -17,6 +18,7 @@
 //! | [`edge`] | the binding Kbd edge over a motion set: linear and simulated |
 //! | [`job`] | a server job: its kind, validated work, normalised request and budget |
 
+pub mod compare;
 pub mod edge;
 pub mod grid;
 pub mod job;

@@ -18,20 +18,22 @@ use crate::metrics::Status;
 use crate::settings::{Settings, SettingsPatch};
 
 /// The Kbd the tuner finds on the nominal plant over the dashboard's motions with the default
-/// 20 % margin [1/s]: `active-damping tune --vary kbd=0:200` (see docs/studies.md).
-pub const TUNED_KBD: f64 = 50.0;
+/// 20 % margin [1/s]: `active-damping tune --vary kbd=0:200` → Kbd 61.58, worst settling
+/// 15.33 s (circle), 20 % below the simulated edge 77 of the return cubic (docs/studies.md).
+/// The default candidates below write it out; a test keeps them equal.
+pub const TUNED_KBD: f64 = 61.58;
 
 /// The default candidates as data: (name, what it is, settings patch as JSON).
 pub const DEFAULT_CANDIDATES: [(&str, &str, &str); 5] = [
     (
         "lew_moon_tuned",
         "Lew–Moon at its tuned Kbd",
-        r#"{"kbd": 50.0}"#,
+        r#"{"kbd": 61.58}"#,
     ),
     (
         "lew_moon_scheduled",
         "Lew–Moon, Kbd scheduled by posture",
-        r#"{"law": "scheduled", "kbd": 50.0}"#,
+        r#"{"law": "scheduled", "kbd": 61.58}"#,
     ),
     ("lqg", "LQG (default weights)", r#"{"law": "lqg"}"#),
     (
@@ -42,7 +44,7 @@ pub const DEFAULT_CANDIDATES: [(&str, &str, &str); 5] = [
     (
         "zvd_lew_moon",
         "ZVD shaper + Lew–Moon at the tuned Kbd",
-        r#"{"shaper": "zvd", "kbd": 50.0}"#,
+        r#"{"shaper": "zvd", "kbd": 61.58}"#,
     ),
 ];
 
@@ -434,6 +436,9 @@ mod tests {
         let c = default_candidates();
         assert_eq!(c.len(), 5);
         assert!(c.iter().all(|c| c.patch.is_object()));
+        for c in c.iter().filter(|c| c.name.contains("lew_moon")) {
+            assert_eq!(c.patch["kbd"], json!(TUNED_KBD), "{}", c.name);
+        }
     }
 
     #[test]

@@ -34,7 +34,8 @@ export const GAINS_KEYS = Object.freeze(["kp", "kd", "kbd", "damping"]);
 /** Config fields the page reads and writes (`GET/PATCH /api/config`, `hello.config`, `limits.defaults`). */
 export const CONFIG_KEYS = Object.freeze([
   "tde", "damping_sign", "h12_arg", "filter_hz", "filter_order", "mhat", "torque_limit", "quantize",
-  "base_stiffness", "base_mass", "base_damping", "friction_scale",
+  "base_stiffness", "base_mass", "base_damping", "friction_scale", "shaper", "shaper_wd", "shaper_zeta",
+  "settling_band_abs_mm",
 ]);
 
 /** Fields of the `hello` frame the page reads. */

@@ -46,7 +46,8 @@ pub(crate) fn default_settings_json() -> Value {
                "tde": "filtered", "damping_sign": "flipped", "h12_arg": "qd", "filter_hz": 4.0,
                "filter_order": 3, "mhat": [0.028, 0.005], "torque_limit": null, "quantize": true,
                "base_stiffness": 38.67, "base_mass": 4.0, "base_damping": 1.35,
-               "friction_scale": 1.0})
+               "friction_scale": 1.0, "shaper": "off", "shaper_wd": null, "shaper_zeta": null,
+               "settling_band_abs_mm": 1.0})
 }
 
 fn hello(rerun_url: Option<&str>) -> StreamMsg {
@@ -314,7 +315,8 @@ fn hello_state_and_limits_golden() {
     assert_eq!(l["gains"]["kp"]["paper"], json!([30.0, 30.0]));
     assert_eq!(l["config"]["torque_limit"]["paper"], Value::Null);
     assert_eq!(l["config"]["filter_order"]["paper"], json!(3));
-    assert_eq!(l["config"].as_object().unwrap().len(), 8);
+    assert_eq!(l["config"].as_object().unwrap().len(), 11);
+    assert_eq!(l["enums"]["shaper"], json!(["off", "zv", "zvd", "ei"]));
     assert_eq!(l["enums"]["tde"], json!(["filtered", "raw"]));
     assert_eq!(l["enums"]["trajectory"], json!(["cubic", "circle"]));
     assert_eq!(l["paper"]["kbd_paper_literal"], 300.0);

@@ -333,7 +333,7 @@ impl MetricsTracker {
                 .settling_time_abs()
                 .filter(|_| self.diverged_at.is_none()),
             band_abs_m: self.band_abs,
-            residual_energy_m2s: (self.n_after > 0).then(|| self.sum_y2_after * self.dt),
+            residual_energy_m2s: (self.n_after > 0).then_some(self.sum_y2_after * self.dt),
             rms_base_after_motion_m: (self.n_after > 0)
                 .then(|| (self.sum_y2_after / self.n_after as f64).sqrt()),
             rms_track_err_rad: [(self.sum_e2[0] / n).sqrt(), (self.sum_e2[1] / n).sqrt()],

@@ -116,6 +116,8 @@ fn compare_reports_every_default_candidate() {
             assert_eq!(row.spread.unwrap().plants, 2);
             assert_eq!(row.commands.len(), 1);
             assert!(row.commands[0].contains("--shaper"));
+            let sweep = row.sweep_command.as_deref().unwrap();
+            assert!(sweep.contains("--monte-carlo 2 ") && sweep.contains("--motions cubic@0,0"));
         }
     }
     assert_eq!(r.rows.iter().filter(|r| r.best).count(), 1);

@@ -74,7 +74,7 @@ pub fn run(base: &Experiment, spec: &CompareSpec) -> anyhow::Result<()> {
     print!("{}", compare::table(&r));
     for row in r.rows.iter().filter(|r| r.unavailable.is_none()) {
         println!("# {} ({}):", row.candidate.name, row.candidate.label);
-        for c in &row.commands {
+        for c in row.commands.iter().chain(&row.sweep_command) {
             println!("#   {c}");
         }
     }

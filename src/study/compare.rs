@@ -180,6 +180,10 @@ pub struct CompareRow {
     pub best: bool,
     /// The `simulate` command of each nominal motion run.
     pub commands: Vec<String>,
+    /// The `sweep --monte-carlo` command that runs the same plants on the same motions (each of
+    /// its run lines carries every motion's metrics, from which this row's spread metrics are
+    /// taken: worst over the motions, then p95 over the plants); `None` for nominal only.
+    pub sweep_command: Option<String>,
 }
 
 /// What [`compare`] answers.
@@ -259,11 +263,12 @@ pub fn compare(base: &Experiment, spec: &CompareSpec) -> Result<CompareResult, S
                 past_edge: false,
                 best: false,
                 commands: Vec::new(),
+                sweep_command: None,
             },
             Some(e) => {
                 let runs = &outcomes[next..next + per];
                 next += per;
-                row(c, &e, &spec.motions, runs)
+                row(c, &e, spec, runs)
             }
         })
         .collect();
@@ -335,7 +340,40 @@ fn nominal_of(o: &Outcome) -> NominalMetrics {
     }
 }
 
-fn row(c: &Candidate, e: &Experiment, set: &MotionSet, runs: &[Outcome]) -> CompareRow {
+/// `active-damping sweep --monte-carlo …` over the plants and motions of `spec` with the
+/// settings of `e`, every setting as its flag.
+fn sweep_command(e: &Experiment, spec: &CompareSpec) -> String {
+    let spread = spec
+        .plants
+        .spread
+        .iter()
+        .map(|s| format!("{}={}", s.param, s.fraction))
+        .collect::<Vec<_>>()
+        .join(",");
+    let motions = spec
+        .motions
+        .motions
+        .iter()
+        .map(|m| m.name())
+        .collect::<Vec<_>>()
+        .join(",");
+    let mut cmd = format!(
+        "active-damping sweep --monte-carlo {} --seed {} --spread {spread} --motions {motions} --duration {}",
+        spec.plants.runs, spec.plants.seed, e.duration
+    );
+    let v = e.settings.to_json();
+    for f in &crate::settings::FIELDS {
+        cmd.push_str(&format!(
+            " --{} {}",
+            f.name.replace('_', "-"),
+            crate::experiment::cli_value(&v[f.name])
+        ));
+    }
+    cmd
+}
+
+fn row(c: &Candidate, e: &Experiment, spec: &CompareSpec, runs: &[Outcome]) -> CompareRow {
+    let set = &spec.motions;
     let nominal = nominal_of(&runs[0]);
     let plants: Vec<NominalMetrics> = runs[1..].iter().map(nominal_of).collect();
     let spread = (!plants.is_empty()).then(|| {
@@ -367,6 +405,7 @@ fn row(c: &Candidate, e: &Experiment, set: &MotionSet, runs: &[Outcome]) -> Comp
         past_edge,
         best: false,
         commands,
+        sweep_command: (spec.plants.runs > 0).then(|| sweep_command(e, spec)),
     }
 }
 

@@ -2,9 +2,10 @@
 //! Owns the tick count (sim time = tick × [`DT`], never the wall clock), the motion plan and
 //! the divergence rule of spec §10. Both the live server and the headless runner drive this.
 
+use crate::control::lqg::{LqgDesign, Mat, NU, NX};
 use crate::control::{
-    Controller, ControllerConfig, ControllerModel, Gains, Reference, Sensors, Trajectory,
-    TrajectoryKind,
+    BASE_QUANTUM, Controller, ControllerConfig, ControllerModel, Gains, JOINT_QUANTUM,
+    KbdSchedule, Law, LawInput, Reference, Sensors, Trajectory, TrajectoryKind,
 };
 use crate::metrics::MetricsInput;
 use crate::sim::{Plant, PlantParams, PlantState};
@@ -35,6 +36,9 @@ pub struct LoopConfig {
     pub quantize: bool,
     /// True plant parameters (what-ifs change these; the controller keeps its nominal model).
     pub plant: PlantParams,
+    /// The Kbd table of the scheduled law, built above this layer (`analysis::schedule`);
+    /// `None` for the other laws (and then the scheduled law uses the Kbd setting).
+    pub schedule: Option<KbdSchedule>,
 }
 
 impl Default for LoopConfig {
@@ -43,6 +47,7 @@ impl Default for LoopConfig {
             controller: ControllerConfig::default(),
             quantize: true,
             plant: PlantParams::default(),
+            schedule: None,
         }
     }
 }
@@ -170,6 +175,8 @@ pub enum StateVar {
     BaseFilter,
     /// The one-sample torque memory τ_prev [N m].
     TorqueMemory,
+    /// A component of the LQG state estimate (y, q1, q2, ẏ, q̇1, q̇2).
+    Estimate(usize),
 }
 
 /// Length of the transfer cubic that brings the arm to a trajectory's start [s].
@@ -183,6 +190,8 @@ pub struct ClosedLoop {
     state: PlantState,
     sensors: Sensors,
     controller: Controller,
+    /// The nominal plant without Coulomb friction: the LQG laws' design model and feedforward.
+    design_plant: Plant,
     motion: Motion,
     tick: u64,
     diverged: Option<(u64, Divergence)>,
@@ -217,16 +226,71 @@ impl ClosedLoop {
         let q0 = motion.eval(0.0).q;
         let state = PlantState::at_rest(q0);
         let model = nominal_model();
-        Self {
+        let mut controller = Controller::new(config.controller, model, DT);
+        controller.set_schedule(config.schedule);
+        controller.reset_estimate(q0);
+        let mut cl = Self {
             config,
             plant: Plant::new(config.plant),
             state,
             sensors: Sensors::new(config.quantize, q0, 0.0),
-            controller: Controller::new(config.controller, model, DT),
+            controller,
+            design_plant: Plant::new(design_params()),
             motion,
             tick: 0,
             diverged: None,
+        };
+        cl.design_for_hold();
+        cl
+    }
+
+    /// Designs the LQG laws for the posture the current motion holds (allocation-free: fixed
+    /// size matrices; the loop thread may call it).
+    fn design_for_hold(&mut self) {
+        if !matches!(self.config.controller.law, Law::Lqg | Law::LqrIdeal) {
+            return;
         }
+        let hold = self.hold();
+        let (a, b) = plant_jacobian(&self.design_plant, hold);
+        let design = LqgDesign::new(
+            a,
+            b,
+            hold,
+            &self.config.controller.lqg,
+            (BASE_QUANTUM, JOINT_QUANTUM),
+            DT,
+            self.design_plant.params().m_yy(),
+        );
+        self.controller.set_lqg(design);
+    }
+
+    /// The feedforward of the LQG laws: the nominal model's joint torques along the reference
+    /// with the base at rest, M_r(q_d) q̈_d + h_r(q_d, q̇_d) (Coriolis and viscous friction).
+    fn feedforward(&self, r: &Reference) -> [f64; 2] {
+        let p = &self.design_plant;
+        let mut s = PlantState::at_rest(r.q);
+        s.v[1] = r.qd[0];
+        s.v[2] = r.qd[1];
+        let m = p.mass_matrix(r.q);
+        let h = p.bias(&s);
+        [
+            m[(1, 1)] * r.qdd[0] + m[(1, 2)] * r.qdd[1] + h[1],
+            m[(2, 1)] * r.qdd[0] + m[(2, 2)] * r.qdd[1] + h[2],
+        ]
+    }
+
+    /// The damping-off comparison's loop from this one's exact state: the same loop under the
+    /// Lew & Moon law (with `damping = false` gains it is PD plus acceleration feedback,
+    /// whatever law this loop runs; the Lew & Moon filters run under every law, so their state
+    /// carries over).
+    pub fn pd_twin(&self) -> Self {
+        let mut t = *self;
+        t.config.controller.law = Law::LewMoon;
+        t.config.schedule = None;
+        t.controller.set_law(Law::LewMoon);
+        t.controller.set_lqg(None);
+        t.controller.set_schedule(None);
+        t
     }
 
     /// The configuration.
@@ -299,6 +363,7 @@ impl ClosedLoop {
             transfer,
             main,
         };
+        self.design_for_hold();
         self.motion
     }
 
@@ -351,6 +416,7 @@ impl ClosedLoop {
         v.extend(std::iter::repeat_n(StateVar::TdeFilter(1), order));
         v.extend(std::iter::repeat_n(StateVar::BaseFilter, order));
         v.extend([StateVar::TorqueMemory; 2]);
+        v.extend((0..self.controller.estimate_len()).map(StateVar::Estimate));
         v
     }
 
@@ -377,7 +443,17 @@ impl ClosedLoop {
         let t = self.time();
         let reference = self.motion.eval(t - self.motion.start_tick as f64 * DT);
         let m = self.sensors.read(self.state.q(), self.state.y(), DT);
-        let out = self.controller.step(&m, &reference, gains);
+        let out = match self.config.controller.law {
+            Law::LewMoon | Law::Scheduled => self.controller.step(&m, &reference, gains),
+            Law::Lqg | Law::LqrIdeal => {
+                let s = &self.state;
+                let input = LawInput {
+                    tau_ff: self.feedforward(&reference),
+                    truth: Some([s.x[0], s.x[1], s.x[2], s.v[0], s.v[1], s.v[2]]),
+                };
+                self.controller.step_law(&m, &reference, gains, &input)
+            }
+        };
         let s = &self.state;
         let mut sample = Sample {
             tick: self.tick,
@@ -439,6 +515,59 @@ pub fn nominal_model() -> ControllerModel {
         a1: p.m1 * p.lc1 + p.m2 * p.l1,
         a2: p.m2 * p.lc2,
     }
+}
+
+/// The LQG laws' design model: the nominal plant (spec §2) without the Coulomb friction
+/// (not smooth at rest); the viscous friction stays. Like [`nominal_model`], never a what-if.
+pub fn design_params() -> PlantParams {
+    PlantParams {
+        coulomb_friction: [0.0; 2],
+        ..PlantParams::default()
+    }
+}
+
+/// One sample of `plant` linearised at rest at `q` [rad] with τ = 0 (ZOH over [`DT`], central
+/// differences of the real RK4 step): x_{k+1} ≈ A x_k + B τ_k in the order (y, q1, q2, ẏ, q̇1,
+/// q̇2). Fixed size, no allocation.
+pub fn plant_jacobian(plant: &Plant, q: [f64; 2]) -> (Mat<NX, NX>, Mat<NX, NU>) {
+    let rest = PlantState::at_rest(q);
+    let flat = |s: &PlantState| [s.x[0], s.x[1], s.x[2], s.v[0], s.v[1], s.v[2]];
+    let mut a = Mat::<NX, NX>::zeros();
+    for i in 0..NX {
+        let h = 1e-6;
+        let mut plus = rest;
+        let mut minus = rest;
+        if i < 3 {
+            plus.x[i] += h;
+            minus.x[i] -= h;
+        } else {
+            plus.v[i - 3] += h;
+            minus.v[i - 3] -= h;
+        }
+        let (p, m) = (
+            flat(&plant.step(&plus, [0.0; 2], DT)),
+            flat(&plant.step(&minus, [0.0; 2], DT)),
+        );
+        for r in 0..NX {
+            a[(r, i)] = (p[r] - m[r]) / (2.0 * h);
+        }
+    }
+    let mut b = Mat::<NX, NU>::zeros();
+    for j in 0..NU {
+        let h = 1e-4;
+        let mut tp = [0.0; 2];
+        let mut tm = [0.0; 2];
+        tp[j] = h;
+        tm[j] = -h;
+        let (p, m) = (
+            flat(&plant.step(&rest, tp, DT)),
+            flat(&plant.step(&rest, tm, DT)),
+        );
+        for r in 0..NX {
+            b[(r, j)] = (p[r] - m[r]) / (2.0 * h);
+        }
+    }
+    (a, b)
 }
 
 fn check_divergence(s: &PlantState, tau: [f64; 2]) -> Option<Divergence> {

@@ -106,7 +106,8 @@ pub(crate) struct Run {
 impl Run {
     /// The experiment at rest at tick 0.
     pub fn new(e: &Experiment) -> Self {
-        let config = e.settings.loop_config();
+        // With the scheduled law's table, if that is the law (cached per setting).
+        let config = crate::analysis::schedule::loop_config(&e.settings);
         // From rest at the trajectory's start, or (`start_q`) from a hold, as the live server
         // runs it: the return cubic from (1, 1), a transfer cubic first where needed.
         let (cl, motion) = match e.start_q {

@@ -126,7 +126,7 @@ pub struct Field {
 }
 
 /// Every field of [`Settings`], in declaration order.
-pub const FIELDS: [Field; 16] = [
+pub const FIELDS: [Field; 22] = [
     field("kp", Group::Gains, Domain::Pair(limits::KP), "Kp1,Kp2"),
     field("kd", Group::Gains, Domain::Pair(limits::KD), "Kd1,Kd2"),
     field(
@@ -172,6 +172,44 @@ pub const FIELDS: [Field; 16] = [
         Group::Config,
         Domain::OptionalNumber(limits::TORQUE_LIMIT),
         "Symmetric joint torque limit (off = none)",
+    ),
+    field(
+        "law",
+        Group::Config,
+        Domain::Choice(&["lew_moon", "lqg", "lqr_ideal", "scheduled"]),
+        "Control law: lew_moon (default, the paper's), lqg (LQR + Kalman filter on the encoders), \
+         lqr_ideal (LQR on the true state: a bound, not realisable), scheduled (Lew & Moon with \
+         Kbd = min(Kbd, (1 − margin) × the linear limit at q_d))",
+    ),
+    field(
+        "lqg_base",
+        Group::Config,
+        Domain::Number(limits::LQG_BASE),
+        "LQG weight of the base displacement y²",
+    ),
+    field(
+        "lqg_base_rate",
+        Group::Config,
+        Domain::Number(limits::LQG_BASE_RATE),
+        "LQG weight of the base rate ẏ²",
+    ),
+    field(
+        "lqg_joint",
+        Group::Config,
+        Domain::Number(limits::LQG_JOINT),
+        "LQG weight of each joint error e²",
+    ),
+    field(
+        "lqg_torque",
+        Group::Config,
+        Domain::Number(limits::LQG_TORQUE),
+        "LQG weight of each torque τ²",
+    ),
+    field(
+        "schedule_margin",
+        Group::Config,
+        Domain::Number(limits::SCHEDULE_MARGIN),
+        "Scheduled law: margin below the linear Kbd limit at q_d, as a fraction",
     ),
     field(
         "quantize",
@@ -411,17 +449,22 @@ impl Settings {
             controller: self.controller,
             quantize: self.quantize,
             plant,
+            // The scheduled law's table needs the analysis: `analysis::schedule::loop_config`.
+            schedule: None,
         }
     }
 
-    /// True when going from `old` to `self` needs the run to be rebuilt: a new filter design or
-    /// a new plant. Everything else the loop applies on the next tick. Allocation-free (the
-    /// loop thread calls it).
+    /// True when going from `old` to `self` needs the run to be rebuilt: a new filter design, a
+    /// new plant or a new law (its design: LQG weights, schedule margin). Everything else the
+    /// loop applies on the next tick. Allocation-free (the loop thread calls it).
     pub fn needs_reset(&self, old: &Settings) -> bool {
         let (a, b) = (self.loop_config(), old.loop_config());
         a.plant != b.plant
             || a.controller.filter_hz != b.controller.filter_hz
             || a.controller.filter_order != b.controller.filter_order
+            || a.controller.law != b.controller.law
+            || a.controller.lqg != b.controller.lqg
+            || a.controller.schedule_margin != b.controller.schedule_margin
     }
 }
 
@@ -582,7 +625,7 @@ mod tests {
             json!({"kp": [30.0, 30.0], "kd": [0.8, 0.6], "kbd": 40.0, "damping": true})
         );
         let c = Settings::default().view(Group::Config);
-        assert_eq!(c.as_object().unwrap().len(), 12);
+        assert_eq!(c.as_object().unwrap().len(), 18);
     }
 
     #[test]

@@ -5,6 +5,7 @@
 pub mod limit;
 pub mod linear;
 pub mod modes;
+pub mod schedule;
 
 use serde::Serialize;
 
@@ -153,7 +154,12 @@ pub struct Analysis {
 pub fn analyze(settings: &Settings, request: &Request) -> Analysis {
     let lin = LinearLoop::at(settings, request.posture);
     let gains = settings.gains();
-    let kbd_now = if gains.damping { gains.kbd } else { 0.0 };
+    // The scheduled law runs Kbd capped by its table at the posture.
+    let kbd_now = if gains.damping {
+        schedule::kbd_at(settings, request.posture)
+    } else {
+        0.0
+    };
     let a = lin.matrix(kbd_now);
     let modes = modes::modes(&a, &lin.vars).unwrap_or_default();
     let spectral_radius = if modes.is_empty() {

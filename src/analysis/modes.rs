@@ -27,6 +27,8 @@ pub enum ModeKind {
     BaseFilter,
     /// The one-sample torque memory.
     TorqueMemory,
+    /// A component of the LQG laws' state estimate.
+    Estimate,
 }
 
 impl ModeKind {
@@ -42,16 +44,18 @@ impl ModeKind {
             StateVar::TdeFilter(_) => Self::TdeFilter,
             StateVar::BaseFilter => Self::BaseFilter,
             StateVar::TorqueMemory => Self::TorqueMemory,
+            StateVar::Estimate(_) => Self::Estimate,
         }
     }
 
-    const ALL: [Self; 6] = [
+    const ALL: [Self; 7] = [
         Self::Base,
         Self::Joint1,
         Self::Joint2,
         Self::TdeFilter,
         Self::BaseFilter,
         Self::TorqueMemory,
+        Self::Estimate,
     ];
 }
 
@@ -77,7 +81,7 @@ pub struct Mode {
 }
 
 impl Mode {
-    fn new(z: Complex<f64>, participation: [f64; 6]) -> Self {
+    fn new(z: Complex<f64>, participation: [f64; 7]) -> Self {
         let magnitude = z.norm();
         let (mut s, mut freq, mut damped, mut zeta) = (None, None, None, None);
         if magnitude > DELAY_Z {
@@ -112,7 +116,7 @@ impl Mode {
     /// The mode at eigenvalue `z` that continues `prev` along a locus (same kind and
     /// participation, new pole).
     pub fn following(z: Complex<f64>, prev: &Mode) -> Self {
-        let mut p = [0.0; 6];
+        let mut p = [0.0; 7];
         p[0] = prev.base_participation;
         let k = ModeKind::ALL
             .iter()
@@ -200,8 +204,8 @@ fn participation(
     v: &DVector<Complex<f64>>,
     w: &DVector<Complex<f64>>,
     vars: &[StateVar],
-) -> [f64; 6] {
-    let mut p = [0.0; 6];
+) -> [f64; 7] {
+    let mut p = [0.0; 7];
     for (i, var) in vars.iter().enumerate() {
         let k = ModeKind::ALL
             .iter()

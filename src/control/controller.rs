@@ -18,6 +18,8 @@ use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
 use super::filter::{Butterworth, Iir, MAX_ORDER};
+use super::lqg::{LqgDesign, LqgState, LqgWeights, NX};
+use super::schedule::KbdSchedule;
 use super::sensors::Measurement;
 use super::trajectory::Reference;
 
@@ -78,6 +80,21 @@ pub enum H12Arg {
     Q,
 }
 
+/// Which control law computes the torque.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Law {
+    /// The Lew & Moon law of spec §6.2 (default).
+    LewMoon,
+    /// LQR on a steady-state Kalman estimate from the encoders (`control::lqg`).
+    Lqg,
+    /// The same LQR fed the true state: a bound, not realisable.
+    LqrIdeal,
+    /// Lew & Moon with Kbd scheduled by posture: min(Kbd, (1 − margin) × the linear limit at
+    /// q_d) from a [`KbdSchedule`].
+    Scheduled,
+}
+
 /// Controller options; `Default` is the spec's default configuration.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct ControllerConfig {
@@ -95,6 +112,13 @@ pub struct ControllerConfig {
     pub mhat: [f64; 2],
     /// Optional symmetric torque limit τ_max [N m] (default: none).
     pub torque_limit: Option<f64>,
+    /// The control law (default: lew_moon).
+    pub law: Law,
+    /// LQG cost weights (used by lqg and lqr_ideal).
+    #[serde(flatten)]
+    pub lqg: LqgWeights,
+    /// Margin of the scheduled law below the linear Kbd limit, as a fraction [-] (default: 0.2).
+    pub schedule_margin: f64,
 }
 
 impl Default for ControllerConfig {
@@ -107,6 +131,9 @@ impl Default for ControllerConfig {
             filter_order: 3,
             mhat: [0.028, 0.005],
             torque_limit: None,
+            law: Law::LewMoon,
+            lqg: LqgWeights::default(),
+            schedule_margin: 0.2,
         }
     }
 }
@@ -187,6 +214,16 @@ pub struct Output {
     pub clipped: bool,
 }
 
+/// What the layer above gives the laws besides the measurement: the reference's feedforward
+/// torque and, for `lqr_ideal` only, the true state.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct LawInput {
+    /// Feedforward torque of the reference for the LQG laws [N m].
+    pub tau_ff: [f64; 2],
+    /// The true plant state (y, q1, q2, ẏ, q̇1, q̇2) — `lqr_ideal` only (not realisable).
+    pub truth: Option<[f64; NX]>,
+}
+
 /// The controller with its filter states and the one-sample torque memory.
 #[derive(Debug, Clone, Copy)]
 pub struct Controller {
@@ -195,6 +232,9 @@ pub struct Controller {
     tde_filter: [Iir; 2],
     base_filter: Iir,
     tau_prev: [f64; 2],
+    lqg: Option<LqgDesign>,
+    lqg_state: LqgState,
+    schedule: Option<KbdSchedule>,
 }
 
 impl Controller {
@@ -207,7 +247,35 @@ impl Controller {
             tde_filter: [Iir::new(coeffs); 2],
             base_filter: Iir::new(coeffs),
             tau_prev: [0.0; 2],
+            lqg: None,
+            lqg_state: LqgState::at_rest([0.0; 2]),
+            schedule: None,
         }
+    }
+
+    /// Installs the LQG design (lqg, lqr_ideal); without one those laws fall back to Lew & Moon.
+    pub fn set_lqg(&mut self, design: Option<LqgDesign>) {
+        self.lqg = design;
+    }
+
+    /// Switches the law (the layer above installs or removes its design to match).
+    pub fn set_law(&mut self, law: Law) {
+        self.config.law = law;
+    }
+
+    /// Puts the LQG estimate at rest at `q` [rad] (at construction).
+    pub fn reset_estimate(&mut self, q: [f64; 2]) {
+        self.lqg_state = LqgState::at_rest(q);
+    }
+
+    /// Installs the Kbd schedule (scheduled); without one that law uses the Kbd setting.
+    pub fn set_schedule(&mut self, schedule: Option<KbdSchedule>) {
+        self.schedule = schedule;
+    }
+
+    /// True when the LQG estimate is part of the state (lqg and lqr_ideal with a design).
+    fn estimates(&self) -> bool {
+        self.lqg.is_some() && matches!(self.config.law, Law::Lqg | Law::LqrIdeal)
     }
 
     /// The active options.
@@ -218,14 +286,27 @@ impl Controller {
     /// Replaces the options that do not need a filter redesign (tde, sign, H12 argument, M̂,
     /// torque limit); filter cutoff/order changes need a new controller.
     pub fn set_live_options(&mut self, config: ControllerConfig) {
-        let keep = (self.config.filter_hz, self.config.filter_order);
-        self.config = config;
-        (self.config.filter_hz, self.config.filter_order) = keep;
+        let c = self.config;
+        self.config = ControllerConfig {
+            filter_hz: c.filter_hz,
+            filter_order: c.filter_order,
+            law: c.law,
+            lqg: c.lqg,
+            schedule_margin: c.schedule_margin,
+            ..config
+        };
     }
 
-    /// Number of state variables: both TDE filters, the base filter and the torque memory.
+    /// Number of state variables: both TDE filters, the base filter and the torque memory,
+    /// then the LQG estimate when the law has one.
     pub fn state_len(&self) -> usize {
-        self.tde_filter[0].state_len() * 2 + self.base_filter.state_len() + 2
+        let lqg = if self.estimates() { NX } else { 0 };
+        self.tde_filter[0].state_len() * 2 + self.base_filter.state_len() + 2 + lqg
+    }
+
+    /// Length of the LQG estimate in the state (0 when the law has none).
+    pub fn estimate_len(&self) -> usize {
+        if self.estimates() { NX } else { 0 }
     }
 
     /// Appends the state variables (TDE filters, base filter, τ_prev) to `out` (for
@@ -236,6 +317,9 @@ impl Controller {
         }
         self.base_filter.export_state(out);
         out.extend(self.tau_prev);
+        if self.estimates() {
+            out.extend(self.lqg_state.xhat);
+        }
     }
 
     /// Reads the state variables back in [`Controller::export_state`]'s order.
@@ -246,6 +330,11 @@ impl Controller {
         self.base_filter.import_state(values);
         for t in &mut self.tau_prev {
             *t = values.next().unwrap_or(0.0);
+        }
+        if self.estimates() {
+            for x in &mut self.lqg_state.xhat {
+                *x = values.next().unwrap_or(0.0);
+            }
         }
     }
 
@@ -265,6 +354,19 @@ impl Controller {
     /// One sample: measurement `m`, reference `r`, `gains`. The sample period is the one the
     /// filters were designed for in [`Controller::new`]; the differences live in the sensors.
     pub fn step(&mut self, m: &Measurement, r: &Reference, gains: &Gains) -> Output {
+        self.step_law(m, r, gains, &LawInput::default())
+    }
+
+    /// One sample of the configured law (`step` is this with no feedforward and no truth).
+    /// The Lew & Moon filters run under every law, so the state layout stays one; the LQG laws
+    /// then replace the torque.
+    pub fn step_law(
+        &mut self,
+        m: &Measurement,
+        r: &Reference,
+        gains: &Gains,
+        input: &LawInput,
+    ) -> Output {
         let c = &self.config;
         let mhat = c.mhat;
 
@@ -279,7 +381,11 @@ impl Controller {
             DampingSign::Flipped => 1.0,
             DampingSign::Paper => -1.0,
         };
-        let kbd = if gains.damping { gains.kbd } else { 0.0 };
+        let kbd = match (c.law, &self.schedule) {
+            (Law::Scheduled, Some(s)) => gains.kbd.min(s.at(r.q)),
+            _ => gains.kbd,
+        };
+        let kbd = if gains.damping { kbd } else { 0.0 };
         let scale = sigma * kbd * ydot_f / norm2.max(H12_EPSILON * H12_EPSILON);
 
         let mut out = Output {
@@ -297,7 +403,21 @@ impl Controller {
                 }
                 Tde::Raw => self.tau_prev[j] - mhat[j] * self.tde_filter[j].filter(m.qddot_raw[j]),
             };
-            let mut tau = n_hat + u_fast + u_slow;
+            out.tau[j] = n_hat + u_fast + u_slow;
+        }
+        if let Some(d) = self.lqg.as_ref().filter(|_| self.estimates()) {
+            let x_ref = [0.0, r.q[0], r.q[1], 0.0, r.qd[0], r.qd[1]];
+            let truth = match c.law {
+                Law::LqrIdeal => input.truth,
+                _ => None,
+            };
+            let z = [m.y, m.q[0], m.q[1]];
+            out.tau = self
+                .lqg_state
+                .step(d, z, x_ref, input.tau_ff, self.tau_prev, truth);
+        }
+        for j in 0..2 {
+            let mut tau = out.tau[j];
             if let Some(limit) = c.torque_limit
                 && tau.abs() > limit
             {

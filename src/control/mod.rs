@@ -5,13 +5,17 @@
 
 mod controller;
 mod filter;
+pub mod lqg;
+pub mod schedule;
 mod sensors;
 mod trajectory;
 
 pub use controller::{
     ConfigError, Controller, ControllerConfig, ControllerModel, DampingSign, Gains, H12_EPSILON,
-    H12Arg, Output, Tde,
+    H12Arg, Law, LawInput, Output, Tde,
 };
+pub use lqg::{LqgDesign, LqgWeights};
+pub use schedule::KbdSchedule;
 pub use filter::{Butterworth, Iir, MAX_ORDER};
 pub use sensors::{BASE_QUANTUM, JOINT_QUANTUM, Measurement, Sensors};
 pub use trajectory::{

@@ -1,23 +1,45 @@
 //! The settings hand-off from the HTTP handlers to the loop thread: a triple buffer, which the
 //! loop reads wait-free (it can never wait for a handler, whatever the handler does), and the
 //! handlers' writer behind a mutex that only handlers take. Validation runs on a copy before
-//! the mutex is taken; under it a handler only compares and stores (last value wins).
+//! the mutex is taken; under it a handler only compares and stores (last value wins). The
+//! loop configuration is built on the handlers' side too (the scheduled law's Kbd table needs
+//! the analysis, which allocates), so the loop only copies it.
 
 use std::sync::Mutex;
 
+use crate::closed_loop::LoopConfig;
 use crate::settings::{Settings, SettingsError, SettingsPatch};
+
+/// What the loop is handed: the settings and their loop configuration, designed off the loop.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Handed {
+    /// The settings.
+    pub settings: Settings,
+    /// `analysis::schedule::loop_config(&settings)`.
+    pub config: LoopConfig,
+}
+
+impl Handed {
+    /// Builds the loop configuration of `settings` (allocates: never on the loop thread).
+    pub fn of(settings: Settings) -> Self {
+        Self {
+            settings,
+            config: crate::analysis::schedule::loop_config(&settings),
+        }
+    }
+}
 
 /// The handlers' side.
 pub struct SettingsIn {
-    inner: Mutex<(triple_buffer::Input<Settings>, Settings)>,
+    inner: Mutex<(triple_buffer::Input<Handed>, Settings)>,
 }
 
 /// The loop's side: [`triple_buffer::Output::update`] tells whether new settings arrived.
-pub type SettingsOut = triple_buffer::Output<Settings>;
+pub type SettingsOut = triple_buffer::Output<Handed>;
 
 /// A hand-off starting at `initial`.
 pub fn channel(initial: Settings) -> (SettingsIn, SettingsOut) {
-    let (input, output) = triple_buffer::triple_buffer(&initial);
+    let (input, output) = triple_buffer::triple_buffer(&Handed::of(initial));
     (
         SettingsIn {
             inner: Mutex::new((input, initial)),
@@ -39,12 +61,13 @@ impl SettingsIn {
         loop {
             let base = self.get();
             let next = base.patched(patch)?;
+            let handed = Handed::of(next);
             let mut g = self.inner.lock().unwrap_or_else(|e| e.into_inner());
             if g.1 != base {
                 continue;
             }
             if next != base {
-                g.0.write(next);
+                g.0.write(handed);
                 g.1 = next;
             }
             return Ok((base, next));
@@ -66,7 +89,7 @@ mod tests {
             tx.change(&p).unwrap();
         }
         assert!(rx.update());
-        assert_eq!(rx.peek_output_buffer().gains.kbd, 30.0);
+        assert_eq!(rx.peek_output_buffer().settings.gains.kbd, 30.0);
         assert!(!rx.update());
         let bad = SettingsPatch::from_json(&json!({"kbd": -1}), None).unwrap();
         assert!(tx.change(&bad).is_err());

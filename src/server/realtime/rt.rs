@@ -22,6 +22,7 @@ use crate::live::{
     Event, Fault, Improvement, Jitter, LiveSample, LoopHealth, MetricsReport, RunKind,
 };
 use crate::metrics::{MetricsTracker, SETTLED_HOLD_S};
+use crate::closed_loop::LoopConfig;
 use crate::server::realtime::handoff::SettingsOut;
 use crate::settings::Settings;
 
@@ -193,11 +194,11 @@ struct Run {
 
 impl Run {
     /// A run at rest; allocates its metric trackers (once, at start).
-    fn at_rest(settings: &Settings) -> Self {
-        let live = ClosedLoop::holding(settings.loop_config(), HOME);
+    fn at_rest(config: &LoopConfig) -> Self {
+        let live = ClosedLoop::holding(*config, HOME);
         Self {
             live,
-            twin: live,
+            twin: live.pd_twin(),
             live_metrics: MetricsTracker::new(0.0, None, DT),
             twin_metrics: MetricsTracker::new(0.0, None, DT),
             motion: None,
@@ -211,8 +212,8 @@ impl Run {
     }
 
     /// Back to rest in place: the trackers keep their buffers (no allocation).
-    fn reset(&mut self, settings: &Settings) {
-        self.rest(settings);
+    fn reset(&mut self, config: &LoopConfig) {
+        self.rest(config);
         self.live_metrics.reset(0.0, None);
         self.twin_metrics.reset(0.0, None);
         self.motion = None;
@@ -228,7 +229,7 @@ impl Run {
     /// state and the trackers start over at `t` [s] (a motion still under way keeps its end
     /// as t_m, and a circle its deviation window).
     fn start_kick_comparison(&mut self, t: f64) {
-        self.twin = self.live;
+        self.twin = self.live.pd_twin();
         let moving = !self.motion_ended;
         let t_m = if moving {
             (self.motion_start_t + self.motion_duration - t).max(0.0)
@@ -246,15 +247,17 @@ impl Run {
     }
 
     /// The plant back to rest, the trackers untouched (a fault keeps the diverged metrics).
-    fn rest(&mut self, settings: &Settings) {
-        self.live = ClosedLoop::holding(settings.loop_config(), HOME);
-        self.twin = self.live;
+    fn rest(&mut self, config: &LoopConfig) {
+        self.live = ClosedLoop::holding(*config, HOME);
+        self.twin = self.live.pd_twin();
     }
 }
 
 struct Loop {
     p: Parts,
     settings: Settings,
+    /// The loop configuration of `settings`, built off the loop (the hand-off's).
+    config: LoopConfig,
     gains: Gains,
     twin_gains: Gains,
     run: Run,
@@ -283,9 +286,11 @@ fn twin_gains(g: &Gains) -> Gains {
 impl Loop {
     fn new(mut p: Parts) -> Self {
         p.settings.update();
-        let settings = *p.settings.peek_output_buffer();
+        let handed = *p.settings.peek_output_buffer();
+        let settings = handed.settings;
         Self {
-            run: Run::at_rest(&settings),
+            run: Run::at_rest(&handed.config),
+            config: handed.config,
             gains: settings.gains(),
             twin_gains: twin_gains(&settings.gains()),
             settings,
@@ -368,7 +373,7 @@ impl Loop {
                     let r = &mut self.run;
                     // The twin starts from exactly the live loop's state, so the comparison is
                     // under identical conditions whatever happened before.
-                    r.twin = r.live;
+                    r.twin = r.live.pd_twin();
                     let from = r.live.hold();
                     let m = r.live.start_motion(kind);
                     r.twin.start_motion(kind);
@@ -444,7 +449,7 @@ impl Loop {
     }
 
     fn reset(&mut self) {
-        self.run.reset(&self.settings);
+        self.run.reset(&self.config);
         self.fault = None;
         self.resets += 1;
         self.run_id += 1;
@@ -464,9 +469,12 @@ impl Loop {
         if !self.p.settings.update() {
             return;
         }
-        let new = *self.p.settings.peek_output_buffer();
+        let handed = *self.p.settings.peek_output_buffer();
+        let new = handed.settings;
         let old = self.settings;
+        let old_cfg = self.config;
         self.settings = new;
+        self.config = handed.config;
         let seq = self.seq();
         let t = self.run.live.time();
         if new.gains() != old.gains() {
@@ -479,8 +487,8 @@ impl Loop {
             });
         }
         // Everything but the gains is in the loop configuration.
-        let cfg = new.loop_config();
-        if cfg != old.loop_config() {
+        let cfg = handed.config;
+        if cfg != old_cfg {
             let reset = new.needs_reset(&old);
             if reset {
                 self.reset();
@@ -514,7 +522,7 @@ impl Loop {
             self.emit(Event::Fault(fault));
             // The plant goes back to rest; the diverged run's metrics stay (frozen) until a
             // reset, so every client can still see what happened. (The hub logs the fault.)
-            self.run.rest(&self.settings);
+            self.run.rest(&self.config);
             self.run.motion_ended = true;
             self.run.circle_main_t = None;
             self.run_id += 1;

@@ -4,8 +4,8 @@
 
 use crate::control::lqg::{LqgDesign, Mat, NU, NX};
 use crate::control::{
-    BASE_QUANTUM, Controller, ControllerConfig, ControllerModel, Gains, JOINT_QUANTUM,
-    KbdSchedule, Law, LawInput, Reference, Sensors, Trajectory, TrajectoryKind,
+    BASE_QUANTUM, Controller, ControllerConfig, ControllerModel, Gains, JOINT_QUANTUM, KbdSchedule,
+    Law, LawInput, Reference, Sensors, Trajectory, TrajectoryKind,
 };
 use crate::metrics::MetricsInput;
 use crate::sim::{Plant, PlantParams, PlantState};

@@ -35,13 +35,31 @@ fn lqg_against_tuned_lew_moon_on_the_cubic() {
         TrajectoryKind::Cubic,
         None,
     );
-    let lqg = run(&patched(serde_json::json!({"law": "lqg"})), TrajectoryKind::Cubic, None);
+    let lqg = run(
+        &patched(serde_json::json!({"law": "lqg"})),
+        TrajectoryKind::Cubic,
+        None,
+    );
     let ideal = run(
         &patched(serde_json::json!({"law": "lqr_ideal"})),
         TrajectoryKind::Cubic,
         None,
     );
-    for (name, r) in [("lew_moon 61.6", &lm), ("lqg", &lqg), ("lqr_ideal (not realisable)", &ideal)] {
+    // The bound (not realisable) at heavier base weights, where it stays stable.
+    let bound = run(
+        &patched(serde_json::json!({"law": "lqr_ideal", "lqg_base": 1e9, "lqg_base_rate": 1e8})),
+        TrajectoryKind::Cubic,
+        None,
+    );
+    for (name, r) in [
+        ("lew_moon 61.6", &lm),
+        ("lqg", &lqg),
+        ("lqr_ideal (not realisable), default weights", &ideal),
+        (
+            "lqr_ideal (not realisable), lqg_base 1e9, lqg_base_rate 1e8",
+            &bound,
+        ),
+    ] {
         let m = &r.metrics;
         eprintln!(
             "{name}: settling {:?} s, peak {:.2} mm, max |tau| {:.3} N m, rms track {:?}",
@@ -53,11 +71,18 @@ fn lqg_against_tuned_lew_moon_on_the_cubic() {
     }
     let lm_settle = lm.metrics.settling_time_s.expect("Lew & Moon settles");
     let lqg_settle = lqg.metrics.settling_time_s.expect("LQG settles");
-    assert!(lqg_settle < lm_settle, "LQG {lqg_settle} s vs Lew & Moon {lm_settle} s");
-    assert!(lqg.metrics.max_abs_tau_nm <= 3.0, "{}", lqg.metrics.max_abs_tau_nm);
-    // The bound is at least as good as the realisable LQG.
-    let ideal_settle = ideal.metrics.settling_time_s.expect("the bound settles");
-    assert!(ideal_settle <= lqg_settle * 1.05, "{ideal_settle} vs {lqg_settle}");
+    assert!(
+        lqg_settle < lm_settle,
+        "LQG {lqg_settle} s vs Lew & Moon {lm_settle} s"
+    );
+    assert!(
+        lqg.metrics.max_abs_tau_nm <= 3.0,
+        "{}",
+        lqg.metrics.max_abs_tau_nm
+    );
+    // The bound settles sooner than the realisable LQG.
+    let bound_settle = bound.metrics.settling_time_s.expect("the bound settles");
+    assert!(bound_settle < lqg_settle, "{bound_settle} vs {lqg_settle}");
 }
 
 /// y_b of the unquantised loop held at `q`, kicked by `dv` [m/s], over `seconds`.

@@ -113,6 +113,28 @@ async fn workout(app: &axum::Router) {
     pause_ms(300).await;
     // Resets the run (a new filter design).
     ok(app, "PATCH", "/api/config", Some(r#"{"filter_hz": 5}"#)).await;
+    // Every law: each switch resets the run; the designs are built off the loop.
+    for body in [
+        r#"{"law": "lqg"}"#,
+        r#"{"law": "lqr_ideal"}"#,
+        r#"{"law": "scheduled"}"#,
+    ] {
+        ok(app, "PATCH", "/api/config", Some(body)).await;
+        // Kbd only caps the schedule (the LQG laws ignore it).
+        ok(app, "PATCH", "/api/gains", Some(r#"{"kbd": 1000}"#)).await;
+        ok(
+            app,
+            "POST",
+            "/api/motion",
+            Some(r#"{"trajectory":"cubic"}"#),
+        )
+        .await;
+        pause_ms(200).await;
+        ok(app, "POST", "/api/kick", Some(r#"{"impulse_ns": 0.1}"#)).await;
+        pause_ms(100).await;
+    }
+    ok(app, "PATCH", "/api/config", Some(r#"{"law": "lew_moon"}"#)).await;
+    ok(app, "PATCH", "/api/gains", Some(r#"{"kbd": 60}"#)).await;
     ok(app, "POST", "/api/pause", None).await;
     ok(app, "POST", "/api/step", Some(r#"{"ticks": 20}"#)).await;
     ok(app, "POST", "/api/resume", None).await;

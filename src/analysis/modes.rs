@@ -135,7 +135,10 @@ pub fn eigenvalues(a: &DMatrix<f64>) -> Option<Vec<Complex<f64>>> {
     if !a.iter().all(|v| v.is_finite()) {
         return None;
     }
-    let schur = Schur::try_new(a.clone(), f64::EPSILON, 100 * a.nrows().max(10))?;
+    // Repeated poles (identical filters, the LQG laws' many poles at 0) can keep the Schur
+    // iteration from meeting machine precision; then a 1e-12 tolerance with more sweeps.
+    let schur = Schur::try_new(a.clone(), f64::EPSILON, 100 * a.nrows().max(10))
+        .or_else(|| Schur::try_new(a.clone(), 1e-12, 1000 * a.nrows().max(10)))?;
     Some(schur.complex_eigenvalues().iter().copied().collect())
 }
 

@@ -30,9 +30,9 @@ pub type Mat<const R: usize, const C: usize> = SMatrix<f64, R, C>;
 /// LQG cost weights; J = Σ q_base y² + q_base_rate ẏ² + q_joint |q − q_d|² + r_torque |τ|².
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct LqgWeights {
-    /// Weight of the base displacement y² [1/m²] (default: 1e5).
+    /// Weight of the base displacement y² [1/m²] (default: 1e7).
     pub lqg_base: f64,
-    /// Weight of the base rate ẏ² [s²/m²] (default: 1e4).
+    /// Weight of the base rate ẏ² [s²/m²] (default: 1e6).
     pub lqg_base_rate: f64,
     /// Weight of each joint error e² [1/rad²] (default: 1e4).
     pub lqg_joint: f64,
@@ -43,8 +43,8 @@ pub struct LqgWeights {
 impl Default for LqgWeights {
     fn default() -> Self {
         Self {
-            lqg_base: 1e5,
-            lqg_base_rate: 1e4,
+            lqg_base: 1e7,
+            lqg_base_rate: 1e6,
             lqg_joint: 1e4,
             lqg_torque: 1.0,
         }
@@ -102,7 +102,10 @@ pub fn dare<const N: usize, const M: usize>(
             return None;
         }
         if change <= 1e-13 * scale {
-            return Some(Riccati { p: hk, iterations: it });
+            return Some(Riccati {
+                p: hk,
+                iterations: it,
+            });
         }
     }
     None
@@ -120,8 +123,7 @@ pub fn dare_residual<const N: usize, const M: usize>(
     let Some(s) = s else {
         return f64::INFINITY;
     };
-    let res =
-        a.transpose() * p * a - p - a.transpose() * p * b * s * b.transpose() * p * a + q;
+    let res = a.transpose() * p * a - p - a.transpose() * p * b * s * b.transpose() * p * a + q;
     res.abs().max() / p.abs().max()
 }
 

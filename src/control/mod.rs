@@ -14,9 +14,9 @@ pub use controller::{
     ConfigError, Controller, ControllerConfig, ControllerModel, DampingSign, Gains, H12_EPSILON,
     H12Arg, Law, LawInput, Output, Tde,
 };
+pub use filter::{Butterworth, Iir, MAX_ORDER};
 pub use lqg::{LqgDesign, LqgWeights};
 pub use schedule::KbdSchedule;
-pub use filter::{Butterworth, Iir, MAX_ORDER};
 pub use sensors::{BASE_QUANTUM, JOINT_QUANTUM, Measurement, Sensors};
 pub use trajectory::{
     CIRCLE_CENTRE, CIRCLE_DURATION, CIRCLE_RADIUS, CUBIC_DURATION, Reference, Trajectory,

@@ -16,13 +16,13 @@ use std::time::{Duration, Instant};
 use hdrhistogram::Histogram;
 use tokio::sync::{mpsc, oneshot};
 
+use crate::closed_loop::LoopConfig;
 use crate::closed_loop::{ClosedLoop, DT, PERIOD, Sample, TICKS_PER_SECOND};
 use crate::control::{Gains, TrajectoryKind};
 use crate::live::{
     Event, Fault, Improvement, Jitter, LiveSample, LoopHealth, MetricsReport, RunKind,
 };
 use crate::metrics::{MetricsTracker, SETTLED_HOLD_S};
-use crate::closed_loop::LoopConfig;
 use crate::server::realtime::handoff::SettingsOut;
 use crate::settings::Settings;
 

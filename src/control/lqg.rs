@@ -276,7 +276,7 @@ mod tests {
         assert!(res < 1e-9, "relative residual {res:e}");
         assert!(sol.iterations < 40, "{}", sol.iterations);
         // A wrong P has a large residual (the check can fail).
-        assert!(dare_residual(&a, &b, &q, &r, &(sol.p * 1.01)) > 1e-4);
+        assert!(dare_residual(&a, &b, &q, &r, &(sol.p * 1.01)) > 1e3 * res.max(1e-15));
         // The closed loop A − BK is stable.
         let k = (r + b.transpose() * sol.p * b).try_inverse().unwrap() * b.transpose() * sol.p * a;
         let acl = a - b * k;

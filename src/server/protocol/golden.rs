@@ -44,7 +44,9 @@ fn fault() -> Fault {
 pub(crate) fn default_settings_json() -> Value {
     json!({"kp": [30.0, 30.0], "kd": [0.8, 0.6], "kbd": 40.0, "damping": true,
                "tde": "filtered", "damping_sign": "flipped", "h12_arg": "qd", "filter_hz": 4.0,
-               "filter_order": 3, "mhat": [0.028, 0.005], "torque_limit": null, "quantize": true,
+               "filter_order": 3, "mhat": [0.028, 0.005], "torque_limit": null,
+               "law": "lew_moon", "lqg_base": 1e7, "lqg_base_rate": 1e6, "lqg_joint": 1e4,
+               "lqg_torque": 1.0, "schedule_margin": 0.2, "quantize": true,
                "base_stiffness": 38.67, "base_mass": 4.0, "base_damping": 1.35,
                "friction_scale": 1.0})
 }
@@ -314,7 +316,7 @@ fn hello_state_and_limits_golden() {
     assert_eq!(l["gains"]["kp"]["paper"], json!([30.0, 30.0]));
     assert_eq!(l["config"]["torque_limit"]["paper"], Value::Null);
     assert_eq!(l["config"]["filter_order"]["paper"], json!(3));
-    assert_eq!(l["config"].as_object().unwrap().len(), 8);
+    assert_eq!(l["config"].as_object().unwrap().len(), 13);
     assert_eq!(l["enums"]["tde"], json!(["filtered", "raw"]));
     assert_eq!(l["enums"]["trajectory"], json!(["cubic", "circle"]));
     assert_eq!(l["paper"]["kbd_paper_literal"], 300.0);

@@ -79,7 +79,7 @@ impl Experiment {
     /// designed (where `shaper_wd` / `shaper_zeta` are left to the analysis) from the nominal
     /// plant's base mode at the posture the motion ends in.
     pub fn loop_config(&self) -> LoopConfig {
-        let mut config = self.settings.loop_config();
+        let mut config = crate::analysis::schedule::loop_config(&self.settings);
         if self.settings.shaper_needs_mode() {
             let end = self.closed_loop_with(config).0.hold();
             let mode = crate::analysis::shaper_mode(&self.settings, end);

@@ -90,6 +90,11 @@ limit!(
     "mm",
     0.1
 );
+limit!(LQG_BASE, "lqg_base", 0.0, 1e9, "1/m^2", 1.0);
+limit!(LQG_BASE_RATE, "lqg_base_rate", 0.0, 1e9, "s^2/m^2", 1.0);
+limit!(LQG_JOINT, "lqg_joint", 1e-3, 1e9, "1/rad^2", 1.0);
+limit!(LQG_TORQUE, "lqg_torque", 1e-6, 1e6, "1/(N m)^2", 0.01);
+limit!(SCHEDULE_MARGIN, "schedule_margin", 0.0, 0.95, "-", 0.01);
 limit!(DURATION, "duration", 0.002, 3600.0, "s", 1.0);
 limit!(IMPULSE, "impulse_ns", -5.0, 5.0, "N s", 0.01);
 limit!(STEP_TICKS, "ticks", 1.0, 5000.0, "-", 1.0);

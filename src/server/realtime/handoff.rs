@@ -1,23 +1,53 @@
 //! The settings hand-off from the HTTP handlers to the loop thread: a triple buffer, which the
 //! loop reads wait-free (it can never wait for a handler, whatever the handler does), and the
 //! handlers' writer behind a mutex that only handlers take. Validation runs on a copy before
-//! the mutex is taken; under it a handler only compares and stores (last value wins).
+//! the mutex is taken; under it a handler only compares and stores (last value wins). The
+//! loop configuration is built on the handlers' side too (the scheduled law's Kbd table needs
+//! the analysis, which allocates), so the loop only copies it.
 
 use std::sync::Mutex;
 
+use crate::closed_loop::LoopConfig;
 use crate::settings::{Settings, SettingsError, SettingsPatch};
+
+/// Where the live loop designs a shaper left to the analysis: (1, 1) [rad], the outbound
+/// cubic's end (the headless runs design it at each motion's own end).
+pub const SHAPER_POSTURE: [f64; 2] = [1.0, 1.0];
+
+/// What the loop is handed: the settings and their loop configuration, designed off the loop.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Handed {
+    /// The settings.
+    pub settings: Settings,
+    /// `analysis::schedule::loop_config(&settings)`.
+    pub config: LoopConfig,
+}
+
+impl Handed {
+    /// Builds the loop configuration of `settings` (allocates: never on the loop thread).
+    /// A shaper whose ω_d or ζ is left to the analysis is designed for the nominal plant's
+    /// base mode at [`SHAPER_POSTURE`] (the live loop hands one configuration to every motion).
+    pub fn of(settings: Settings) -> Self {
+        let mut config = crate::analysis::schedule::loop_config(&settings);
+        if settings.shaper_needs_mode() {
+            let mode = crate::analysis::shaper_mode(&settings, SHAPER_POSTURE);
+            config.shaper = settings.shaper_design(mode);
+        }
+        Self { settings, config }
+    }
+}
 
 /// The handlers' side.
 pub struct SettingsIn {
-    inner: Mutex<(triple_buffer::Input<Settings>, Settings)>,
+    inner: Mutex<(triple_buffer::Input<Handed>, Settings)>,
 }
 
 /// The loop's side: [`triple_buffer::Output::update`] tells whether new settings arrived.
-pub type SettingsOut = triple_buffer::Output<Settings>;
+pub type SettingsOut = triple_buffer::Output<Handed>;
 
 /// A hand-off starting at `initial`.
 pub fn channel(initial: Settings) -> (SettingsIn, SettingsOut) {
-    let (input, output) = triple_buffer::triple_buffer(&initial);
+    let (input, output) = triple_buffer::triple_buffer(&Handed::of(initial));
     (
         SettingsIn {
             inner: Mutex::new((input, initial)),
@@ -39,12 +69,13 @@ impl SettingsIn {
         loop {
             let base = self.get();
             let next = base.patched(patch)?;
+            let handed = Handed::of(next);
             let mut g = self.inner.lock().unwrap_or_else(|e| e.into_inner());
             if g.1 != base {
                 continue;
             }
             if next != base {
-                g.0.write(next);
+                g.0.write(handed);
                 g.1 = next;
             }
             return Ok((base, next));
@@ -55,6 +86,23 @@ impl SettingsIn {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_shaper_left_to_the_analysis_is_designed_for_the_live_loop() {
+        use crate::control::ShaperKind;
+        let off = Handed::of(Settings::default());
+        let zv = Settings {
+            shaper: ShaperKind::Zv,
+            ..Settings::default()
+        };
+        let handed = Handed::of(zv);
+        assert!(zv.shaper_needs_mode());
+        // Without the analysis's mode `loop_config` would not shape; the hand-off does.
+        assert_eq!(zv.loop_config().shaper, off.config.shaper);
+        assert_ne!(handed.config.shaper, off.config.shaper);
+        let mode = crate::analysis::shaper_mode(&zv, SHAPER_POSTURE);
+        assert_eq!(handed.config.shaper, zv.shaper_design(mode));
+    }
     use serde_json::json;
 
     #[test]
@@ -66,7 +114,7 @@ mod tests {
             tx.change(&p).unwrap();
         }
         assert!(rx.update());
-        assert_eq!(rx.peek_output_buffer().gains.kbd, 30.0);
+        assert_eq!(rx.peek_output_buffer().settings.gains.kbd, 30.0);
         assert!(!rx.update());
         let bad = SettingsPatch::from_json(&json!({"kbd": -1}), None).unwrap();
         assert!(tx.change(&bad).is_err());

@@ -6,8 +6,8 @@
 pub mod limit;
 pub mod linear;
 pub mod modes;
-pub mod shaping;
 pub mod schedule;
+pub mod shaping;
 
 use serde::Serialize;
 

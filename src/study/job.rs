@@ -61,6 +61,8 @@ impl JobKind {
 
 /// What the job runs.
 #[derive(Debug, Clone, PartialEq)]
+// One per job, built once and moved rarely: its size does not matter.
+#[allow(clippy::large_enum_variant)]
 pub enum Work {
     /// A grid or Monte Carlo study.
     Study(Plan),

@@ -316,6 +316,8 @@ impl ClosedLoop {
         self.controller.set_live_options(config.controller);
         self.config.controller = *self.controller.config();
         self.config.quantize = config.quantize;
+        // The next motion's reference goes through it (the one under way keeps its own).
+        self.config.shaper = config.shaper;
         // The encoder model switches on the next read; its history is kept.
         self.sensors.set_quantize(config.quantize);
     }
@@ -600,6 +602,24 @@ fn check_divergence(s: &PlantState, tau: [f64; 2]) -> Option<Divergence> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_live_shaper_change_shapes_the_next_motion() {
+        let mut cl = ClosedLoop::holding(LoopConfig::default(), [0.0, 0.0]);
+        let plain = cl.start_motion(TrajectoryKind::Cubic).duration();
+        let mut cl = ClosedLoop::holding(LoopConfig::default(), [0.0, 0.0]);
+        let shaper = Shaper::design(crate::control::ShaperKind::Zvd, 5.0, 0.05);
+        cl.set_live_config(LoopConfig {
+            shaper,
+            ..LoopConfig::default()
+        });
+        let shaped = cl.start_motion(TrajectoryKind::Cubic).duration();
+        assert!(
+            (shaped - plain - shaper.duration()).abs() < 1e-9,
+            "{plain} + {} != {shaped}",
+            shaper.duration()
+        );
+    }
 
     #[test]
     fn rates_derive_from_dt() {

@@ -165,6 +165,12 @@ impl MetricsTracker {
         self
     }
 
+    /// Sets the absolute band [m] in place (no allocation); the live loop calls it just before
+    /// [`reset`](Self::reset), so each run is measured with one band.
+    pub fn set_abs_band(&mut self, band_m: f64) {
+        self.band_abs = band_m;
+    }
+
     /// Starts over for a new run, keeping the trace buffer (no allocation): the live loop
     /// resets its trackers in place on every motion, reset and fault.
     pub fn reset(&mut self, t_motion: f64, circle_from: Option<f64>) {

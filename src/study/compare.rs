@@ -13,6 +13,7 @@ use super::monte_carlo::{MonteCarlo, Spread};
 use super::motion::{Aggregate, MotionSet};
 use super::summary::percentiles;
 use super::{Outcome, Point, run_motions};
+use crate::control::Law;
 use crate::experiment::{Experiment, simulate_command};
 use crate::metrics::Status;
 use crate::settings::{Settings, SettingsPatch};
@@ -32,8 +33,8 @@ pub const DEFAULT_CANDIDATES: [(&str, &str, &str); 5] = [
     ),
     (
         "lew_moon_scheduled",
-        "Lew–Moon, Kbd scheduled by posture",
-        r#"{"law": "scheduled", "kbd": 61.58}"#,
+        "Lew–Moon, Kbd(q_d) = 0.8 × the linear limit at q_d (the Kbd setting, its cap, out of the way)",
+        r#"{"law": "scheduled", "kbd": 1000.0}"#,
     ),
     ("lqg", "LQG (default weights)", r#"{"law": "lqg"}"#),
     (
@@ -173,7 +174,10 @@ pub struct CompareRow {
     pub nominal: Option<NominalMetrics>,
     /// Monte Carlo metrics (when it ran and plants were asked for).
     pub spread: Option<SpreadMetrics>,
-    /// Kbd is past a known (linear) stability edge of a motion.
+    /// The control law it ran (`None` when it did not run); `lqr_ideal` is marked "not
+    /// realisable" wherever the row is shown.
+    pub law: Option<Law>,
+    /// Kbd is past a known (linear) stability edge of a motion (the fixed law only).
     pub past_edge: bool,
     /// The best row: the first, in the sorted order, that ran, is stable on every plant and
     /// not past an edge.
@@ -260,6 +264,7 @@ pub fn compare(base: &Experiment, spec: &CompareSpec) -> Result<CompareResult, S
                 unavailable: why,
                 nominal: None,
                 spread: None,
+                law: None,
                 past_edge: false,
                 best: false,
                 commands: Vec::new(),
@@ -390,8 +395,13 @@ fn row(c: &Candidate, e: &Experiment, spec: &CompareSpec, runs: &[Outcome]) -> C
         }
     });
     let g = e.settings.gains();
-    let past_edge =
-        g.damping && g.kbd > 0.0 && super::edge::linear_edges(e, set).past(g.kbd).is_some();
+    // The Kbd edge is the fixed law's: the scheduled law keeps (1 − margin) below the linear
+    // limit at every posture by construction (its Kbd setting is only a cap), and the LQG laws
+    // do not use Kbd.
+    let past_edge = e.settings.controller.law == Law::LewMoon
+        && g.damping
+        && g.kbd > 0.0
+        && super::edge::linear_edges(e, set).past(g.kbd).is_some();
     let commands = set
         .motions
         .iter()
@@ -402,6 +412,7 @@ fn row(c: &Candidate, e: &Experiment, spec: &CompareSpec, runs: &[Outcome]) -> C
         unavailable: None,
         nominal: Some(nominal),
         spread,
+        law: Some(e.settings.controller.law),
         past_edge,
         best: false,
         commands,
@@ -448,6 +459,8 @@ pub fn table(r: &CompareResult) -> String {
                     [
                         (!n.stable).then_some("unstable"),
                         row.past_edge.then_some("past a Kbd edge"),
+                        (row.law == Some(Law::LqrIdeal))
+                            .then_some("true state: a bound, not realisable"),
                     ]
                     .into_iter()
                     .flatten()
@@ -475,8 +488,15 @@ mod tests {
         let c = default_candidates();
         assert_eq!(c.len(), 5);
         assert!(c.iter().all(|c| c.patch.is_object()));
+        // The fixed law at the tuned Kbd; the schedule with its cap (the Kbd setting) out of
+        // the way, so it is its own table that limits it.
         for c in c.iter().filter(|c| c.name.contains("lew_moon")) {
-            assert_eq!(c.patch["kbd"], json!(TUNED_KBD), "{}", c.name);
+            let kbd = if c.name.contains("scheduled") {
+                1000.0
+            } else {
+                TUNED_KBD
+            };
+            assert_eq!(c.patch["kbd"], json!(kbd), "{}", c.name);
         }
     }
 

@@ -190,17 +190,20 @@ struct Run {
     kind: Option<RunKind>,
     /// Simulation time it started at; the trackers' time counts from here [s].
     start_t: f64,
+    /// Half-width of the absolute settling band [m] (`settling_band_abs_mm`): taken by the
+    /// trackers when the next comparison starts, so one run is measured with one band.
+    abs_band_m: f64,
 }
 
 impl Run {
     /// A run at rest; allocates its metric trackers (once, at start).
-    fn at_rest(config: &LoopConfig) -> Self {
+    fn at_rest(config: &LoopConfig, abs_band_m: f64) -> Self {
         let live = ClosedLoop::holding(*config, HOME);
         Self {
             live,
             twin: live.pd_twin(),
-            live_metrics: MetricsTracker::new(0.0, None, DT),
-            twin_metrics: MetricsTracker::new(0.0, None, DT),
+            live_metrics: MetricsTracker::new(0.0, None, DT).with_abs_band(abs_band_m),
+            twin_metrics: MetricsTracker::new(0.0, None, DT).with_abs_band(abs_band_m),
             motion: None,
             motion_start_t: 0.0,
             motion_duration: 0.0,
@@ -208,14 +211,22 @@ impl Run {
             circle_main_t: None,
             kind: None,
             start_t: 0.0,
+            abs_band_m,
+        }
+    }
+
+    /// Both trackers start over (see [`MetricsTracker::reset`]) with the current band.
+    fn restart_trackers(&mut self, t_motion: f64, circle_from: Option<f64>) {
+        for m in [&mut self.live_metrics, &mut self.twin_metrics] {
+            m.set_abs_band(self.abs_band_m);
+            m.reset(t_motion, circle_from);
         }
     }
 
     /// Back to rest in place: the trackers keep their buffers (no allocation).
     fn reset(&mut self, config: &LoopConfig) {
         self.rest(config);
-        self.live_metrics.reset(0.0, None);
-        self.twin_metrics.reset(0.0, None);
+        self.restart_trackers(0.0, None);
         self.motion = None;
         self.motion_start_t = 0.0;
         self.motion_duration = 0.0;
@@ -240,8 +251,7 @@ impl Run {
             .circle_main_t
             .filter(|_| moving)
             .map(|c| (c - t).max(0.0));
-        self.live_metrics.reset(t_m, circle_from);
-        self.twin_metrics.reset(t_m, circle_from);
+        self.restart_trackers(t_m, circle_from);
         self.kind = Some(RunKind::Kick);
         self.start_t = t;
     }
@@ -289,7 +299,7 @@ impl Loop {
         let handed = *p.settings.peek_output_buffer();
         let settings = handed.settings;
         Self {
-            run: Run::at_rest(&handed.config),
+            run: Run::at_rest(&handed.config, settings.settling_band_abs_mm * 1e-3),
             config: handed.config,
             gains: settings.gains(),
             twin_gains: twin_gains(&settings.gains()),
@@ -379,8 +389,7 @@ impl Loop {
                     r.twin.start_motion(kind);
                     let t = r.live.time();
                     let circle_from = (kind == TrajectoryKind::Circle).then_some(m.main_offset());
-                    r.live_metrics.reset(m.duration(), circle_from);
-                    r.twin_metrics.reset(m.duration(), circle_from);
+                    r.restart_trackers(m.duration(), circle_from);
                     r.motion = Some(kind);
                     r.motion_start_t = t;
                     r.motion_duration = m.duration();
@@ -486,9 +495,10 @@ impl Loop {
                 t,
             });
         }
-        // Everything but the gains is in the loop configuration.
+        // Everything but the gains and the metrics' band is in the loop configuration.
+        self.run.abs_band_m = new.settling_band_abs_mm * 1e-3;
         let cfg = handed.config;
-        if cfg != old_cfg {
+        if cfg != old_cfg || new.settling_band_abs_mm != old.settling_band_abs_mm {
             let reset = new.needs_reset(&old);
             if reset {
                 self.reset();

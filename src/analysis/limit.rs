@@ -119,7 +119,8 @@ pub fn kbd_limit_along(
     kbd_limit_over(settings, refine, kbd_max, Some(coarse))
 }
 
-fn bisect(unstable: &impl Fn(f64) -> bool, mut lo: f64, mut hi: f64) -> f64 {
+/// The first unstable Kbd in [lo, hi] (lo stable, hi unstable), to [`KBD_TOLERANCE`].
+pub(crate) fn bisect(unstable: &impl Fn(f64) -> bool, mut lo: f64, mut hi: f64) -> f64 {
     while hi - lo > KBD_TOLERANCE {
         let mid = 0.5 * (lo + hi);
         if unstable(mid) {

@@ -5,7 +5,7 @@
 
 use std::sync::Mutex;
 
-use super::limit::{self, KBD_TOLERANCE};
+use super::limit;
 use super::linear::LinearLoop;
 use super::modes;
 use crate::closed_loop::LoopConfig;
@@ -76,7 +76,7 @@ pub fn limit_table(settings: &Settings) -> KbdSchedule {
 }
 
 /// The limit of `lin` searched from a guess `g` [1/s]: up or down by 15 % steps to a bracket,
-/// then bisection to [`KBD_TOLERANCE`].
+/// then bisection to [`limit::KBD_TOLERANCE`].
 fn near(lin: &LinearLoop, g: f64) -> Option<f64> {
     let unstable = |k: f64| modes::spectral_radius(&lin.matrix(k)) >= 1.0;
     if unstable(0.0) {
@@ -105,15 +105,7 @@ fn near(lin: &LinearLoop, g: f64) -> Option<f64> {
             hi = (hi * 1.15).min(KBD.max);
         }
     }
-    while hi - lo > KBD_TOLERANCE {
-        let mid = 0.5 * (lo + hi);
-        if unstable(mid) {
-            hi = mid;
-        } else {
-            lo = mid;
-        }
-    }
-    Some(hi)
+    Some(limit::bisect(&unstable, lo, hi))
 }
 
 /// The scheduled law's table for `settings`: (1 − margin) × the limit at each node.

@@ -6,7 +6,7 @@
 
 mod common;
 
-use std::io::{Read, Write};
+use std::io::Read;
 use std::net::TcpStream;
 use std::time::{Duration, Instant};
 
@@ -77,20 +77,7 @@ fn slow_readers_beyond_the_limit_get_429_and_health_stays_fast() {
 
     let n = LARGE_ANSWERS + 4;
     let mut readers: Vec<TcpStream> = (0..n)
-        .map(|_| {
-            let sock =
-                socket2::Socket::new(socket2::Domain::IPV4, socket2::Type::STREAM, None).unwrap();
-            sock.set_recv_buffer_size(4096).unwrap();
-            sock.connect(&std::net::SocketAddr::from(([127, 0, 0, 1], p)).into())
-                .unwrap();
-            let mut s: TcpStream = sock.into();
-            write!(
-                s,
-                "GET /api/sweeps/{id} HTTP/1.1\r\nHost: 127.0.0.1:{p}\r\n\r\n"
-            )
-            .unwrap();
-            s
-        })
+        .map(|_| common::slow_reader(p, &format!("/api/sweeps/{id}")))
         .collect();
     std::thread::sleep(Duration::from_secs(2));
 

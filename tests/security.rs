@@ -212,20 +212,7 @@ fn a_history_flood_is_bounded() {
     );
     std::thread::sleep(Duration::from_secs(9));
     let readers: Vec<TcpStream> = (0..12)
-        .map(|_| {
-            let sock =
-                socket2::Socket::new(socket2::Domain::IPV4, socket2::Type::STREAM, None).unwrap();
-            sock.set_recv_buffer_size(4096).unwrap();
-            sock.connect(&std::net::SocketAddr::from(([127, 0, 0, 1], p)).into())
-                .unwrap();
-            let mut s: TcpStream = sock.into();
-            write!(
-                s,
-                "GET /api/history?seconds=90&format=json HTTP/1.1\r\nHost: 127.0.0.1:{p}\r\n\r\n"
-            )
-            .unwrap();
-            s
-        })
+        .map(|_| common::slow_reader(p, "/api/history?seconds=90&format=json"))
         .collect();
     std::thread::sleep(Duration::from_secs(2));
     let mut statuses = Vec::new();

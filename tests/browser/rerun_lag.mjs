@@ -8,6 +8,8 @@
 // usage: node tests/browser/rerun_lag.mjs VIEWER_URL API_URL [SECONDS=90] [EVERY=5]
 //   VIEWER_URL e.g. http://127.0.0.1:9090/?url=rerun%2Bhttp://127.0.0.1:9876/proxy
 //   API_URL    the server's base URL, e.g. http://127.0.0.1:8080 (append ?token=… if it has one)
+//   ALSO_OPEN=URL (env): open this page too (e.g. the dashboard) in the same browser, before the
+//              viewer, and keep it open: a user follows the dashboard's Rerun link with it open.
 // Columns: t (s since the page was opened), server and viewer sim_time [s], lag = server − viewer
 // [s] (the server is read just after the viewer, so lag errs high by the page's answer time),
 // the viewer's time cursor and the oldest sim_time it holds [s] (with the history sent newest
@@ -74,6 +76,12 @@ async function finish(code) {
   });
   const page = await ctx.newPage();
   for (const p of ctx.pages()) if (p !== page) await p.close();
+  if (process.env.ALSO_OPEN) {
+    const other = await ctx.newPage();
+    await other.goto(process.env.ALSO_OPEN, { waitUntil: "domcontentloaded", timeout: 40_000 });
+    console.log(`also open: ${process.env.ALSO_OPEN}`);
+    await page.bringToFront();
+  }
   let fatal = null;
   page.on("pageerror", (e) => { if (/panicked|RuntimeError|unreachable/i.test(e.message)) fatal = e.message; });
   page.on("crash", () => { fatal = "the page crashed"; });

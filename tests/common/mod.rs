@@ -218,3 +218,15 @@ pub fn status_of(resp: &str) -> u16 {
         .and_then(|c| c.parse().ok())
         .unwrap_or(0)
 }
+
+/// A client that sends `GET path` to 127.0.0.1:`port` and then reads slowly: its receive buffer
+/// is 4 KiB, so a large answer stays stuck in the server's send path until the caller reads.
+pub fn slow_reader(port: u16, path: &str) -> TcpStream {
+    let sock = socket2::Socket::new(socket2::Domain::IPV4, socket2::Type::STREAM, None).unwrap();
+    sock.set_recv_buffer_size(4096).unwrap();
+    sock.connect(&std::net::SocketAddr::from(([127, 0, 0, 1], port)).into())
+        .unwrap();
+    let mut s: TcpStream = sock.into();
+    write!(s, "GET {path} HTTP/1.1\r\nHost: 127.0.0.1:{port}\r\n\r\n").unwrap();
+    s
+}

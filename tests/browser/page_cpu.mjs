@@ -16,9 +16,10 @@
 // (each window [s], default 10), ROUNDS (default 1; the variants alternate each round).
 // The server should run nothing else (no sweep) and the machine load is printed with the figures.
 
-import { readFileSync, existsSync, statSync } from "node:fs";
+import { readFileSync, readdirSync, existsSync, statSync } from "node:fs";
 import { execSync } from "node:child_process";
 import { join, extname, resolve } from "node:path";
+import { tmpdir } from "node:os";
 import { CHROMIUM_ARGS, apiAt, launchPersistent, sleep, until } from "./lib.mjs";
 
 const url = (process.argv[2] || "").replace(/\/?$/, "/");
@@ -55,6 +56,42 @@ const COUNT_FRAMES = () => {
   };
 };
 
+/**
+ * CPU time the kernel charged [s] (utime + stime of /proc stat fields 14-15), per Chromium
+ * process of this run's profile: the renderers' main threads and whole processes, and the GPU
+ * process (its VizCompositorThread composites the page in software). Unlike TaskDuration this
+ * does not count time a thread waited for a busy CPU, so it reads the same at any load.
+ */
+const TICK = 1 / Number(execSync("getconf CLK_TCK").toString().trim() || 100);
+function cpuTimes() {
+  const ticks = (path) => {
+    try {
+      const f = readFileSync(path, "utf8");
+      const rest = f.slice(f.lastIndexOf(")") + 2).split(" "); // fields from 3 on
+      return (Number(rest[11]) + Number(rest[12])) * TICK;
+    } catch { return 0; }
+  };
+  const out = { renderers: new Map(), gpu: 0 };
+  for (const pid of readdirSync("/proc").filter((d) => /^\d+$/.test(d))) {
+    let cmd = "";
+    try { cmd = readFileSync(`/proc/${pid}/cmdline`, "utf8"); } catch { continue; }
+    if (!cmd.includes(`--user-data-dir=${PROFILE_PREFIX}`)) continue;
+    if (cmd.includes("--type=renderer")) out.renderers.set(pid, { main: ticks(`/proc/${pid}/task/${pid}/stat`), total: ticks(`/proc/${pid}/stat`) });
+    else if (cmd.includes("--type=gpu-process")) out.gpu += ticks(`/proc/${pid}/stat`);
+  }
+  return out;
+}
+
+/** The page's renderer (the one whose main thread worked most between `a` and `b`) and the GPU process, in cores over `wall` s. */
+function cpuBetween(a, b, wall) {
+  let best = { main: 0, total: 0 };
+  for (const [pid, x] of b.renderers) {
+    const y = a.renderers.get(pid) || { main: 0, total: 0 };
+    if (x.main - y.main >= best.main) best = { main: x.main - y.main, total: x.total - y.total };
+  }
+  return { main: best.main / wall, renderer: best.total / wall, gpu: (b.gpu - a.gpu) / wall };
+}
+
 const load = () => execSync("uptime").toString().trim().replace(/^.*load average:\s*/, "load ");
 
 async function openVariant(ctx, v) {
@@ -85,11 +122,11 @@ async function measure({ page, cdp }, seconds) {
     const m = Object.fromEntries(metrics.map((x) => [x.name, x.value]));
     return { task: m.TaskDuration, script: m.ScriptDuration, layout: m.LayoutDuration + m.RecalcStyleDuration, wall: m.Timestamp };
   };
-  const f0 = await page.evaluate(() => window.__frames), m0 = await metric();
+  const f0 = await page.evaluate(() => window.__frames), m0 = await metric(), c0 = cpuTimes();
   await sleep(seconds * 1000);
-  const f1 = await page.evaluate(() => window.__frames), m1 = await metric();
+  const f1 = await page.evaluate(() => window.__frames), m1 = await metric(), c1 = cpuTimes();
   const wall = m1.wall - m0.wall;
-  return { cores: (m1.task - m0.task) / wall, script: (m1.script - m0.script) / wall, layout: (m1.layout - m0.layout) / wall, fps: (f1 - f0) / wall, load: load() };
+  return { cores: (m1.task - m0.task) / wall, script: (m1.script - m0.script) / wall, layout: (m1.layout - m0.layout) / wall, fps: (f1 - f0) / wall, cpu: cpuBetween(c0, c1, wall), load: load() };
 }
 
 /** Waits until the live base and its twin are within one encoder count of rest and the arm is still. */
@@ -103,10 +140,12 @@ async function atRest() {
   }, 120_000, "the plant at rest");
 }
 
-const fmtRow = (r) => `${r.cores.toFixed(3)} core (script ${r.script.toFixed(3)}, style+layout ${r.layout.toFixed(3)}), ${r.fps.toFixed(1)} fps, ${r.load}`;
+const fmtRow = (r) => `${r.cores.toFixed(3)} core (script ${r.script.toFixed(3)}, style+layout ${r.layout.toFixed(3)}), ${r.fps.toFixed(1)} fps; `
+  + `CPU: main thread ${r.cpu.main.toFixed(3)}, renderer ${r.cpu.renderer.toFixed(3)}, GPU process ${r.cpu.gpu.toFixed(3)}; ${r.load}`;
 
 // a page whose files Playwright fulfils counts as a public origin: Chromium's local-network
 // checks would then block its WebSocket to 127.0.0.1
+const PROFILE_PREFIX = join(tmpdir(), "page-cpu-");
 const { ctx, close } = await launchPersistent("page-cpu-", { args: [...CHROMIUM_ARGS, "--disable-features=LocalNetworkAccessChecks,PrivateNetworkAccessSendPreflights,BlockInsecurePrivateNetworkRequests"], viewport: { width: 1400, height: 900 } });
 const results = [];
 try {
@@ -133,10 +172,11 @@ try {
       await tab.page.close();
     }
   }
-  console.log("\nsummary (main-thread cores; fps during the cubic), 1400×900, software rendering:");
-  console.log("variant        at rest   paused    cubic     fps (cubic)");
+  console.log("\nsummary, 1400×900, software rendering: main-thread TaskDuration [core] (the issue's figure) | CPU the kernel charged [core]: main thread / renderer / GPU process; fps during the cubic");
+  console.log("variant        at rest   paused    cubic     fps (cubic) | CPU at rest          paused               cubic");
+  const cpu = (c) => `${c.main.toFixed(3)}/${c.renderer.toFixed(3)}/${c.gpu.toFixed(3)}`.padEnd(20);
   for (const r of results) {
-    console.log(`${(r.name + (ROUNDS > 1 ? ` #${r.round + 1}` : "")).padEnd(14)} ${r.rest.cores.toFixed(3).padEnd(9)} ${r.paused.cores.toFixed(3).padEnd(9)} ${r.run.cores.toFixed(3).padEnd(9)} ${r.run.fps.toFixed(1)}`);
+    console.log(`${(r.name + (ROUNDS > 1 ? ` #${r.round + 1}` : "")).padEnd(14)} ${r.rest.cores.toFixed(3).padEnd(9)} ${r.paused.cores.toFixed(3).padEnd(9)} ${r.run.cores.toFixed(3).padEnd(9)} ${r.run.fps.toFixed(1).padEnd(11)} | ${cpu(r.rest.cpu)} ${cpu(r.paused.cpu)} ${cpu(r.run.cpu)}`);
   }
 } finally {
   await api("POST", "/api/resume").catch(() => {});

@@ -1,4 +1,4 @@
-// truth.mjs owns the headless-Chromium checks that the dashboard tells the truth and tunes precisely (issue 13): typed input rejected in the user's terms, every key press counts, a drag reaches every Kbd in the useful region, a kick starts a comparison, the Kp1 = 5 verdict names its trade-off, the chart keeps the run's peak in view 30 s in, a shared link asks before it changes the server.
+// truth.mjs owns the headless-Chromium checks that the dashboard tells the truth and tunes precisely (issue 13): typed input rejected in the user's terms, every key press counts (slow echoes too), a gain set elsewhere reads in 4 significant digits, a drag reaches every Kbd in the useful region, a kick starts a comparison, the Kp1 = 5 verdict names its trade-off, the chart keeps the run's peak in view 30 s in, a shared link asks before it changes the server.
 //
 // usage: node tests/browser/truth.mjs BASE_URL OUT_DIR
 // One line per check; exits 1 at the first failure with the reason (screenshots failure-truth-*.png in OUT_DIR).
@@ -7,7 +7,9 @@ import { join } from "node:path";
 import { Checks, CHROMIUM_ARGS, apiAt, cellText, cliArgs, launchPersistent, openTab as open, screenshotTabs, sleep, until } from "./lib.mjs";
 
 const { url: BASE, out: OUT } = cliArgs("truth.mjs");
-const TOTAL_BUDGET_MS = 130_000; // < NODE_TIMEOUT in tests/browser.rs; one cubic is watched for 30 s
+const TOTAL_BUDGET_MS = 130_000;
+/** How late the slow-echo tab gets the stream's `gains` events [ms]. */
+const SLOW_ECHO_MS = 200; // < NODE_TIMEOUT in tests/browser.rs; one cubic is watched for 30 s
 
 const api = apiAt(BASE);
 const getGains = () => api("GET", "/api/gains");
@@ -18,6 +20,27 @@ const checks = new Checks({ budgetMs: TOTAL_BUDGET_MS, onFail: (n) => screenshot
 const check = (name, fn) => checks.check(name, fn);
 const openTab = (url, opts) => open(browser, checks, pages, url, opts);
 async function closeTab(p) { await p.close(); pages.splice(pages.indexOf(p), 1); }
+
+/** A tab whose stream delivers every `gains` event SLOW_ECHO_MS late (in order; the rest on time), like a slow link or a busy server. */
+async function openSlowEchoTab() {
+  const page = await browser.newPage();
+  await page.setViewportSize({ width: 1400, height: 900 });
+  checks.watch(page, "slow");
+  pages.push(page);
+  await page.routeWebSocket(/\/api\/stream/, (ws) => {
+    const server = ws.connectToServer();
+    server.onMessage((m) => {
+      let late = false;
+      try { const x = JSON.parse(m); late = x.type === "event" && x.kind === "gains"; } catch { /* not JSON: pass it on */ }
+      if (late) setTimeout(() => ws.send(m), SLOW_ECHO_MS); else ws.send(m);
+    });
+    ws.onMessage((m) => server.send(m));
+  });
+  await page.goto(BASE);
+  await page.waitForFunction(() => document.getElementById("conn-pill")?.textContent === "connected", null, { timeout: 10_000 });
+  await page.waitForFunction(() => document.getElementById("kbd-server")?.textContent !== "—", null, { timeout: 5_000 });
+  return page;
+}
 
 checks.run(async () => {
   console.log(`truth checks against ${BASE}`);
@@ -74,6 +97,40 @@ checks.run(async () => {
     await a.keyboard.press("Shift+ArrowRight");
     await until(async () => (await getGains()).kbd === 40.1, 3000, "Shift+ArrowRight → 40.1");
     console.log(`     server kbd ${g.kbd} → 40.1 after Shift+ArrowRight`);
+  });
+
+  await check(`keyboard burst with slow echoes (the stream's gains events ${SLOW_ECHO_MS} ms late): a late echo of an older change moves neither the field nor the next key press`, async () => {
+    const s = await openSlowEchoTab();
+    await s.focus("#kbd-slider");
+    await s.keyboard.press("Home");
+    for (let i = 0; i < 40; i++) await s.keyboard.press("ArrowRight");
+    const slider = Number(await s.getAttribute("#kbd-slider", "data-value"));
+    if (slider !== 40) throw new Error(`after Home + 40 × ArrowRight the slider is at ${slider}, not 40 (a late echo moved the value a key press steps from)`);
+    await until(async () => (await getGains()).kbd === 40, 3000, "GET /api/gains kbd == 40")
+      .catch(async (e) => { throw new Error(`${e.message}; server has ${JSON.stringify(await getGains())}`); });
+    // every late echo lands while this watches the field
+    const seen = new Set();
+    for (const end = Date.now() + SLOW_ECHO_MS + 700; Date.now() < end; await sleep(20)) seen.add(await s.inputValue("#kbd"));
+    const field = await s.inputValue("#kbd");
+    if (field !== "40" || seen.size !== 1) throw new Error(`after the burst the field showed ${[...seen].join(", ")} (now ${field}), not only 40`);
+    console.log(`     slider and field at 40 through the late echoes`);
+    await closeTab(s);
+    await api("PATCH", "/api/gains", DEFAULT_GAINS);
+  });
+
+  await check("a gain set elsewhere (a tuner's or a run's value) shows 4 significant digits in the field, what the user typed every digit", async () => {
+    await api("PATCH", "/api/gains", { kbd: 92.79912180370756 });
+    await a.waitForFunction(() => document.getElementById("kbd").value === "92.8", null, { timeout: 3000 })
+      .catch(async () => { throw new Error(`the field shows "${await a.inputValue("#kbd")}" for 92.79912180370756, not 92.8`); });
+    const server = (await a.textContent("#kbd-server")).trim();
+    if (!server.startsWith("92.7991")) throw new Error(`the server read-out says "${server}"`);
+    await a.fill("#kbd", "41.123456");
+    await a.press("#kbd", "Enter");
+    await until(async () => (await getGains()).kbd === 41.123456, 3000, "the typed 41.123456 on the server");
+    await sleep(400); // its echo
+    if ((await a.inputValue("#kbd")) !== "41.123456") throw new Error(`the typed 41.123456 reads "${await a.inputValue("#kbd")}" after its echo`);
+    console.log(`     92.79912180370756 → "92.8" (server read-out "${server}"); typed 41.123456 kept`);
+    await api("PATCH", "/api/gains", DEFAULT_GAINS);
   });
 
   await check("a 1-px drag reaches every Kbd 0…150 (45 included): the useful region gets most of the travel", async () => {

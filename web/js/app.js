@@ -126,10 +126,10 @@ function setLimits(raw) {
   sweeps.setupRanges();
 }
 
-/** The server's gains (hello, event, PATCH answer, GET): controls, warnings and the link follow. */
-function setGains(g) {
+/** The server's gains (hello, event, PATCH answer, GET): controls, warnings and the link follow; `ev` = {seq} for a stream event (controls.applyGains). */
+function setGains(g, ev) {
   state.gains = g; state.gainsVer++;
-  controls.applyGains(g);
+  controls.applyGains(g, ev);
   metrics.updateWarnings();
   share.onAccepted();
   run.updateButtons();
@@ -149,7 +149,7 @@ function setConfig(cfg) {
 function handleEvent(ev) {
   switch (ev.kind) {
     case EVENT.GAINS:
-      if (ev.gains) setGains(ev.gains);
+      if (ev.gains) setGains(ev.gains, { seq: typeof ev.seq === "number" ? ev.seq : Infinity });
       break;
     case EVENT.CONFIG:
       if (ev.config) setConfig(ev.config);

@@ -4,9 +4,11 @@ import { api, kbdStabilityLimit, paperValue, CONFIG_KEYS, GAINS_KEYS } from "./p
 import { fmt } from "./chart.js";
 import { POSITIONS, makeScale } from "./slider_scale.js";
 import { rangeError, readNumber, strictField } from "./number_input.js";
-import { $, round, showError } from "./util.js";
+import { $, gainText, round, showError } from "./util.js";
 
 const SEND_INTERVAL_MS = 50; // ~20 Hz while dragging
+/** Longest a control waits for the stream's echo of its own answered change before it shows the server's newest value again [ms]. */
+const ECHO_WAIT_MS = 1500;
 
 /** The server's rejection of `label` = `v`, in the user's terms. */
 function rejectionText(label, v, lim, r) {
@@ -54,6 +56,8 @@ export function createControls(state, hooks) {
     label: labelOf(c.id, c.id), scale: null,
     value: undefined,   // the value the control shows (the user's newest, else the server's)
     wanted: undefined,  // a value the user chose that the server has not answered yet
+    chosen: undefined,  // the value the user last chose here (shown as chosen, every digit)
+    echo: null,         // {v, seq, until}: the answered change whose stream echo the control waits for
     dragging: false, dirty: false, invalid: false, lastServer: undefined,
   }));
   const dampingBox = $("damping");
@@ -169,7 +173,22 @@ export function createControls(state, hooks) {
     hint.textContent = `1/s (SI${typeof literal === "number" && literal > lo ? `; the paper's ${literal} is past this plant's ${where}` : `; ${where}`})`;
   }
 
-  function applyGains(g) {
+  /**
+   * The number field's text for `v`: as the user chose it here (a typed 40.123456 stays so), else
+   * 4 significant digits (a tuned or applied 92.79912180 shows 92.8; the server read-out has 6).
+   */
+  const fieldText = (c, v) => (v === c.chosen ? String(v) : gainText(v));
+
+  /**
+   * The server's gains, from an answer or a GET (`ev` undefined: the newest there is) or from the
+   * stream's `gains` event (`ev` = {seq}: the loop applied them at sample `seq`). Events lag the
+   * answers: after this page's change was answered, an event of an older change may still come;
+   * a control waiting for the echo of its own change ignores every other event until that echo
+   * (same value, at or after the answer's seq) or ECHO_WAIT_MS, so a late echo cannot overwrite
+   * what the user chose since (nor the value the next key press steps from).
+   */
+  function applyGains(g, ev) {
+    const now = performance.now();
     for (const c of GAIN_CTRLS) {
       const v = round(gainOf(g, c));
       const lim = state.limits ? state.limits.gains[c.field] : null;
@@ -177,10 +196,13 @@ export function createControls(state, hooks) {
       const keepInvalid = c.invalid && v === c.lastServer;
       const typing = c.dirty && document.activeElement === c.num;
       c.lastServer = v;
+      const w = c.echo;
+      if (w && (now > w.until || (ev && v === w.v && !(ev.seq < w.seq)))) c.echo = null;
+      else if (w && ev) continue;
       // a value the user chose and the server has not answered yet wins over older echoes
       if (c.dragging || typing || keepInvalid || c.wanted !== undefined) continue;
       c.value = v;
-      c.num.value = String(v);
+      c.num.value = fieldText(c, v);
       showOnSlider(c, v);
       if (c.invalid) { c.invalid = false; showError(c.err, c.num, ""); }
     }
@@ -196,7 +218,7 @@ export function createControls(state, hooks) {
   let inflight = false, lastSend = 0, sendTimer = 0, dampingPending = false;
 
   function queueGain(c, value) {
-    c.value = value; c.wanted = value;
+    c.value = value; c.wanted = value; c.chosen = value;
     pending = pending || {};
     if (c.j === null) pending[c.field] = value;
     else {
@@ -231,6 +253,15 @@ export function createControls(state, hooks) {
       for (const c of ctrls) { c.invalid = false; showError(c.err, c.num, ""); }
       if (hadDamping) showError($("damping-error"), null, "");
       hooks.gainsAccepted(r.data);
+      // the stream's events of older changes may still be on their way: wait for this one's
+      const until = performance.now() + ECHO_WAIT_MS;
+      for (const c of ctrls) {
+        if (pendingCtrls.has(c)) continue;
+        const w = { v: round(gainOf(r.data, c)), seq: typeof r.data.seq === "number" ? r.data.seq : -Infinity, until };
+        c.echo = w;
+        // no echo (another change replaced it in the loop): then the newest the page knows
+        setTimeout(() => { if (c.echo === w) { c.echo = null; if (state.gains) applyGains(state.gains); } }, ECHO_WAIT_MS + 10);
+      }
     } else {
       const field = r.field ? String(r.field).replace(/\[.*$/, "") : null;
       let shown = false;
@@ -297,7 +328,7 @@ export function createControls(state, hooks) {
       if (e.key === "Enter") { c.dirty = true; commitNumber(c); }
       else if (e.key === "Escape") {
         c.dirty = false; c.invalid = false; showError(c.err, c.num, "");
-        if (c.lastServer !== undefined) { c.value = c.lastServer; c.num.value = String(c.lastServer); showOnSlider(c, c.lastServer); }
+        if (c.lastServer !== undefined) { c.value = c.lastServer; c.num.value = fieldText(c, c.lastServer); showOnSlider(c, c.lastServer); }
       }
     });
   }

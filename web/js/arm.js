@@ -5,6 +5,9 @@ import { schedule, scheduleLazy, watchVisibility } from "./frame.js";
 const L1 = 0.285, L2 = 0.285;       // link lengths [m] (spec §2)
 export const CIRCLE = { cx: 0.30, cy: 0.0, r: 0.2 }; // circle path [m] (spec §7.2)
 const TRAIL = 3000;                  // 6 s of tip trail at 500 Hz
+/** The trail grows on its layer up to TRAIL + TRAIL_SLACK samples (7 s), then is redrawn from the newest TRAIL: once a second while the arm moves. */
+const TRAIL_SLACK = 500;
+const RING = TRAIL + TRAIL_SLACK;
 const VIEW = { x0: -0.32, x1: 0.66, y0: -0.56, y1: 0.62 }; // world window [m]
 const WALL_Y = -0.50, SPRING_X = -0.15, BLOCK = { x0: -0.25, x1: 0.05, h: 0.05 };
 
@@ -20,8 +23,10 @@ export class ArmView {
     this.ex = 10;
     this.path = null; // "cubic" | "circle" | null
     this.s = { y_b: 0, q1: 0, q2: 0, q1_d: 0, q2_d: 0, has: false };
-    this.tx = new Float64Array(TRAIL); this.ty = new Float64Array(TRAIL); this.tyb = new Float64Array(TRAIL);
+    this.tx = new Float64Array(RING); this.ty = new Float64Array(RING); this.tyb = new Float64Array(RING);
     this.head = 0; this.count = 0;
+    this.total = 0;   // samples appended since the last clear (the trail's sample numbers)
+    this.layer = null; // the still parts and the trail drawn so far (drawLayer)
     this.w = 0; this.h = 0; this.dpr = 1;
     this.onScreen = true; // frame.js
     this.drawn = null;    // the pose the last draw showed, and its scale [px/m]
@@ -51,7 +56,7 @@ export class ArmView {
   invalidate() { schedule(this, true); }
   setExaggeration(x) { this.ex = x; this.invalidate(); }
   setPath(p) { this.path = p; this.invalidate(); }
-  clear() { this.count = 0; this.head = 0; this.invalidate(); }
+  clear() { this.count = 0; this.head = 0; this.total = 0; this.layer = null; this.invalidate(); }
 
   appendFrame(cols, i0, i1) {
     if (i1 <= i0 || !cols.y_b) return;
@@ -60,8 +65,9 @@ export class ArmView {
       this.tx[h] = cols.tip_x ? cols.tip_x[i] : NaN;
       this.ty[h] = cols.tip_y ? cols.tip_y[i] : NaN;
       this.tyb[h] = cols.y_b[i];
-      this.head = (h + 1) % TRAIL;
-      if (this.count < TRAIL) this.count++;
+      this.head = (h + 1) % RING;
+      if (this.count < RING) this.count++;
+      this.total++;
     }
     const j = i1 - 1, s = this.s;
     s.y_b = cols.y_b[j];
@@ -75,7 +81,7 @@ export class ArmView {
       || mmText(s.y_b) !== mmText(d.y_b)) { this.stillFor = 0; schedule(this); return; }
     // still: the trail ages until every point in it is a still one, then nothing changes at all
     this.stillFor = (this.stillFor || 0) + (i1 - i0);
-    if (this.stillFor <= TRAIL + 2 * (i1 - i0)) scheduleLazy(this);
+    if (this.stillFor <= RING + 2 * (i1 - i0)) scheduleLazy(this);
   }
 
   draw() {
@@ -93,10 +99,10 @@ export class ArmView {
     const yb = Number.isFinite(s.y_b) ? s.y_b * ex : 0;
     this.drawn = { sc, y_b: s.y_b, q1: s.q1, q2: s.q2, q1_d: s.q1_d, q2_d: s.q2_d };
 
-    // the parts that do not move (wall, rails, desired path, scale, labels): one cached layer
-    const key = `${W}|${H}|${this.dpr}|${this.path}|${ex}`;
-    if (!this.bg || this.bgKey !== key) { this.bgKey = key; this.bg = this.drawStatic(X, Y, sc, W, H, ex); }
-    ctx.save(); ctx.setTransform(1, 0, 0, 1, 0, 0); ctx.drawImage(this.bg, 0, 0); ctx.restore();
+    // the parts that do not move (wall, rails, desired path, scale, labels) and the tip trail,
+    // which only grows: one layer, its trail extended by the new samples
+    this.drawLayer(X, Y, sc, W, H, ex);
+    ctx.save(); ctx.setTransform(1, 0, 0, 1, 0, 0); ctx.drawImage(this.layer.canvas, 0, 0); ctx.restore();
 
     // zig-zag spring from the wall to the block
     const y0s = WALL_Y, y1s = yb - BLOCK.h, coils = 12, amp = 0.025;
@@ -115,25 +121,6 @@ export class ArmView {
     ctx.fillRect(X(BLOCK.x0), Y(yb + BLOCK.h), (BLOCK.x1 - BLOCK.x0) * sc, 2 * BLOCK.h * sc);
     ctx.strokeRect(X(BLOCK.x0), Y(yb + BLOCK.h), (BLOCK.x1 - BLOCK.x0) * sc, 2 * BLOCK.h * sc);
 
-    // tip trail, drawn with the same base exaggeration as the arm
-    if (this.count > 1) {
-      // opaque (the old 75 % red on white) and one point per pixel: a software canvas strokes
-      // a long translucent path slowly
-      ctx.strokeStyle = "#e07370"; ctx.lineWidth = 1.5;
-      ctx.beginPath();
-      let started = false, lx = 0, ly = 0;
-      for (let i = 0; i < this.count; i += 2) {
-        const k = (this.head - this.count + i + TRAIL) % TRAIL;
-        const x = this.tx[k], y = this.ty[k] + this.tyb[k] * (ex - 1);
-        if (!Number.isFinite(x) || !Number.isFinite(y)) continue;
-        const px = X(x), py = Y(y);
-        if (!started) { ctx.moveTo(px, py); started = true; lx = px; ly = py; continue; }
-        if (Math.abs(px - lx) < 1 && Math.abs(py - ly) < 1 && i + 2 < this.count) continue;
-        ctx.lineTo(px, py); lx = px; ly = py;
-      }
-      ctx.stroke();
-    }
-
     // desired arm (ghost) and the arm
     this.drawArm(ctx, X, Y, yb, s.q1_d, s.q2_d, "rgba(82, 96, 109, 0.35)", 3, false);
     this.drawArm(ctx, X, Y, yb, s.q1, s.q2, "#1d4e89", 6, true);
@@ -141,6 +128,55 @@ export class ArmView {
     // read-outs
     ctx.fillStyle = "#1f2933"; ctx.font = "600 13px system-ui, sans-serif"; ctx.textBaseline = "top"; ctx.textAlign = "left";
     ctx.fillText(`y_b = ${mmText(s.y_b)} mm`, 8, 6);
+  }
+
+  /**
+   * The layer under the moving parts: the still parts (drawStatic) and the tip trail, drawn with
+   * the same base exaggeration as the arm. The trail's samples never move once recorded, so each
+   * frame strokes only the new ones onto the layer; it is drawn again from the still parts when
+   * the size, path or exaggeration change, after a clear, and once it holds 7 s (then the
+   * newest 6 s).
+   */
+  drawLayer(X, Y, sc, W, H, ex) {
+    const key = `${W}|${H}|${this.dpr}|${this.path}|${ex}`;
+    let L = this.layer;
+    const oldest = this.total - this.count; // sample number of the ring's oldest sample
+    if (!L || L.key !== key || L.from < oldest) {
+      if (!this.still || this.stillKey !== key) { this.stillKey = key; this.still = this.drawStatic(X, Y, sc, W, H, ex); }
+      const c = L && L.canvas.width === this.canvas.width && L.canvas.height === this.canvas.height ? L.canvas : document.createElement("canvas");
+      c.width = this.canvas.width; c.height = this.canvas.height; // also clears it
+      const g = c.getContext("2d");
+      g.drawImage(this.still, 0, 0);
+      g.setTransform(this.dpr, 0, 0, this.dpr, 0, 0);
+      const from = Math.max(oldest, this.total - TRAIL);
+      L = this.layer = { key, canvas: c, ctx: g, from, to: from, pen: null };
+    }
+    if (this.total - L.to > 0) this.strokeTrail(L, X, Y, ex);
+    // full: the next frame starts it again from the newest TRAIL samples
+    if (this.total - L.from >= RING) L.from = -1;
+  }
+
+  /** Strokes trail samples L.to … total-1 onto the layer: every second sample, one point per pixel (opaque: a software canvas strokes translucent paths slowly). */
+  strokeTrail(L, X, Y, ex) {
+    const g = L.ctx;
+    g.strokeStyle = "#e07370"; g.lineWidth = 1.5; g.lineCap = "round"; g.lineJoin = "round";
+    g.beginPath();
+    let pen = L.pen, drew = false;
+    if (pen) g.moveTo(pen.x, pen.y);
+    const first = this.total - this.count;
+    for (let n = L.to; n < this.total; n++) {
+      if ((n - L.from) % 2 && n !== this.total - 1) continue;
+      if (n < first) continue;
+      const k = (this.head - (this.total - n) + RING) % RING;
+      const x = this.tx[k], y = this.ty[k] + this.tyb[k] * (ex - 1);
+      if (!Number.isFinite(x) || !Number.isFinite(y)) { pen = null; continue; }
+      const px = X(x), py = Y(y);
+      if (!pen) { g.moveTo(px, py); pen = { x: px, y: py }; continue; }
+      if (Math.abs(px - pen.x) < 1 && Math.abs(py - pen.y) < 1) continue;
+      g.lineTo(px, py); pen = { x: px, y: py }; drew = true;
+    }
+    if (drew) g.stroke();
+    L.pen = pen; L.to = this.total;
   }
 
   /** The still parts of the picture on their own canvas (redrawn only when the size, path or exaggeration change). */

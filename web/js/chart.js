@@ -224,6 +224,8 @@ export class StripChart extends CanvasChart {
       ctx.save(); ctx.beginPath(); ctx.rect(clip[0], 0, clip[1] - clip[0], H); ctx.clip();
       ctx.clearRect(clip[0], 0, clip[1] - clip[0], H);
     } else ctx.clearRect(0, 0, W, H);
+    // a clipped draw skips the text and marks wholly outside the clip (text costs most to draw)
+    const inClip = (a, b) => !clip || (b >= clip[0] && a <= clip[1]);
 
     // grid + ticks
     ctx.font = FONT_SMALL; ctx.lineWidth = 1;
@@ -233,7 +235,7 @@ export class StripChart extends CanvasChart {
     for (let v = ymin; v <= ymax + ystep * 0.5; v += ystep) {
       const y = Math.round(Y(v)) + 0.5;
       ctx.beginPath(); ctx.moveTo(L, y); ctx.lineTo(L + pw, y); ctx.stroke();
-      ctx.fillText((Math.abs(v) < ystep * 1e-6 ? 0 : v).toFixed(yd), L - 6, y);
+      if (inClip(0, L)) ctx.fillText((Math.abs(v) < ystep * 1e-6 ? 0 : v).toFixed(yd), L - 6, y);
     }
     const xstep = niceStep(x1 - x0, Math.max(2, Math.floor(pw / 70)));
     const xd = decimalsFor(xstep);
@@ -241,7 +243,7 @@ export class StripChart extends CanvasChart {
     for (let t = Math.ceil(x0 / xstep) * xstep; t <= x1 + 1e-9; t += xstep) {
       const x = Math.round(X(t)) + 0.5;
       ctx.beginPath(); ctx.moveTo(x, T); ctx.lineTo(x, T + ph); ctx.stroke();
-      ctx.fillText(t.toFixed(xd), x, T + ph + 5);
+      if (inClip(x - 40, x + 40)) ctx.fillText(t.toFixed(xd), x, T + ph + 5);
     }
     // zero line
     if (ymin < 0 && ymax > 0) {
@@ -251,9 +253,11 @@ export class StripChart extends CanvasChart {
     // axis titles
     ctx.fillStyle = AXIS; ctx.font = FONT;
     ctx.textAlign = "center"; ctx.textBaseline = "bottom";
-    ctx.fillText(this.opts.xLabel || "sim time t [s]", L + pw / 2, H - 3);
-    ctx.save(); ctx.translate(13, T + ph / 2); ctx.rotate(-Math.PI / 2);
-    ctx.textBaseline = "middle"; ctx.fillText(this.opts.yLabel || "", 0, 0); ctx.restore();
+    if (inClip(L + pw / 2 - 150, L + pw / 2 + 150)) ctx.fillText(this.opts.xLabel || "sim time t [s]", L + pw / 2, H - 3);
+    if (inClip(0, 30)) {
+      ctx.save(); ctx.translate(13, T + ph / 2); ctx.rotate(-Math.PI / 2);
+      ctx.textBaseline = "middle"; ctx.fillText(this.opts.yLabel || "", 0, 0); ctx.restore();
+    }
 
     ctx.save();
     ctx.beginPath(); ctx.rect(L, T, pw, ph); ctx.clip();
@@ -330,7 +334,7 @@ export class StripChart extends CanvasChart {
     }
     if (this.overlays && this.overlays.length) this.drawOverlays(ctx, X, Y, x0, x1, L, T, pw, ph);
     // band label over the traces, on a light backing so it stays readable
-    if (!compact && this.band !== null && Number.isFinite(this.band) && this.band > 0 && this.opts.bandLabel) {
+    if (!compact && this.band !== null && Number.isFinite(this.band) && this.band > 0 && this.opts.bandLabel && inClip(L + pw - 300, W)) {
       ctx.font = FONT_SMALL; ctx.textAlign = "right"; ctx.textBaseline = "bottom";
       const label = this.opts.bandLabel(this.band), lw = ctx.measureText(label).width, yt = Y(this.band);
       ctx.fillStyle = "rgba(255,255,255,0.85)"; ctx.fillRect(L + pw - 6 - lw, yt - 15, lw + 4, 13);
@@ -347,7 +351,7 @@ export class StripChart extends CanvasChart {
       const x = Math.round(X(m.t)) + 0.5;
       ctx.strokeStyle = m.color; ctx.lineWidth = 1.5; ctx.setLineDash([5, 3]);
       ctx.beginPath(); ctx.moveTo(x, T); ctx.lineTo(x, T + ph); ctx.stroke(); ctx.setLineDash([]);
-      if (compact) continue;
+      if (compact || !inClip(x - 400, x + 400)) continue;
       const tw = ctx.measureText(m.label).width;
       const right = x + 4 + tw < L + pw;
       const lx = right ? x + 4 : x - 4 - tw, ly = T + 4 + 16 * labelRow++;
@@ -358,7 +362,8 @@ export class StripChart extends CanvasChart {
     ctx.strokeStyle = "#9aa5b1"; ctx.lineWidth = 1;
     ctx.strokeRect(L + 0.5, T + 0.5, pw - 1, ph - 1);
     ctx.textAlign = "left";
-    this.drawLegend(ctx, L, 14);
+    if (!clip || !(this.legendRight < clip[0])) this.drawLegend(ctx, L, 14);
+    if (!clip) this.legendRight = this.legendBoxes.reduce((r, b) => Math.max(r, b.x + b.w + 4), 0);
 
     if (this.count === 0) {
       ctx.fillStyle = MUTED; ctx.font = FONT; ctx.textAlign = "center"; ctx.textBaseline = "middle";

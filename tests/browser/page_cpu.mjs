@@ -41,19 +41,23 @@ const MIME = { ".html": "text/html; charset=utf-8", ".js": "text/javascript; cha
 
 /**
  * Counts the frames the page drew in: distinct animation frames in which a requestAnimationFrame
- * callback cleared a canvas (every chart draw starts with clearRect; a frame skipped by a frame
- * cap clears nothing).
+ * callback cleared, filled or copied onto a canvas (every draw starts with one of these: a
+ * transparent canvas is cleared, an opaque one painted or covered by its cached layer; a frame
+ * skipped by a frame cap draws nothing).
  */
 const COUNT_FRAMES = () => {
   const raf = window.requestAnimationFrame.bind(window);
-  const clear = CanvasRenderingContext2D.prototype.clearRect;
+  const proto = CanvasRenderingContext2D.prototype;
   let now = null, counted = null;
   window.__frames = 0;
   window.requestAnimationFrame = (cb) => raf((ts) => { now = ts; try { cb(ts); } finally { now = null; } });
-  CanvasRenderingContext2D.prototype.clearRect = function (...a) {
-    if (now !== null && now !== counted) { counted = now; window.__frames++; }
-    return clear.apply(this, a);
-  };
+  for (const name of ["clearRect", "fillRect", "drawImage"]) {
+    const f = proto[name];
+    proto[name] = function (...a) {
+      if (now !== null && now !== counted) { counted = now; window.__frames++; }
+      return f.apply(this, a);
+    };
+  }
 };
 
 /**

@@ -1,6 +1,7 @@
 // arm.js owns the top-view animation of the arm on its spring-mounted base (spec §1 world frame: x right, y = base axis drawn up).
 
 import { schedule, scheduleLazy, watchVisibility } from "./frame.js";
+import { PAPER, opaqueContext, paper } from "./chart_core.js";
 
 const L1 = 0.285, L2 = 0.285;       // link lengths [m] (spec §2)
 export const CIRCLE = { cx: 0.30, cy: 0.0, r: 0.2 }; // circle path [m] (spec §7.2)
@@ -19,7 +20,7 @@ const mmText = (y) => (Number.isFinite(y) ? (y * 1000).toFixed(2) : "—");
 export class ArmView {
   constructor(canvas) {
     this.canvas = canvas;
-    this.ctx = canvas.getContext("2d");
+    this.ctx = opaqueContext(canvas);
     this.ex = 10;
     this.path = null; // "cubic" | "circle" | null
     this.s = { y_b: 0, q1: 0, q2: 0, q1_d: 0, q2_d: 0, has: false };
@@ -49,6 +50,7 @@ export class ArmView {
     if (w !== this.w || h !== this.h || dpr !== this.dpr) {
       this.w = w; this.h = h; this.dpr = dpr;
       this.canvas.width = Math.round(w * dpr); this.canvas.height = Math.round(h * dpr);
+      paper(this.ctx);
       this.invalidate();
     }
   }
@@ -88,7 +90,6 @@ export class ArmView {
     if (!this.w) return;
     const ctx = this.ctx, W = this.w, H = this.h;
     ctx.setTransform(this.dpr, 0, 0, this.dpr, 0, 0);
-    ctx.clearRect(0, 0, W, H);
     const pad = 8, top = 26;
     const sc = Math.min((W - 2 * pad) / (VIEW.x1 - VIEW.x0), (H - top - pad) / (VIEW.y1 - VIEW.y0));
     const ox = pad + ((W - 2 * pad) - sc * (VIEW.x1 - VIEW.x0)) / 2 - VIEW.x0 * sc;
@@ -102,7 +103,7 @@ export class ArmView {
     // the parts that do not move (wall, rails, desired path, scale, labels) and the tip trail,
     // which only grows: one layer, its trail extended by the new samples
     this.drawLayer(X, Y, sc, W, H, ex);
-    ctx.save(); ctx.setTransform(1, 0, 0, 1, 0, 0); ctx.drawImage(this.layer.canvas, 0, 0); ctx.restore();
+    ctx.save(); ctx.setTransform(1, 0, 0, 1, 0, 0); ctx.drawImage(this.layer.canvas, 0, 0); ctx.restore(); // covers the frame before
 
     // zig-zag spring from the wall to the block
     const y0s = WALL_Y, y1s = yb - BLOCK.h, coils = 12, amp = 0.025;
@@ -146,6 +147,7 @@ export class ArmView {
       const c = L && L.canvas.width === this.canvas.width && L.canvas.height === this.canvas.height ? L.canvas : document.createElement("canvas");
       c.width = this.canvas.width; c.height = this.canvas.height; // also clears it
       const g = c.getContext("2d");
+      g.fillStyle = PAPER; g.fillRect(0, 0, c.width, c.height); // opaque: each frame copies it whole
       g.drawImage(this.still, 0, 0);
       g.setTransform(this.dpr, 0, 0, this.dpr, 0, 0);
       const from = Math.max(oldest, this.total - TRAIL);

@@ -1,6 +1,6 @@
 // chart.js owns the two chart kinds: the strip chart (values vs sim time, band, markers) and the equal-aspect XY chart with a reference path; it knows nothing of the protocol beyond column names.
 
-import { AXIS, CanvasChart, FONT, FONT_SMALL, GRID, MUTED, decimalsFor, fmt, niceStep } from "./chart_core.js";
+import { AXIS, CanvasChart, FONT, FONT_SMALL, GRID, MUTED, PAPER, decimalsFor, fmt, niceStep } from "./chart_core.js";
 
 export { fmt };
 
@@ -222,8 +222,8 @@ export class StripChart extends CanvasChart {
     const iDraw = clip ? Math.max(i0, this.lowerBound(x0 + (clip[0] - 3 - L) / sx) - 1) : i0;
     if (clip) {
       ctx.save(); ctx.beginPath(); ctx.rect(clip[0], 0, clip[1] - clip[0], H); ctx.clip();
-      ctx.clearRect(clip[0], 0, clip[1] - clip[0], H);
-    } else ctx.clearRect(0, 0, W, H);
+      ctx.fillStyle = PAPER; ctx.fillRect(clip[0], 0, clip[1] - clip[0], H);
+    } else { ctx.fillStyle = PAPER; ctx.fillRect(0, 0, W, H); }
     // a clipped draw skips the text and marks wholly outside the clip (text costs most to draw)
     const inClip = (a, b) => !clip || (b >= clip[0] && a <= clip[1]);
 

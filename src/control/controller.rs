@@ -17,6 +17,8 @@
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
+use crate::fmath;
+
 use super::filter::{Butterworth, Iir, MAX_ORDER};
 use super::lqg::{LqgDesign, LqgState, LqgWeights, NX};
 use super::schedule::KbdSchedule;
@@ -340,8 +342,8 @@ impl Controller {
 
     /// H12(q) = −(1/M_yy) [M_y1/M̂11, M_y2/M̂22] (1×2) [1/(kg m)].
     pub fn h12(&self, q: [f64; 2]) -> [f64; 2] {
-        let c1 = q[0].cos();
-        let c12 = (q[0] + q[1]).cos();
+        let c1 = fmath::sin_cos(q[0]).1;
+        let c12 = fmath::sin_cos(q[0] + q[1]).1;
         let my1 = self.model.a1 * c1 + self.model.a2 * c12;
         let my2 = self.model.a2 * c12;
         let h11 = 1.0 / self.model.m_yy;

@@ -6,6 +6,8 @@
 
 use nalgebra::Complex;
 
+use crate::fmath;
+
 /// Highest filter order supported by the fixed-size realisation.
 pub const MAX_ORDER: usize = 8;
 
@@ -47,13 +49,13 @@ impl Butterworth {
         // scipy normalises to fs = 2 (Nyquist = 1) and warps with fs2 = 2·fs = 4.
         let wn = 2.0 * cutoff_hz / sample_hz;
         let fs = 2.0;
-        let warped = 2.0 * fs * (std::f64::consts::PI * wn / fs).tan();
+        let warped = 2.0 * fs * fmath::tan(std::f64::consts::PI * wn / fs);
         let fs2 = 2.0 * fs;
         // buttap: p = −exp(iπ m / 2N), m = −N+1, −N+3, …, N−1.
         let mut poles = [Complex::new(0.0, 0.0); MAX_ORDER];
         for (k, pole) in poles.iter_mut().take(n).enumerate() {
             let m = -(n as f64) + 1.0 + 2.0 * k as f64;
-            let analog = -Complex::from_polar(1.0, std::f64::consts::PI * m / (2.0 * n as f64));
+            let analog = -unit(std::f64::consts::PI * m / (2.0 * n as f64));
             let p = analog * warped;
             *pole = (Complex::new(fs2, 0.0) + p) / (Complex::new(fs2, 0.0) - p);
         }
@@ -61,7 +63,7 @@ impl Butterworth {
         let mut denom = Complex::new(1.0, 0.0);
         for k in 0..n {
             let m = -(n as f64) + 1.0 + 2.0 * k as f64;
-            let analog = -Complex::from_polar(1.0, std::f64::consts::PI * m / (2.0 * n as f64));
+            let analog = -unit(std::f64::consts::PI * m / (2.0 * n as f64));
             denom *= Complex::new(fs2, 0.0) - analog * warped;
         }
         let gain = warped.powi(n as i32) * (Complex::new(1.0, 0.0) / denom).re;
@@ -125,6 +127,12 @@ impl Butterworth {
             })
             .product()
     }
+}
+
+/// e^{iθ} with [`fmath::sin_cos`] (num-complex's `from_polar` calls libm).
+fn unit(theta: f64) -> Complex<f64> {
+    let (s, c) = fmath::sin_cos(theta);
+    Complex::new(c, s)
 }
 
 fn binomial_row(n: usize) -> [f64; MAX_ORDER + 1] {

@@ -4,6 +4,8 @@
 
 use serde::{Deserialize, Serialize};
 
+use crate::fmath;
+
 /// Centre of the reference circle in the shoulder frame [m] (spec §7.2).
 pub const CIRCLE_CENTRE: [f64; 2] = [0.30, 0.0];
 /// Radius of the reference circle [m].
@@ -135,7 +137,7 @@ pub fn circle_tip(t: f64) -> ([f64; 2], [f64; 2], [f64; 2]) {
     } else {
         (0.0, 0.0)
     };
-    let (s, c) = th.sin_cos();
+    let (s, c) = fmath::sin_cos(th);
     let r = CIRCLE_RADIUS;
     let pos = [CIRCLE_CENTRE[0] + r * c, CIRCLE_CENTRE[1] + r * s];
     let vel = [-r * thd * s, r * thd * c];
@@ -150,24 +152,24 @@ pub fn circle_tip(t: f64) -> ([f64; 2], [f64; 2], [f64; 2]) {
 pub fn inverse_kinematics(p: [f64; 2], l: [f64; 2]) -> [f64; 2] {
     let c2 = ((p[0] * p[0] + p[1] * p[1] - l[0] * l[0] - l[1] * l[1]) / (2.0 * l[0] * l[1]))
         .clamp(-1.0, 1.0);
-    let q2 = c2.acos();
-    let q1 = p[1].atan2(p[0]) - (l[1] * q2.sin()).atan2(l[0] + l[1] * q2.cos());
+    let q2 = fmath::acos(c2);
+    let (s2, c2) = fmath::sin_cos(q2);
+    let q1 = fmath::atan2(p[1], p[0]) - fmath::atan2(l[1] * s2, l[0] + l[1] * c2);
     [q1, q2]
 }
 
 /// Forward kinematics in the shoulder frame: q [rad] → tip [m].
 pub fn forward_kinematics(q: [f64; 2], l: [f64; 2]) -> [f64; 2] {
-    [
-        l[0] * q[0].cos() + l[1] * (q[0] + q[1]).cos(),
-        l[0] * q[0].sin() + l[1] * (q[0] + q[1]).sin(),
-    ]
+    let (s1, c1) = fmath::sin_cos(q[0]);
+    let (s12, c12) = fmath::sin_cos(q[0] + q[1]);
+    [l[0] * c1 + l[1] * c12, l[0] * s1 + l[1] * s12]
 }
 
 fn circle(t: f64, l: [f64; 2]) -> Reference {
     let (p, pd, pdd) = circle_tip(t);
     let q = inverse_kinematics(p, l);
-    let (s1, c1) = q[0].sin_cos();
-    let (s12, c12) = (q[0] + q[1]).sin_cos();
+    let (s1, c1) = fmath::sin_cos(q[0]);
+    let (s12, c12) = fmath::sin_cos(q[0] + q[1]);
     // J = [[−l1 s1 − l2 s12, −l2 s12], [l1 c1 + l2 c12, l2 c12]], det J = l1 l2 sin q2.
     let j = [
         [-l[0] * s1 - l[1] * s12, -l[1] * s12],

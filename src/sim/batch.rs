@@ -6,7 +6,7 @@
 //! Why not SIMD intrinsics (`wide::f64x4`) or libm: their sin/cos/exp round differently from
 //! each other (and glibc picks an FMA variant on some CPUs), and the encoders' quantiser turns
 //! an ulp into a count now and then, so a batched run, or a run on another node, would no longer
-//! equal the scalar run. Here sin_cos and tanh are `fmath.rs`'s plain arithmetic, the same for
+//! equal the scalar run. Here sin_cos and tanh are `crate::fmath`'s plain arithmetic, the same for
 //! one lane or eight, vectorised with the rest; an AVX2 copy of the lane loop is chosen at run
 //! time where the CPU has it.
 //!
@@ -16,8 +16,8 @@
 // Lane loops index several arrays by the same lane on purpose: that is what LLVM vectorises.
 #![allow(clippy::needless_range_loop)]
 
-use super::fmath::{sin_cos, tanh};
 use super::params::{Derived, PlantParams};
+use crate::fmath::{sin_cos, tanh};
 
 /// RK4 substeps per controller sample (spec §4: 10, i.e. h = 0.2 ms at 500 Hz).
 pub const SUBSTEPS: usize = 10;

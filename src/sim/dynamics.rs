@@ -25,8 +25,8 @@
 use nalgebra::{Matrix3, Vector2, Vector3};
 
 use super::batch::{PlantBatch, StateBatch};
-use super::fmath::sin_cos;
 use super::params::{Derived, PlantParams};
+use crate::fmath::{sin_cos, tanh};
 
 /// The sines and cosines of q1, q2 and q1 + q2 that M(q) and h share; q1 + q2 from the
 /// angle-sum identities (two `sin_cos` instead of three).
@@ -182,10 +182,10 @@ impl Plant {
             + p.base_damping * yd;
         let h1 = -self.beta * t.s2 * (2.0 * q1d * q2d + q2d * q2d)
             + p.viscous_friction[0] * q1d
-            + p.coulomb_friction[0] * (q1d / p.coulomb_smoothing).tanh();
+            + p.coulomb_friction[0] * tanh(q1d / p.coulomb_smoothing);
         let h2 = self.beta * t.s2 * q1d * q1d
             + p.viscous_friction[1] * q2d
-            + p.coulomb_friction[1] * (q2d / p.coulomb_smoothing).tanh();
+            + p.coulomb_friction[1] * tanh(q2d / p.coulomb_smoothing);
         Vector3::new(hy, h1, h2)
     }
 

@@ -3,9 +3,10 @@
 
 mod batch;
 mod dynamics;
-pub mod fmath;
 mod params;
 
+/// The plant's sin/cos/tanh live in the neutral [`crate::fmath`], shared with `control`.
+pub use crate::fmath;
 pub use batch::{LANES, PlantBatch, SUBSTEPS, StateBatch};
 pub use dynamics::{Plant, PlantState};
 pub use params::{ParamError, PlantParams};

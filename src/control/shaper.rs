@@ -74,7 +74,7 @@ impl Shaper {
         } else {
             0.0
         };
-        let k = (-z * std::f64::consts::PI / (1.0 - z * z).sqrt()).exp();
+        let k = crate::fmath::exp(-z * std::f64::consts::PI / (1.0 - z * z).sqrt());
         let half = std::f64::consts::PI / wd;
         let (len, raw) = match kind {
             ShaperKind::Off => unreachable!("handled above"),
@@ -141,9 +141,10 @@ impl Shaper {
         let tn = self.duration();
         let (mut c, mut s) = (0.0, 0.0);
         for (ti, a) in self.impulses() {
-            let e = a * (zeta * wn * (ti - tn)).exp();
-            c += e * (wd * ti).cos();
-            s += e * (wd * ti).sin();
+            let e = a * crate::fmath::exp(zeta * wn * (ti - tn));
+            let (sin, cos) = crate::fmath::sin_cos(wd * ti);
+            c += e * cos;
+            s += e * sin;
         }
         (c * c + s * s).sqrt()
     }

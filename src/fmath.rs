@@ -1,14 +1,14 @@
 //! The transcendental functions every result depends on (`sin_cos`, `tan`, `atan2`, `acos`,
-//! `exp`, `tanh`), in plain `+ − × ÷`, `sqrt` (IEEE-exact) and bit operations only: no libm
+//! `exp`, `ln`, `tanh`), in plain `+ − × ÷`, `sqrt` (IEEE-exact) and bit operations only: no libm
 //! call (glibc picks FMA variants of sin/cos/exp/atan at run time on some CPUs), no `mul_add`,
 //! no table. A neutral module: `sim` (the plant, scalar and every lane of a batch) and
 //! `control` (kinematics, gravity terms, filter design) call the same code, so a result is
 //! bit-identical on any x86-64 and at any lane width, and LLVM vectorises it across lanes.
 //!
 //! Accuracy against libm (tested below): `sin_cos` within 1 ulp for |x| ≤ 7 rad and 2 ulp for
-//! |x| ≤ 1e5 rad (where the reduction by π/2 rounds once more); `tanh` within 3 ulp (measured:
-//! the small-|x| form E/(E + 2) rounds three times; libm's own error is up to 1 ulp); `atan2`
-//! (fdlibm's reduction and kernel) within 1 ulp, `acos` and `exp` within 2 ulp, `tan` within
+//! |x| ≤ 1e5 rad (where the reduction by π/2 rounds once more); `tanh` within 3 ulp (2 on its series below |x| = 0.25; measured:
+//! the form E/(E + 2) rounds three times; libm's own error is up to 1 ulp); `atan2`
+//! (fdlibm's reduction and kernel) within 1 ulp, `ln` within 1 ulp, `acos` and `exp` within 2 ulp, `tan` within
 //! 3 ulp.
 
 use std::f64::consts::{FRAC_2_PI, LOG2_E};
@@ -99,11 +99,47 @@ fn expm1_pos(u: f64) -> f64 {
     two_k * p + (two_k - 1.0)
 }
 
-/// tanh x: ±1 past |x| = 20 (where tanh rounds to ±1); otherwise from e^{2|x|} − 1 = E, as
-/// E/(E + 2) below |x| = 0.55 and 1 − 2/(E + 2) above. NaN gives NaN.
+/// Below this |x| [`tanh`] is its odd Taylor series (12 terms, no division): the Coulomb
+/// terms' usual case, an arm at rest within a few v_s.
+pub const TANH_SMALL: f64 = 0.25;
+
+/// tanh's Taylor coefficients 2^{2n}(2^{2n} − 1) B_{2n} / (2n)! for n = 2…12 (of x³ … x²³),
+/// rounded from the exact fractions; the next term is below 2^−56 x for |x| ≤ 0.25.
+const TANH_T: [f64; 11] = [
+    -0.333_333_333_333_333_3,
+    0.133_333_333_333_333_33,
+    -0.053_968_253_968_253_97,
+    0.021_869_488_536_155_203,
+    -0.008_863_235_529_902_197,
+    0.003_592_128_036_572_481,
+    -0.001_455_834_387_051_318_3,
+    0.000_590_027_440_945_586,
+    -0.000_239_129_114_243_552_48,
+    9.691_537_956_929_451e-5,
+    -3.927_832_388_331_683e-5,
+];
+
+/// tanh x for |x| ≤ [`TANH_SMALL`] (what [`tanh`] returns there): x + x·z·T(z), z = x².
+#[inline(always)]
+pub fn tanh_small(x: f64) -> f64 {
+    let z = x * x;
+    let mut q = TANH_T[10];
+    for c in TANH_T[..10].iter().rev() {
+        q = *c + z * q;
+    }
+    // copysign keeps tanh(−0) = −0 (x·(z·q) is +0 there).
+    (x + x * (z * q)).copysign(x)
+}
+
+/// tanh x: the series [`tanh_small`] up to |x| = [`TANH_SMALL`]; ±1 past |x| = 20 (where tanh
+/// rounds to ±1); otherwise from e^{2|x|} − 1 = E, as E/(E + 2) below |x| = 0.55 and
+/// 1 − 2/(E + 2) above. NaN gives NaN.
 #[inline(always)]
 pub fn tanh(x: f64) -> f64 {
     let a = x.abs();
+    if a <= TANH_SMALL {
+        return tanh_small(x);
+    }
     let e = expm1_pos(if a > 20.0 { 40.0 } else { 2.0 * a });
     let t = if a > 0.55 {
         1.0 - 2.0 / (e + 2.0)
@@ -146,6 +182,52 @@ pub fn exp(x: f64) -> f64 {
     let k2 = k - k1;
     let pow2 = |j: i64| f64::from_bits(((j + 1023) as u64) << 52);
     er * pow2(k1) * pow2(k2)
+}
+
+/// fdlibm's log kernel coefficients Lg1…Lg7 (log(1+f) = f − f²/2 + s(f²/2 + R(s²))).
+const LG: [f64; 7] = [
+    6.666_666_666_666_735e-1,
+    3.999_999_999_940_942e-1,
+    2.857_142_874_366_239e-1,
+    2.222_219_843_214_978_4e-1,
+    1.818_357_216_161_805e-1,
+    1.531_383_769_920_937_3e-1,
+    1.479_819_860_511_658_6e-1,
+];
+
+/// ln x (fdlibm's reduction x = 2^k (1 + f), √2/2 < 1 + f < √2): −∞ at 0, NaN below 0 or for
+/// NaN, +∞ at +∞; subnormal x is scaled by 2^54 first.
+pub fn ln(x: f64) -> f64 {
+    if x.is_nan() || x < 0.0 {
+        return f64::NAN;
+    }
+    if x == 0.0 {
+        return f64::NEG_INFINITY;
+    }
+    if x.is_infinite() {
+        return x;
+    }
+    let (x, k0) = if x < f64::MIN_POSITIVE {
+        (x * 18_014_398_509_481_984.0, -54) // 2^54
+    } else {
+        (x, 0)
+    };
+    // Shift the high word so that the mantissa lands in [√2/2, √2).
+    let bits = x.to_bits();
+    let hx = (bits >> 32) as i64 + (0x3ff0_0000 - 0x3fe6_a09e);
+    let k = k0 + (hx >> 20) - 0x3ff;
+    let hx = (hx & 0x000f_ffff) + 0x3fe6_a09e;
+    let m = f64::from_bits(((hx as u64) << 32) | (bits & 0xffff_ffff));
+    let f = m - 1.0;
+    let hfsq = 0.5 * f * f;
+    let s = f / (2.0 + f);
+    let z = s * s;
+    let w = z * z;
+    let t1 = w * (LG[1] + w * (LG[3] + w * LG[5]));
+    let t2 = z * (LG[0] + w * (LG[2] + w * (LG[4] + w * LG[6])));
+    let r = t2 + t1;
+    let dk = k as f64;
+    s * (hfsq + r) + dk * LN2_LO - hfsq + f + dk * LN2_HI
 }
 
 /// fdlibm's atan breakpoints: atan(0.5), atan(1), atan(1.5), atan(∞), high and low parts.
@@ -445,5 +527,21 @@ mod tests {
         );
         assert!(exp(f64::NAN).is_nan());
         worst_ulps("tan", args(-1.5, 1.5, 400_000), tan, |x| x.tan(), 3);
+        worst_ulps(
+            "tanh series",
+            args(-TANH_SMALL, TANH_SMALL, 400_000),
+            tanh,
+            |x| x.tanh(),
+            2,
+        );
+        worst_ulps("ln", args(1e-6, 10.0, 400_000), ln, |x| x.ln(), 1);
+        worst_ulps("ln", args(0.9, 1.1, 200_000), ln, |x| x.ln(), 1);
+        worst_ulps("ln", args(1.0, 1e300, 200_000), ln, |x| x.ln(), 1);
+        worst_ulps("ln", args(1e-310, 1e-300, 10_000), ln, |x| x.ln(), 1);
+        assert_eq!(
+            (ln(1.0), ln(0.0), ln(f64::INFINITY)),
+            (0.0, f64::NEG_INFINITY, f64::INFINITY)
+        );
+        assert!(ln(-1.0).is_nan() && ln(f64::NAN).is_nan());
     }
 }

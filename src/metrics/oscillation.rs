@@ -159,7 +159,7 @@ impl Scan {
             2.0 * std::f64::consts::PI * (s.crossings - 1) as f64 / (s.last_cross - s.first_cross)
         });
         let zeta = (s.lobes >= 2).then(|| {
-            let delta = (s.first_lobe / s.last_lobe).ln() / (s.lobes - 1) as f64;
+            let delta = crate::fmath::ln(s.first_lobe / s.last_lobe) / (s.lobes - 1) as f64;
             delta / (4.0 * std::f64::consts::PI * std::f64::consts::PI + delta * delta).sqrt()
         });
         let sustained = now.and_then(|now| s.sustained(now));

@@ -11,13 +11,13 @@
 //! time where the CPU has it.
 //!
 //! Cost per RK4 substep and lane: two `sin_cos` (at the step's start; the later stages shift
-//! them by the angle-sum identities), eight tanh (the Coulomb terms), four cofactor solves.
+//! them by the angle-sum identities), eight tanh (the Coulomb terms; a 12-term series when every lane is within 0.25 v_s), four cofactor solves.
 
 // Lane loops index several arrays by the same lane on purpose: that is what LLVM vectorises.
 #![allow(clippy::needless_range_loop)]
 
 use super::params::{Derived, PlantParams};
-use crate::fmath::{sin_cos, tanh};
+use crate::fmath::{TANH_SMALL, sin_cos, tanh, tanh_small};
 
 /// RK4 substeps per controller sample (spec §4: 10, i.e. h = 0.2 ms at 500 Hz).
 pub const SUBSTEPS: usize = 10;
@@ -187,16 +187,24 @@ impl<const L: usize> PlantBatch<L> {
     ) -> [Lanes<L>; 3] {
         let (s1, c1, s2, c2) = (&t.s1, &t.c1, &t.s2, &t.c2);
         // The Coulomb tanh pair. Past |x| = 20 tanh is ±1 exactly, so when every lane is there
-        // (a moving arm) the polynomial is skipped; the result is the same either way.
+        // (a moving arm) the polynomial is skipped; when every lane is within TANH_SMALL (an arm
+        // at rest) only tanh's short series runs. Either way each lane gets `tanh`'s bits.
         let mut f1 = [0.0; L];
         let mut f2 = [0.0; L];
         let mut saturated = true;
+        let mut small = true;
         for l in 0..L {
             f1[l] = v[1][l] / self.v_s[l];
             f2[l] = v[2][l] / self.v_s[l];
             saturated &= f1[l].abs() > 20.0 && f2[l].abs() > 20.0;
+            small &= f1[l].abs() <= TANH_SMALL && f2[l].abs() <= TANH_SMALL;
         }
-        if saturated {
+        if small {
+            for l in 0..L {
+                f1[l] = tanh_small(f1[l]);
+                f2[l] = tanh_small(f2[l]);
+            }
+        } else if saturated {
             for l in 0..L {
                 f1[l] = 1.0f64.copysign(f1[l]);
                 f2[l] = 1.0f64.copysign(f2[l]);
@@ -298,7 +306,6 @@ impl<const L: usize> PlantBatch<L> {
     }
 
     /// Advances every lane one controller sample of `dt` [s] with zero-order-hold torques, in
-    /// [`SUBSTEPS`] RK4 substeps.
     /// [`SUBSTEPS`] RK4 substeps (AVX2 where the CPU has it, as for [`rk4`](Self::rk4)).
     pub fn step(&self, s: &mut StateBatch<L>, tau: &[Lanes<L>; 2], dt: f64) {
         #[cfg(target_arch = "x86_64")]

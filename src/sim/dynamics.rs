@@ -412,39 +412,64 @@ mod tests {
     #[test]
     #[allow(clippy::needless_range_loop)]
     fn a_batch_lane_is_bit_identical_to_the_scalar_plant() {
-        // Four different plants, four different states, one batch.
+        // Four different plants, four different states, one batch; the velocities as given,
+        // then near rest (every lane on tanh's series), then mixed (one lane off the series).
         let params: [PlantParams; 4] = std::array::from_fn(|l| PlantParams {
             base_stiffness: 30.0 + 5.0 * l as f64,
             base_mass: 3.0 + 0.5 * l as f64,
             ..PlantParams::default().with_friction_scale(0.5 + 0.4 * l as f64)
         });
-        let states = test_states();
         let batch = PlantBatch::new(&params);
-        let mut b = StateBatch::<4>::default();
         let taus = [[0.3, -0.2], [1.0, 0.0], [-2.0, 0.5], [0.0, 0.01]];
-        for l in 0..4 {
-            let s = states[5 * l + 3];
-            for i in 0..3 {
-                b.x[i][l] = s.x[i];
-                b.v[i][l] = s.v[i];
-            }
-        }
         let tau_b = [
             std::array::from_fn(|l| taus[l][0]),
             std::array::from_fn(|l| taus[l][1]),
         ];
-        for _ in 0..50 {
-            batch.step(&mut b, &tau_b, 0.002);
-        }
-        for l in 0..4 {
-            let p = Plant::new(params[l]);
-            let mut s = states[5 * l + 3];
-            for _ in 0..50 {
-                s = p.step(&s, taus[l], 0.002);
+        let small = [
+            [0.0, 3e-3, -2e-3],
+            [0.0, -1e-3, 4e-3],
+            [0.0, 0.0, 1e-3],
+            [0.0, 2e-3, 0.0],
+        ];
+        for case in 0..3 {
+            let states: [PlantState; 4] = std::array::from_fn(|l| {
+                let mut s = test_states()[5 * l + 3];
+                if case == 1 || (case == 2 && l != 2) {
+                    // |q̇/v_s| ≤ 0.2 with v_s = 0.02 rad/s, and torques that hold the arm.
+                    s.v = small[l].into();
+                }
+                s
+            });
+            let taus = if case == 0 { taus } else { [[0.0; 2]; 4] };
+            let tau_b = if case == 0 { tau_b } else { [[0.0; 4]; 2] };
+            let mut b = StateBatch::<4>::default();
+            for l in 0..4 {
+                for i in 0..3 {
+                    b.x[i][l] = states[l].x[i];
+                    b.v[i][l] = states[l].v[i];
+                }
             }
-            for i in 0..3 {
-                assert_eq!(b.x[i][l].to_bits(), s.x[i].to_bits(), "lane {l} x{i}");
-                assert_eq!(b.v[i][l].to_bits(), s.v[i].to_bits(), "lane {l} v{i}");
+            for _ in 0..50 {
+                batch.step(&mut b, &tau_b, 0.002);
+            }
+            for l in 0..4 {
+                let p = Plant::new(params[l]);
+                let mut s = states[l];
+                for _ in 0..50 {
+                    s = p.step(&s, taus[l], 0.002);
+                }
+                for i in 0..3 {
+                    assert_eq!(
+                        b.x[i][l].to_bits(),
+                        s.x[i].to_bits(),
+                        "case {case} lane {l} x{i}"
+                    );
+                    assert_eq!(
+                        b.v[i][l].to_bits(),
+                        s.v[i].to_bits(),
+                        "case {case} lane {l} v{i}"
+                    );
+                }
             }
         }
     }

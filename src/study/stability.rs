@@ -109,7 +109,8 @@ pub fn judge(peaks: &[f64], status: Status, band: f64) -> Stability {
     }
     // The later half: an approach to a limit cycle decays fast at first, then not at all.
     let mid = (n - 1) / 2;
-    let per_window = (last / peaks[mid]).powf(1.0 / (n - 1 - mid) as f64);
+    // x^(1/n) as e^(ln x / n): libm's powf differs between glibc variants.
+    let per_window = crate::fmath::exp(crate::fmath::ln(last / peaks[mid]) / (n - 1 - mid) as f64);
     if per_window >= SUSTAINED_RATIO {
         return Stability::Sustained;
     }

@@ -64,7 +64,7 @@ pub struct PlantBatch<const L: usize> {
 type Lanes<const L: usize> = [f64; L];
 
 /// Shifts up to this size [rad] use the series; larger ones (only far outside the divergence
-/// limits) call libm. At 0.05 the series' remainder is below 1e-21.
+/// limits) call `sin_cos` afresh. At 0.05 the series' remainder is below 1e-21.
 const SMALL_SHIFT: f64 = 0.05;
 
 /// (sin d, cos d − 1) by their Taylor series (|d| ≤ [`SMALL_SHIFT`]).
@@ -88,7 +88,7 @@ struct Trig<const L: usize> {
 }
 
 impl<const L: usize> Trig<L> {
-    /// From libm at the positions `x`.
+    /// From `sin_cos` at the positions `x`.
     #[inline(always)]
     fn new(x: &[Lanes<L>; 3]) -> Self {
         let mut t = Self {
@@ -122,7 +122,7 @@ impl<const L: usize> Trig<L> {
             t.c2[l] = self.c2[l] + (self.c2[l] * cm2 - self.s2[l] * sd2);
         }
         if far {
-            // Rare (a run far past its divergence limits, or non-finite): libm for those lanes.
+            // Rare (a run far past its divergence limits, or non-finite): `sin_cos` afresh for those lanes.
             for l in 0..L {
                 let (d1, d2) = (dx[1][l] * f, dx[2][l] * f);
                 if !(d1.abs() <= SMALL_SHIFT && d2.abs() <= SMALL_SHIFT) {
@@ -164,7 +164,7 @@ impl<const L: usize> PlantBatch<L> {
     }
 
     /// Generalised accelerations Ẍ = M⁻¹([0, τ] − h) of every lane (the equations at the top
-    /// of `dynamics.rs`), with sines and cosines from libm.
+    /// of `dynamics.rs`), with sines and cosines from `sin_cos`.
     #[inline(always)]
     pub fn acceleration(
         &self,

@@ -2,13 +2,16 @@
 //! Owns the tick count (sim time = tick × [`DT`], never the wall clock), the motion plan and
 //! the divergence rule of spec §10. Both the live server and the headless runner drive this.
 
-use crate::control::lqg::{LqgDesign, Mat, NU, NX};
+pub mod lqg_design;
+
+use crate::control::lqg::LQG_POSTURES;
 use crate::control::{
-    BASE_QUANTUM, Controller, ControllerConfig, ControllerModel, Gains, JOINT_QUANTUM, KbdSchedule,
-    Law, LawInput, Reference, Sensors, Shaper, Trajectory, TrajectoryKind,
+    Controller, ControllerConfig, ControllerModel, Gains, KbdSchedule, Law, LawInput, LqgTable,
+    Reference, Sensors, Shaper, Trajectory, TrajectoryKind,
 };
 use crate::metrics::MetricsInput;
 use crate::sim::{Plant, PlantParams, PlantState};
+use lqg_design::design_params;
 
 /// Controller sample period [s] (500 Hz). Every rate and interval in the program derives
 /// from this one constant.
@@ -41,6 +44,9 @@ pub struct LoopConfig {
     /// The Kbd table of the scheduled law, built above this layer (`analysis::schedule`);
     /// `None` for the other laws (and then the scheduled law uses the Kbd setting).
     pub schedule: Option<KbdSchedule>,
+    /// The LQG laws' designs per hold posture ([`complete_designs`]), built ahead of time;
+    /// a loop built without them designs the missing ones at construction (off the loop).
+    pub lqg: LqgTable,
 }
 
 impl Default for LoopConfig {
@@ -51,6 +57,7 @@ impl Default for LoopConfig {
             plant: PlantParams::default(),
             shaper: Shaper::none(),
             schedule: None,
+            lqg: LqgTable::default(),
         }
     }
 }
@@ -234,8 +241,13 @@ impl ClosedLoop {
         Self::at_rest(config, motion)
     }
 
-    fn at_rest(config: LoopConfig, motion: Motion) -> Self {
+    /// At rest at the motion's start. For the LQG laws the designs the configuration lacks
+    /// for the postures this loop can hold are designed here (none when the configuration
+    /// came complete from [`complete_designs`], as the live loop's does): motion starts only
+    /// look a design up.
+    fn at_rest(mut config: LoopConfig, motion: Motion) -> Self {
         let q0 = motion.eval(0.0).q;
+        complete_designs(&mut config, q0);
         let state = PlantState::at_rest(q0);
         let model = nominal_model();
         let mut controller = Controller::new(config.controller, model, DT);
@@ -252,28 +264,19 @@ impl ClosedLoop {
             tick: 0,
             diverged: None,
         };
-        cl.design_for_hold();
+        cl.install_design();
         cl
     }
 
-    /// Designs the LQG laws for the posture the current motion holds (allocation-free: fixed
-    /// size matrices; the loop thread may call it).
-    fn design_for_hold(&mut self) {
+    /// Installs the LQG laws' design for the posture the current motion holds: a copy out of
+    /// the configuration's table, never a design (the table is closed under the motions).
+    fn install_design(&mut self) {
         if !matches!(self.config.controller.law, Law::Lqg | Law::LqrIdeal) {
             return;
         }
         let hold = self.hold();
-        let (a, b) = plant_jacobian(&self.design_plant, hold);
-        let design = LqgDesign::new(
-            a,
-            b,
-            hold,
-            &self.config.controller.lqg,
-            (BASE_QUANTUM, JOINT_QUANTUM),
-            DT,
-            self.design_plant.params().m_yy(),
-        );
-        self.controller.set_lqg(design);
+        debug_assert!(self.config.lqg.contains(hold), "no LQG entry for {hold:?}");
+        self.controller.set_lqg(self.config.lqg.get(hold));
     }
 
     /// The feedforward of the LQG laws: the nominal model's joint torques along the reference
@@ -299,6 +302,7 @@ impl ClosedLoop {
         let mut t = *self;
         t.config.controller.law = Law::LewMoon;
         t.config.schedule = None;
+        t.config.lqg = LqgTable::default();
         t.controller.set_law(Law::LewMoon);
         t.controller.set_lqg(None);
         t.controller.set_schedule(None);
@@ -378,7 +382,7 @@ impl ClosedLoop {
             main,
             shaper: self.config.shaper,
         };
-        self.design_for_hold();
+        self.install_design();
         self.motion
     }
 
@@ -532,57 +536,41 @@ pub fn nominal_model() -> ControllerModel {
     }
 }
 
-/// The LQG laws' design model: the nominal plant (spec §2) without the Coulomb friction
-/// (not smooth at rest); the viscous friction stays. Like [`nominal_model`], never a what-if.
-pub fn design_params() -> PlantParams {
-    PlantParams {
-        coulomb_friction: [0.0; 2],
-        ..PlantParams::default()
+/// Every posture a loop holding `q` [rad] can come to rest in (links `l` [m]): `q` and the ends
+/// of the motions from there, closed under the motions (the cubic out to (1,1) and back to
+/// (0,0), the circle's end). At most [`LQG_POSTURES`]; returns them and how many there are.
+pub fn reachable_holds(q: [f64; 2], l: [f64; 2]) -> ([[f64; 2]; LQG_POSTURES], usize) {
+    let mut holds = [[0.0; 2]; LQG_POSTURES];
+    holds[0] = q;
+    let mut n = 1;
+    let mut i = 0;
+    while i < n {
+        for kind in [TrajectoryKind::Cubic, TrajectoryKind::Circle] {
+            let t = next_trajectory(kind, holds[i], l);
+            let end = t.eval(t.duration()).q;
+            let known = holds[..n]
+                .iter()
+                .any(|h| (h[0] - end[0]).abs() <= 1e-6 && (h[1] - end[1]).abs() <= 1e-6);
+            if !known && n < LQG_POSTURES {
+                holds[n] = end;
+                n += 1;
+            }
+        }
+        i += 1;
     }
+    (holds, n)
 }
 
-/// One sample of `plant` linearised at rest at `q` [rad] with τ = 0 (ZOH over [`DT`], central
-/// differences of the real RK4 step): x_{k+1} ≈ A x_k + B τ_k in the order (y, q1, q2, ẏ, q̇1,
-/// q̇2). Fixed size, no allocation.
-pub fn plant_jacobian(plant: &Plant, q: [f64; 2]) -> (Mat<NX, NX>, Mat<NX, NU>) {
-    let rest = PlantState::at_rest(q);
-    let flat = |s: &PlantState| [s.x[0], s.x[1], s.x[2], s.v[0], s.v[1], s.v[2]];
-    let mut a = Mat::<NX, NX>::zeros();
-    for i in 0..NX {
-        let h = 1e-6;
-        let mut plus = rest;
-        let mut minus = rest;
-        if i < 3 {
-            plus.x[i] += h;
-            minus.x[i] -= h;
-        } else {
-            plus.v[i - 3] += h;
-            minus.v[i - 3] -= h;
-        }
-        let (p, m) = (
-            flat(&plant.step(&plus, [0.0; 2], DT)),
-            flat(&plant.step(&minus, [0.0; 2], DT)),
-        );
-        for r in 0..NX {
-            a[(r, i)] = (p[r] - m[r]) / (2.0 * h);
-        }
+/// For the LQG laws, designs into `config.lqg` what it lacks for every posture a loop starting
+/// at `q0` [rad] can hold ([`reachable_holds`]); returns how many designs that took (0 for the
+/// other laws, or when the table is complete). Allocation-free but slow (two Riccati solves
+/// per posture): the live server calls it in the hand-off, off the loop thread.
+pub fn complete_designs(config: &mut LoopConfig, q0: [f64; 2]) -> usize {
+    if !matches!(config.controller.law, Law::Lqg | Law::LqrIdeal) {
+        return 0;
     }
-    let mut b = Mat::<NX, NU>::zeros();
-    for j in 0..NU {
-        let h = 1e-4;
-        let mut tp = [0.0; 2];
-        let mut tm = [0.0; 2];
-        tp[j] = h;
-        tm[j] = -h;
-        let (p, m) = (
-            flat(&plant.step(&rest, tp, DT)),
-            flat(&plant.step(&rest, tm, DT)),
-        );
-        for r in 0..NX {
-            b[(r, j)] = (p[r] - m[r]) / (2.0 * h);
-        }
-    }
-    (a, b)
+    let (holds, n) = reachable_holds(q0, [config.plant.l1, config.plant.l2]);
+    lqg_design::complete(&mut config.lqg, &config.controller.lqg, &holds[..n], DT)
 }
 
 fn check_divergence(s: &PlantState, tau: [f64; 2]) -> Option<Divergence> {
@@ -619,6 +607,51 @@ mod tests {
             "{plain} + {} != {shaped}",
             shaper.duration()
         );
+    }
+
+    #[test]
+    fn a_complete_lqg_table_covers_every_motion_so_the_loop_never_designs() {
+        for law in [Law::Lqg, Law::LqrIdeal] {
+            let mut config = LoopConfig::default();
+            config.controller.law = law;
+            // Held at (0, 0): (0, 0), (1, 1) and the circle's end.
+            assert_eq!(complete_designs(&mut config, [0.0, 0.0]), 3);
+            assert_eq!(complete_designs(&mut config, [0.0, 0.0]), 0);
+            let mut cl = ClosedLoop::holding(config, [0.0, 0.0]);
+            assert_eq!(cl.config().lqg, config.lqg, "construction designed nothing");
+            let g = Gains::default();
+            for kind in [
+                TrajectoryKind::Cubic,
+                TrajectoryKind::Cubic,
+                TrajectoryKind::Circle,
+                TrajectoryKind::Cubic,
+                TrajectoryKind::Circle,
+                TrajectoryKind::Cubic,
+                TrajectoryKind::Cubic,
+            ] {
+                cl.start_motion(kind);
+                let hold = cl.hold();
+                assert!(config.lqg.get(hold).is_some(), "{kind:?} ends at {hold:?}");
+                assert_eq!(cl.controller.lqg_design(), config.lqg.get(hold));
+                for _ in 0..10 {
+                    cl.tick(&g);
+                }
+            }
+        }
+        // Other laws design nothing.
+        let mut config = LoopConfig::default();
+        assert_eq!(complete_designs(&mut config, [0.0, 0.0]), 0);
+        assert!(config.lqg.is_empty());
+    }
+
+    #[test]
+    fn a_loop_built_without_designs_designs_its_holds_at_construction() {
+        let mut config = LoopConfig::default();
+        config.controller.law = Law::Lqg;
+        let cl = ClosedLoop::holding(config, [0.3, 0.4]);
+        // Its own posture, (1, 1), (0, 0) and the circle's end.
+        assert_eq!(cl.config().lqg.len(), 4);
+        assert!(cl.config().lqg.get([0.3, 0.4]).is_some());
     }
 
     #[test]

@@ -490,6 +490,8 @@ impl Settings {
             shaper: self.shaper_design(None),
             // The scheduled law's table needs the analysis: `analysis::schedule::loop_config`.
             schedule: None,
+            // The LQG designs: `closed_loop::complete_designs` (or the loop's construction).
+            lqg: crate::control::LqgTable::default(),
         }
     }
 

@@ -1,7 +1,7 @@
 //! The loop thread allocates nothing after start: a counting global allocator counts every
 //! allocation made on the thread named `rt-loop` while the server goes through motions,
 //! resets, gain and config changes (live and resetting ones), kicks, pause/step/resume and a
-//! fault — a heap allocation there could take a lock inside the allocator or page-fault.
+//! fault, under every law (for the LQG laws, motions to every hold posture and a reset) — a heap allocation there could take a lock inside the allocator or page-fault.
 
 mod common;
 
@@ -132,6 +132,14 @@ async fn workout(app: &axum::Router) {
         pause_ms(200).await;
         ok(app, "POST", "/api/kick", Some(r#"{"impulse_ns": 0.1}"#)).await;
         pause_ms(100).await;
+        // Every posture a motion can end in (each with its own LQG design, copied from the
+        // hand-off's table), and a reset, which rebuilds the loop on its thread.
+        for m in ["cubic", "circle", "cubic"] {
+            let body = format!(r#"{{"trajectory":"{m}"}}"#);
+            ok(app, "POST", "/api/motion", Some(&body)).await;
+            pause_ms(100).await;
+        }
+        ok(app, "POST", "/api/reset", None).await;
     }
     ok(app, "PATCH", "/api/config", Some(r#"{"law": "lew_moon"}"#)).await;
     ok(app, "PATCH", "/api/gains", Some(r#"{"kbd": 60}"#)).await;

@@ -119,7 +119,7 @@ pub fn schedule(settings: &Settings) -> KbdSchedule {
 }
 
 /// `settings`' loop configuration with the design the law needs from the analysis: the
-/// scheduled law's table (the LQG laws design themselves in the closed loop). Allocates and
+/// scheduled law's table (the LQG laws' designs: `closed_loop::complete_designs`, or the loop's construction). Allocates and
 /// takes a lock: call it off the loop thread.
 pub fn loop_config(settings: &Settings) -> LoopConfig {
     let mut c = settings.loop_config();

@@ -258,6 +258,11 @@ impl Controller {
         self.lqg = design;
     }
 
+    /// The installed LQG design.
+    pub fn lqg_design(&self) -> Option<LqgDesign> {
+        self.lqg
+    }
+
     /// Switches the law (the layer above installs or removes its design to match).
     pub fn set_law(&mut self, law: Law) {
         self.config.law = law;

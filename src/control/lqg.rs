@@ -204,6 +204,73 @@ impl LqgDesign {
     }
 }
 
+/// How many hold postures an [`LqgTable`] holds: the loop's start and the ends of the motions
+/// (the cubic out and back, the circle).
+pub const LQG_POSTURES: usize = 4;
+
+/// Hold postures closer than this share a design [rad].
+pub const POSTURE_TOLERANCE: f64 = 1e-6;
+
+/// LQG designs per hold posture, built ahead of time above `control` (`Copy`, fixed size: the
+/// loop looks a design up, it never designs). An entry whose design failed (no stabilising
+/// Riccati solution) is kept as `None`, so it is not designed again.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct LqgTable {
+    entries: [Option<([f64; 2], Option<LqgDesign>)>; LQG_POSTURES],
+}
+
+impl LqgTable {
+    fn slot(&self, hold: [f64; 2]) -> Option<&([f64; 2], Option<LqgDesign>)> {
+        self.entries.iter().flatten().find(|(q, _)| {
+            (q[0] - hold[0]).abs() <= POSTURE_TOLERANCE
+                && (q[1] - hold[1]).abs() <= POSTURE_TOLERANCE
+        })
+    }
+
+    /// Whether `hold` [rad] has an entry (a design, or a recorded failure).
+    pub fn contains(&self, hold: [f64; 2]) -> bool {
+        self.slot(hold).is_some()
+    }
+
+    /// The design for `hold` [rad]; `None` if there is no entry or its design failed.
+    pub fn get(&self, hold: [f64; 2]) -> Option<LqgDesign> {
+        self.slot(hold).and_then(|(_, d)| *d)
+    }
+
+    /// Records `design` for `hold` [rad] (replacing an entry for the same posture). Returns
+    /// `false` when the table is full.
+    pub fn insert(&mut self, hold: [f64; 2], design: Option<LqgDesign>) -> bool {
+        let same = |e: &Option<([f64; 2], Option<LqgDesign>)>| {
+            e.is_some_and(|(q, _)| {
+                (q[0] - hold[0]).abs() <= POSTURE_TOLERANCE
+                    && (q[1] - hold[1]).abs() <= POSTURE_TOLERANCE
+            })
+        };
+        let i = self
+            .entries
+            .iter()
+            .position(same)
+            .or_else(|| self.entries.iter().position(Option::is_none));
+        match i {
+            Some(i) => {
+                self.entries[i] = Some((hold, design));
+                true
+            }
+            None => false,
+        }
+    }
+
+    /// Number of entries.
+    pub fn len(&self) -> usize {
+        self.entries.iter().flatten().count()
+    }
+
+    /// True when there is no entry.
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+}
+
 /// The LQG law's running state: the estimate.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct LqgState {
@@ -286,6 +353,30 @@ mod tests {
             .map(|z| z.norm())
             .fold(0.0, f64::max);
         assert!(rho < 1.0, "{rho}");
+    }
+
+    #[test]
+    fn a_table_finds_a_design_by_posture_and_keeps_failures() {
+        let mut t = LqgTable::default();
+        assert!(t.is_empty() && !t.contains([0.0, 0.0]));
+        let d = LqgDesign {
+            a: Mat::identity(),
+            b: Mat::zeros(),
+            k: Mat::zeros(),
+            l: Mat::zeros(),
+            hold: [1.0, 1.0],
+        };
+        assert!(t.insert([1.0, 1.0], Some(d)));
+        assert!(t.insert([0.0, 0.0], None));
+        assert_eq!(t.get([1.0, 1.0 + 1e-9]), Some(d));
+        assert!(t.contains([0.0, 0.0]) && t.get([0.0, 0.0]).is_none());
+        assert!(!t.contains([0.5, 0.0]));
+        // Same posture: replaced, not added.
+        assert!(t.insert([0.0, 0.0], Some(d)));
+        assert_eq!(t.len(), 2);
+        assert!(t.insert([2.0, 0.0], None) && t.insert([3.0, 0.0], None));
+        assert!(!t.insert([4.0, 0.0], None), "full");
+        assert_eq!(t.len(), LQG_POSTURES);
     }
 
     #[test]

@@ -16,7 +16,7 @@ pub use controller::{
     H12Arg, Law, LawInput, Output, Tde,
 };
 pub use filter::{Butterworth, Iir, MAX_ORDER};
-pub use lqg::{LqgDesign, LqgWeights};
+pub use lqg::{LqgDesign, LqgTable, LqgWeights};
 pub use schedule::KbdSchedule;
 pub use sensors::{BASE_QUANTUM, JOINT_QUANTUM, Measurement, Sensors};
 pub use shaper::{EI_TOLERANCE, MAX_IMPULSES, Shaper, ShaperKind};

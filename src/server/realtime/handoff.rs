@@ -3,12 +3,16 @@
 //! handlers' writer behind a mutex that only handlers take. Validation runs on a copy before
 //! the mutex is taken; under it a handler only compares and stores (last value wins). The
 //! loop configuration is built on the handlers' side too (the scheduled law's Kbd table needs
-//! the analysis, which allocates), so the loop only copies it.
+//! the analysis, which allocates; the LQG laws' designs for every posture the loop can hold
+//! take two Riccati solves each), so the loop only copies it.
 
 use std::sync::Mutex;
 
 use crate::closed_loop::LoopConfig;
 use crate::settings::{Settings, SettingsError, SettingsPatch};
+
+/// The hold posture at start and after a reset: the start of the paper's cubic [rad].
+pub const HOME: [f64; 2] = [0.0, 0.0];
 
 /// Where the live loop designs a shaper left to the analysis: (1, 1) [rad], the outbound
 /// cubic's end (the headless runs design it at each motion's own end).
@@ -19,7 +23,8 @@ pub const SHAPER_POSTURE: [f64; 2] = [1.0, 1.0];
 pub struct Handed {
     /// The settings.
     pub settings: Settings,
-    /// `analysis::schedule::loop_config(&settings)`.
+    /// `analysis::schedule::loop_config(&settings)`, with the LQG designs for every posture
+    /// the loop can hold from [`HOME`] (`closed_loop::complete_designs`).
     pub config: LoopConfig,
 }
 
@@ -27,8 +32,11 @@ impl Handed {
     /// Builds the loop configuration of `settings` (allocates: never on the loop thread).
     /// A shaper whose ω_d or ζ is left to the analysis is designed for the nominal plant's
     /// base mode at [`SHAPER_POSTURE`] (the live loop hands one configuration to every motion).
+    /// The LQG laws' designs are made here for every posture the loop can hold, so neither a
+    /// motion start nor a reset designs on the loop thread.
     pub fn of(settings: Settings) -> Self {
         let mut config = crate::analysis::schedule::loop_config(&settings);
+        crate::closed_loop::complete_designs(&mut config, HOME);
         if settings.shaper_needs_mode() {
             let mode = crate::analysis::shaper_mode(&settings, SHAPER_POSTURE);
             config.shaper = settings.shaper_design(mode);
@@ -104,6 +112,30 @@ mod tests {
         assert_eq!(handed.config.shaper, zv.shaper_design(mode));
     }
     use serde_json::json;
+
+    #[test]
+    fn the_lqg_designs_are_handed_over_complete() {
+        use crate::closed_loop::{ClosedLoop, complete_designs};
+        use crate::control::Law;
+        for law in [Law::Lqg, Law::LqrIdeal] {
+            let mut s = Settings::default();
+            s.controller.law = law;
+            let t0 = std::time::Instant::now();
+            let handed = Handed::of(s);
+            eprintln!("{law:?}: Handed::of in {:?}", t0.elapsed());
+            let mut config = handed.config;
+            assert_eq!(config.lqg.len(), 3, "(0,0), (1,1), the circle's end");
+            assert_eq!(
+                complete_designs(&mut config, HOME),
+                0,
+                "nothing left to design"
+            );
+            // The loop thread's constructions (start, reset, fault) copy it.
+            let cl = ClosedLoop::holding(handed.config, HOME);
+            assert_eq!(cl.config().lqg, handed.config.lqg);
+        }
+        assert!(Handed::of(Settings::default()).config.lqg.is_empty());
+    }
 
     #[test]
     fn the_loop_sees_the_last_value_once() {

@@ -38,8 +38,7 @@ const METRICS_EVERY: u64 = TICKS_PER_SECOND / 4;
 const HEALTH_EVERY: u64 = TICKS_PER_SECOND;
 /// How far behind the loop may fall before it gives up catching up and skips ahead.
 const MAX_CATCH_UP: Duration = Duration::from_millis(200);
-/// The hold posture at start and after a reset: the start of the paper's cubic [rad].
-pub const HOME: [f64; 2] = [0.0, 0.0];
+pub use crate::server::realtime::handoff::HOME;
 
 /// A command with the time after which the loop must not apply it any more: its sender has
 /// given up waiting by then and answered 503, so applying it later would be a lie.

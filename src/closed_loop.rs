@@ -209,6 +209,8 @@ pub struct ClosedLoop {
     controller: Controller,
     /// The nominal plant without Coulomb friction: the LQG laws' design model and feedforward.
     design_plant: Plant,
+    /// The posture of the installed LQG design (the LQG laws' schedule).
+    design_hold: Option<[f64; 2]>,
     motion: Motion,
     tick: u64,
     diverged: Option<(u64, Divergence)>,
@@ -260,23 +262,37 @@ impl ClosedLoop {
             sensors: Sensors::new(config.quantize, q0, 0.0),
             controller,
             design_plant: Plant::new(design_params()),
+            design_hold: None,
             motion,
             tick: 0,
             diverged: None,
         };
-        cl.install_design();
+        cl.schedule_design(match config.controller.law {
+            Law::LqrIdeal => q0,
+            _ => cl.hold(),
+        });
         cl
     }
 
-    /// Installs the LQG laws' design for the posture the current motion holds: a copy out of
-    /// the configuration's table, never a design (the table is closed under the motions).
-    fn install_design(&mut self) {
+    /// Installs the table's design nearest to `q` [rad] when it is not the one installed — a
+    /// copy out of the configuration's table, never a design. `lqg` uses the design at the
+    /// posture the motion holds (set at construction and motion start); `lqr_ideal` (not
+    /// realisable) is scheduled by the reference posture q_d every tick: the base's coupling to
+    /// joint 2, M_y2 = a2 cos(q1 + q2), changes sign between (0, 0) and (1, 1), and the (1, 1)
+    /// gains fed the true state drive the base unstable at (0, 0) (docs/laws.md). `lqg` is
+    /// stable with the hold's design (its filter's low-pass) and a switch mid-motion would kick
+    /// its torque past 3 N m.
+    fn schedule_design(&mut self, q: [f64; 2]) {
         if !matches!(self.config.controller.law, Law::Lqg | Law::LqrIdeal) {
             return;
         }
-        let hold = self.hold();
-        debug_assert!(self.config.lqg.contains(hold), "no LQG entry for {hold:?}");
-        self.controller.set_lqg(self.config.lqg.get(hold));
+        let Some(d) = self.config.lqg.nearest(q) else {
+            return;
+        };
+        if self.design_hold != Some(d.hold) {
+            self.controller.set_lqg(Some(d));
+            self.design_hold = Some(d.hold);
+        }
     }
 
     /// The feedforward of the LQG laws: the nominal model's joint torques along the reference
@@ -305,6 +321,7 @@ impl ClosedLoop {
         t.config.lqg = LqgTable::default();
         t.controller.set_law(Law::LewMoon);
         t.controller.set_lqg(None);
+        t.design_hold = None;
         t.controller.set_schedule(None);
         t
     }
@@ -382,7 +399,9 @@ impl ClosedLoop {
             main,
             shaper: self.config.shaper,
         };
-        self.install_design();
+        if self.config.controller.law == Law::Lqg {
+            self.schedule_design(self.hold());
+        }
         self.motion
     }
 
@@ -465,6 +484,9 @@ impl ClosedLoop {
         let out = match self.config.controller.law {
             Law::LewMoon | Law::Scheduled => self.controller.step(&m, &reference, gains),
             Law::Lqg | Law::LqrIdeal => {
+                if self.config.controller.law == Law::LqrIdeal {
+                    self.schedule_design(reference.q);
+                }
                 let s = &self.state;
                 let input = LawInput {
                     tau_ff: self.feedforward(&reference),
@@ -632,10 +654,19 @@ mod tests {
                 cl.start_motion(kind);
                 let hold = cl.hold();
                 assert!(config.lqg.get(hold).is_some(), "{kind:?} ends at {hold:?}");
-                assert_eq!(cl.controller.lqg_design(), config.lqg.get(hold));
-                for _ in 0..10 {
-                    cl.tick(&g);
+                // Through the motion, the design in use is the hold's (lqg) or the table's
+                // nearest to q_d (lqr_ideal).
+                for k in 0..3000 {
+                    let q_d = cl.tick(&g).q_d;
+                    let want = match law {
+                        Law::Lqg => config.lqg.get(hold),
+                        _ => config.lqg.nearest(q_d),
+                    };
+                    if k % 100 == 0 {
+                        assert_eq!(cl.controller.lqg_design(), want, "{law:?} at {q_d:?}");
+                    }
                 }
+                assert_eq!(cl.config().lqg, config.lqg, "no design on the way");
             }
         }
         // Other laws design nothing.

@@ -85,6 +85,49 @@ fn lqg_against_tuned_lew_moon_on_the_cubic() {
     assert!(bound_settle < lqg_settle, "{bound_settle} vs {lqg_settle}");
 }
 
+/// `lqr_ideal` (not realisable) at the default weights: it used to diverge on the outbound
+/// cubic (the (1, 1) gains at (0, 0), where joint 2's coupling to the base has the other
+/// sign); scheduled by q_d over the hold postures it settles. Outbound it settles ~2 % later
+/// than `lqg` (the gain switch halfway kicks the base), back from (1, 1) sooner.
+#[test]
+fn lqr_ideal_settles_at_the_default_weights() {
+    let ideal = patched(serde_json::json!({"law": "lqr_ideal"}));
+    let lqg = patched(serde_json::json!({"law": "lqg"}));
+    let out = run(&ideal, TrajectoryKind::Cubic, None);
+    let settle = out
+        .metrics
+        .settling_time_s
+        .expect("lqr_ideal settles outbound");
+    let lqg_out = run(&lqg, TrajectoryKind::Cubic, None)
+        .metrics
+        .settling_time_s
+        .unwrap();
+    let back = run(&ideal, TrajectoryKind::Cubic, Some([1.0, 1.0]));
+    let back_settle = back
+        .metrics
+        .settling_time_s
+        .expect("lqr_ideal settles back");
+    let lqg_back = run(&lqg, TrajectoryKind::Cubic, Some([1.0, 1.0]))
+        .metrics
+        .settling_time_s
+        .unwrap();
+    eprintln!(
+        "lqr_ideal (not realisable): out {settle:.2} s (lqg {lqg_out:.2} s), max |tau| {:.3} N m; \
+         back {back_settle:.2} s (lqg {lqg_back:.2} s)",
+        out.metrics.max_abs_tau_nm
+    );
+    assert!(
+        out.metrics.max_abs_tau_nm <= 3.0,
+        "{}",
+        out.metrics.max_abs_tau_nm
+    );
+    assert!(settle < 1.05 * lqg_out, "out: {settle} vs lqg {lqg_out}");
+    assert!(
+        back_settle < lqg_back,
+        "back: {back_settle} vs lqg {lqg_back}"
+    );
+}
+
 /// y_b of the unquantised loop held at `q`, kicked by `dv` [m/s], over `seconds`.
 fn kicked(s: &Settings, q: [f64; 2], dv: f64, seconds: f64) -> Vec<f64> {
     let mut config = schedule::loop_config(s);

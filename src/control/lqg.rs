@@ -237,6 +237,18 @@ impl LqgTable {
         self.slot(hold).and_then(|(_, d)| *d)
     }
 
+    /// The design whose posture is nearest to `q` [rad] (Euclidean), among those that
+    /// succeeded; `None` if there is none.
+    pub fn nearest(&self, q: [f64; 2]) -> Option<LqgDesign> {
+        let dist = |p: [f64; 2]| (p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2);
+        self.entries
+            .iter()
+            .flatten()
+            .filter_map(|(p, d)| d.map(|d| (dist(*p), d)))
+            .min_by(|a, b| a.0.total_cmp(&b.0))
+            .map(|(_, d)| d)
+    }
+
     /// Records `design` for `hold` [rad] (replacing an entry for the same posture). Returns
     /// `false` when the table is full.
     pub fn insert(&mut self, hold: [f64; 2], design: Option<LqgDesign>) -> bool {
@@ -371,6 +383,8 @@ mod tests {
         assert_eq!(t.get([1.0, 1.0 + 1e-9]), Some(d));
         assert!(t.contains([0.0, 0.0]) && t.get([0.0, 0.0]).is_none());
         assert!(!t.contains([0.5, 0.0]));
+        // The nearest successful design: (1, 1) even nearer (0, 0), whose design failed.
+        assert_eq!(t.nearest([0.1, 0.0]), Some(d));
         // Same posture: replaced, not added.
         assert!(t.insert([0.0, 0.0], Some(d)));
         assert_eq!(t.len(), 2);

@@ -146,13 +146,13 @@ fn not_empty(patch: &SettingsPatch, group: Group) -> Result<(), ApiError> {
     Ok(())
 }
 
-/// Applies `patch` to the loop's settings (validated on a copy; see `handoff`); returns
-/// (before, after).
-fn change(app: &AppState, patch: &SettingsPatch) -> Result<(Settings, Settings), ApiError> {
-    Ok(app.settings.change(patch)?)
+/// Applies `patch` to the loop's settings (validated on a copy; see `handoff`), built on the
+/// blocking pool; returns (before, after) once the loop has been handed them.
+async fn change(app: &AppState, patch: &SettingsPatch) -> Result<(Settings, Settings), ApiError> {
+    Ok(app.settings.change_blocking(patch).await?)
 }
 
-fn change_gains(
+async fn change_gains(
     app: &AppState,
     body: &Value,
     whole: bool,
@@ -164,7 +164,7 @@ fn change_gains(
         not_empty(&patch, Group::Gains)?;
     }
     let seq = app.shared.seq.load(Ordering::Relaxed);
-    let (_, next) = change(app, &patch)?;
+    let (_, next) = change(app, &patch).await?;
     Ok(Json(GainsAccepted {
         gains: next.view(Group::Gains),
         seq,
@@ -185,7 +185,7 @@ async fn put_gains(
     body: Result<Bytes, BytesRejection>,
 ) -> Result<Json<GainsAccepted>, ApiError> {
     let v = json_body(body)?;
-    change_gains(&app, &v, true)
+    change_gains(&app, &v, true).await
 }
 
 /// Change some gains.
@@ -195,7 +195,7 @@ async fn patch_gains(
     body: Result<Bytes, BytesRejection>,
 ) -> Result<Json<GainsAccepted>, ApiError> {
     let v = json_body(body)?;
-    change_gains(&app, &v, false)
+    change_gains(&app, &v, false).await
 }
 
 /// Current configuration (every setting but the gains).
@@ -214,7 +214,7 @@ async fn patch_config(
     let v = json_body(body)?;
     let patch = SettingsPatch::from_json(&v, Some(Group::Config))?;
     not_empty(&patch, Group::Config)?;
-    let (before, after) = change(&app, &patch)?;
+    let (before, after) = change(&app, &patch).await?;
     Ok(Json(ConfigChanged {
         config: after.view(Group::Config),
         reset: after.needs_reset(&before),

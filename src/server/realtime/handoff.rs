@@ -6,7 +6,7 @@
 //! the analysis, which allocates; the LQG laws' designs for every posture the loop can hold
 //! take two Riccati solves each), so the loop only copies it.
 
-use std::sync::Mutex;
+use std::sync::{Arc, Mutex};
 
 use crate::closed_loop::LoopConfig;
 use crate::settings::{Settings, SettingsError, SettingsPatch};
@@ -70,6 +70,24 @@ impl SettingsIn {
         self.inner.lock().unwrap_or_else(|e| e.into_inner()).1
     }
 
+    /// [`change`](Self::change) on tokio's blocking pool, for the async handlers: building the
+    /// loop configuration can take about a second (the scheduled law's Kbd table, in a debug
+    /// build), which must not stall an async worker. Returns once the result is published,
+    /// so a PATCH answered is applied (a panic in the build is resumed in the caller).
+    pub async fn change_blocking(
+        self: &Arc<Self>,
+        patch: &SettingsPatch,
+    ) -> Result<(Settings, Settings), SettingsError> {
+        let (me, patch) = (self.clone(), patch.clone());
+        match tokio::task::spawn_blocking(move || me.change(&patch)).await {
+            Ok(r) => r,
+            Err(e) => match e.try_into_panic() {
+                Ok(p) => std::panic::resume_unwind(p),
+                Err(e) => panic!("the settings task was cancelled: {e}"),
+            },
+        }
+    }
+
     /// Applies `patch` (validated on a copy) and publishes the result; returns (before, after).
     /// If another handler changed the settings in between, the patch is applied again to
     /// theirs, so no change is lost.
@@ -112,6 +130,41 @@ mod tests {
         assert_eq!(handed.config.shaper, zv.shaper_design(mode));
     }
     use serde_json::json;
+
+    #[tokio::test(flavor = "current_thread")]
+    async fn a_slow_configuration_is_built_off_the_async_worker() {
+        use std::sync::atomic::{AtomicU64, Ordering};
+        let (tx, mut rx) = channel(Settings::default());
+        let tx = Arc::new(tx);
+        // The only async worker keeps ticking while the scheduled law's table is built.
+        let ticks = Arc::new(AtomicU64::new(0));
+        let t = ticks.clone();
+        let ticker = tokio::spawn(async move {
+            loop {
+                tokio::time::sleep(std::time::Duration::from_millis(5)).await;
+                t.fetch_add(1, Ordering::Relaxed);
+            }
+        });
+        // A margin no other test uses, so the table is not cached.
+        let p =
+            SettingsPatch::from_json(&json!({"law": "scheduled", "schedule_margin": 0.237}), None)
+                .unwrap();
+        let t0 = std::time::Instant::now();
+        let (_, after) = tx.change_blocking(&p).await.unwrap();
+        let ms = t0.elapsed().as_secs_f64() * 1e3;
+        let n = ticks.load(Ordering::Relaxed);
+        ticker.abort();
+        eprintln!("scheduled table built in {ms:.0} ms; the worker ticked {n} times");
+        // Answered only once published.
+        assert!(rx.update());
+        assert_eq!(rx.peek_output_buffer().settings, after);
+        assert!(rx.peek_output_buffer().config.schedule.is_some());
+        // Blocking the worker would leave it at 0 ticks.
+        assert!(
+            ms < 20.0 || n as f64 >= 0.3 * ms / 5.0,
+            "{n} ticks in {ms} ms"
+        );
+    }
 
     #[test]
     fn the_lqg_designs_are_handed_over_complete() {

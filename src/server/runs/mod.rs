@@ -333,7 +333,7 @@ async fn apply(
     no_body(body)?;
     let run = fetch(&app, &id, false).await?;
     let patch = SettingsPatch::from_json(&run.record.settings.to_json(), None)?;
-    let (before, after) = app.settings.change(&patch)?;
+    let (before, after) = app.settings.change_blocking(&patch).await?;
     Ok(Json(RunApplied {
         id: run.id,
         settings: after,

@@ -76,7 +76,10 @@ static GLOBAL: Counting = Counting;
 
 async fn ok(app: &axum::Router, method: &str, path: &str, body: Option<&str>) {
     let (s, v, _) = call(app, method, path, body).await;
-    assert_eq!(s, StatusCode::OK, "{method} {path}: {v}");
+    if s != StatusCode::OK {
+        let (_, st, _) = call(app, "GET", "/api/state", None).await;
+        panic!("{method} {path}: {s} {v}; fault: {}", st["fault"]);
+    }
 }
 
 async fn pause_ms(ms: u64) {
@@ -132,14 +135,31 @@ async fn workout(app: &axum::Router) {
         pause_ms(200).await;
         ok(app, "POST", "/api/kick", Some(r#"{"impulse_ns": 0.1}"#)).await;
         pause_ms(100).await;
-        // Every posture a motion can end in (each with its own LQG design, copied from the
-        // hand-off's table), and a reset, which rebuilds the loop on its thread.
-        for m in ["cubic", "circle", "cubic"] {
-            let body = format!(r#"{{"trajectory":"{m}"}}"#);
-            ok(app, "POST", "/api/motion", Some(&body)).await;
-            pause_ms(100).await;
+        if body.contains("lqg") || body.contains("lqr_ideal") {
+            // Every posture a motion can end in (each with its own LQG design, copied from
+            // the hand-off's table): the cubic back once the first has ended at (1, 1), the
+            // circle from a reset (which rebuilds the loop on its thread). A motion started
+            // mid-motion would jump the reference by up to 1 rad: past 50 N m for the LQR.
+            pause_ms(900).await;
+            ok(
+                app,
+                "POST",
+                "/api/motion",
+                Some(r#"{"trajectory":"cubic"}"#),
+            )
+            .await;
+            pause_ms(200).await;
+            ok(app, "POST", "/api/reset", None).await;
+            ok(
+                app,
+                "POST",
+                "/api/motion",
+                Some(r#"{"trajectory":"circle"}"#),
+            )
+            .await;
+            pause_ms(200).await;
+            ok(app, "POST", "/api/reset", None).await;
         }
-        ok(app, "POST", "/api/reset", None).await;
     }
     ok(app, "PATCH", "/api/config", Some(r#"{"law": "lew_moon"}"#)).await;
     ok(app, "PATCH", "/api/gains", Some(r#"{"kbd": 60}"#)).await;

@@ -107,6 +107,8 @@ pub struct MotionEnd {
     pub posture: [f64; 2],
     /// The Kbd limit there [1/s] (`None`: stable over the Kbd range).
     pub kbd_limit: Option<f64>,
+    /// The Kbd the law applies there [1/s] ([`Analysis::kbd_in_use`]).
+    pub kbd_in_use: Option<f64>,
 }
 
 /// The next motion of each kind from the analysed posture: where it ends and the limit there.
@@ -136,8 +138,12 @@ pub struct Analysis {
     /// as set (to [`KBD_TOLERANCE`]); `None` if stable up to the Kbd range's maximum.
     #[schema(required = true)]
     pub kbd_limit: Option<f64>,
-    /// How far Kbd can rise before the limit, as a factor (limit / Kbd); `None` when Kbd is 0,
-    /// damping is off or there is no limit.
+    /// The Kbd the law applies at this posture [1/s]: the setting (`lew_moon`), the setting
+    /// capped by the table (`scheduled`), 0 with damping off; `None` for the laws that do not
+    /// use Kbd (`lqg`, `lqr_ideal`).
+    pub kbd_in_use: Option<f64>,
+    /// How far Kbd can rise before the limit, as a factor (limit / the Kbd in use); `None`
+    /// when that Kbd is 0 or not used, damping is off or there is no limit.
     pub kbd_margin: Option<f64>,
     /// The limit's minimum along each trajectory (`None` if not asked for). A motion passes
     /// these postures briefly; where it ends counts ([`Analysis::motion_ends`]).
@@ -151,6 +157,15 @@ pub struct Analysis {
     pub locus: Option<Vec<LocusPoint>>,
     /// What the linear model leaves out.
     pub assumptions: &'static str,
+}
+
+/// The Kbd the loop of `settings` applies when holding `q` [rad] (see [`Analysis::kbd_in_use`]).
+pub fn kbd_in_use(settings: &Settings, q: [f64; 2]) -> Option<f64> {
+    match settings.controller.law {
+        crate::control::Law::Lqg | crate::control::Law::LqrIdeal => None,
+        _ if !settings.gains.damping => Some(0.0),
+        _ => Some(schedule::kbd_at(settings, q)),
+    }
 }
 
 /// Analyses `settings` (validated) as `request` asks.
@@ -171,8 +186,9 @@ pub fn analyze(settings: &Settings, request: &Request) -> Analysis {
         modes.iter().map(|m| m.magnitude).fold(0.0, f64::max)
     };
     let kbd_limit = limit::kbd_limit(&lin, KBD.max);
-    let kbd_margin = match kbd_limit {
-        Some(l) if gains.damping && gains.kbd > 0.0 => Some(l / gains.kbd),
+    let kbd_now_used = kbd_in_use(settings, request.posture);
+    let kbd_margin = match (kbd_limit, kbd_now_used) {
+        (Some(l), Some(k)) if gains.damping && k > 0.0 => Some(l / k),
         _ => None,
     };
     // The link lengths of the loop analysed (the trajectories' inverse kinematics use them).
@@ -200,7 +216,11 @@ pub fn analyze(settings: &Settings, request: &Request) -> Analysis {
             } else {
                 limit::kbd_limit(&LinearLoop::at(settings, posture), KBD.max)
             };
-            MotionEnd { posture, kbd_limit }
+            MotionEnd {
+                posture,
+                kbd_limit,
+                kbd_in_use: kbd_in_use(settings, posture),
+            }
         };
         MotionEnds {
             cubic: end(TrajectoryKind::Cubic),
@@ -224,11 +244,54 @@ pub fn analyze(settings: &Settings, request: &Request) -> Analysis {
         stable: spectral_radius < 1.0,
         base_mode: modes::base_mode(&modes),
         kbd_limit,
+        kbd_in_use: kbd_now_used,
         kbd_margin,
         kbd_limit_along,
         motion_ends,
         modes,
         locus,
         assumptions: linear::ASSUMPTIONS,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::control::Law;
+
+    fn at_11(s: &Settings) -> Analysis {
+        analyze(
+            s,
+            &Request {
+                posture: [1.0, 1.0],
+                locus: None,
+                along_paths: false,
+            },
+        )
+    }
+
+    #[test]
+    fn the_margin_is_to_the_kbd_the_law_uses() {
+        let lm = Settings::default();
+        let a = at_11(&lm);
+        assert_eq!(a.kbd_in_use, Some(lm.gains.kbd));
+        let limit = a.kbd_limit.unwrap();
+        approx::assert_relative_eq!(a.kbd_margin.unwrap(), limit / lm.gains.kbd);
+        // Scheduled with a high cap: the table's Kbd, (1 − margin) × the limit here.
+        let mut sch = lm;
+        sch.controller.law = Law::Scheduled;
+        sch.gains.kbd = 1000.0;
+        let a = at_11(&sch);
+        let used = a.kbd_in_use.unwrap();
+        assert!(used < 1000.0, "{used}");
+        approx::assert_relative_eq!(a.kbd_margin.unwrap(), 1.0 / 0.8, max_relative = 0.02);
+        // The LQG laws do not use Kbd: no Kbd in use, no margin.
+        for law in [Law::Lqg, Law::LqrIdeal] {
+            let mut s = lm;
+            s.controller.law = law;
+            let a = at_11(&s);
+            assert_eq!((a.kbd_in_use, a.kbd_margin), (None, None), "{law:?}");
+            assert!(a.stable);
+        }
     }
 }

@@ -1,7 +1,8 @@
 // stability.mjs owns the headless-Chromium checks of the Stability panel (web/js/stability.js):
 // predicted base ζ and ω_d shown, dragging the Kbd slider moves the poles (a POST /api/analysis
 // preview), changing M̂ moves the Kbd slider's unstable zone and the limit, and a Kbd past the
-// limit along the cubic shows a warning before the motion.
+// limit along the cubic shows a warning before the motion; with law = lqg no Kbd margin is
+// stated, the law's predicted base ζ and stability are.
 //
 // usage: node tests/browser/stability.mjs BASE_URL OUT_DIR   (screenshots: stability-1400.png, stability-420.png)
 
@@ -78,6 +79,19 @@ try {
   console.log(`ok warning: ${warn}`);
   await api("PATCH", "/api/gains", { kbd: 40 });
   await until(async () => (await page.getAttribute("#run-warning", "hidden")) !== null, 10000, "the warning to clear at Kbd 40");
+
+  // 5. law = lqg does not use Kbd: no Kbd margin, the law's predicted base ζ and stability
+  await api("PATCH", "/api/config", { law: "lqg" });
+  const lqgMargin = await until(async () => {
+    const t = (await page.textContent("#st-margin")).trim();
+    return /LQG/.test(t) ? t : null;
+  }, 15000, "the margin text for law = lqg");
+  if (/Kbd can rise|×\d/.test(lqgMargin) || !/ζ \d/.test(lqgMargin) || !/stable/.test(lqgMargin)) throw new Error(`law = lqg: margin "${lqgMargin}"`);
+  const lqgLimit = (await page.textContent("#st-limit")).trim();
+  if (!/not used/.test(lqgLimit)) throw new Error(`law = lqg: limit "${lqgLimit}"`);
+  console.log(`ok lqg: "${lqgMargin}"; limit "${lqgLimit}"`);
+  await api("PATCH", "/api/config", { law: "lew_moon" });
+  await until(async () => /Kbd/.test((await page.textContent("#st-margin")).trim()) ? true : null, 15000, "the Kbd margin back for lew_moon");
 
   await page.locator("#stability").screenshot({ path: join(OUT, "stability-1400.png") });
   await page.setViewportSize({ width: 420, height: 900 });

@@ -129,7 +129,7 @@ export function createMetricsView(state, baseChart) {
     const hold = state.limits && ok(state.limits.settled_hold_s) ? ` for ${fmt(state.limits.settled_hold_s, 3)} s` : "";
     const v = verdict(m, { settled: isSettled, status: statusWord, hold });
     // the verdict is for the gains the run started with, which may not be the ones set now
-    const judged = judgedFor(state.runGains, state.gains);
+    const judged = judgedFor(state.runGains, state.gains, state.config ? state.config.law : undefined);
     setText(h, judged ? `${v.text}${judged.text}` : v.text, `headline ${judged && judged.changed.length ? "stale" : v.cls}`);
     const label = judged ? judged.label : "";
     if (h.dataset.judged !== label) h.dataset.judged = label;

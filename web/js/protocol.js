@@ -17,7 +17,7 @@ export const MSG = Object.freeze({
 
 /** Fields of an `analysis` frame (and `GET/POST /api/analysis`) the page reads, besides `type`. */
 export const ANALYSIS_KEYS = Object.freeze([
-  "posture", "spectral_radius", "stable", "base_mode", "kbd_limit", "kbd_margin", "kbd_limit_along",
+  "posture", "spectral_radius", "stable", "base_mode", "kbd_limit", "kbd_in_use", "kbd_margin", "kbd_limit_along",
   "motion_ends", "modes", "locus", "assumptions", "settings",
 ]);
 

@@ -2,6 +2,7 @@
 
 import { request, ANALYSIS_KEYS } from "./protocol.js";
 import { $, gainText, ok } from "./util.js";
+import { KBD_FREE_LAWS, LAW_LABEL } from "./verdict.js";
 
 const PREVIEW_MIN_MS = 30; // at most one preview in flight, and no more often than this
 const KIND_COLOUR = {
@@ -83,11 +84,17 @@ export function createStability(state, hooks) {
     setText("st-zeta-meas", m && ok(m.base_zeta_logdec) ? m.base_zeta_logdec.toFixed(4) : "—");
     setText("st-wd-meas", m && ok(m.base_damped_freq_rad_s) ? m.base_damped_freq_rad_s.toFixed(3) : "—");
     const L = limitsOf(a);
-    setText("st-limit", L.here === null ? "none up to the range" : `${fmtNum(L.here, 1)} 1/s`);
+    const law = (a.settings && a.settings.law) || "lew_moon";
+    const usesKbd = !KBD_FREE_LAWS.has(law);
+    // The Kbd the law applies here: the setting, or for `scheduled` the table's value under it.
+    const kin = ok(a.kbd_in_use) ? a.kbd_in_use : kbd;
+    setText("st-limit", !usesKbd ? `Kbd not used by ${LAW_LABEL[law]}` : L.here === null ? "none up to the range" : `${fmtNum(L.here, 1)} 1/s`);
     setText("st-along", `cubic ${L.cubic === null ? "—" : fmtNum(L.cubic, 1)} · circle ${L.circle === null ? "—" : fmtNum(L.circle, 1)}`);
     let margin;
     if (!a.stable) margin = "unstable now";
+    else if (!usesKbd) margin = `${LAW_LABEL[law]} does not use Kbd: predicted base ζ ${base ? fmtNum(base.zeta, 4) : "—"}, stable here (ρ = ${fmtNum(a.spectral_radius, 4)})`;
     else if (!damping) margin = "damping off: Kbd has no effect";
+    else if (law === "scheduled" && ok(kin) && kin > 0 && ok(a.kbd_margin)) margin = `scheduled Kbd ${fmtNum(kin, 1)} here (the Kbd setting ${gainText(kbd)} caps it): the limit here is ×${a.kbd_margin.toFixed(2)} higher`;
     else if (ok(kbd) && kbd > 0 && ok(nextEdge(a).kbd)) margin = `Kbd can rise ×${(nextEdge(a).kbd / kbd).toFixed(2)} before the next ${nextKind()}'s edge (${nextEdge(a).simulated ? "a limit cycle in simulation" : "the linear limit at its end posture"})`;
     else if (ok(a.kbd_margin)) margin = `Kbd can rise ×${a.kbd_margin.toFixed(2)} before the loop goes unstable here`;
     else if (L.here === null) margin = "stable over the whole Kbd range here";
@@ -100,9 +107,10 @@ export function createStability(state, hooks) {
       const um = (a.modes || []).filter((x) => x.magnitude >= 1);
       const kinds = [...new Set(um.map((x) => KIND_LABEL[x.kind] || x.kind))].join(", ");
       w.push(`Predicted unstable${preview ? " (preview)" : ""}: ${kinds || "a mode"} outside the unit circle (ρ = ${fmtNum(a.spectral_radius, 4)}).`);
-    } else if (damping && ok(kbd) && a.motion_ends) {
+    } else if (usesKbd && damping && ok(kbd) && a.motion_ends) {
       for (const [name, end] of Object.entries(a.motion_ends)) {
-        if (end && ok(end.kbd_limit) && kbd >= end.kbd_limit) w.push(`Kbd ${fmtNum(kbd, 1)} is past the limit ${fmtNum(end.kbd_limit, 1)} at the posture the next ${name} ends in, (${fmtNum(end.posture[0])}, ${fmtNum(end.posture[1])}) rad: that run will end in a sustained or growing oscillation.`);
+        const k = end && ok(end.kbd_in_use) ? end.kbd_in_use : kbd;
+        if (end && ok(end.kbd_limit) && k >= end.kbd_limit) w.push(`${law === "scheduled" ? "The scheduled Kbd" : "Kbd"} ${fmtNum(k, 1)} is past the limit ${fmtNum(end.kbd_limit, 1)} at the posture the next ${name} ends in, (${fmtNum(end.posture[0])}, ${fmtNum(end.posture[1])}) rad: that run will end in a sustained or growing oscillation.`);
         else {
           const sim = simEdge(name);
           if (sim && kbd >= sim.kbd) w.push(simText(name, kbd, sim));
@@ -298,9 +306,12 @@ export function createStability(state, hooks) {
       const a = current;
       if (!a || !a.settings || !a.settings.damping) return null;
       if (!a.stable) return "The loop is predicted unstable at the current posture.";
+      // The LQG laws do not use Kbd: no Kbd edge to warn of (their stability is above).
+      if (KBD_FREE_LAWS.has(a.settings.law)) return null;
       const end = a.motion_ends && a.motion_ends[motion];
-      if (end && ok(end.kbd_limit) && a.settings.kbd >= end.kbd_limit) {
-        return `Before you run the ${motion}: Kbd ${gainText(a.settings.kbd)} is past the predicted stability limit ${end.kbd_limit.toFixed(1)} at its end posture (${fmtNum(end.posture[0])}, ${fmtNum(end.posture[1])}) rad; the run will end in a sustained or growing oscillation.`;
+      const k = end && ok(end.kbd_in_use) ? end.kbd_in_use : a.settings.kbd;
+      if (end && ok(end.kbd_limit) && k >= end.kbd_limit) {
+        return `Before you run the ${motion}: ${a.settings.law === "scheduled" ? "the scheduled Kbd" : "Kbd"} ${gainText(k)} is past the predicted stability limit ${end.kbd_limit.toFixed(1)} at its end posture (${fmtNum(end.posture[0])}, ${fmtNum(end.posture[1])}) rad; the run will end in a sustained or growing oscillation.`;
       }
       const sim = simEdge(motion);
       if (sim && a.settings.kbd >= sim.kbd) return `Before you run ${motionWords(motion)}: ${simText(motion, a.settings.kbd, sim)}`;

@@ -46,19 +46,37 @@ export function instabilityText(r) {
     + `${ok(o.amplitude_m) ? ` (±${fmt(o.amplitude_m * 1000, 3)} mm)` : ""}`;
 }
 
+/** The laws that do not use Kbd. */
+export const KBD_FREE_LAWS = new Set(["lqg", "lqr_ideal"]);
+
+/** Each law's name as the page shows it (`lqr_ideal` is a bound: not realisable). */
+export const LAW_LABEL = Object.freeze({
+  lew_moon: "Lew & Moon",
+  scheduled: "scheduled Lew & Moon",
+  lqg: "LQG",
+  lqr_ideal: "LQR on the true state (not realisable)",
+});
+
 const pairText = (p) => (Array.isArray(p) ? p.map(gainText).join("/") : gainText(p));
 
 /**
  * Which settings a verdict judged, and what changed since: {label, changed, text}. `judged` are
  * the gains in force when the run started, `now` the current ones (GainsView objects).
- * label: "Kbd 45"; changed: ["Kbd is now 70"]; text: the clause the headline ends with.
+ * label: "Kbd 45"; changed: ["Kbd is now 70"]; text: the clause the headline ends with. `law`
+ * (the `law` setting): for `scheduled` the Kbd setting is a cap; `lqg` and `lqr_ideal` do not
+ * use Kbd, so their label is the law's name and a Kbd change is not a change.
  */
-export function judgedFor(judged, now) {
+export function judgedFor(judged, now, law = "lew_moon") {
   if (!judged) return null;
-  const label = `Kbd ${gainText(judged.kbd)}${judged.damping === false ? " (damping off)" : ""}`;
+  // A law change resets the run, so the run judged ran the current law.
+  const usesKbd = !KBD_FREE_LAWS.has(law);
+  const off = judged.damping === false ? " (damping off)" : "";
+  const label = usesKbd
+    ? `${law === "scheduled" ? "scheduled Kbd ≤ " : "Kbd "}${gainText(judged.kbd)}${off}`
+    : LAW_LABEL[law];
   const changed = [];
   if (now) {
-    if (now.kbd !== judged.kbd) changed.push(`Kbd is now ${gainText(now.kbd)}`);
+    if (usesKbd && now.kbd !== judged.kbd) changed.push(`Kbd${law === "scheduled" ? " cap" : ""} is now ${gainText(now.kbd)}`);
     for (const [key, name] of [["kp", "Kp"], ["kd", "Kd"]]) {
       if (pairText(now[key]) !== pairText(judged[key])) changed.push(`${name} is now ${pairText(now[key])}`);
     }

@@ -39,8 +39,12 @@ pub struct LoopConfig {
     pub quantize: bool,
     /// True plant parameters (what-ifs change these; the controller keeps its nominal model).
     pub plant: PlantParams,
-    /// Input shaper every motion's reference goes through (default: none).
+    /// Input shaper every motion's reference goes through (default: none), unless
+    /// `hold_shapers` has one for the posture the motion ends in.
     pub shaper: Shaper,
+    /// Shapers designed ahead of time for the motions ending at given postures [rad] (the live
+    /// server's, each from the base mode where its motion ends); `None` entries are unused.
+    pub hold_shapers: [Option<([f64; 2], Shaper)>; LQG_POSTURES],
     /// The Kbd table of the scheduled law, built above this layer (`analysis::schedule`);
     /// `None` for the other laws (and then the scheduled law uses the Kbd setting).
     pub schedule: Option<KbdSchedule>,
@@ -56,9 +60,21 @@ impl Default for LoopConfig {
             quantize: true,
             plant: PlantParams::default(),
             shaper: Shaper::none(),
+            hold_shapers: [None; LQG_POSTURES],
             schedule: None,
             lqg: LqgTable::default(),
         }
+    }
+}
+
+impl LoopConfig {
+    /// The shaper of a motion ending at `end` [rad]: its entry in `hold_shapers`, else `shaper`.
+    pub fn shaper_for(&self, end: [f64; 2]) -> Shaper {
+        self.hold_shapers
+            .iter()
+            .flatten()
+            .find(|(q, _)| (q[0] - end[0]).abs() <= 1e-6 && (q[1] - end[1]).abs() <= 1e-6)
+            .map_or(self.shaper, |(_, sh)| *sh)
     }
 }
 
@@ -339,6 +355,7 @@ impl ClosedLoop {
         self.config.quantize = config.quantize;
         // The next motion's reference goes through it (the one under way keeps its own).
         self.config.shaper = config.shaper;
+        self.config.hold_shapers = config.hold_shapers;
         // The encoder model switches on the next read; its history is kept.
         self.sensors.set_quantize(config.quantize);
     }
@@ -397,7 +414,7 @@ impl ClosedLoop {
             start_tick: self.tick,
             transfer,
             main,
-            shaper: self.config.shaper,
+            shaper: self.config.shaper_for(main.eval(main.duration()).q),
         };
         if self.config.controller.law == Law::Lqg {
             self.schedule_design(self.hold());

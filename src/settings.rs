@@ -488,6 +488,7 @@ impl Settings {
             quantize: self.quantize,
             plant,
             shaper: self.shaper_design(None),
+            hold_shapers: LoopConfig::default().hold_shapers,
             // The scheduled law's table needs the analysis: `analysis::schedule::loop_config`.
             schedule: None,
             // The LQG designs: `closed_loop::complete_designs` (or the loop's construction).

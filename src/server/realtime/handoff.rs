@@ -14,8 +14,9 @@ use crate::settings::{Settings, SettingsError, SettingsPatch};
 /// The hold posture at start and after a reset: the start of the paper's cubic [rad].
 pub const HOME: [f64; 2] = [0.0, 0.0];
 
-/// Where the live loop designs a shaper left to the analysis: (1, 1) [rad], the outbound
-/// cubic's end (the headless runs design it at each motion's own end).
+/// Where the live loop designs its fallback shaper left to the analysis: (1, 1) [rad], the
+/// outbound cubic's end; each motion's own is designed where it ends (`hold_shapers`), as the
+/// headless runs do.
 pub const SHAPER_POSTURE: [f64; 2] = [1.0, 1.0];
 
 /// What the loop is handed: the settings and their loop configuration, designed off the loop.
@@ -40,6 +41,13 @@ impl Handed {
         if settings.shaper_needs_mode() {
             let mode = crate::analysis::shaper_mode(&settings, SHAPER_POSTURE);
             config.shaper = settings.shaper_design(mode);
+            // Each motion's shaper from the base mode where it ends, as the headless runs do.
+            let l = [config.plant.l1, config.plant.l2];
+            let (holds, n) = crate::closed_loop::reachable_holds(HOME, l);
+            for (slot, &q) in config.hold_shapers.iter_mut().zip(&holds[..n]) {
+                let mode = crate::analysis::shaper_mode(&settings, q);
+                *slot = Some((q, settings.shaper_design(mode)));
+            }
         }
         Self { settings, config }
     }
@@ -128,6 +136,22 @@ mod tests {
         assert_ne!(handed.config.shaper, off.config.shaper);
         let mode = crate::analysis::shaper_mode(&zv, SHAPER_POSTURE);
         assert_eq!(handed.config.shaper, zv.shaper_design(mode));
+        // Each motion is shaped for the base mode where it ends: the cubic back to (0, 0)
+        // with (0, 0)'s mode, which differs from (1, 1)'s.
+        let at_00 = zv.shaper_design(crate::analysis::shaper_mode(&zv, HOME));
+        assert_ne!(at_00, handed.config.shaper);
+        let mut cl = crate::closed_loop::ClosedLoop::holding(handed.config, [1.0, 1.0]);
+        assert_eq!(
+            cl.start_motion(crate::control::TrajectoryKind::Cubic)
+                .shaper,
+            at_00
+        );
+        let mut cl = crate::closed_loop::ClosedLoop::holding(handed.config, HOME);
+        assert_eq!(
+            cl.start_motion(crate::control::TrajectoryKind::Cubic)
+                .shaper,
+            handed.config.shaper
+        );
     }
     use serde_json::json;
 

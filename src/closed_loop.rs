@@ -2,13 +2,16 @@
 //! Owns the tick count (sim time = tick × [`DT`], never the wall clock), the motion plan and
 //! the divergence rule of spec §10. Both the live server and the headless runner drive this.
 
-use crate::control::lqg::{LqgDesign, Mat, NU, NX};
+pub mod lqg_design;
+
+use crate::control::lqg::LQG_POSTURES;
 use crate::control::{
-    BASE_QUANTUM, Controller, ControllerConfig, ControllerModel, Gains, JOINT_QUANTUM, KbdSchedule,
-    Law, LawInput, Reference, Sensors, Shaper, Trajectory, TrajectoryKind,
+    Controller, ControllerConfig, ControllerModel, Gains, KbdSchedule, Law, LawInput, LqgTable,
+    Reference, Sensors, Shaper, Trajectory, TrajectoryKind,
 };
 use crate::metrics::MetricsInput;
 use crate::sim::{Plant, PlantParams, PlantState};
+use lqg_design::design_params;
 
 /// Controller sample period [s] (500 Hz). Every rate and interval in the program derives
 /// from this one constant.
@@ -36,11 +39,18 @@ pub struct LoopConfig {
     pub quantize: bool,
     /// True plant parameters (what-ifs change these; the controller keeps its nominal model).
     pub plant: PlantParams,
-    /// Input shaper every motion's reference goes through (default: none).
+    /// Input shaper every motion's reference goes through (default: none), unless
+    /// `hold_shapers` has one for the posture the motion ends in.
     pub shaper: Shaper,
+    /// Shapers designed ahead of time for the motions ending at given postures [rad] (the live
+    /// server's, each from the base mode where its motion ends); `None` entries are unused.
+    pub hold_shapers: [Option<([f64; 2], Shaper)>; LQG_POSTURES],
     /// The Kbd table of the scheduled law, built above this layer (`analysis::schedule`);
     /// `None` for the other laws (and then the scheduled law uses the Kbd setting).
     pub schedule: Option<KbdSchedule>,
+    /// The LQG laws' designs per hold posture ([`complete_designs`]), built ahead of time;
+    /// a loop built without them designs the missing ones at construction (off the loop).
+    pub lqg: LqgTable,
 }
 
 impl Default for LoopConfig {
@@ -50,8 +60,21 @@ impl Default for LoopConfig {
             quantize: true,
             plant: PlantParams::default(),
             shaper: Shaper::none(),
+            hold_shapers: [None; LQG_POSTURES],
             schedule: None,
+            lqg: LqgTable::default(),
         }
+    }
+}
+
+impl LoopConfig {
+    /// The shaper of a motion ending at `end` [rad]: its entry in `hold_shapers`, else `shaper`.
+    pub fn shaper_for(&self, end: [f64; 2]) -> Shaper {
+        self.hold_shapers
+            .iter()
+            .flatten()
+            .find(|(q, _)| (q[0] - end[0]).abs() <= 1e-6 && (q[1] - end[1]).abs() <= 1e-6)
+            .map_or(self.shaper, |(_, sh)| *sh)
     }
 }
 
@@ -202,6 +225,8 @@ pub struct ClosedLoop {
     controller: Controller,
     /// The nominal plant without Coulomb friction: the LQG laws' design model and feedforward.
     design_plant: Plant,
+    /// The posture of the installed LQG design (the LQG laws' schedule).
+    design_hold: Option<[f64; 2]>,
     motion: Motion,
     tick: u64,
     diverged: Option<(u64, Divergence)>,
@@ -234,8 +259,13 @@ impl ClosedLoop {
         Self::at_rest(config, motion)
     }
 
-    fn at_rest(config: LoopConfig, motion: Motion) -> Self {
+    /// At rest at the motion's start. For the LQG laws the designs the configuration lacks
+    /// for the postures this loop can hold are designed here (none when the configuration
+    /// came complete from [`complete_designs`], as the live loop's does): motion starts only
+    /// look a design up.
+    fn at_rest(mut config: LoopConfig, motion: Motion) -> Self {
         let q0 = motion.eval(0.0).q;
+        complete_designs(&mut config, q0);
         let state = PlantState::at_rest(q0);
         let model = nominal_model();
         let mut controller = Controller::new(config.controller, model, DT);
@@ -248,32 +278,37 @@ impl ClosedLoop {
             sensors: Sensors::new(config.quantize, q0, 0.0),
             controller,
             design_plant: Plant::new(design_params()),
+            design_hold: None,
             motion,
             tick: 0,
             diverged: None,
         };
-        cl.design_for_hold();
+        cl.schedule_design(match config.controller.law {
+            Law::LqrIdeal => q0,
+            _ => cl.hold(),
+        });
         cl
     }
 
-    /// Designs the LQG laws for the posture the current motion holds (allocation-free: fixed
-    /// size matrices; the loop thread may call it).
-    fn design_for_hold(&mut self) {
+    /// Installs the table's design nearest to `q` [rad] when it is not the one installed — a
+    /// copy out of the configuration's table, never a design. `lqg` uses the design at the
+    /// posture the motion holds (set at construction and motion start); `lqr_ideal` (not
+    /// realisable) is scheduled by the reference posture q_d every tick: the base's coupling to
+    /// joint 2, M_y2 = a2 cos(q1 + q2), changes sign between (0, 0) and (1, 1), and the (1, 1)
+    /// gains fed the true state drive the base unstable at (0, 0) (docs/laws.md). `lqg` is
+    /// stable with the hold's design (its filter's low-pass) and a switch mid-motion would kick
+    /// its torque past 3 N m.
+    fn schedule_design(&mut self, q: [f64; 2]) {
         if !matches!(self.config.controller.law, Law::Lqg | Law::LqrIdeal) {
             return;
         }
-        let hold = self.hold();
-        let (a, b) = plant_jacobian(&self.design_plant, hold);
-        let design = LqgDesign::new(
-            a,
-            b,
-            hold,
-            &self.config.controller.lqg,
-            (BASE_QUANTUM, JOINT_QUANTUM),
-            DT,
-            self.design_plant.params().m_yy(),
-        );
-        self.controller.set_lqg(design);
+        let Some(d) = self.config.lqg.nearest(q) else {
+            return;
+        };
+        if self.design_hold != Some(d.hold) {
+            self.controller.set_lqg(Some(d));
+            self.design_hold = Some(d.hold);
+        }
     }
 
     /// The feedforward of the LQG laws: the nominal model's joint torques along the reference
@@ -299,8 +334,10 @@ impl ClosedLoop {
         let mut t = *self;
         t.config.controller.law = Law::LewMoon;
         t.config.schedule = None;
+        t.config.lqg = LqgTable::default();
         t.controller.set_law(Law::LewMoon);
         t.controller.set_lqg(None);
+        t.design_hold = None;
         t.controller.set_schedule(None);
         t
     }
@@ -318,6 +355,7 @@ impl ClosedLoop {
         self.config.quantize = config.quantize;
         // The next motion's reference goes through it (the one under way keeps its own).
         self.config.shaper = config.shaper;
+        self.config.hold_shapers = config.hold_shapers;
         // The encoder model switches on the next read; its history is kept.
         self.sensors.set_quantize(config.quantize);
     }
@@ -376,9 +414,11 @@ impl ClosedLoop {
             start_tick: self.tick,
             transfer,
             main,
-            shaper: self.config.shaper,
+            shaper: self.config.shaper_for(main.eval(main.duration()).q),
         };
-        self.design_for_hold();
+        if self.config.controller.law == Law::Lqg {
+            self.schedule_design(self.hold());
+        }
         self.motion
     }
 
@@ -461,6 +501,9 @@ impl ClosedLoop {
         let out = match self.config.controller.law {
             Law::LewMoon | Law::Scheduled => self.controller.step(&m, &reference, gains),
             Law::Lqg | Law::LqrIdeal => {
+                if self.config.controller.law == Law::LqrIdeal {
+                    self.schedule_design(reference.q);
+                }
                 let s = &self.state;
                 let input = LawInput {
                     tau_ff: self.feedforward(&reference),
@@ -532,57 +575,41 @@ pub fn nominal_model() -> ControllerModel {
     }
 }
 
-/// The LQG laws' design model: the nominal plant (spec §2) without the Coulomb friction
-/// (not smooth at rest); the viscous friction stays. Like [`nominal_model`], never a what-if.
-pub fn design_params() -> PlantParams {
-    PlantParams {
-        coulomb_friction: [0.0; 2],
-        ..PlantParams::default()
+/// Every posture a loop holding `q` [rad] can come to rest in (links `l` [m]): `q` and the ends
+/// of the motions from there, closed under the motions (the cubic out to (1,1) and back to
+/// (0,0), the circle's end). At most [`LQG_POSTURES`]; returns them and how many there are.
+pub fn reachable_holds(q: [f64; 2], l: [f64; 2]) -> ([[f64; 2]; LQG_POSTURES], usize) {
+    let mut holds = [[0.0; 2]; LQG_POSTURES];
+    holds[0] = q;
+    let mut n = 1;
+    let mut i = 0;
+    while i < n {
+        for kind in [TrajectoryKind::Cubic, TrajectoryKind::Circle] {
+            let t = next_trajectory(kind, holds[i], l);
+            let end = t.eval(t.duration()).q;
+            let known = holds[..n]
+                .iter()
+                .any(|h| (h[0] - end[0]).abs() <= 1e-6 && (h[1] - end[1]).abs() <= 1e-6);
+            if !known && n < LQG_POSTURES {
+                holds[n] = end;
+                n += 1;
+            }
+        }
+        i += 1;
     }
+    (holds, n)
 }
 
-/// One sample of `plant` linearised at rest at `q` [rad] with τ = 0 (ZOH over [`DT`], central
-/// differences of the real RK4 step): x_{k+1} ≈ A x_k + B τ_k in the order (y, q1, q2, ẏ, q̇1,
-/// q̇2). Fixed size, no allocation.
-pub fn plant_jacobian(plant: &Plant, q: [f64; 2]) -> (Mat<NX, NX>, Mat<NX, NU>) {
-    let rest = PlantState::at_rest(q);
-    let flat = |s: &PlantState| [s.x[0], s.x[1], s.x[2], s.v[0], s.v[1], s.v[2]];
-    let mut a = Mat::<NX, NX>::zeros();
-    for i in 0..NX {
-        let h = 1e-6;
-        let mut plus = rest;
-        let mut minus = rest;
-        if i < 3 {
-            plus.x[i] += h;
-            minus.x[i] -= h;
-        } else {
-            plus.v[i - 3] += h;
-            minus.v[i - 3] -= h;
-        }
-        let (p, m) = (
-            flat(&plant.step(&plus, [0.0; 2], DT)),
-            flat(&plant.step(&minus, [0.0; 2], DT)),
-        );
-        for r in 0..NX {
-            a[(r, i)] = (p[r] - m[r]) / (2.0 * h);
-        }
+/// For the LQG laws, designs into `config.lqg` what it lacks for every posture a loop starting
+/// at `q0` [rad] can hold ([`reachable_holds`]); returns how many designs that took (0 for the
+/// other laws, or when the table is complete). Allocation-free but slow (two Riccati solves
+/// per posture): the live server calls it in the hand-off, off the loop thread.
+pub fn complete_designs(config: &mut LoopConfig, q0: [f64; 2]) -> usize {
+    if !matches!(config.controller.law, Law::Lqg | Law::LqrIdeal) {
+        return 0;
     }
-    let mut b = Mat::<NX, NU>::zeros();
-    for j in 0..NU {
-        let h = 1e-4;
-        let mut tp = [0.0; 2];
-        let mut tm = [0.0; 2];
-        tp[j] = h;
-        tm[j] = -h;
-        let (p, m) = (
-            flat(&plant.step(&rest, tp, DT)),
-            flat(&plant.step(&rest, tm, DT)),
-        );
-        for r in 0..NX {
-            b[(r, j)] = (p[r] - m[r]) / (2.0 * h);
-        }
-    }
-    (a, b)
+    let (holds, n) = reachable_holds(q0, [config.plant.l1, config.plant.l2]);
+    lqg_design::complete(&mut config.lqg, &config.controller.lqg, &holds[..n], DT)
 }
 
 fn check_divergence(s: &PlantState, tau: [f64; 2]) -> Option<Divergence> {
@@ -619,6 +646,60 @@ mod tests {
             "{plain} + {} != {shaped}",
             shaper.duration()
         );
+    }
+
+    #[test]
+    fn a_complete_lqg_table_covers_every_motion_so_the_loop_never_designs() {
+        for law in [Law::Lqg, Law::LqrIdeal] {
+            let mut config = LoopConfig::default();
+            config.controller.law = law;
+            // Held at (0, 0): (0, 0), (1, 1) and the circle's end.
+            assert_eq!(complete_designs(&mut config, [0.0, 0.0]), 3);
+            assert_eq!(complete_designs(&mut config, [0.0, 0.0]), 0);
+            let mut cl = ClosedLoop::holding(config, [0.0, 0.0]);
+            assert_eq!(cl.config().lqg, config.lqg, "construction designed nothing");
+            let g = Gains::default();
+            for kind in [
+                TrajectoryKind::Cubic,
+                TrajectoryKind::Cubic,
+                TrajectoryKind::Circle,
+                TrajectoryKind::Cubic,
+                TrajectoryKind::Circle,
+                TrajectoryKind::Cubic,
+                TrajectoryKind::Cubic,
+            ] {
+                cl.start_motion(kind);
+                let hold = cl.hold();
+                assert!(config.lqg.get(hold).is_some(), "{kind:?} ends at {hold:?}");
+                // Through the motion, the design in use is the hold's (lqg) or the table's
+                // nearest to q_d (lqr_ideal).
+                for k in 0..3000 {
+                    let q_d = cl.tick(&g).q_d;
+                    let want = match law {
+                        Law::Lqg => config.lqg.get(hold),
+                        _ => config.lqg.nearest(q_d),
+                    };
+                    if k % 100 == 0 {
+                        assert_eq!(cl.controller.lqg_design(), want, "{law:?} at {q_d:?}");
+                    }
+                }
+                assert_eq!(cl.config().lqg, config.lqg, "no design on the way");
+            }
+        }
+        // Other laws design nothing.
+        let mut config = LoopConfig::default();
+        assert_eq!(complete_designs(&mut config, [0.0, 0.0]), 0);
+        assert!(config.lqg.is_empty());
+    }
+
+    #[test]
+    fn a_loop_built_without_designs_designs_its_holds_at_construction() {
+        let mut config = LoopConfig::default();
+        config.controller.law = Law::Lqg;
+        let cl = ClosedLoop::holding(config, [0.3, 0.4]);
+        // Its own posture, (1, 1), (0, 0) and the circle's end.
+        assert_eq!(cl.config().lqg.len(), 4);
+        assert!(cl.config().lqg.get([0.3, 0.4]).is_some());
     }
 
     #[test]

@@ -13,4 +13,5 @@ pub use crate::server::live::wire::*;
 pub use crate::server::realtime::frames::*;
 pub use crate::server::runs::wire::*;
 pub use crate::server::stream::wire::*;
+pub use crate::server::sweeps::request::*;
 pub use crate::server::sweeps::wire::*;

@@ -4,6 +4,7 @@
 //! run in [`jobs`]; the messages are in [`wire`].
 
 pub mod jobs;
+pub mod request;
 pub mod wire;
 
 use std::collections::BTreeMap;
@@ -28,7 +29,8 @@ use crate::server::http::large::{self, LARGE_429};
 use crate::server::http::openapi::Statuses;
 use crate::server::http::state::AppState;
 use jobs::{MAX_QUEUED, Refused};
-use wire::{StudyDeleted, StudyList, SweepCreated, SweepJobBody, SweepList, SweepRequest};
+use request::SweepRequest;
+use wire::{StudyDeleted, StudyList, SweepCreated, SweepJobBody, SweepList};
 
 /// The routes (merged into the API router).
 pub fn routes() -> Router<AppState> {

@@ -1,6 +1,6 @@
-//! Studies in the notebook: sweep, Monte Carlo and tune jobs (from the server or the CLI),
-//! each stored in one transaction with its request, its answer (the summary line or the
-//! tuner's result) and its runs in brief.
+//! Studies in the notebook: sweep, Monte Carlo, tune and compare jobs (from the server or the
+//! CLI), each stored in one transaction with its request, its answer (the summary line, the
+//! tuner's result or the comparison's rows) and its runs in brief.
 
 use rusqlite::{OptionalExtension, params};
 use serde::{Deserialize, Serialize};
@@ -30,6 +30,8 @@ pub enum StudyKind {
     MonteCarlo,
     /// The auto-tuner.
     Tune,
+    /// A comparison of damping strategies (`compare`): its answer holds the rows.
+    Compare,
 }
 
 /// The kind a study is stored and shown as: a `grid` that varies one parameter is a
@@ -55,8 +57,8 @@ pub struct StudyRecord {
     pub started_at: String,
     /// Server job or CLI.
     pub source: StudySource,
-    /// `sweep` (one varied parameter), `grid` (two or three), `monte_carlo` or `tune` (see
-    /// [`shown_kind`]).
+    /// `sweep` (one varied parameter), `grid` (two or three), `monte_carlo`, `tune` or
+    /// `compare` (see [`shown_kind`]).
     #[schema(value_type = StudyKind)]
     pub kind: String,
     /// Runs it made.
@@ -65,7 +67,7 @@ pub struct StudyRecord {
     /// settings).
     #[schema(value_type = Object)]
     pub request: Value,
-    /// The summary line (grid, Monte Carlo) or the tuner's result.
+    /// The summary line (grid, Monte Carlo), the tuner's result or the comparison's answer.
     #[schema(value_type = Object)]
     pub answer: Value,
 }

@@ -7,6 +7,7 @@
 
 use serde::Serialize;
 use serde_json::Value;
+use utoipa::ToSchema;
 
 use super::grid::StudyError;
 use super::monte_carlo::{MonteCarlo, Spread};
@@ -58,15 +59,20 @@ pub const DEFAULT_SPREADS: [(&str, f64); 3] = [
 
 /// Monte Carlo plants per candidate by default.
 pub const DEFAULT_RUNS: usize = 16;
+/// Most candidates one comparison may hold on the server.
+pub const MAX_CANDIDATES: usize = 8;
+/// Most Monte Carlo plants per candidate on the server (the job's run budget also applies).
+pub const MAX_COMPARE_RUNS: usize = 1000;
 
 /// One candidate: a name, a description and a settings patch.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, ToSchema)]
 pub struct Candidate {
     /// Short name (the table's first column).
     pub name: String,
     /// What it is.
     pub label: String,
     /// The settings patch over the base settings.
+    #[schema(value_type = Object)]
     pub patch: Value,
 }
 
@@ -129,7 +135,7 @@ impl Default for CompareSpec {
 }
 
 /// A candidate's metrics on the nominal plant, worst over the motions.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, ToSchema)]
 pub struct NominalMetrics {
     /// Worst 5 % settling time [s] (`None`: some motion did not settle).
     pub settling_time_s: Option<f64>,
@@ -149,7 +155,7 @@ pub struct NominalMetrics {
 }
 
 /// The p95 over the Monte Carlo plants of each plant's worst motion.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, ToSchema)]
 pub struct SpreadMetrics {
     /// Plants run.
     pub plants: usize,
@@ -164,7 +170,7 @@ pub struct SpreadMetrics {
 }
 
 /// One row of the comparison.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, ToSchema)]
 pub struct CompareRow {
     /// The candidate.
     pub candidate: Candidate,
@@ -176,6 +182,7 @@ pub struct CompareRow {
     pub spread: Option<SpreadMetrics>,
     /// The control law it ran (`None` when it did not run); `lqr_ideal` is marked "not
     /// realisable" wherever the row is shown.
+    #[schema(schema_with = law_schema)]
     pub law: Option<Law>,
     /// Kbd is past a known (linear) stability edge of a motion (the fixed law only).
     pub past_edge: bool,
@@ -191,15 +198,59 @@ pub struct CompareRow {
 }
 
 /// What [`compare`] answers.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, ToSchema)]
 pub struct CompareResult {
     /// Rows sorted: ran before not, stable before unstable, then by the worst absolute-band
     /// settling time, then the p95 of it.
     pub rows: Vec<CompareRow>,
     /// The motions.
+    #[schema(value_type = MotionSetSchema)]
     pub motions: MotionSet,
     /// Runs made.
     pub evaluations: usize,
+}
+
+/// The schema of a [`MotionSet`] as it serialises (the motions by name).
+#[derive(ToSchema)]
+#[schema(as = MotionSet)]
+#[allow(dead_code)] // a schema only: the wire type is `MotionSet`
+struct MotionSetSchema {
+    /// The motions, e.g. ["cubic@0,0", "cubic@1,1", "circle@0,0"] (TRAJECTORY@Q1,Q2).
+    motions: Vec<String>,
+    /// Worst (default) or mean.
+    aggregate: super::motion::Aggregate,
+}
+
+/// The `law` a row ran: one of the `law` setting's choices, or null (it did not run).
+fn law_schema() -> utoipa::openapi::schema::ObjectBuilder {
+    use utoipa::openapi::schema::{ObjectBuilder, SchemaType, Type};
+    let choices = crate::settings::field_named("law").and_then(|f| match f.domain {
+        crate::settings::Domain::Choice(c) => Some(c.to_vec()),
+        _ => None,
+    });
+    let mut values: Vec<Value> = choices
+        .unwrap_or_default()
+        .into_iter()
+        .map(Value::from)
+        .collect();
+    values.push(Value::Null);
+    ObjectBuilder::new()
+        .schema_type(SchemaType::from_iter([Type::String, Type::Null]))
+        .enum_values(Some(values))
+        .description(Some(
+            "The control law it ran (null: it did not run); lqr_ideal is not realisable",
+        ))
+}
+
+/// Simulation runs [`compare`] makes for `spec` over `base`: every candidate that can run,
+/// on the nominal plant and each Monte Carlo plant, on every motion.
+pub fn evaluations(base: &Settings, spec: &CompareSpec) -> usize {
+    let runnable = spec
+        .candidates
+        .iter()
+        .filter(|c| candidate_settings(base, c).is_ok())
+        .count();
+    runnable * (1 + spec.plants.runs) * spec.motions.motions.len()
 }
 
 /// The settings of `c` over `base`, or why the candidate cannot run in this build.
@@ -226,6 +277,18 @@ pub fn candidate_settings(base: &Settings, c: &Candidate) -> Result<Settings, St
 
 /// Runs the comparison from `base` (its duration; its trajectory is replaced by each motion).
 pub fn compare(base: &Experiment, spec: &CompareSpec) -> Result<CompareResult, StudyError> {
+    compare_cancellable(base, spec, |_| {}, &|| false).map(|r| r.expect("never cancelled"))
+}
+
+/// [`compare`], telling `progress` of each lock-step batch's runs as they finish (from the
+/// pool's threads) and stopping, `Ok(None)`, within one batch once `cancelled()` is true.
+/// Same runs, same order, same answer as [`compare`].
+pub fn compare_cancellable(
+    base: &Experiment,
+    spec: &CompareSpec,
+    progress: impl Fn(usize) + Sync,
+    cancelled: &(dyn Fn() -> bool + Sync),
+) -> Result<Option<CompareResult>, StudyError> {
     let targets = if spec.plants.runs > 0 {
         spec.plants.targets(&base.settings)?
     } else {
@@ -253,7 +316,9 @@ pub fn compare(base: &Experiment, spec: &CompareSpec) -> Result<CompareResult, S
             }
         }
     }
-    let outcomes = run_motions(&points, &spec.motions, |_| {}, &|| false).expect("not cancelled");
+    let Some(outcomes) = run_motions(&points, &spec.motions, progress, cancelled) else {
+        return Ok(None);
+    };
     let evaluations = outcomes.len() * spec.motions.motions.len();
     let mut next = 0;
     let mut rows: Vec<CompareRow> = prepared
@@ -286,11 +351,11 @@ pub fn compare(base: &Experiment, spec: &CompareSpec) -> Result<CompareResult, S
     }) {
         best.best = true;
     }
-    Ok(CompareResult {
+    Ok(Some(CompareResult {
         rows,
         motions: spec.motions.clone(),
         evaluations,
-    })
+    }))
 }
 
 fn sort_key(r: &CompareRow) -> (u8, f64, f64) {

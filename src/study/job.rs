@@ -4,6 +4,7 @@
 
 use serde::Serialize;
 
+use super::compare::{self, Candidate, CompareSpec};
 use super::grid::{Axis, StudyError};
 use super::monte_carlo::MonteCarlo;
 use super::motion::{Aggregate, Motion, MotionSet};
@@ -46,16 +47,27 @@ pub enum JobKind {
     MonteCarlo,
     /// The auto-tuner.
     Tune,
+    /// Damping strategies side by side (`study::compare`).
+    Compare,
 }
 
 impl JobKind {
-    /// Its name on the wire and in the notebook (`grid`, `monte_carlo`, `tune`).
+    /// Every kind.
+    pub const ALL: [Self; 4] = [Self::Grid, Self::MonteCarlo, Self::Tune, Self::Compare];
+
+    /// Its name on the wire and in the notebook (`grid`, `monte_carlo`, `tune`, `compare`).
     pub fn name(self) -> &'static str {
         match self {
             Self::Grid => "grid",
             Self::MonteCarlo => "monte_carlo",
             Self::Tune => "tune",
+            Self::Compare => "compare",
         }
+    }
+
+    /// The kind named `name`.
+    pub fn named(name: &str) -> Option<Self> {
+        Self::ALL.into_iter().find(|k| k.name() == name)
     }
 }
 
@@ -68,16 +80,19 @@ pub enum Work {
     Study(Plan),
     /// The tuner.
     Tune(TuneSpec),
+    /// A comparison of candidates.
+    Compare(CompareSpec),
 }
 
 /// The request as the job understood it: every default filled in, the full base settings.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct JobRequest {
-    /// Grid, Monte Carlo or tune.
+    /// Grid, Monte Carlo, tune or compare.
     pub kind: JobKind,
     /// Grid axes, or the tuner's ranges (`steps` = points per axis of its coarse grid).
     pub vary: Vec<Axis>,
-    /// The Monte Carlo study, or the tuner's robust plants.
+    /// The Monte Carlo study, the tuner's robust plants, or a comparison's plants (`runs`
+    /// 0: nominal only).
     pub monte_carlo: Option<MonteCarlo>,
     /// Run length [s].
     pub duration: f64,
@@ -93,6 +108,9 @@ pub struct JobRequest {
     pub settings: Settings,
     /// The tuner's options (tune jobs).
     pub tune: Option<TuneOptions>,
+    /// The candidates (compare jobs only; the key is absent for the others).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub candidates: Option<Vec<Candidate>>,
 }
 
 /// A validated job.
@@ -164,6 +182,7 @@ impl JobSpec {
             aggregate: motions.aggregate,
             settings: base.settings,
             tune,
+            candidates: None,
         };
         let spec = Self {
             base,
@@ -174,7 +193,59 @@ impl JobSpec {
         Ok(spec)
     }
 
-    /// Grid, Monte Carlo or tune.
+    /// A comparison over `base` (its settings and duration; each motion replaces its
+    /// trajectory): every candidate must run in this build (`candidates[i]` names one that
+    /// cannot), the plants' spreads must be valid, and the job within the server's budget
+    /// (candidates × (1 + runs) × motions).
+    pub fn compare(base: Experiment, spec: CompareSpec) -> Result<Self, StudyError> {
+        super::motion::validate(&spec.motions.motions, "motions")?;
+        let base = spec.motions.motions[0].apply(&base);
+        if spec.candidates.is_empty() || spec.candidates.len() > compare::MAX_CANDIDATES {
+            return Err(StudyError::new(
+                "candidates",
+                format!("give 1…{} candidates", compare::MAX_CANDIDATES),
+            ));
+        }
+        for (i, c) in spec.candidates.iter().enumerate() {
+            compare::candidate_settings(&base.settings, c)
+                .map_err(|why| StudyError::new(&format!("candidates[{i}]"), why))?;
+        }
+        if spec.plants.runs > compare::MAX_COMPARE_RUNS {
+            return Err(StudyError::new(
+                "runs",
+                format!(
+                    "runs = {} is more than {}",
+                    spec.plants.runs,
+                    compare::MAX_COMPARE_RUNS
+                ),
+            ));
+        }
+        if spec.plants.runs > 0 {
+            spec.plants.targets(&base.settings)?;
+        }
+        let request = JobRequest {
+            kind: JobKind::Compare,
+            vary: Vec::new(),
+            monte_carlo: Some(spec.plants.clone()),
+            duration: base.duration,
+            trajectory: base.trajectory,
+            start_q: base.start_q,
+            motions: spec.motions.motions.clone(),
+            aggregate: spec.motions.aggregate,
+            settings: base.settings,
+            tune: None,
+            candidates: Some(spec.candidates.clone()),
+        };
+        let job = Self {
+            base,
+            work: Work::Compare(spec),
+            request,
+        };
+        job.within_budget()?;
+        Ok(job)
+    }
+
+    /// Grid, Monte Carlo, tune or compare.
     pub fn kind(&self) -> JobKind {
         self.request.kind
     }
@@ -185,6 +256,7 @@ impl JobSpec {
         match &self.work {
             Work::Study(p) => p.evaluations(),
             Work::Tune(t) => tune::max_evaluations(t),
+            Work::Compare(c) => compare::evaluations(&self.base.settings, c),
         }
     }
 
@@ -195,6 +267,7 @@ impl JobSpec {
         if total > MAX_JOB_RUNS {
             let field = match self.kind() {
                 JobKind::MonteCarlo => "monte_carlo",
+                JobKind::Compare => "runs",
                 _ => "vary",
             };
             return Err(StudyError::new(

@@ -1,4 +1,4 @@
-//! Sweep and tune jobs: the table of jobs the server holds (one running, at most
+//! Sweep, tune and compare jobs: the table of jobs the server holds (one running, at most
 //! [`MAX_QUEUED`] waiting, the last [`KEEP_FINISHED`] finished ones kept), the worker thread
 //! that runs them one at a time on a pool of its own below the loop's priority (`SCHED_IDLE`,
 //! else nice 19; `cores − 1` threads by default), their progress on the stream, and their
@@ -8,7 +8,7 @@
 //! touches any of it.
 
 use std::collections::VecDeque;
-use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU64, AtomicUsize, Ordering};
 use std::sync::{Arc, Condvar, Mutex, MutexGuard};
 use std::time::{Duration, Instant};
 
@@ -24,6 +24,7 @@ use crate::server::realtime::frames::Frame;
 use crate::server::runs::notebook::Notebook;
 use crate::sim::LANES;
 use crate::study::Point;
+use crate::study::compare::{CompareResult, CompareSpec, compare_cancellable};
 use crate::study::job::{JobKind, JobSpec, Work};
 use crate::study::output::Row;
 use crate::study::stability::KbdLimit;
@@ -56,6 +57,7 @@ struct JobState {
     results: Vec<SweepResult>,
     summary: Option<Summary>,
     tune: Option<TuneResult>,
+    compare: Option<CompareResult>,
     error: Option<String>,
     notebook_id: Option<i64>,
     /// Why the study could not be recorded.
@@ -71,7 +73,7 @@ struct JobState {
 pub struct Job {
     /// Its id: its notebook row's (from 1, never repeated), or from 1 per server without one.
     pub id: u64,
-    /// Grid, Monte Carlo or tune.
+    /// Grid, Monte Carlo, tune or compare.
     pub kind: JobKind,
     /// What it runs; `None` for a job read back from the notebook (interrupted, never run
     /// again).
@@ -132,6 +134,7 @@ impl Job {
             results: s.results[from..].to_vec(),
             summary: s.summary.clone(),
             tune: s.tune.clone(),
+            compare: s.compare.clone(),
             error: s.error.clone(),
             notebook_id: s.notebook_id,
             notebook_error: s.notebook_error.clone(),
@@ -175,9 +178,7 @@ impl Job {
 
     /// A job of the last server's, read back from its row.
     fn restored(row: JobRow) -> Option<Self> {
-        let kind = [JobKind::Grid, JobKind::MonteCarlo, JobKind::Tune]
-            .into_iter()
-            .find(|k| k.name() == row.kind)?;
+        let kind = JobKind::named(&row.kind)?;
         let status = JobStatus::named(&row.status)?;
         let p = row.progress;
         Some(Self {
@@ -533,6 +534,20 @@ impl Jobs {
                     s.tune = Some(t);
                 })
             }
+            Work::Compare(spec) => {
+                match self.run_compare(job, &job_spec.base, spec, pool, &cancelled) {
+                    Ok(r) => r,
+                    Err(e) => {
+                        let mut s = job.state();
+                        s.status = Some(JobStatus::Failed);
+                        s.error = Some(e);
+                        s.finished = Some(Instant::now());
+                        drop(s);
+                        self.tell(job);
+                        return;
+                    }
+                }
+            }
         };
         // Recorded first, so a client that sees `done` also sees its `notebook_id` (or why
         // there is none: the failure is counted and announced by the notebook, and said here).
@@ -565,6 +580,41 @@ impl Jobs {
         });
         drop(s);
         self.tell(job);
+    }
+
+    /// Runs a comparison on the pool: its runs counted into the job's progress as each
+    /// lock-step batch finishes (announced at most every [`PROGRESS_EVERY`]), cancelled within
+    /// one batch; `Err` if the comparison refuses its input (checked when the job was posted,
+    /// so not expected).
+    fn run_compare(
+        &self,
+        job: &Arc<Job>,
+        base: &crate::experiment::Experiment,
+        spec: &CompareSpec,
+        pool: &rayon::ThreadPool,
+        cancelled: &(dyn Fn() -> bool + Sync),
+    ) -> Result<Option<()>, String> {
+        let done = AtomicUsize::new(0);
+        let last = Mutex::new(Instant::now());
+        let progress = |n: usize| {
+            let d = done.fetch_add(n, Ordering::Relaxed) + n;
+            job.state().done = d;
+            // One pool thread tells; the others never wait for it.
+            if let Ok(mut t) = last.try_lock()
+                && t.elapsed() >= PROGRESS_EVERY
+            {
+                *t = Instant::now();
+                self.tell(job);
+            }
+        };
+        let r = pool
+            .install(|| compare_cancellable(base, spec, progress, cancelled))
+            .map_err(|e| e.to_string())?;
+        Ok(r.map(|r| {
+            let mut s = job.state();
+            s.done = r.evaluations;
+            s.compare = Some(r);
+        }))
     }
 
     /// Runs a grid or Monte Carlo in chunks (so results and progress arrive as it goes and a
@@ -636,10 +686,11 @@ fn trim(t: &mut Table) {
 
 /// What the notebook stores of a finished job: the record and its runs.
 fn study_record(body: &SweepJobBody) -> (StudyRecord, serde_json::Value) {
-    let answer = match (&body.summary, &body.tune) {
-        (Some(s), _) => json(s),
-        (None, Some(t)) => json(t),
-        (None, None) => serde_json::Value::Null,
+    let answer = match (&body.summary, &body.tune, &body.compare) {
+        (Some(s), _, _) => json(s),
+        (None, Some(t), _) => json(t),
+        (None, None, Some(c)) => json(c),
+        (None, None, None) => serde_json::Value::Null,
     };
     (
         StudyRecord {

@@ -1,7 +1,8 @@
-//! The sweeps area: the `/api/sweeps` handlers (post a grid, Monte Carlo or tune job, list the
-//! jobs, read one with its results as they arrive, cancel), `/api/studies` (the finished jobs
-//! the run notebook recorded, also from the CLI), their router and OpenAPI document. The jobs
-//! run in [`jobs`]; the messages are in [`wire`].
+//! The sweeps area: the `/api/sweeps` handlers (post a grid, Monte Carlo, tune or compare job,
+//! list the jobs, read one with its results as they arrive, cancel), `/api/studies` (the
+//! finished jobs the run notebook recorded, also from the CLI), their router and OpenAPI
+//! document. The jobs run in [`jobs`]; the body is read in [`request`], the answers are in
+//! [`wire`].
 
 pub mod jobs;
 pub mod request;
@@ -49,6 +50,7 @@ pub fn routes() -> Router<AppState> {
         SweepRequest,
         SweepCreated,
         SweepJobBody,
+        crate::study::compare::CompareResult,
         SweepList,
         StudyList,
         StoredStudy,
@@ -91,7 +93,7 @@ fn job_id(id: &str) -> Result<u64, ApiError> {
         .ok_or_else(|| no_job(id))
 }
 
-/// Queues a grid, Monte Carlo or tune job over the current settings (plus a patch); 202
+/// Queues a grid, Monte Carlo, tune or compare job over the current settings (plus a patch); 202
 /// with its id. Runs below the loop's priority, one job at a time.
 #[utoipa::path(post, path = "/api/sweeps", operation_id = "create_sweep", request_body = SweepRequest, responses((status = 202, body = SweepCreated), (status = 400, description = "Malformed JSON or an unreadable body.", body = FieldError), (status = 422, description = "An unknown field, a setting or range out of bounds, or a job over the server's budget; nothing queued.", body = FieldError), (status = 429, description = "The job queue is full; retry when a job finishes.", body = FieldError), (status = 503, description = "The server is stopping, or the run notebook cannot store the job.", body = FieldError)))]
 async fn create(

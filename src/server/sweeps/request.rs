@@ -1,6 +1,7 @@
-//! The `POST /api/sweeps` body: [`SweepRequest`] (the CLI's `sweep` / `tune` vocabulary as
-//! JSON), its shape check and its check into a validated [`JobSpec`] ([`parse_sweep_request`]),
-//! with every error naming the field and what is allowed. The answers are in [`super::wire`].
+//! The `POST /api/sweeps` body: [`SweepRequest`] (the CLI's `sweep` / `tune` / `compare`
+//! vocabulary as JSON), its shape check and its check into a validated [`JobSpec`]
+//! ([`parse_sweep_request`]), with every error naming the field and what is allowed. The
+//! answers are in [`super::wire`].
 
 use std::collections::BTreeMap;
 
@@ -15,9 +16,11 @@ use crate::experiment::Experiment;
 use crate::server::http::error::FieldError;
 use crate::server::live::wire::trajectory_names;
 use crate::settings::{Settings, SettingsPatch};
+use crate::study::compare::{self, Candidate, CompareSpec, MAX_CANDIDATES, MAX_COMPARE_RUNS};
 use crate::study::grid::{Axis, MAX_STEPS, StudyError};
 use crate::study::job::{
-    DEFAULT_JOB_DURATION, DEFAULT_SEED, JOB_DURATION, JobSpec, MAX_AXES, MAX_JOB_RUNS, MAX_SEED,
+    DEFAULT_JOB_DURATION, DEFAULT_SEED, JOB_DURATION, JobKind, JobSpec, MAX_AXES, MAX_JOB_RUNS,
+    MAX_SEED,
 };
 use crate::study::monte_carlo::{MonteCarlo, Spread};
 use crate::study::motion::{Aggregate, MotionSet};
@@ -72,13 +75,50 @@ pub struct TuneBody {
     pub rounds: Option<f64>,
 }
 
+/// Longest candidate name [characters].
+pub const MAX_CANDIDATE_NAME: usize = 40;
+/// Longest candidate label [characters].
+pub const MAX_CANDIDATE_LABEL: usize = 200;
+
+/// One candidate of a compare job: a name and a settings patch over the job's base settings.
+#[derive(Debug, Clone, Deserialize, ToSchema)]
+#[serde(deny_unknown_fields)]
+pub struct CandidateBody {
+    /// Short name (the table's first column), unique in the job.
+    #[schema(min_length = 1, max_length = 40)]
+    pub name: String,
+    /// What it is (default: the name).
+    #[serde(default, deserialize_with = "present")]
+    #[schema(value_type = String, max_length = 200)]
+    pub label: Option<String>,
+    /// A settings patch over the job's base settings, checked like a `PATCH /api/settings`
+    /// body (every key a setting, every value in its range).
+    #[schema(schema_with = candidate_patch_schema)]
+    pub patch: Value,
+}
+
 /// `POST /api/sweeps` body: a grid (`vary`), a Monte Carlo (`monte_carlo` + `spread`) or,
 /// with `tune`, the auto-tuner over the `vary` ranges (`monte_carlo` + `spread` then give its
-/// robust plants), over the current settings with the `settings` patch. A job of more than
-/// 10000 runs, or more than 500000 simulated seconds (runs × duration), is answered 422.
+/// robust plants), or with `"kind": "compare"` a comparison of `candidates` (default: the
+/// five of `active-damping compare`) over `runs` Monte Carlo plants of `spread` — over the
+/// current settings with the `settings` patch. A job of more than 10000 runs, or more than
+/// 500000 simulated seconds (runs × duration), is answered 422.
 #[derive(Debug, Clone, Default, Deserialize, ToSchema)]
 #[serde(deny_unknown_fields)]
 pub struct SweepRequest {
+    /// What the job is: `compare` makes it a comparison; grid, monte_carlo and tune follow
+    /// from the other fields (given, it must match them).
+    #[serde(default, deserialize_with = "present")]
+    #[schema(value_type = JobKind)]
+    pub kind: Option<Value>,
+    /// Compare jobs: the candidates (default: the CLI's five).
+    #[serde(default, deserialize_with = "present")]
+    #[schema(inline, nullable = false, min_items = 1, max_items = 8)]
+    pub candidates: Option<Vec<CandidateBody>>,
+    /// Compare jobs: Monte Carlo plants per candidate (0: the nominal plant only).
+    #[serde(default, deserialize_with = "present")]
+    #[schema(value_type = u64, minimum = 0, maximum = 1000, default = json!(compare::DEFAULT_RUNS))]
+    pub runs: Option<f64>,
     /// Grid axes (the last changes fastest), or the tuner's ranges.
     #[serde(default, deserialize_with = "present")]
     #[schema(inline, nullable = false, min_items = 1, max_items = 3)]
@@ -88,7 +128,7 @@ pub struct SweepRequest {
     #[schema(value_type = u64, minimum = 1, maximum = 10000)]
     pub monte_carlo: Option<f64>,
     /// {setting: F}, e.g. {"base_stiffness": 0.2, "mhat": 0.3}: each drawn uniformly from
-    /// nominal × [1 − F, 1 + F].
+    /// nominal × [1 − F, 1 + F] (compare jobs: default k_b ±20 %, M̂ ±30 %, friction ±50 %).
     #[serde(default, deserialize_with = "present")]
     #[schema(schema_with = spread_schema)]
     pub spread: Option<BTreeMap<String, Value>>,
@@ -205,6 +245,15 @@ fn posture_schema() -> RefOr<Schema> {
     RefOr::T(Schema::from(b))
 }
 
+fn candidate_patch_schema() -> ObjectBuilder {
+    crate::server::http::settings_schema::object_builder(
+        None,
+        false,
+        "A settings patch over the job's base settings, checked like a PATCH /api/settings body.",
+    )
+    .min_properties(None)
+}
+
 fn settings_patch_schema() -> ObjectBuilder {
     crate::server::http::settings_schema::object_builder(
         None,
@@ -218,6 +267,20 @@ fn settings_patch_schema() -> ObjectBuilder {
 fn allowed_of(field: &str) -> String {
     let top = field.split(['.', '[']).next().unwrap_or_default();
     match top {
+        "kind" => JobKind::ALL.map(JobKind::name).join(" | "),
+        "candidates" if field.ends_with(".name") => format!(
+            "a unique name of 1…{MAX_CANDIDATE_NAME} characters"
+        ),
+        "candidates" if field.ends_with(".label") => {
+            format!("a text of at most {MAX_CANDIDATE_LABEL} characters")
+        }
+        "candidates" if field.ends_with(".patch") => {
+            "an object of settings (GET /api/config lists them)".into()
+        }
+        "candidates" => format!(
+            "1…{MAX_CANDIDATES} of {{\"name\": a unique name, \"label\"?: text, \"patch\": {{setting: value}}}}"
+        ),
+        "runs" => format!("a whole number of plants per candidate, 0…{MAX_COMPARE_RUNS}"),
         "vary" => format!(
             "1…{MAX_AXES} of {{\"param\": a numeric setting (kbd, kp1, filter_hz, …), \"from\", \"to\": in its range, \"steps\": 1…{MAX_STEPS}}}"
         ),
@@ -247,7 +310,10 @@ fn allowed_of(field: &str) -> String {
 }
 
 /// Keys of the `POST /api/sweeps` body.
-const SWEEP_REQUEST_KEYS: [&str; 11] = [
+const SWEEP_REQUEST_KEYS: [&str; 14] = [
+    "kind",
+    "candidates",
+    "runs",
     "vary",
     "monte_carlo",
     "spread",
@@ -306,6 +372,8 @@ fn shape_error(path: &str, e: &serde_json::Error) -> FieldError {
         let key = rest.split('`').next().unwrap_or_default();
         let keys = if field.starts_with("tune.") {
             TUNE_KEYS.join(", ")
+        } else if field.starts_with("candidates[") {
+            "name, label, patch".into()
         } else if field.contains('.') {
             "param, from, to, steps".into()
         } else {
@@ -450,29 +518,139 @@ impl SweepRequest {
             .spread
             .as_ref()
             .ok_or_else(|| bad("spread", "monte_carlo needs spread"))?;
-        if spread.is_empty() {
-            return Err(bad("spread", "expected a non-empty object"));
-        }
-        let spread = spread
-            .iter()
-            .map(|(k, f)| {
-                let fraction = f
-                    .as_f64()
-                    .filter(|x| (0.0..1.0).contains(x))
-                    .ok_or_else(|| bad("spread", format!("spread.{k} = {f} is not in [0, 1)")))?;
-                Ok(Spread {
-                    param: k.replace('-', "_"),
-                    fraction,
-                })
-            })
-            .collect::<Result<Vec<_>, FieldError>>()?;
-        let seed = match self.seed {
-            None => DEFAULT_SEED,
-            Some(s) => whole(s, "seed", 0, MAX_SEED)?,
-        };
-        Ok(Some(MonteCarlo { runs, seed, spread }))
+        Ok(Some(MonteCarlo {
+            runs,
+            seed: self.seed()?,
+            spread: spread_of(spread)?,
+        }))
     }
 
+    fn seed(&self) -> Result<u64, FieldError> {
+        match self.seed {
+            None => Ok(DEFAULT_SEED),
+            Some(s) => whole(s, "seed", 0, MAX_SEED),
+        }
+    }
+
+    /// The kind asked for, if given.
+    fn kind(&self) -> Result<Option<JobKind>, FieldError> {
+        let Some(v) = &self.kind else {
+            return Ok(None);
+        };
+        v.as_str()
+            .and_then(JobKind::named)
+            .map(Some)
+            .ok_or_else(|| bad("kind", format!("kind = {v} is not one of the options")))
+    }
+
+    /// A compare job's candidates: the given ones (names unique, patches checked like a
+    /// `PATCH /api/settings` body over `base`), else the defaults.
+    fn candidates(&self, base: &Settings) -> Result<Vec<Candidate>, FieldError> {
+        let Some(given) = &self.candidates else {
+            return Ok(compare::default_candidates());
+        };
+        if !(1..=MAX_CANDIDATES).contains(&given.len()) {
+            return Err(bad(
+                "candidates",
+                format!("expected an array of 1…{MAX_CANDIDATES} candidates"),
+            ));
+        }
+        let mut out: Vec<Candidate> = Vec::with_capacity(given.len());
+        for (i, c) in given.iter().enumerate() {
+            let at = |k: &str| format!("candidates[{i}].{k}");
+            let name = c.name.trim();
+            if name.is_empty() || name.chars().count() > MAX_CANDIDATE_NAME {
+                return Err(bad(
+                    &at("name"),
+                    format!("name {:?} is empty or too long", c.name),
+                ));
+            }
+            if out.iter().any(|o| o.name == name) {
+                return Err(bad(&at("name"), format!("name {name:?} is given twice")));
+            }
+            let label = c.label.as_deref().map_or(name, str::trim);
+            if label.chars().count() > MAX_CANDIDATE_LABEL {
+                return Err(bad(&at("label"), "label is too long"));
+            }
+            let in_patch = |e: crate::settings::SettingsError| {
+                let mut f = FieldError::from(e);
+                f.field = Some(match f.field.take() {
+                    Some(k) => format!("{}.{k}", at("patch")),
+                    None => at("patch"),
+                });
+                f
+            };
+            if !c.patch.is_object() {
+                return Err(bad(&at("patch"), "the patch must be a JSON object"));
+            }
+            let patch = SettingsPatch::from_json(&c.patch, None).map_err(in_patch)?;
+            base.patched(&patch).map_err(in_patch)?;
+            out.push(Candidate {
+                name: name.into(),
+                label: label.into(),
+                patch: c.patch.clone(),
+            });
+        }
+        Ok(out)
+    }
+
+    /// A compare job over `base` (`kind` is `compare`).
+    fn compare_job(&self, base: Experiment) -> Result<JobSpec, FieldError> {
+        for (k, given) in [
+            ("vary", self.vary.is_some()),
+            ("monte_carlo", self.monte_carlo.is_some()),
+            ("tune", self.tune.is_some()),
+        ] {
+            if given {
+                return Err(bad(
+                    k,
+                    format!("{k} is not part of a compare job (its plants are runs and spread)"),
+                ));
+            }
+        }
+        let runs = match self.runs {
+            None => compare::DEFAULT_RUNS,
+            Some(n) => whole(n, "runs", 0, MAX_COMPARE_RUNS as u64)? as usize,
+        };
+        let spread = match &self.spread {
+            None => CompareSpec::default().plants.spread,
+            Some(s) => spread_of(s)?,
+        };
+        let spec = CompareSpec {
+            candidates: self.candidates(&base.settings)?,
+            motions: self.motions(&base)?,
+            plants: MonteCarlo {
+                runs,
+                seed: self.seed()?,
+                spread,
+            },
+        };
+        JobSpec::compare(base, spec).map_err(study_error)
+    }
+}
+
+/// A `spread` object as spreads (each 0 ≤ F < 1).
+fn spread_of(spread: &BTreeMap<String, Value>) -> Result<Vec<Spread>, FieldError> {
+    if spread.is_empty() {
+        return Err(bad("spread", "expected a non-empty object"));
+    }
+    let spread = spread
+        .iter()
+        .map(|(k, f)| {
+            let fraction = f
+                .as_f64()
+                .filter(|x| (0.0..1.0).contains(x))
+                .ok_or_else(|| bad("spread", format!("spread.{k} = {f} is not in [0, 1)")))?;
+            Ok(Spread {
+                param: k.replace('-', "_"),
+                fraction,
+            })
+        })
+        .collect::<Result<Vec<_>, FieldError>>()?;
+    Ok(spread)
+}
+
+impl SweepRequest {
     /// The validated job over `current` (the live settings): every range, the study's rules
     /// and the server job's budget, or a 422 naming the field.
     pub fn job(&self, current: &Settings) -> Result<JobSpec, FieldError> {
@@ -491,11 +669,34 @@ impl SweepRequest {
             start_q: self.start_q()?,
             settings,
         };
+        let kind = self.kind()?;
+        if kind == Some(JobKind::Compare) {
+            return self.compare_job(base);
+        }
+        for (k, given) in [
+            ("candidates", self.candidates.is_some()),
+            ("runs", self.runs.is_some()),
+        ] {
+            if given {
+                return Err(bad(k, format!("{k} needs \"kind\": \"compare\"")));
+            }
+        }
         let tune = self.tune()?;
         let vary = self.axes(tune.is_some())?;
         let monte_carlo = self.monte_carlo()?;
         let motions = self.motions(&base)?;
-        JobSpec::new(base, vary, monte_carlo, tune, motions).map_err(study_error)
+        let job = JobSpec::new(base, vary, monte_carlo, tune, motions).map_err(study_error)?;
+        match kind {
+            Some(k) if k != job.kind() => Err(bad(
+                "kind",
+                format!(
+                    "kind = {:?}, but the body describes a {} job",
+                    k.name(),
+                    job.kind().name()
+                ),
+            )),
+            _ => Ok(job),
+        }
     }
 
     /// `motions` and `aggregate`: the set given, else the one motion `trajectory`/`start_q`

@@ -8,6 +8,7 @@ use serde_json::Value;
 use utoipa::ToSchema;
 use utoipa::openapi::schema::{ObjectBuilder, Type};
 
+pub use crate::study::compare::CompareResult;
 pub use crate::study::job::JobKind;
 use crate::study::stability::KbdLimit;
 use crate::study::summary::Summary;
@@ -77,7 +78,7 @@ pub struct SweepCreated {
     /// The job's id (`GET /api/sweeps/{id}`).
     #[schema(minimum = 1)]
     pub id: u64,
-    /// Grid, Monte Carlo or tune.
+    /// Grid, Monte Carlo, tune or compare.
     pub kind: JobKind,
     /// `queued` or `running`.
     pub status: JobStatus,
@@ -106,7 +107,7 @@ pub struct SweepJobBody {
     /// The id.
     #[schema(minimum = 1)]
     pub id: u64,
-    /// Grid, Monte Carlo or tune.
+    /// Grid, Monte Carlo, tune or compare.
     pub kind: JobKind,
     /// Where it is.
     pub status: JobStatus,
@@ -135,6 +136,8 @@ pub struct SweepJobBody {
     /// The tuner's answer (as tune prints it), once done (tune jobs).
     #[schema(value_type = Option<Object>)]
     pub tune: Option<TuneResult>,
+    /// The comparison's rows (as `compare` prints them), once done (compare jobs).
+    pub compare: Option<CompareResult>,
     /// Why it failed.
     pub error: Option<String>,
     /// Its id in the run notebook's studies, once recorded.
@@ -151,7 +154,7 @@ pub struct SweepListItem {
     /// The id.
     #[schema(minimum = 1)]
     pub id: u64,
-    /// Grid, Monte Carlo or tune.
+    /// Grid, Monte Carlo, tune or compare.
     pub kind: JobKind,
     /// Where it is.
     pub status: JobStatus,
@@ -180,7 +183,7 @@ pub struct SweepList {
 pub struct SweepProgress {
     /// The id.
     pub id: u64,
-    /// Grid, Monte Carlo or tune.
+    /// Grid, Monte Carlo, tune or compare.
     pub kind: JobKind,
     /// Where it is.
     pub status: JobStatus,
@@ -265,6 +268,7 @@ mod tests {
             results: vec![],
             summary: None,
             tune: None,
+            compare: None,
             error: None,
             notebook_id: None,
             notebook_error: None,
@@ -312,7 +316,8 @@ mod tests {
                     "aggregate": "worst", "settings": "…", "tune": null
                 },
                 "kbd_limit": null, "results_from": 0, "results": [],
-                "summary": null, "tune": null, "error": null, "notebook_id": null,
+                "summary": null, "tune": null, "compare": null, "error": null,
+                "notebook_id": null,
                 "notebook_error": null
             })
         );

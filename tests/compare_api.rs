@@ -67,7 +67,8 @@ async fn a_compare_job_equals_the_library_and_the_cli_and_lands_in_the_notebook(
     let dir = tempfile::tempdir().unwrap();
     let srv = start_with(Some(&dir.path().join("nb.sqlite")));
     let app = &srv.app;
-    let body = json!({"kind": "compare", "runs": 2, "seed": 3, "motions": ["cubic@0,0"], "duration": 20});
+    let body =
+        json!({"kind": "compare", "runs": 2, "seed": 3, "motions": ["cubic@0,0"], "duration": 20});
     let (s, created) = post(app, &body).await;
     assert_eq!(s, StatusCode::ACCEPTED, "{created}");
     assert_eq!(created["kind"], "compare");
@@ -120,7 +121,10 @@ async fn a_compare_job_equals_the_library_and_the_cli_and_lands_in_the_notebook(
         ..Default::default()
     };
     let lib = serde_json::to_value(compare::compare(&base, &spec).unwrap()).unwrap();
-    assert_eq!(v["compare"], lib, "the server's comparison is the library's");
+    assert_eq!(
+        v["compare"], lib,
+        "the server's comparison is the library's"
+    );
 
     // The CLI, same inputs: its last line is the answer.
     let out = Command::new(env!("CARGO_BIN_EXE_active-damping"))
@@ -137,7 +141,11 @@ async fn a_compare_job_equals_the_library_and_the_cli_and_lands_in_the_notebook(
         ])
         .output()
         .unwrap();
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let text = String::from_utf8(out.stdout).unwrap();
     let cli: Value = serde_json::from_str(text.lines().last().unwrap()).unwrap();
     assert_eq!(v["compare"], cli, "the server's comparison is the CLI's");
@@ -203,8 +211,14 @@ async fn bad_compare_bodies_are_422_naming_the_field_and_queue_nothing() {
         ),
         (json!({"kind": "compare", "monte_carlo": 4}), "monte_carlo"),
         (json!({"kind": "compare", "spread": {"mhat": 2}}), "spread"),
-        (json!({"kind": "compare", "spread": {"nope": 0.1}}), "spread"),
-        (json!({"kind": "compare", "motions": ["spiral@0,0"]}), "motions"),
+        (
+            json!({"kind": "compare", "spread": {"nope": 0.1}}),
+            "spread",
+        ),
+        (
+            json!({"kind": "compare", "motions": ["spiral@0,0"]}),
+            "motions",
+        ),
         (json!({"kind": "compare", "duration": 0}), "duration"),
         (json!({"kind": "bogus"}), "kind"),
         (

@@ -56,10 +56,28 @@ export const RUN_KEYS = Object.freeze([
   "fault", "note", "tags",
 ]);
 
-/** Fields of `GET /api/sweeps/{id}` (a sweep or tune job). */
+/** Fields of `GET /api/sweeps/{id}` (a sweep, tune or compare job). */
 export const SWEEP_JOB_KEYS = Object.freeze([
   "id", "kind", "status", "progress", "created_at", "elapsed_s", "request", "kbd_limit",
-  "results_from", "results", "summary", "tune", "error", "notebook_id", "notebook_error",
+  "results_from", "results", "summary", "tune", "compare", "error", "notebook_id", "notebook_error",
+]);
+
+/** Fields of one row of a compare job's `compare.rows`. */
+export const COMPARE_ROW_KEYS = Object.freeze([
+  "candidate", "unavailable", "nominal", "spread", "law", "past_edge", "best", "commands",
+  "sweep_command",
+]);
+
+/** Fields of a compare row's `nominal` (worst over the motions, nominal plant). */
+export const COMPARE_NOMINAL_KEYS = Object.freeze([
+  "settling_time_s", "settling_time_abs_s", "peak_base_excursion_m", "max_abs_tau_Nm",
+  "max_track_err_rad", "residual_energy_m2s", "stable",
+]);
+
+/** Fields of a compare row's `spread` (p95 over the Monte Carlo plants). */
+export const COMPARE_SPREAD_KEYS = Object.freeze([
+  "plants", "p95_settling_time_s", "p95_settling_time_abs_s", "p95_peak_base_excursion_m",
+  "fraction_unstable",
 ]);
 
 /** Fields of a `sweep` frame (a job's progress), besides `type`. */

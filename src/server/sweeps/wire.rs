@@ -356,6 +356,134 @@ mod tests {
     }
 
     #[test]
+    fn compare_golden() {
+        use crate::study::compare::{
+            Candidate, CompareResult, CompareRow, NominalMetrics, SpreadMetrics,
+        };
+        let row = CompareRow {
+            candidate: Candidate {
+                name: "lqg".into(),
+                label: "LQG (default weights)".into(),
+                patch: json!({"law": "lqg"}),
+            },
+            unavailable: None,
+            nominal: Some(NominalMetrics {
+                settling_time_s: Some(1.5),
+                settling_time_abs_s: None,
+                peak_base_excursion_m: 0.004,
+                max_abs_tau_nm: 2.5,
+                max_track_err_rad: 0.01,
+                residual_energy_m2s: Some(1e-6),
+                stable: true,
+            }),
+            spread: Some(SpreadMetrics {
+                plants: 2,
+                p95_settling_time_s: Some(2.0),
+                p95_settling_time_abs_s: None,
+                p95_peak_base_excursion_m: Some(0.005),
+                fraction_unstable: 0.5,
+            }),
+            law: Some(crate::control::Law::Lqg),
+            past_edge: false,
+            best: true,
+            commands: vec!["active-damping simulate --law lqg".into()],
+            sweep_command: None,
+        };
+        let r = CompareResult {
+            rows: vec![row],
+            motions: crate::study::motion::MotionSet::default(),
+            evaluations: 9,
+        };
+        let v = serde_json::to_value(&r).unwrap();
+        assert_eq!(
+            v,
+            json!({
+                "rows": [{
+                    "candidate": {"name": "lqg", "label": "LQG (default weights)",
+                                  "patch": {"law": "lqg"}},
+                    "unavailable": null,
+                    "nominal": {"settling_time_s": 1.5, "settling_time_abs_s": null,
+                                "peak_base_excursion_m": 0.004, "max_abs_tau_Nm": 2.5,
+                                "max_track_err_rad": 0.01, "residual_energy_m2s": 1e-6,
+                                "stable": true},
+                    "spread": {"plants": 2, "p95_settling_time_s": 2.0,
+                               "p95_settling_time_abs_s": null,
+                               "p95_peak_base_excursion_m": 0.005, "fraction_unstable": 0.5},
+                    "law": "lqg", "past_edge": false, "best": true,
+                    "commands": ["active-damping simulate --law lqg"],
+                    "sweep_command": null
+                }],
+                "motions": {"motions": ["cubic@0,0", "cubic@1,1", "circle@0,0"],
+                            "aggregate": "worst"},
+                "evaluations": 9
+            })
+        );
+        let js =
+            std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/web/js/protocol.js"))
+                .unwrap();
+        let keys = |v: &Value| {
+            let mut k: Vec<String> = v.as_object().unwrap().keys().cloned().collect();
+            k.sort();
+            k
+        };
+        let listed = |name: &str| {
+            let mut k = crate::server::protocol::golden::js_list(&js, name);
+            k.sort();
+            k
+        };
+        let row = &v["rows"][0];
+        assert_eq!(listed("COMPARE_ROW_KEYS"), keys(row), "COMPARE_ROW_KEYS");
+        assert_eq!(
+            listed("COMPARE_NOMINAL_KEYS"),
+            keys(&row["nominal"]),
+            "COMPARE_NOMINAL_KEYS"
+        );
+        assert_eq!(
+            listed("COMPARE_SPREAD_KEYS"),
+            keys(&row["spread"]),
+            "COMPARE_SPREAD_KEYS"
+        );
+    }
+
+    #[test]
+    fn compare_request_echo_golden() {
+        let spec = parse_sweep_request(
+            &json!({"kind": "compare", "runs": 2, "motions": ["cubic@0,0"],
+                    "candidates": [{"name": "pd", "patch": {"damping": false}}]}),
+            &Settings::default(),
+        )
+        .unwrap();
+        assert_eq!(spec.kind(), JobKind::Compare);
+        assert_eq!(spec.total(), 3);
+        let mut req = serde_json::to_value(&spec.request).unwrap();
+        req["settings"] = json!("…");
+        assert_eq!(
+            req,
+            json!({
+                "kind": "compare", "vary": [],
+                "monte_carlo": {"runs": 2, "seed": 0, "spread": [
+                    {"param": "base_stiffness", "fraction": 0.2},
+                    {"param": "mhat", "fraction": 0.3},
+                    {"param": "friction_scale", "fraction": 0.5}]},
+                "duration": 20.0, "trajectory": "cubic", "start_q": [0.0, 0.0],
+                "motions": ["cubic@0,0"], "aggregate": "worst", "settings": "…", "tune": null,
+                "candidates": [{"name": "pd", "label": "pd", "patch": {"damping": false}}]
+            })
+        );
+        // The defaults: the CLI's five candidates and plants.
+        let d = parse_sweep_request(&json!({"kind": "compare"}), &Settings::default()).unwrap();
+        let want = crate::study::compare::CompareSpec::default();
+        match &d.work {
+            crate::study::job::Work::Compare(c) => {
+                assert_eq!(c.candidates, want.candidates);
+                assert_eq!(c.plants, want.plants);
+                assert_eq!(c.motions, want.motions);
+            }
+            other => panic!("not a comparison: {other:?}"),
+        }
+    }
+
+    #[test]
     fn sweep_list_golden() {
         let item = SweepListItem {
             id: 3,

@@ -1,4 +1,4 @@
-// app.js owns the page state and the message dispatch: hello/event/metrics/loop frames and REST re-reads go into `state`, then to the views (stream, controls, metrics, run panel, share, sweeps); connection and loop-health read-outs.
+// app.js owns the page state and the message dispatch: hello/event/metrics/loop frames and REST re-reads go into `state`, then to the views (stream, controls, metrics, run panel, share, sweeps, compare); connection and loop-health read-outs.
 
 import { api, connect, normalizeLimits, request, EVENT, MSG } from "./protocol.js";
 import { createStream } from "./stream.js";
@@ -9,6 +9,7 @@ import { createShare } from "./share.js";
 import { createStability } from "./stability.js";
 import { createLoopHealth } from "./loop_health.js";
 import { createRunsPanel } from "./runs.js";
+import { createCompare } from "./compare.js";
 import { createSweeps } from "./sweeps.js";
 import { readNumber } from "./number_input.js";
 import { $, ok, setText, showError } from "./util.js";
@@ -103,6 +104,7 @@ function updateRunWarning() {
   el.hidden = w.length === 0;
 }
 const runs = createRunsPanel(state, { chart: stream.charts.base });
+const compare = createCompare();
 const sweeps = createSweeps(state, {
   gainsAccepted: (g) => setGains(g),
   configAccepted: (cfg, reset) => { setConfig(cfg); if (reset) controls.showResetNotice(); },
@@ -218,7 +220,7 @@ function onMessage(msg) {
     case MSG.ANALYSIS: stability.onAnalysis(msg); break;
     case MSG.LOOP: renderLoop(msg); break;
     case MSG.NOTEBOOK: runs.onNotebook(msg); break;
-    case MSG.SWEEP: sweeps.onProgress(msg); break;
+    case MSG.SWEEP: sweeps.onProgress(msg); compare.onProgress(msg); break;
     case MSG.EDGES: stability.onEdges(msg); break;
     default: break;
   }

@@ -289,6 +289,18 @@ fn sweeps_panel_in_headless_chromium() {
     run_script("sweeps.mjs", &server.url);
 }
 
+/// The Compare controllers panel (`tests/browser/compare.mjs`): a bad plants count, progress
+/// and Cancel, a small comparison's table of the five candidates with the best mark and each
+/// row's command, and the panel at 420 px.
+#[test]
+fn compare_panel_in_headless_chromium() {
+    let Some(_turn) = turn("compare_panel_in_headless_chromium") else {
+        return;
+    };
+    let server = common::spawn_server(&["--rerun", "off", "--db", "none", "--sweep-threads", "2"]);
+    run_script("compare.mjs", &server.url);
+}
+
 /// Every numeric field validates, every number reads well (`tests/browser/inputs.mjs`): bad
 /// values typed into each field show an error and send nothing, a garbage link shows a message,
 /// the link's prompt is in the window, and at 420 px the verdict comes early and no card overflows.

@@ -194,6 +194,17 @@ mod tests {
     }
 
     #[test]
+    fn a_server_compare_job_runs_as_long_as_the_cli_compare() {
+        let Some(Command::Compare(a)) = parse(&["compare"]).unwrap().command else {
+            panic!("compare")
+        };
+        assert_eq!(
+            a.experiment.experiment().unwrap().duration,
+            crate::study::compare::DEFAULT_DURATION
+        );
+    }
+
+    #[test]
     fn every_setting_has_a_flag_and_flags_override_defaults() {
         let mut argv = vec!["simulate"];
         let mut owned = Vec::new();

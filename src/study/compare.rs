@@ -59,6 +59,9 @@ pub const DEFAULT_SPREADS: [(&str, f64); 3] = [
 
 /// Monte Carlo plants per candidate by default.
 pub const DEFAULT_RUNS: usize = 16;
+/// Run length of a server compare job when none is asked for [s]: the CLI's `--duration`
+/// default, so the dashboard's table is the README's (a test in `cli` keeps them equal).
+pub const DEFAULT_DURATION: f64 = 30.0;
 /// Most candidates one comparison may hold on the server.
 pub const MAX_CANDIDATES: usize = 8;
 /// Most Monte Carlo plants per candidate on the server (the job's run budget also applies).

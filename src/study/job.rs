@@ -359,6 +359,22 @@ mod tests {
     }
 
     #[test]
+    fn a_comparison_counts_candidates_plants_and_motions_and_names_what_cannot_run() {
+        let spec = CompareSpec::default();
+        let job = JobSpec::compare(base(5.0), spec.clone()).unwrap();
+        assert_eq!(job.kind(), JobKind::Compare);
+        assert_eq!(job.total(), 5 * (1 + compare::DEFAULT_RUNS) * 3);
+        let mut odd = spec.clone();
+        odd.candidates[1].patch = serde_json::json!({"no_such_setting": 1});
+        let e = JobSpec::compare(base(5.0), odd).unwrap_err();
+        assert_eq!(e.field, "candidates[1]");
+        let mut many = spec;
+        many.plants.runs = 700;
+        let e = JobSpec::compare(base(5.0), many).unwrap_err();
+        assert_eq!(e.field, "runs");
+    }
+
+    #[test]
     fn the_budget_names_the_field_and_what_is_allowed() {
         let e = JobSpec::new(
             base(1.0),

@@ -658,7 +658,9 @@ impl SweepRequest {
             None => *current,
             Some(v) => current.patched(&SettingsPatch::from_json(v, None)?)?,
         };
+        let kind = self.kind()?;
         let duration = match self.duration {
+            None if kind == Some(JobKind::Compare) => compare::DEFAULT_DURATION,
             None => DEFAULT_JOB_DURATION,
             Some(x) if JOB_DURATION.contains(x) => x,
             Some(x) => return Err(bad("duration", format!("duration = {x} is out of range"))),
@@ -669,7 +671,6 @@ impl SweepRequest {
             start_q: self.start_q()?,
             settings,
         };
-        let kind = self.kind()?;
         if kind == Some(JobKind::Compare) {
             return self.compare_job(base);
         }

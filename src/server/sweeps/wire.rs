@@ -465,7 +465,7 @@ mod tests {
                     {"param": "base_stiffness", "fraction": 0.2},
                     {"param": "mhat", "fraction": 0.3},
                     {"param": "friction_scale", "fraction": 0.5}]},
-                "duration": 20.0, "trajectory": "cubic", "start_q": [0.0, 0.0],
+                "duration": 30.0, "trajectory": "cubic", "start_q": [0.0, 0.0],
                 "motions": ["cubic@0,0"], "aggregate": "worst", "settings": "…", "tune": null,
                 "candidates": [{"name": "pd", "label": "pd", "patch": {"damping": false}}]
             })

@@ -124,7 +124,7 @@ impl Default for CompareSpec {
             motions: MotionSet::default(),
             plants: MonteCarlo {
                 runs: DEFAULT_RUNS,
-                seed: super::job::DEFAULT_SEED,
+                seed: super::monte_carlo::DEFAULT_SEED,
                 spread: DEFAULT_SPREADS
                     .iter()
                     .map(|(p, f)| Spread {

@@ -32,8 +32,7 @@ pub const JOB_DURATION: Limit = Limit {
 pub const DEFAULT_JOB_DURATION: f64 = 20.0;
 /// Largest seed (2⁵³ − 1: every whole number up to it is exact in JSON's doubles).
 pub const MAX_SEED: u64 = (1 << 53) - 1;
-/// The Monte Carlo seed when none is given.
-pub const DEFAULT_SEED: u64 = 0;
+pub use super::monte_carlo::DEFAULT_SEED;
 /// Most axes of a grid job.
 pub const MAX_AXES: usize = 3;
 

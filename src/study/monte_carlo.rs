@@ -14,6 +14,8 @@ use crate::settings::{Domain, Settings, numeric_target};
 
 /// Most Monte Carlo runs.
 pub const MAX_RUNS: usize = 10_000_000;
+/// The Monte Carlo seed when none is given.
+pub const DEFAULT_SEED: u64 = 0;
 
 /// The plant uncertainty a robust tune draws from when none is given (and the page's
 /// Monte Carlo form starts from): ±20 % base stiffness, ±10 % base mass, ±30 % M̂, ±50 %

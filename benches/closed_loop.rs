@@ -1,4 +1,5 @@
-//! Benchmarks (divan): one plant substep (scalar and a 4-lane batch), one controller tick, and
+//! Benchmarks (divan): one plant substep (scalar and a 4-lane batch) in each friction regime
+//! (arg 0 moving, 1 holding, 2 resting; see `REGIMES`), one controller tick, and
 //! a whole 30 s closed-loop run; then simulated-seconds-per-wall-second figures printed at the
 //! end: the scalar run, a 4-lane lockstep batch, and a 400-run sweep on every core.
 
@@ -92,22 +93,34 @@ fn lane_loop() -> &'static str {
     "portable"
 }
 
-#[divan::bench]
-fn plant_substep(b: divan::Bencher) {
+/// Joint rates [rad/s] of the three friction regimes a run passes through: both Coulomb tanh
+/// saturated (|q̇| > 20 v_s, the arm moving), one within a quarter of v_s and one not (an arm
+/// holding its posture with the encoders' limit cycle, most of a run), and both within a
+/// quarter of v_s (at rest).
+const REGIMES: [(&str, [f64; 2]); 3] = [
+    ("moving", [1.0, -0.5]),
+    ("holding", [0.01, -0.004]),
+    ("resting", [0.001, -0.002]),
+];
+
+#[divan::bench(args = [0, 1, 2])]
+fn plant_substep(b: divan::Bencher, regime: usize) {
     let p = Plant::new(PlantParams::default());
+    let [w1, w2] = REGIMES[regime].1;
     let s = PlantState {
         x: [0.01, 0.4, 0.9].into(),
-        v: [0.02, 1.0, -0.5].into(),
+        v: [0.02, w1, w2].into(),
     };
     b.bench(|| p.rk4(black_box(&s), black_box([0.1, -0.05]), DT / SUBSTEPS as f64));
 }
 
-#[divan::bench]
-fn plant_substep_4_lanes(b: divan::Bencher) {
+#[divan::bench(args = [0, 1, 2])]
+fn plant_substep_4_lanes(b: divan::Bencher, regime: usize) {
     let p = PlantBatch::new(&[PlantParams::default(); LANES]);
+    let [w1, w2] = REGIMES[regime].1;
     let s = StateBatch::<LANES> {
         x: [[0.01; LANES], [0.4, 0.5, 0.6, 0.7], [0.9; LANES]],
-        v: [[0.02; LANES], [1.0; LANES], [-0.5; LANES]],
+        v: [[0.02; LANES], [w1; LANES], [w2; LANES]],
     };
     let tau = [[0.1; LANES], [-0.05; LANES]];
     b.bench(|| {

@@ -80,21 +80,26 @@ const INV_FACT: [f64; 19] = {
     c
 };
 
-/// e^u − 1 for 0 ≤ u ≤ 40 (tanh's range). Up to u = 1.1 by its series (all terms positive, so
-/// no cancellation); above, u = k ln2 + r with |r| ≤ ln2/2 and k ≥ 2, e^r − 1 by the same
-/// series, then 2^k (e^r − 1) + (2^k − 1).
+/// e^u − 1 for 0 ≤ u ≤ 40 (tanh's range): u = k ln2 + r with |r| ≤ ln2/2, e^r − 1 by its
+/// Taylor series to r^14 (the remainder is below 2^−56 of it) evaluated by Estrin's scheme
+/// (a shallow tree instead of Horner's 13-deep chain: the chain's latency was the plant's
+/// largest cost), then 2^k (e^r − 1) + (2^k − 1). NaN gives NaN.
 #[inline(always)]
 fn expm1_pos(u: f64) -> f64 {
     let t = u * LOG2_E + ROUND;
-    let t = if u <= 1.1 { ROUND } else { t };
     let k = t - ROUND;
     let kb = t.to_bits() & 0x7ff;
     let r = (u - k * LN2_HI) - k * LN2_LO;
-    let mut q = INV_FACT[18];
-    for c in INV_FACT[..18].iter().rev() {
-        q = *c + r * q;
-    }
-    let p = r + r * r * q;
+    let c = &INV_FACT;
+    let r2 = r * r;
+    let r4 = r2 * r2;
+    let r8 = r4 * r4;
+    // q(r) = 1/2! + r/3! + … + r^12/14!.
+    let q0 = (c[0] + c[1] * r) + (c[2] + c[3] * r) * r2;
+    let q1 = (c[4] + c[5] * r) + (c[6] + c[7] * r) * r2;
+    let q2 = (c[8] + c[9] * r) + (c[10] + c[11] * r) * r2;
+    let q = (q0 + q1 * r4) + (q2 + c[12] * r4) * r8;
+    let p = r + r2 * q;
     let two_k = f64::from_bits((kb + 1023) << 52);
     two_k * p + (two_k - 1.0)
 }
@@ -122,11 +127,16 @@ const TANH_T: [f64; 11] = [
 /// tanh x for |x| ≤ [`TANH_SMALL`] (what [`tanh`] returns there): x + x·z·T(z), z = x².
 #[inline(always)]
 pub fn tanh_small(x: f64) -> f64 {
+    let t = &TANH_T;
     let z = x * x;
-    let mut q = TANH_T[10];
-    for c in TANH_T[..10].iter().rev() {
-        q = *c + z * q;
-    }
+    let z2 = z * z;
+    let z4 = z2 * z2;
+    let z8 = z4 * z4;
+    // T(z) = t0 + t1 z + … + t10 z^10 by Estrin's scheme (see `expm1_pos`).
+    let a = (t[0] + t[1] * z) + (t[2] + t[3] * z) * z2;
+    let b = (t[4] + t[5] * z) + (t[6] + t[7] * z) * z2;
+    let c = (t[8] + t[9] * z) + t[10] * z2;
+    let q = (a + b * z4) + c * z8;
     // copysign keeps tanh(−0) = −0 (x·(z·q) is +0 there).
     (x + x * (z * q)).copysign(x)
 }
@@ -136,18 +146,31 @@ pub fn tanh_small(x: f64) -> f64 {
 /// 1 − 2/(E + 2) above. NaN gives NaN.
 #[inline(always)]
 pub fn tanh(x: f64) -> f64 {
-    let a = x.abs();
-    if a <= TANH_SMALL {
+    if x.abs() <= TANH_SMALL {
         return tanh_small(x);
     }
+    tanh_large(x)
+}
+
+/// What [`tanh`] returns above |x| = [`TANH_SMALL`] (any x is accepted), with one division.
+#[inline(always)]
+pub fn tanh_large(x: f64) -> f64 {
+    let a = x.abs();
     let e = expm1_pos(if a > 20.0 { 40.0 } else { 2.0 * a });
-    let t = if a > 0.55 {
-        1.0 - 2.0 / (e + 2.0)
-    } else {
-        e / (e + 2.0)
-    };
+    let big = a > 0.55;
+    let q = (if big { 2.0 } else { e }) / (e + 2.0);
+    let t = if big { 1.0 - q } else { q };
     let t = if a > 20.0 { 1.0 } else { t };
     t.copysign(x)
+}
+
+/// [`tanh`] without a branch (both forms evaluated, one selected): the same bits, but a loop
+/// over lanes of it vectorises.
+#[inline(always)]
+pub fn tanh_select(x: f64) -> f64 {
+    let small = tanh_small(x);
+    let large = tanh_large(x);
+    if x.abs() <= TANH_SMALL { small } else { large }
 }
 
 /// tan x = sin x / cos x (one more rounding than libm's kernel; used at design time only).

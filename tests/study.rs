@@ -293,8 +293,13 @@ fn tune_respects_the_margin_below_the_linear_limit_at_the_end_posture() {
         r["settings"]["kbd"], best,
         "the settings echo is the best point's"
     );
-    // Two rounds of five points; the simulated edge scan is counted apart.
-    assert_eq!(r["evaluations"], 10);
+    // Two rounds of five points; the simulated edge scan is counted apart. The best sits at
+    // the cap, so round 1 spans [best − step, best], whose ends round 0 ran already: 5 + 3.
+    assert!(
+        (kbd_max - best).abs() < 1e-9,
+        "best {best} at the cap {kbd_max}"
+    );
+    assert_eq!(r["evaluations"], 8);
     assert!(r["limit_evaluations"].as_u64().unwrap() > 0);
     assert!(
         r["explanation"]
@@ -325,7 +330,10 @@ fn tune_without_kbd_needs_no_limit() {
     let kp1 = r["best"]["kp1"].as_f64().unwrap();
     assert!((20.0..=40.0).contains(&kp1));
     assert!(r["limit"]["limit"].is_null());
-    assert_eq!(r["evaluations"], 6);
+    // Round 0: 20, 30, 40; the best, 20, is at the range's end, so round 1 is 20, 25, 30, of
+    // which only 25 is new: 3 + 1 runs.
+    assert_eq!(kp1, 20.0);
+    assert_eq!(r["evaluations"], 4);
     assert!(r["max_abs_tau_Nm"].as_f64().unwrap() <= 20.0);
     assert_eq!(
         r["objective_value"], r["peak_base_excursion_m"],

@@ -78,8 +78,8 @@ pub fn sweep(plan: &Plan, shard: Option<Shard>, db: Option<&Path>) -> anyhow::Re
 pub fn tune(base: &Experiment, spec: &TuneSpec, db: Option<&Path>) -> anyhow::Result<()> {
     let mut store = open(db)?;
     let started_at = crate::notebook::record::now_rfc3339();
-    let result = crate::study::tune::tune(base, spec, |round, best, value| {
-        eprintln!("round {round}: best {best:?} objective {value:?}");
+    let result = crate::study::tune::tune(base, spec, |round, best, value, runs| {
+        eprintln!("round {round}: best {best:?} objective {value:?} ({runs} runs so far)");
     });
     println!("{}", serde_json::to_string(&result)?);
     if let Some(store) = store.as_mut() {

@@ -11,13 +11,17 @@
 //! time where the CPU has it.
 //!
 //! Cost per RK4 substep and lane: two `sin_cos` (at the step's start; the later stages shift
-//! them by the angle-sum identities), eight tanh (the Coulomb terms; a 12-term series when every lane is within 0.25 v_s), four cofactor solves.
+//! them by the angle-sum identities and a short series of the shift), eight tanh (the Coulomb
+//! terms: ±1 when every lane's joint moves, a 12-term series when every lane is within
+//! 0.25 v_s, otherwise an e^u − 1 by Estrin's scheme), four cofactor solves. A batch-wide
+//! branch picks the cheapest form every lane allows, and each form gives each lane the bits the
+//! per-lane rule gives it, so a lane's result never depends on its neighbours.
 
 // Lane loops index several arrays by the same lane on purpose: that is what LLVM vectorises.
 #![allow(clippy::needless_range_loop)]
 
 use super::params::{Derived, PlantParams};
-use crate::fmath::{TANH_SMALL, sin_cos, tanh, tanh_small};
+use crate::fmath::{TANH_SMALL, sin_cos, tanh_large, tanh_select, tanh_small};
 
 /// RK4 substeps per controller sample (spec §4: 10, i.e. h = 0.2 ms at 500 Hz).
 pub const SUBSTEPS: usize = 10;
@@ -58,7 +62,8 @@ pub struct PlantBatch<const L: usize> {
     c_b: [f64; L],
     b_v: [[f64; L]; 2],
     tau_c: [[f64; L]; 2],
-    v_s: [f64; L],
+    /// 1 / v_s (the Coulomb smoothing rate), multiplied instead of divided each stage.
+    inv_v_s: [f64; L],
 }
 
 type Lanes<const L: usize> = [f64; L];
@@ -67,14 +72,40 @@ type Lanes<const L: usize> = [f64; L];
 /// limits) call `sin_cos` afresh. At 0.05 the series' remainder is below 1e-21.
 const SMALL_SHIFT: f64 = 0.05;
 
-/// (sin d, cos d − 1) by their Taylor series (|d| ≤ [`SMALL_SHIFT`]).
+/// Shifts up to this size [rad] (every shift of a run whose joints turn slower than 5 rad/s)
+/// take the short series of [`tiny_sin_cosm1`].
+const TINY_SHIFT: f64 = 1e-3;
+
+/// (sin d, cos d − 1) by their Taylor series (|d| ≤ [`SMALL_SHIFT`]), multiplications only
+/// (a constant divisor is a division: 16 of them per stage shift cost more than the rest).
 #[inline(always)]
 fn small_sin_cosm1(d: f64) -> (f64, f64) {
-    let d2 = d * d;
-    let sin = d * (1.0 - d2 / 6.0 * (1.0 - d2 / 20.0 * (1.0 - d2 / 42.0 * (1.0 - d2 / 72.0))));
-    let cosm1 =
-        -d2 / 2.0 * (1.0 - d2 / 12.0 * (1.0 - d2 / 30.0 * (1.0 - d2 / 56.0 * (1.0 - d2 / 90.0))));
+    const S: [f64; 4] = [-1.0 / 6.0, 1.0 / 120.0, -1.0 / 5_040.0, 1.0 / 362_880.0];
+    const C: [f64; 4] = [1.0 / 24.0, -1.0 / 720.0, 1.0 / 40_320.0, -1.0 / 3_628_800.0];
+    let z = d * d;
+    let z2 = z * z;
+    let sin = d + d * (z * ((S[0] + S[1] * z) + (S[2] + S[3] * z) * z2));
+    let cosm1 = -0.5 * z + z2 * ((C[0] + C[1] * z) + (C[2] + C[3] * z) * z2);
     (sin, cosm1)
+}
+
+/// The same for |d| ≤ [`TINY_SHIFT`], to d⁵ and d⁶: the next terms are below 2^−70 of the
+/// values.
+#[inline(always)]
+fn tiny_sin_cosm1(d: f64) -> (f64, f64) {
+    let z = d * d;
+    let sin = d + d * (z * (-1.0 / 6.0 + z * (1.0 / 120.0)));
+    let cosm1 = -0.5 * z + (z * z) * (1.0 / 24.0 + z * (-1.0 / 720.0));
+    (sin, cosm1)
+}
+
+/// (sin d, cos d − 1) of one shift: the short series up to [`TINY_SHIFT`], else the long one.
+/// Both are evaluated and one selected, so a loop over lanes of it vectorises.
+#[inline(always)]
+fn shift_sin_cosm1(d: f64) -> (f64, f64) {
+    let short = tiny_sin_cosm1(d);
+    let long = small_sin_cosm1(d);
+    if d.abs() <= TINY_SHIFT { short } else { long }
 }
 
 /// The sines and cosines of q1 and q2 of every lane (q1 + q2 follows from the angle-sum
@@ -110,12 +141,29 @@ impl<const L: usize> Trig<L> {
     fn shifted(&self, x_stage: &[Lanes<L>; 3], dx: &[Lanes<L>; 3], f: f64) -> Self {
         let mut t = *self;
         let mut far = false;
+        let mut tiny = true;
+        let mut d = [[0.0; L]; 2];
         for l in 0..L {
-            let d1 = dx[1][l] * f;
-            let d2 = dx[2][l] * f;
-            far |= !(d1.abs() <= SMALL_SHIFT && d2.abs() <= SMALL_SHIFT);
-            let (sd1, cm1) = small_sin_cosm1(d1);
-            let (sd2, cm2) = small_sin_cosm1(d2);
+            (d[0][l], d[1][l]) = (dx[1][l] * f, dx[2][l] * f);
+            far |= !(d[0][l].abs() <= SMALL_SHIFT && d[1][l].abs() <= SMALL_SHIFT);
+            tiny &= d[0][l].abs() <= TINY_SHIFT && d[1][l].abs() <= TINY_SHIFT;
+        }
+        // Each lane gets `shift_sin_cosm1`'s bits; when every shift is tiny (the usual case)
+        // only the short series runs.
+        let (mut sd, mut cm) = ([[0.0; L]; 2], [[0.0; L]; 2]);
+        for j in 0..2 {
+            if tiny {
+                for l in 0..L {
+                    (sd[j][l], cm[j][l]) = tiny_sin_cosm1(d[j][l]);
+                }
+            } else {
+                for l in 0..L {
+                    (sd[j][l], cm[j][l]) = shift_sin_cosm1(d[j][l]);
+                }
+            }
+        }
+        for l in 0..L {
+            let (sd1, cm1, sd2, cm2) = (sd[0][l], cm[0][l], sd[1][l], cm[1][l]);
             t.s1[l] = self.s1[l] + (self.s1[l] * cm1 + self.c1[l] * sd1);
             t.c1[l] = self.c1[l] + (self.c1[l] * cm1 - self.s1[l] * sd1);
             t.s2[l] = self.s2[l] + (self.s2[l] * cm2 + self.c2[l] * sd2);
@@ -159,7 +207,7 @@ impl<const L: usize> PlantBatch<L> {
             c_b: p(|p| p.base_damping),
             b_v: [p(|p| p.viscous_friction[0]), p(|p| p.viscous_friction[1])],
             tau_c: [p(|p| p.coulomb_friction[0]), p(|p| p.coulomb_friction[1])],
-            v_s: p(|p| p.coulomb_smoothing),
+            inv_v_s: p(|p| 1.0 / p.coulomb_smoothing),
         }
     }
 
@@ -187,17 +235,20 @@ impl<const L: usize> PlantBatch<L> {
     ) -> [Lanes<L>; 3] {
         let (s1, c1, s2, c2) = (&t.s1, &t.c1, &t.s2, &t.c2);
         // The Coulomb tanh pair. Past |x| = 20 tanh is ±1 exactly, so when every lane is there
-        // (a moving arm) the polynomial is skipped; when every lane is within TANH_SMALL (an arm
-        // at rest) only tanh's short series runs. Either way each lane gets `tanh`'s bits.
+        // (a moving arm) no polynomial runs; when every value is within TANH_SMALL (an arm at
+        // rest) only tanh's short series runs, when none is only its exponential form, and both
+        // (one selected per value) only in a mixed batch. Either way each lane gets `tanh`'s
+        // bits. Both joints in one loop: two independent chains to overlap.
         let mut f1 = [0.0; L];
         let mut f2 = [0.0; L];
-        let mut saturated = true;
-        let mut small = true;
+        let (mut small, mut none_small, mut saturated) = (true, true, true);
         for l in 0..L {
-            f1[l] = v[1][l] / self.v_s[l];
-            f2[l] = v[2][l] / self.v_s[l];
-            saturated &= f1[l].abs() > 20.0 && f2[l].abs() > 20.0;
-            small &= f1[l].abs() <= TANH_SMALL && f2[l].abs() <= TANH_SMALL;
+            f1[l] = v[1][l] * self.inv_v_s[l];
+            f2[l] = v[2][l] * self.inv_v_s[l];
+            let (a1, a2) = (f1[l].abs(), f2[l].abs());
+            small &= a1 <= TANH_SMALL && a2 <= TANH_SMALL;
+            none_small &= a1 > TANH_SMALL && a2 > TANH_SMALL;
+            saturated &= a1 > 20.0 && a2 > 20.0;
         }
         if small {
             for l in 0..L {
@@ -209,10 +260,15 @@ impl<const L: usize> PlantBatch<L> {
                 f1[l] = 1.0f64.copysign(f1[l]);
                 f2[l] = 1.0f64.copysign(f2[l]);
             }
+        } else if none_small {
+            for l in 0..L {
+                f1[l] = tanh_large(f1[l]);
+                f2[l] = tanh_large(f2[l]);
+            }
         } else {
             for l in 0..L {
-                f1[l] = tanh(f1[l]);
-                f2[l] = tanh(f2[l]);
+                f1[l] = tanh_select(f1[l]);
+                f2[l] = tanh_select(f2[l]);
             }
         }
         let mut out = [[0.0; L]; 3];

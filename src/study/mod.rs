@@ -133,10 +133,13 @@ pub fn run_motions(
     cancelled: &(dyn Fn() -> bool + Sync),
 ) -> Option<Vec<Outcome>> {
     let k = set.motions.len();
-    let expanded: Vec<Point> = points
+    // Motion-major order: a lane batch holds one motion of four points, whose lanes move alike
+    // (the plant's fast paths need every lane in the same regime) and end together.
+    let expanded: Vec<Point> = set
+        .motions
         .iter()
-        .flat_map(|p| {
-            set.motions.iter().map(move |m| Point {
+        .flat_map(|m| {
+            points.iter().map(move |p| Point {
                 index: p.index,
                 vary: p.vary.clone(),
                 experiment: m.apply(&p.experiment),
@@ -147,11 +150,12 @@ pub fn run_motions(
     if k == 1 {
         return Some(runs);
     }
+    let n = points.len();
     Some(
-        runs.chunks(k)
-            .map(|chunk| {
-                let per: Vec<MotionOutcome> = chunk
-                    .iter()
+        (0..n)
+            .map(|i| {
+                let per: Vec<MotionOutcome> = (0..k)
+                    .map(|j| &runs[j * n + i])
                     .zip(&set.motions)
                     .map(|(o, m)| MotionOutcome {
                         motion: *m,
@@ -175,8 +179,8 @@ pub fn run_motions(
                     }
                 }
                 Outcome {
-                    index: chunk[0].index,
-                    vary: chunk[0].vary.clone(),
+                    index: runs[i].index,
+                    vary: runs[i].vary.clone(),
                     report,
                     stability: per[w].stability,
                     motions: per,

@@ -259,11 +259,12 @@ fn objective_of_outcome(spec: &TuneSpec, o: &Outcome) -> Option<f64> {
     spec.motions.aggregate.of(&v)
 }
 
-/// Runs the tuner from `base`; `progress(round, best so far)` reports each round.
+/// Runs the tuner from `base`; `progress(round, best so far, its objective, runs so far)`
+/// reports each round.
 pub fn tune(
     base: &Experiment,
     spec: &TuneSpec,
-    progress: impl FnMut(usize, Option<&[(String, f64)]>, Option<f64>),
+    progress: impl FnMut(usize, Option<&[(String, f64)]>, Option<f64>, usize),
 ) -> TuneResult {
     tune_cancellable(base, spec, progress, &|| false).expect("never cancelled")
 }
@@ -287,7 +288,7 @@ pub fn max_evaluations(spec: &TuneSpec) -> usize {
 pub fn tune_cancellable(
     base: &Experiment,
     spec: &TuneSpec,
-    mut progress: impl FnMut(usize, Option<&[(String, f64)]>, Option<f64>),
+    mut progress: impl FnMut(usize, Option<&[(String, f64)]>, Option<f64>, usize),
     cancelled: &(dyn Fn() -> bool + Sync),
 ) -> Option<TuneResult> {
     let varies_kbd = spec.axes.iter().any(|a| a.param == "kbd");
@@ -319,8 +320,9 @@ pub fn tune_cancellable(
     }
     let mut evaluations = 0;
     let mut best: Option<Candidate> = None;
+    let mut seen = Seen::new();
     for round in 0..=spec.rounds {
-        let cands = evaluate(base, spec, &axes, &mut evaluations, cancelled)?;
+        let cands = evaluate(base, spec, &axes, &mut evaluations, &mut seen, cancelled)?;
         for c in cands {
             let better = match (&best, c.objective) {
                 (_, None) => false,
@@ -335,6 +337,7 @@ pub fn tune_cancellable(
             round,
             best.as_ref().map(|b| b.values.as_slice()),
             best.as_ref().and_then(|b| b.objective),
+            evaluations,
         );
         let Some(b) = &best else { break };
         // Next round: the same number of points around the best, ± one step of this round.
@@ -381,36 +384,52 @@ pub fn tune_cancellable(
     })
 }
 
-/// Evaluates every grid point of `axes`: the nominal run, and the Monte Carlo plants if robust.
+/// The candidates evaluated so far, by the bits of their values: a refinement round's grid
+/// shares its centre and its ends with the round before, and those are not run again.
+type Seen = std::collections::HashMap<Vec<u64>, Candidate>;
+
+fn key(values: &[(String, f64)]) -> Vec<u64> {
+    values.iter().map(|(_, v)| v.to_bits()).collect()
+}
+
+/// Evaluates every grid point of `axes` not seen before: the nominal run, and the Monte Carlo
+/// plants if robust; returns the candidates of the whole grid in its order.
 fn evaluate(
     base: &Experiment,
     spec: &TuneSpec,
     axes: &[Axis],
     evaluations: &mut usize,
+    seen: &mut Seen,
     cancelled: &(dyn Fn() -> bool + Sync),
 ) -> Option<Vec<Candidate>> {
-    let n = super::grid::runs(axes);
-    let nominal: Vec<Point> = (0..n).map(|i| super::grid::point(base, axes, i)).collect();
-    let outcomes = run_motions(&nominal, &spec.motions, |_| {}, cancelled)?;
-    *evaluations += n * spec.motions.motions.len();
-    let robust: Option<Vec<Vec<Outcome>>> = match spec.robust.as_ref() {
-        None => None,
-        Some(mc) => {
-            let mut per = Vec::with_capacity(n);
-            for p in &nominal {
-                let targets = mc
-                    .targets(&p.experiment.settings)
-                    .expect("validated against the base; the search stays inside the ranges");
-                let pts: Vec<Point> = (0..mc.runs)
-                    .map(|i| mc.point(&p.experiment, &targets, i))
-                    .collect();
-                *evaluations += pts.len() * spec.motions.motions.len();
-                per.push(run_motions(&pts, &spec.motions, |_| {}, cancelled)?);
-            }
-            Some(per)
+    let grid: Vec<Point> = (0..super::grid::runs(axes))
+        .map(|i| super::grid::point(base, axes, i))
+        .collect();
+    let nominal: Vec<Point> = grid
+        .iter()
+        .filter(|p| !seen.contains_key(&key(&p.vary)))
+        .cloned()
+        .collect();
+    let n = nominal.len();
+    // The nominal runs and every point's Monte Carlo plants in one parallel call, so that the
+    // lane batches and the threads stay full.
+    let mut all = nominal.clone();
+    let per_point = spec.robust.as_ref().map_or(0, |mc| mc.runs);
+    if let Some(mc) = spec.robust.as_ref() {
+        for p in &nominal {
+            let targets = mc
+                .targets(&p.experiment.settings)
+                .expect("validated against the base; the search stays inside the ranges");
+            all.extend((0..mc.runs).map(|i| mc.point(&p.experiment, &targets, i)));
         }
-    };
-    let candidates = outcomes
+    }
+    let mut outcomes = run_motions(&all, &spec.motions, |_| {}, cancelled)?;
+    *evaluations += all.len() * spec.motions.motions.len();
+    let robust: Option<Vec<Vec<Outcome>>> = spec.robust.as_ref().map(|_| {
+        let mc = outcomes.split_off(n);
+        mc.chunks(per_point).map(<[Outcome]>::to_vec).collect()
+    });
+    let fresh: Vec<Candidate> = outcomes
         .into_iter()
         .enumerate()
         .map(|(i, o)| {
@@ -435,7 +454,10 @@ fn evaluate(
             }
         })
         .collect();
-    Some(candidates)
+    for c in fresh {
+        seen.insert(key(&c.values), c);
+    }
+    Some(grid.iter().map(|p| seen[&key(&p.vary)].clone()).collect())
 }
 
 /// A setting's name as the dashboard writes it: `kbd` → `Kbd`, `kp1` → `Kp1`, `mhat2` → `M̂2`.

@@ -511,17 +511,12 @@ impl Jobs {
             Work::Study(plan) => self.run_study(job, plan, pool, &cancelled),
             Work::Tune(spec) => {
                 let base = job_spec.base;
-                let first = crate::study::grid::runs(&spec.axes);
-                let per_point =
-                    (1 + spec.robust.as_ref().map_or(0, |m| m.runs)) * spec.motions.motions.len();
-                let refine = crate::study::tune::max_evaluations(spec) / per_point - first;
-                let refine = refine.checked_div(spec.rounds).unwrap_or(0);
                 let r = pool.install(|| {
                     tune_cancellable(
                         &base,
                         spec,
-                        |round, _, _| {
-                            job.state().done = (first + round * refine) * per_point;
+                        |_, _, _, runs| {
+                            job.state().done = runs;
                             self.tell(job);
                         },
                         &cancelled,

@@ -170,7 +170,8 @@ pub fn kbd_in_use(settings: &Settings, q: [f64; 2]) -> Option<f64> {
 
 /// Analyses `settings` (validated) as `request` asks.
 pub fn analyze(settings: &Settings, request: &Request) -> Analysis {
-    let lin = LinearLoop::at(settings, request.posture);
+    // Every posture visited is linearised once and its full limit searched once.
+    let mut postures = limit::Postures::new(settings);
     let gains = settings.gains();
     // The scheduled law runs Kbd capped by its table at the posture.
     let kbd_now = if gains.damping {
@@ -178,6 +179,8 @@ pub fn analyze(settings: &Settings, request: &Request) -> Analysis {
     } else {
         0.0
     };
+    let kbd_limit = postures.limit(request.posture, KBD.max);
+    let lin = postures.lin(request.posture).clone();
     let a = lin.matrix(kbd_now);
     let modes = modes::modes(&a, &lin.vars).unwrap_or_default();
     let spectral_radius = if modes.is_empty() {
@@ -185,7 +188,6 @@ pub fn analyze(settings: &Settings, request: &Request) -> Analysis {
     } else {
         modes.iter().map(|m| m.magnitude).fold(0.0, f64::max)
     };
-    let kbd_limit = limit::kbd_limit(&lin, KBD.max);
     let kbd_now_used = kbd_in_use(settings, request.posture);
     let kbd_margin = match (kbd_limit, kbd_now_used) {
         (Some(l), Some(k)) if gains.damping && k > 0.0 => Some(l / k),
@@ -195,7 +197,7 @@ pub fn analyze(settings: &Settings, request: &Request) -> Analysis {
     let plant = settings.loop_config().plant;
     let links = [plant.l1, plant.l2];
     let kbd_limit_along = request.along_paths.then(|| {
-        let path = |kind| limit::kbd_limit_along(settings, kind, links, KBD.max);
+        let mut path = |kind| limit::kbd_limit_along(&mut postures, kind, links, KBD.max);
         let cubic = path(TrajectoryKind::Cubic);
         let circle = path(TrajectoryKind::Circle);
         AlongPaths {
@@ -206,7 +208,7 @@ pub fn analyze(settings: &Settings, request: &Request) -> Analysis {
         }
     });
     let motion_ends = request.along_paths.then(|| {
-        let end = |kind| {
+        let mut end = |kind| {
             let traj = crate::closed_loop::next_trajectory(kind, request.posture, links);
             let posture = traj.eval(traj.duration()).q;
             let same = (posture[0] - request.posture[0]).abs() < 1e-9
@@ -214,7 +216,7 @@ pub fn analyze(settings: &Settings, request: &Request) -> Analysis {
             let kbd_limit = if same {
                 kbd_limit
             } else {
-                limit::kbd_limit(&LinearLoop::at(settings, posture), KBD.max)
+                postures.limit(posture, KBD.max)
             };
             MotionEnd {
                 posture,

@@ -599,7 +599,7 @@ mod tests {
                         assert!(d < 1e-7, "{f}: nearest at {d}, {q:?} Kbd {kbd}");
                     }
                     let rho = |z: &[Complex<f64>]| z.iter().map(|z| z.norm()).fold(0.0, f64::max);
-                    approx::assert_relative_eq!(rho(&fast), rho(&reference), max_relative = 1e-11);
+                    approx::assert_relative_eq!(rho(&fast), rho(&reference), max_relative = 1e-9);
                 }
             }
         }

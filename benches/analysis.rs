@@ -1,7 +1,8 @@
 //! Benchmarks (divan) of the linear stability analysis: one linearisation, the modes of one
-//! matrix, the Kbd limit at one posture, and the full analysis (limit bisection and both path
-//! minima) that `/api/analysis` computes, whose time is printed at the end against the 20 ms
-//! budget.
+//! matrix, the Kbd limit at one posture, and the full analysis (limit search, both path
+//! minima, the motion ends) that `/api/analysis` computes, whose time is printed at the end
+//! against issue 22's goal (≤ 10 ms on one core; the live analysis with its root locus in the
+//! same proportion to it as before, 41.0 / 32.7).
 
 use std::hint::black_box;
 use std::time::Instant;
@@ -17,17 +18,27 @@ fn main() {
         locus: Some(Locus::Auto),
         ..Default::default()
     };
-    for (name, req) in [
-        ("full analysis (limit + both paths)", full),
-        ("live analysis (+ 61-point locus)", live),
+    for (name, req, goal) in [
+        ("full analysis (limit + both paths)", full, 10.0),
+        ("live analysis (+ 61-point locus)", live, 10.0 * 41.0 / 32.7),
     ] {
-        let n = 20;
-        let start = Instant::now();
-        for _ in 0..n {
-            black_box(analysis::analyze(black_box(&s), &req));
+        // Fastest and mean of 5 rounds of 20 (the fastest is the figure on a busy machine).
+        let (mut fastest, mut total) = (f64::INFINITY, 0.0);
+        let (rounds, n) = (5, 20);
+        for _ in 0..rounds {
+            let start = Instant::now();
+            for _ in 0..n {
+                black_box(analysis::analyze(black_box(&s), &req));
+            }
+            let ms = start.elapsed().as_secs_f64() * 1e3 / n as f64;
+            fastest = fastest.min(ms);
+            total += ms;
         }
-        let ms = start.elapsed().as_secs_f64() * 1e3 / n as f64;
-        println!("{name}: {ms:.2} ms per analysis (budget 20 ms, goal ≤ 10 ms, one core)");
+        let mean = total / rounds as f64;
+        println!(
+            "{name}: {fastest:.2} ms per analysis fastest round, {mean:.2} ms mean \
+             (goal ≤ {goal:.1} ms, one core)"
+        );
     }
 }
 

@@ -262,11 +262,15 @@ fn hessenberg(a: &mut [f64], n: usize) {
                 if y != 0.0 {
                     y /= x;
                     a[i * n + m - 1] = 0.0;
-                    for j in m..n {
-                        a[i * n + j] -= y * a[m * n + j];
+                    // Row i −= y row m (i > m), then column m += y column i.
+                    let (head, tail) = a.split_at_mut(i * n);
+                    let row_m = &head[m * n + m..m * n + n];
+                    let row_i = &mut tail[m..n];
+                    for (ai, am) in row_i.iter_mut().zip(row_m) {
+                        *ai -= y * am;
                     }
-                    for j in 0..n {
-                        a[j * n + m] += y * a[j * n + i];
+                    for row in a.chunks_exact_mut(n) {
+                        row[m] += y * row[i];
                     }
                 }
             }
@@ -424,24 +428,37 @@ fn hqr(a: &mut [f64], n: usize) -> Option<Vec<Complex<f64>>> {
                     let z = r / s;
                     q /= p;
                     r /= p;
-                    for j in k..=e {
-                        let mut p = a[at(k, j)] + q * a[at(k + 1, j)];
-                        if k != e - 1 {
-                            p += r * a[at(k + 2, j)];
-                            a[at(k + 2, j)] -= p * z;
+                    // Rows k, k+1 (and k+2) over columns k..=e.
+                    let (head, tail) = a.split_at_mut((k + 1) * n);
+                    let row_k = &mut head[k * n + k..=k * n + e];
+                    let (row_k1, rest) = tail.split_at_mut(n);
+                    let row_k1 = &mut row_k1[k..=e];
+                    if k != e - 1 {
+                        let row_k2 = &mut rest[k..=e];
+                        for ((a0, a1), a2) in row_k.iter_mut().zip(row_k1).zip(row_k2) {
+                            let p = *a0 + q * *a1 + r * *a2;
+                            *a2 -= p * z;
+                            *a1 -= p * y;
+                            *a0 -= p * x;
                         }
-                        a[at(k + 1, j)] -= p * y;
-                        a[at(k, j)] -= p * x;
+                    } else {
+                        for (a0, a1) in row_k.iter_mut().zip(row_k1) {
+                            let p = *a0 + q * *a1;
+                            *a1 -= p * y;
+                            *a0 -= p * x;
+                        }
                     }
+                    // Columns k, k+1 (and k+2) over rows l..=min(e, k+3).
                     let mmin = e.min(k + 3);
-                    for i in l..=mmin {
-                        let mut p = x * a[at(i, k)] + y * a[at(i, k + 1)];
+                    for row in a[l * n..(mmin + 1) * n].chunks_exact_mut(n) {
+                        let c = &mut row[k..k + 3.min(n - k)];
+                        let mut p = x * c[0] + y * c[1];
                         if k != e - 1 {
-                            p += z * a[at(i, k + 2)];
-                            a[at(i, k + 2)] -= p * r;
+                            p += z * c[2];
+                            c[2] -= p * r;
                         }
-                        a[at(i, k + 1)] -= p * q;
-                        a[at(i, k)] -= p;
+                        c[1] -= p * q;
+                        c[0] -= p;
                     }
                 }
             }

@@ -63,6 +63,8 @@ pub struct Postures<'a> {
     /// Where a new posture's limit search starts [1/s] (the first limit found, else
     /// [`crate::limits::KBD_STABILITY_LIMIT_APPROX`]).
     guess: f64,
+    /// dρ/dKbd at the last crossing located [s], for the next search's first step.
+    slope: Option<f64>,
 }
 
 impl<'a> Postures<'a> {
@@ -72,6 +74,7 @@ impl<'a> Postures<'a> {
             settings,
             seen: Vec::new(),
             guess: crate::limits::KBD_STABILITY_LIMIT_APPROX,
+            slope: None,
         }
     }
 
@@ -121,11 +124,14 @@ pub fn kbd_limit_over(
         let found = match best {
             Some((limit, _)) => {
                 let below = (limit - KBD_TOLERANCE).max(0.0);
+                let slope = cache.slope;
                 let mut edge = Edge::new(cache.lin(q));
                 if !edge.unstable(below) {
                     continue;
                 }
-                kbd_limit_below(&mut edge, below)
+                let found = kbd_limit_below(&mut edge, below, slope);
+                cache.slope = edge.slope().or(slope);
+                found
             }
             None => cache.limit(q, kbd_max),
         };
@@ -140,9 +146,17 @@ pub fn kbd_limit_over(
 
 /// The limit of a loop known to be unstable at `upper` [1/s]: step down by 10 % until stable,
 /// then bisect (a posture next to one already analysed has its limit close by). The steps
-/// and the bisection run against `edge`, located first.
-fn kbd_limit_below(edge: &mut Edge, upper: f64) -> Option<f64> {
-    edge.locate(upper / 1.1, upper);
+/// and the bisection run against `edge`, located first from twice the distance to the edge
+/// that ρ at `upper` and `slope` (dρ/dKbd [s] near a neighbour's crossing) suggest.
+fn kbd_limit_below(edge: &mut Edge, upper: f64, slope: Option<f64>) -> Option<f64> {
+    let rho = edge.unstable(upper).then_some(edge.unstable.1);
+    let guess = match (rho, slope) {
+        (Some(rho), Some(slope)) if rho.is_finite() => {
+            (upper - 2.0 * (rho - 1.0) / slope).clamp(upper / 1.1, upper - KBD_TOLERANCE / 8.0)
+        }
+        _ => upper / 1.1,
+    };
+    edge.locate(guess, upper);
     let mut hi = upper;
     loop {
         let lo = hi * 0.9;
@@ -188,21 +202,9 @@ pub fn kbd_limit_along(
     kbd_limit_over(cache, refine, kbd_max, Some(coarse))
 }
 
-/// The first unstable Kbd in [lo, hi] (lo stable, hi unstable), to [`KBD_TOLERANCE`].
-pub(crate) fn bisect(unstable: &impl Fn(f64) -> bool, mut lo: f64, mut hi: f64) -> f64 {
-    while hi - lo > KBD_TOLERANCE {
-        let mid = 0.5 * (lo + hi);
-        if unstable(mid) {
-            hi = mid;
-        } else {
-            lo = mid;
-        }
-    }
-    hi
-}
-
-/// [`bisect`] against an [`Edge`] (the same midpoints, most answered from what it knows).
-fn bisect_edge(edge: &mut Edge, mut lo: f64, mut hi: f64) -> f64 {
+/// The first unstable Kbd in [lo, hi] (lo stable, hi unstable), to [`KBD_TOLERANCE`], by
+/// bisection against `edge` (most midpoints answered from what it knows).
+pub(crate) fn bisect_edge(edge: &mut Edge, mut lo: f64, mut hi: f64) -> f64 {
     while hi - lo > KBD_TOLERANCE {
         let mid = 0.5 * (lo + hi);
         if edge.unstable(mid) {
@@ -238,6 +240,13 @@ impl<'a> Edge<'a> {
         }
     }
 
+    /// dρ/dKbd across the known bracket [s], if both ends are known and ρ rises across it.
+    fn slope(&self) -> Option<f64> {
+        let ((a, ra), (b, rb)) = (self.stable, self.unstable);
+        let s = (rb - ra) / (b - a);
+        (a.is_finite() && b.is_finite() && s.is_finite() && s > 0.0).then_some(s)
+    }
+
     /// ρ ≥ 1 at `kbd` [1/s], from what is known or by one solve.
     pub(crate) fn unstable(&mut self, kbd: f64) -> bool {
         if kbd <= self.stable.0 {
@@ -266,7 +275,7 @@ impl<'a> Edge<'a> {
     /// ρ − 1 (Illinois: an end kept twice has its weight halved; kept four times, bisection)
     /// down to a width of [`KBD_TOLERANCE`] / 8. Only a cost: the answers that follow are the
     /// same whatever this finds.
-    fn locate(&mut self, guess: f64, kbd_max: f64) {
+    pub(crate) fn locate(&mut self, guess: f64, kbd_max: f64) {
         let mut k = guess;
         if !self.unstable(k) {
             while self.unstable.0 > kbd_max {
@@ -382,9 +391,22 @@ pub fn root_locus(lin: &LinearLoop, from: f64, to: f64, n: usize) -> Vec<LocusPo
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
     use crate::settings::SettingsPatch;
+
+    /// The first unstable Kbd in [lo, hi] (lo stable, hi unstable), to [`KBD_TOLERANCE`].
+    pub(crate) fn bisect(unstable: &impl Fn(f64) -> bool, mut lo: f64, mut hi: f64) -> f64 {
+        while hi - lo > KBD_TOLERANCE {
+            let mid = 0.5 * (lo + hi);
+            if unstable(mid) {
+                hi = mid;
+            } else {
+                lo = mid;
+            }
+        }
+        hi
+    }
 
     /// The scan-and-bisect search with an eigenvalue solve for every question (the search
     /// [`kbd_limit`] must reproduce).
@@ -466,9 +488,15 @@ mod tests {
                     );
                 }
                 if let Some(w) = want.filter(|w| *w > 2.0) {
-                    for upper in [w * 1.02, w * 1.3, w * 3.0] {
+                    for (upper, slope) in [
+                        (w * 1.02, Some(1e-4)),
+                        (w * 1.3, None),
+                        (w * 3.0, Some(1e-7)),
+                        (w + 0.01, Some(1.0)),
+                    ] {
                         let mut edge = Edge::new(&lin);
-                        let got = kbd_limit_below(&mut edge, upper);
+                        edge.unstable(upper);
+                        let got = kbd_limit_below(&mut edge, upper, slope);
                         assert_eq!(got, Some(reference_below(&lin, upper)), "{q:?} {upper}");
                         solves.0 += edge.solves;
                     }

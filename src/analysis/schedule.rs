@@ -7,7 +7,6 @@ use std::sync::Mutex;
 
 use super::limit;
 use super::linear::LinearLoop;
-use super::modes;
 use crate::closed_loop::LoopConfig;
 use crate::control::schedule::{SCHEDULE_N1, SCHEDULE_N2};
 use crate::control::{Gains, KbdSchedule, Law};
@@ -76,17 +75,19 @@ pub fn limit_table(settings: &Settings) -> KbdSchedule {
 }
 
 /// The limit of `lin` searched from a guess `g` [1/s]: up or down by 15 % steps to a bracket,
-/// then bisection to [`limit::KBD_TOLERANCE`].
+/// then bisection to [`limit::KBD_TOLERANCE`], both against a located [`limit::Edge`] (the
+/// same answer, a few eigenvalue solves).
 fn near(lin: &LinearLoop, g: f64) -> Option<f64> {
-    let unstable = |k: f64| modes::spectral_radius(&lin.matrix(k)) >= 1.0;
-    if unstable(0.0) {
+    let mut edge = limit::Edge::new(lin);
+    if edge.unstable(0.0) {
         return Some(0.0);
     }
+    edge.locate(g, KBD.max);
     let (mut lo, mut hi);
-    if unstable(g) {
+    if edge.unstable(g) {
         hi = g;
         lo = g / 1.15;
-        while unstable(lo) {
+        while edge.unstable(lo) {
             hi = lo;
             lo /= 1.15;
             if lo < 1.0 {
@@ -97,7 +98,7 @@ fn near(lin: &LinearLoop, g: f64) -> Option<f64> {
     } else {
         lo = g;
         hi = (g * 1.15).min(KBD.max);
-        while !unstable(hi) {
+        while !edge.unstable(hi) {
             if hi >= KBD.max {
                 return None;
             }
@@ -105,7 +106,7 @@ fn near(lin: &LinearLoop, g: f64) -> Option<f64> {
             hi = (hi * 1.15).min(KBD.max);
         }
     }
-    Some(limit::bisect(&unstable, lo, hi))
+    Some(limit::bisect_edge(&mut edge, lo, hi))
 }
 
 /// The scheduled law's table for `settings`: (1 − margin) × the limit at each node.
@@ -136,5 +137,59 @@ pub fn kbd_at(settings: &Settings, q: [f64; 2]) -> f64 {
     match loop_config(settings).schedule {
         Some(t) => kbd.min(t.at(q)),
         None => kbd,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::analysis::limit::tests::bisect;
+    use crate::analysis::modes;
+
+    /// `near` with an eigenvalue solve for every question.
+    fn reference_near(lin: &LinearLoop, g: f64) -> Option<f64> {
+        let unstable = |k: f64| modes::spectral_radius(&lin.matrix(k)) >= 1.0;
+        if unstable(0.0) {
+            return Some(0.0);
+        }
+        let (mut lo, mut hi);
+        if unstable(g) {
+            hi = g;
+            lo = g / 1.15;
+            while unstable(lo) {
+                hi = lo;
+                lo /= 1.15;
+                if lo < 1.0 {
+                    lo = 0.0;
+                    break;
+                }
+            }
+        } else {
+            lo = g;
+            hi = (g * 1.15).min(KBD.max);
+            while !unstable(hi) {
+                if hi >= KBD.max {
+                    return None;
+                }
+                lo = hi;
+                hi = (hi * 1.15).min(KBD.max);
+            }
+        }
+        Some(bisect(&unstable, lo, hi))
+    }
+
+    #[test]
+    fn the_located_search_gives_the_plain_answer() {
+        let s = limit_key(&Settings::default());
+        for (i, j) in [(0, 0), (2, 3), (SCHEDULE_N1 - 1, SCHEDULE_N2 - 1)] {
+            let lin = LinearLoop::at(&s, KbdSchedule::node(i, j));
+            for g in [20.0, 90.0, 140.0, 700.0] {
+                assert_eq!(
+                    near(&lin, g),
+                    reference_near(&lin, g),
+                    "node ({i}, {j}) from {g}"
+                );
+            }
+        }
     }
 }

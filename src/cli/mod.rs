@@ -24,6 +24,9 @@ use clap::{Args, Parser, Subcommand};
 
 use crate::telemetry::{RerunMode, RerunOptions};
 
+/// The smallest Rerun history budget `--rerun-memory-kb` takes [kB]: ≈ 1.5 s of the live stream.
+const MIN_RERUN_MEMORY_KB: u64 = 64;
+
 pub use analyze::analyze;
 pub use compare_args::{CompareArgs, run as compare};
 pub use experiment_args::{AnalyzeArgs, ExperimentArgs, SimulateArgs, TrajectoryArg};
@@ -103,10 +106,14 @@ pub struct ServeArgs {
     /// Port of the Rerun web viewer in `web` mode.
     #[arg(long, default_value_t = 9090)]
     pub rerun_web_port: u16,
-    /// History budget of the Rerun gRPC server [MB], oldest dropped beyond it: what a viewer
-    /// opened late replays before it shows live data (the default ≈ 25 s of the stream).
-    #[arg(long, default_value_t = crate::telemetry::DEFAULT_MEMORY_MB)]
-    pub rerun_memory_mb: u64,
+    /// History budget of the Rerun gRPC server [kB = 1024 bytes], 64 ≤ kB ≤ 1073741824, oldest
+    /// dropped beyond it: what a viewer opened late replays before it shows live data (the
+    /// default ≈ 12 s of the stream with motions running).
+    #[arg(long, value_name = "KB", default_value_t = crate::telemetry::DEFAULT_MEMORY_KB)]
+    pub rerun_memory_kb: u64,
+    /// The same budget in whole MB (1 ≤ MB ≤ 1048576); overrides `--rerun-memory-kb`.
+    #[arg(long, value_name = "MB", conflicts_with = "rerun_memory_kb")]
+    pub rerun_memory_mb: Option<u64>,
     /// Sample rate of the live Rerun stream [Hz], 1 ≤ rate ≤ 500 (500 = every sample). Only
     /// the live stream is decimated; `--rerun save=…` and `simulate --rrd` stay at 500 Hz.
     #[arg(long, default_value_t = crate::telemetry::DEFAULT_LIVE_RATE_HZ)]
@@ -163,9 +170,23 @@ impl ServeArgs {
                 ));
             }
         };
-        if self.rerun_memory_mb == 0 || self.rerun_memory_mb > 1 << 20 {
-            return Err("invalid value for '--rerun-memory-mb': allowed: 1 ≤ MB ≤ 1048576".into());
-        }
+        let memory_limit = match self.rerun_memory_mb {
+            Some(mb) if (1..=1 << 20).contains(&mb) => mb << 20,
+            Some(mb) => {
+                return Err(format!(
+                    "invalid value '{mb}' for '--rerun-memory-mb': allowed: 1 ≤ MB ≤ 1048576"
+                ));
+            }
+            None if (MIN_RERUN_MEMORY_KB..=1 << 30).contains(&self.rerun_memory_kb) => {
+                self.rerun_memory_kb << 10
+            }
+            None => {
+                return Err(format!(
+                    "invalid value '{}' for '--rerun-memory-kb': allowed: {MIN_RERUN_MEMORY_KB} ≤ kB ≤ 1073741824",
+                    self.rerun_memory_kb
+                ));
+            }
+        };
         let max_rate = crate::closed_loop::TICKS_PER_SECOND as u32;
         if !(1..=max_rate).contains(&self.rerun_rate) {
             return Err(format!(
@@ -176,7 +197,7 @@ impl ServeArgs {
         Ok(RerunOptions {
             mode,
             bind: self.rerun_bind,
-            memory_limit: self.rerun_memory_mb << 20,
+            memory_limit,
             live_rate_hz: self.rerun_rate,
         })
     }
@@ -299,18 +320,43 @@ mod tests {
     #[test]
     fn the_rerun_history_budget_defaults_small_and_can_be_raised() {
         let serve = |args: &[&str]| match parse(args).unwrap().command {
-            Some(Command::Serve(a)) => a.rerun_options().unwrap(),
+            Some(Command::Serve(a)) => a.rerun_options(),
             _ => panic!("serve"),
         };
-        // Small enough that a viewer opened late replays it within seconds (README, Rerun).
-        assert_eq!(serve(&["serve"]).memory_limit, 1 << 20);
-        assert_eq!(
-            serve(&["serve"]).memory_limit,
-            RerunOptions::default().memory_limit
-        );
-        assert_eq!(
-            serve(&["serve", "--rerun-memory-mb", "256"]).memory_limit,
-            256 << 20
+        let limit = |args: &[&str]| serve(args).unwrap().memory_limit;
+        // Small enough that a viewer opened late replays it within seconds (docs/performance.md).
+        assert_eq!(limit(&["serve"]), 512 << 10);
+        assert_eq!(limit(&["serve"]), RerunOptions::default().memory_limit);
+        assert_eq!(limit(&["serve", "--rerun-memory-kb", "64"]), 64 << 10);
+        assert_eq!(limit(&["serve", "--rerun-memory-kb", "1536"]), 1536 << 10);
+        assert_eq!(limit(&["serve", "--rerun-memory-mb", "256"]), 256 << 20);
+        for (args, named) in [
+            (
+                ["serve", "--rerun-memory-kb", "63"],
+                "'63' for '--rerun-memory-kb': allowed: 64 ≤ kB",
+            ),
+            (
+                ["serve", "--rerun-memory-kb", "0"],
+                "'0' for '--rerun-memory-kb'",
+            ),
+            (
+                ["serve", "--rerun-memory-mb", "0"],
+                "'0' for '--rerun-memory-mb': allowed: 1 ≤ MB",
+            ),
+        ] {
+            let e = serve(&args).unwrap_err();
+            assert!(e.contains(named), "{e}");
+        }
+        // One budget, not two.
+        assert!(
+            parse(&[
+                "serve",
+                "--rerun-memory-kb",
+                "512",
+                "--rerun-memory-mb",
+                "1"
+            ])
+            .is_err()
         );
     }
 

@@ -17,7 +17,7 @@ mod sink;
 #[cfg(feature = "rerun")]
 mod style;
 
-pub(crate) use mode::{DEFAULT_LIVE_RATE_HZ, DEFAULT_MEMORY_MB};
+pub(crate) use mode::{DEFAULT_LIVE_RATE_HZ, DEFAULT_MEMORY_KB};
 pub use mode::{RerunInfo, RerunMode, RerunOptions};
 #[cfg(feature = "rerun")]
 pub(crate) use rrd::RrdWriter;

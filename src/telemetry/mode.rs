@@ -8,11 +8,11 @@ use std::path::PathBuf;
 /// software, falls behind 500 Hz data; see the README's Rerun section for the measurements.
 pub const DEFAULT_LIVE_RATE_HZ: u32 = 100;
 
-/// Default history budget of the served gRPC server [MB]: what a viewer opened late replays
-/// before it shows live data: ≈ 25 s of the default live stream with motions running (≈ 40 KiB/s,
-/// LZ4 on the wire; more seconds when idle), which a software-rendered web viewer takes in
-/// within ≈ 20 s even on a busy machine; see the README's Rerun section for the measurements.
-pub const DEFAULT_MEMORY_MB: u64 = 1;
+/// Default history budget of the served gRPC server [kB = 1024 bytes]: what a viewer opened late
+/// replays before it shows live data: ≈ 12 s of the default live stream with motions running
+/// (≈ 40 KiB/s, LZ4 on the wire; more seconds when idle); see docs/performance.md for the
+/// late-viewer measurements.
+pub const DEFAULT_MEMORY_KB: u64 = 512;
 
 /// Where telemetry goes.
 #[derive(Debug, Clone, Default, PartialEq)]
@@ -53,7 +53,7 @@ impl Default for RerunOptions {
         Self {
             mode: RerunMode::Off,
             bind: IpAddr::from([127, 0, 0, 1]),
-            memory_limit: DEFAULT_MEMORY_MB << 20,
+            memory_limit: DEFAULT_MEMORY_KB << 10,
             live_rate_hz: DEFAULT_LIVE_RATE_HZ,
         }
     }

@@ -60,6 +60,7 @@ async fn stream_is_contiguous_and_shows_gain_changes_within_two_ticks() {
 
     let mut expected: Option<u64> = None;
     let mut samples = 0u64;
+    let mut frames = 0u64;
     let mut patched: Option<u64> = None;
     let mut applied: Option<u64> = None;
     let started = Instant::now();
@@ -100,6 +101,7 @@ async fn stream_is_contiguous_and_shows_gain_changes_within_two_ticks() {
                 }
                 expected = Some(seq0 + n);
                 samples += n;
+                frames += 1;
                 if patched.is_none() && samples > 200 {
                     let (s, g, _) =
                         call(&srv.app, "PATCH", "/api/gains", Some(r#"{"kbd": 77}"#)).await;
@@ -120,6 +122,11 @@ async fn stream_is_contiguous_and_shows_gain_changes_within_two_ticks() {
         "gain change handed over at sample {p}, applied at {a}"
     );
     assert!(samples > 700, "about 500 samples/s: got {samples} in ≥2 s");
+    // The hub's 20 ms batches go out joined, ≈ 20 samples a frame (25 frames/s, not 50).
+    assert!(
+        samples >= 15 * frames,
+        "{samples} samples in {frames} frames: batches not joined"
+    );
     srv.stop().await.unwrap();
 }
 

@@ -1,6 +1,7 @@
-//! The WebSocket stream `/api/stream`: a `hello`, then the hub's frames as they come. A client
-//! that lags skips ahead (its next samples frame says how many it missed); it is never waited
-//! for, and it is closed at shutdown.
+//! The WebSocket stream `/api/stream`: a `hello`, then the hub's frames as they come, its
+//! consecutive samples batches joined two by two (`join`). A client that lags skips ahead (its
+//! next samples frame says how many it missed); it is never waited for, and it is closed at
+//! shutdown.
 
 use std::sync::Arc;
 use std::sync::atomic::{AtomicU64, Ordering};
@@ -20,10 +21,12 @@ use crate::server::MAX_STREAM_CLIENTS;
 use crate::server::http::error::{ApiError, FieldError};
 use crate::server::http::state::AppState;
 use crate::server::live::limits::Limits;
-use crate::server::realtime::frames::{Frame, samples_frame};
+use crate::server::realtime::frames::Frame;
 use crate::settings::Group;
+use join::{JOIN_SAMPLES, JOIN_WAIT, Pending};
 use wire::{Hello, StreamMsg};
 
+mod join;
 pub(crate) mod wire;
 
 /// The stream's route (under `/api`).
@@ -45,7 +48,7 @@ const IDLE_LIMIT: Duration = Duration::from_secs(30);
 /// (A client that reads slowly is not: it lags, skips ahead and is told.)
 const SEND_TIMEOUT: Duration = crate::server::IO_TIMEOUT;
 
-/// WebSocket stream of samples (~50 frames/s), events, metrics and loop health.
+/// WebSocket stream of samples (~25 frames/s of ~20 samples), events, metrics and loop health.
 #[utoipa::path(get, path = "/api/stream", responses((status = 101, description = "WebSocket upgrade"), (status = 503, description = "Too many stream clients; try again later.", body = FieldError)))]
 async fn stream(State(app): State<AppState>, ws: WebSocketUpgrade) -> Response {
     // The slot is taken before the upgrade, atomically, so a burst of upgrades cannot all pass
@@ -117,6 +120,9 @@ async fn client(app: AppState, mut socket: WebSocket, _slot: Slot) {
     let mut ping = tokio::time::interval(PING_EVERY);
     ping.reset();
     let mut last_heard = Instant::now();
+    let mut pending = Pending::default();
+    let flush_at = tokio::time::sleep(JOIN_WAIT);
+    tokio::pin!(flush_at);
     let edges = app.edges.latest().map(|m| StreamMsg::Edges(m).to_text());
     if send(&mut socket, hello(&app)).await
         && (edges.is_none() || send(&mut socket, edges.unwrap_or_default()).await)
@@ -124,19 +130,38 @@ async fn client(app: AppState, mut socket: WebSocket, _slot: Slot) {
         loop {
             tokio::select! {
                 frame = rx.recv() => {
-                    let text = match frame {
+                    // Consecutive samples batches are held and joined (fewer, larger frames for
+                    // the page to take in); anything else sends what is held first.
+                    let (earlier, text) = match frame {
                         Ok(Frame::Samples { seq0, n, columns }) => {
                             let missed = expected.map_or(0, |e| seq0.saturating_sub(e));
                             expected = Some(seq0 + n);
-                            samples_frame(missed, &columns)
+                            let was_empty = pending.is_empty();
+                            let earlier = pending.push(missed, seq0, n, columns);
+                            if was_empty || earlier.is_some() {
+                                flush_at.as_mut().reset(Instant::now() + JOIN_WAIT);
+                            }
+                            let full = (pending.len() >= JOIN_SAMPLES).then(|| pending.take());
+                            (earlier, full.flatten())
                         }
-                        Ok(Frame::Text(t)) => t.to_string(),
+                        Ok(Frame::Text(t)) => (pending.take(), Some(t.to_string())),
                         // Fell behind: skip ahead (the next samples frame reports the gap) and
                         // resynchronise with a fresh hello: the events it missed may matter.
-                        Err(RecvError::Lagged(_)) => hello(&app),
+                        Err(RecvError::Lagged(_)) => (pending.take(), Some(hello(&app))),
                         Err(RecvError::Closed) => break,
                     };
-                    if !send(&mut socket, text).await {
+                    let mut ok = true;
+                    for text in [earlier, text].into_iter().flatten() {
+                        ok = ok && send(&mut socket, text).await;
+                    }
+                    if !ok {
+                        break;
+                    }
+                }
+                _ = flush_at.as_mut(), if !pending.is_empty() => {
+                    if let Some(text) = pending.take()
+                        && !send(&mut socket, text).await
+                    {
                         break;
                     }
                 }

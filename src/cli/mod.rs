@@ -111,7 +111,7 @@ pub struct ServeArgs {
     /// default ≈ 12 s of the stream with motions running).
     #[arg(long, value_name = "KB", default_value_t = crate::telemetry::DEFAULT_MEMORY_KB)]
     pub rerun_memory_kb: u64,
-    /// The same budget in whole MB (1 ≤ MB ≤ 1048576); overrides `--rerun-memory-kb`.
+    /// The same budget in whole MB (1 ≤ MB ≤ 1048576), instead of `--rerun-memory-kb`.
     #[arg(long, value_name = "MB", conflicts_with = "rerun_memory_kb")]
     pub rerun_memory_mb: Option<u64>,
     /// Sample rate of the live Rerun stream [Hz], 1 ≤ rate ≤ 500 (500 = every sample). Only

@@ -211,6 +211,8 @@ function handleHello(h) {
 }
 
 function onMessage(msg) {
+  // the held half of a joined samples frame goes in before anything that follows it
+  if (msg.type !== MSG.SAMPLES) stream.flushTail();
   if ((msg.type === MSG.SAMPLES || msg.type === MSG.EVENT) && stream.queueDuringBackfill(msg)) return;
   switch (msg.type) {
     case MSG.HELLO: handleHello(msg); break;

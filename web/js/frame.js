@@ -1,7 +1,11 @@
 // frame.js owns when the canvas views draw: one requestAnimationFrame per frame for all of them, at most MAX_FPS, never while a view is off-screen or the tab hidden, and "lazy" redraws (the picture only aged: a flat trace grew, the time axis moved) at most once per LAZY_MS. It draws nothing itself.
 
-/** Frame-rate cap for the live views [frames/s]: above 30 fps, below the display's 60. */
-export const MAX_FPS = 40;
+/**
+ * Frame-rate cap for the live views [frames/s]: above 30 fps with a margin, below the display's
+ * 60 and the stream's 50 updates/s; each frame costs the page ≈ 0.006 core in software (40 fps:
+ * 0.25 core during a cubic, 32 fps: 0.20; docs/performance.md).
+ */
+export const MAX_FPS = 34;
 /** Longest a view waits to show a change that moves no trace (a flat line growing, the time axis scrolling) [ms]. */
 export const LAZY_MS = 1000;
 
@@ -15,7 +19,7 @@ function frame(ts) {
   raf = 0;
   if (lastFrame) credit = Math.min(1.5, credit + (ts - lastFrame) * MAX_FPS / 1000);
   lastFrame = ts;
-  // a 60 Hz display gets MAX_FPS = 40 as two frames out of three
+  // a 60 Hz display gets MAX_FPS = 34 as about four frames out of seven
   if (credit < 0.95) { raf = requestAnimationFrame(frame); return; }
   credit -= 1;
   const views = [...pending];

@@ -7,13 +7,19 @@ import { $ } from "./util.js";
 
 const BACKFILL_S = 20;          // = the strip charts' window
 const BACKFILL_TIMEOUT_MS = 5000;
+/** A samples frame of this many or more is a joined one, drawn in two halves (handleSamples). */
+const SPLIT_MIN = 16;
+/** The second half of a joined frame waits this long [ms]: the server's batch period. */
+const PLAYOUT_MS = 20;
+/** Spans within one frame below which the picture does not move: joints [rad], base [m]. */
+const MOVE_RAD = 1e-4, MOVE_M = 2e-5;
 
 /**
  * The charts and the arm, fed from `samples` frames and the backfill.
  * hooks.changed(backfilled) runs after new samples changed σ/clipping (warnings), with `true` after a
  * backfill, which may also have changed the run state (status line);
  * hooks.replay(msg) re-dispatches a frame queued while the backfill was in flight.
- * Returns { charts, arm, setPath, clearViews, handleSamples, resolveHeld, startBackfill, queueDuringBackfill }.
+ * Returns { charts, arm, setPath, clearViews, handleSamples, flushTail, resolveHeld, startBackfill, queueDuringBackfill }.
  */
 export function createStream(state, hooks) {
   const charts = {
@@ -109,33 +115,72 @@ export function createStream(state, hooks) {
   }
 
   let changedTimer = 0;
+  /**
+   * The server joins its 20 ms batches two by two (≈ 20 samples every 40 ms). The views still
+   * move every ≈ 20 ms: a joined frame's first half is drawn at once, its second half
+   * PLAYOUT_MS later, or just before the next message of any kind (flushTail), so samples and
+   * events keep their order. A frame in which sim time goes back (a new run) is taken whole.
+   */
+  let tail = null, tailTimer = 0;
+  function flushTail() {
+    if (!tail) return;
+    clearTimeout(tailTimer);
+    const { msg, n, start } = tail;
+    tail = null;
+    ingest(msg, msg.cols, n, start, n);
+  }
+
+  /** Whether the frame moves the picture (the arm, or the base by more than a hair): at rest a joined frame is drawn whole. */
+  function moves(cols, n) {
+    const span = (a) => {
+      if (!a) return 0;
+      let lo = a[0], hi = a[0];
+      for (let i = 1; i < n; i++) { const v = a[i]; if (v < lo) lo = v; else if (v > hi) hi = v; }
+      return hi - lo;
+    };
+    return span(cols.q1) > MOVE_RAD || span(cols.q2) > MOVE_RAD || span(cols.y_b) > MOVE_M || span(cols.y_b_twin) > MOVE_M;
+  }
+
   function handleSamples(msg) {
+    flushTail();
     const cols = msg.cols || {};
     const t = cols.t;
     if (!t) return;
     const n = Math.min(typeof msg.n === "number" ? msg.n : t.length, t.length);
     if (n <= 0) return;
-    const seq0 = msg.seq0;
-    let miss = 0, i0 = 0;
+    let split = n;
+    if (n >= SPLIT_MIN && !(t[0] < state.lastT - 1e-9) && moves(cols, n)) {
+      split = n >> 1;
+      for (let i = 1; i < n; i++) if (t[i] < t[i - 1] - 1e-9) { split = n; break; }
+    }
+    ingest(msg, cols, n, 0, split);
+    if (split < n) { tail = { msg, n, start: split }; tailTimer = setTimeout(flushTail, PLAYOUT_MS); }
+  }
+
+  /** Samples start..end-1 of a frame of n (start > 0: the second half of a joined frame). */
+  function ingest(msg, cols, n, start, end) {
+    const t = cols.t;
+    const seq0 = typeof msg.seq0 === "number" ? msg.seq0 + start : msg.seq0;
+    let miss = 0, i0 = start;
     if (typeof seq0 === "number" && state.expectedSeq !== null) {
       // samples the backfill already drew are skipped; a gap after what was drawn is missed
-      if (seq0 < state.expectedSeq) i0 = state.expectedSeq - seq0;
+      if (seq0 < state.expectedSeq) i0 = start + state.expectedSeq - seq0;
       else miss = seq0 - state.expectedSeq;
-      if (i0 >= n) return;
-    } else if (typeof msg.missed === "number" && msg.missed > 0) miss = msg.missed;
-    if (typeof seq0 === "number") state.expectedSeq = seq0 + n;
+      if (i0 >= end) return;
+    } else if (start === 0 && typeof msg.missed === "number" && msg.missed > 0) miss = msg.missed;
+    if (typeof seq0 === "number") state.expectedSeq = seq0 + end - start;
     if (miss) { state.missed += miss; $("lh-missed").textContent = String(state.missed); }
 
     // sim time goes back on a new run: hold the new run's samples until we know why (resolveHeld)
     if (state.held) resolveHeld("new run");
     let jump = -1;
-    for (let i = i0; i < n; i++) {
+    for (let i = i0; i < end; i++) {
       if (jump < 0 && t[i] < state.lastT - 1e-9) jump = i;
       state.lastT = t[i];
     }
-    if (jump < 0) appendRange(cols, i0, n);
-    else { appendRange(cols, i0, jump); state.held = { cols, from: jump, n }; }
-    countSamples(cols, i0, n);
+    if (jump < 0) appendRange(cols, i0, end);
+    else { appendRange(cols, i0, jump); state.held = { cols, from: jump, n: end }; }
+    countSamples(cols, i0, end);
     if (!changedTimer) changedTimer = setTimeout(() => { changedTimer = 0; hooks.changed(false); }, 250);
   }
 
@@ -223,5 +268,5 @@ export function createStream(state, hooks) {
     else state.motionRunning = true;
   }
 
-  return { charts, arm, setPath, clearViews, handleSamples, resolveHeld, startBackfill, queueDuringBackfill };
+  return { charts, arm, setPath, clearViews, handleSamples, flushTail, resolveHeld, startBackfill, queueDuringBackfill };
 }

@@ -174,9 +174,9 @@ mod tests {
             tau: [0.5, -0.5],
             q_d: [0.15, 0.25],
             tip: [0.4, 0.3],
-            y_b_twin: if seq % 2 == 0 { f64::NAN } else { x },
+            y_b_twin: if seq.is_multiple_of(2) { f64::NAN } else { x },
             sigma_h12: 0.7,
-            clipped: seq % 3 == 0,
+            clipped: seq.is_multiple_of(3),
             jitter_us: seq as f32 * 0.5,
             run: 1,
         }

@@ -339,7 +339,7 @@ fn tune_without_kbd_needs_no_limit() {
         r["objective_value"], r["peak_base_excursion_m"],
         "the objective is the nominal run's peak"
     );
-    // Robust: the p95 over four Monte Carlo plants per point, each plant one evaluation.
+    // Robust: the p95 over four Monte Carlo plants per point, each plant run one evaluation.
     let text = ok(&run(&[
         "tune",
         "--trajectory",
@@ -359,7 +359,10 @@ fn tune_without_kbd_needs_no_limit() {
     ]));
     let r: serde_json::Value = serde_json::from_str(text.lines().last().unwrap()).unwrap();
     assert_eq!(r["robust_runs"], 4);
-    assert_eq!(r["evaluations"], 3 + 3 * 4);
+    // Staged: the three nominal runs and two plants of each (9), then the best-looking point
+    // on its other two plants (11); with four plants the p95 is the slowest, so each other
+    // point, already no faster on one plant than that answer, stops there.
+    assert_eq!(r["evaluations"], 3 + 3 * 2 + 2);
     assert!(r["objective_value"].as_f64().unwrap() > 0.0);
 }
 

@@ -131,6 +131,11 @@ fn is_zero(n: &usize) -> bool {
     *n == 0
 }
 
+/// The position in `n ≥ 1` sorted values of their nearest-rank `p`-percentile, from 0.
+pub fn rank(p: f64, n: usize) -> usize {
+    ((p * n as f64).ceil() as usize).clamp(1, n) - 1
+}
+
 /// Nearest-rank percentiles of `values` (`None` = a diverged / unsettled run, ranked last).
 pub fn percentiles(values: &[Option<f64>]) -> Percentiles {
     let mut v: Vec<f64> = values.iter().map(|x| x.unwrap_or(f64::INFINITY)).collect();
@@ -139,8 +144,7 @@ pub fn percentiles(values: &[Option<f64>]) -> Percentiles {
         if v.is_empty() {
             return None;
         }
-        let k = ((p * v.len() as f64).ceil() as usize).clamp(1, v.len()) - 1;
-        Some(v[k]).filter(|x| x.is_finite())
+        Some(v[rank(p, v.len())]).filter(|x| x.is_finite())
     };
     Percentiles {
         p50: at(0.5),

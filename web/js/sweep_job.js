@@ -46,7 +46,9 @@ export function createJobFollower(state, panel, { f, view, badge, message, jobLi
     if (!panel.job) return;
     const { done, total } = panel.job.progress;
     f.progress.max = Math.max(1, total); f.progress.value = Math.min(done, total);
-    f.progressText.textContent = `${done} / ${total} runs · ${panel.job.status}`;
+    // A tuner's total is at most: it stops points that cannot win early.
+    const of = panel.job.kind === "tune" && !isFinal(panel.job.status) ? "of at most " : "/ ";
+    f.progressText.textContent = `${done} ${of}${total} runs · ${panel.job.status}`;
     badge.textContent = `job ${panel.job.id}: ${panel.job.status}`;
     badge.className = `badge ${panel.job.status === "done" ? "badge-settled" : panel.job.status === "failed" ? "badge-diverged" : isFinal(panel.job.status) ? "" : "badge-running"}`;
     updateButtons();

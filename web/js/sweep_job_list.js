@@ -24,7 +24,7 @@ export function createJobList(message, show) {
       const b = el("button", { type: "button", class: "btn btn-small sw-load", "data-job": String(j.id) }, "show");
       b.addEventListener("click", () => show(j));
       const t = new Date(j.created_at);
-      li.append(b, ` #${j.id} ${KIND_WORDS[j.kind] || j.kind} · ${j.status} · ${j.progress.done}/${j.progress.total} runs · ${Number.isNaN(t.getTime()) ? j.created_at : t.toLocaleTimeString(undefined, { hour12: false })} `);
+      li.append(b, ` #${j.id} ${KIND_WORDS[j.kind] || j.kind} · ${j.status} · ${j.progress.done}/${j.kind === "tune" && !isFinal(j.status) ? "≤" : ""}${j.progress.total} runs · ${Number.isNaN(t.getTime()) ? j.created_at : t.toLocaleTimeString(undefined, { hour12: false })} `);
       if (!isFinal(j.status)) {
         const c = el("button", { type: "button", class: "btn btn-small sw-job-cancel", "data-job": String(j.id) }, "cancel");
         c.addEventListener("click", async () => {

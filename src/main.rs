@@ -62,5 +62,5 @@ fn compare(args: CompareArgs) -> anyhow::Result<()> {
     let spec = args
         .spec(&base)
         .unwrap_or_else(|(flag, msg)| usage_error(&flag, &msg));
-    cli::compare(&base, &spec)
+    study_run::compare(&base, &spec, args.db.as_ref().and_then(notebook_path))
 }

@@ -288,7 +288,7 @@ fn simulate_db_records_the_headless_run_the_same_way() {
 }
 
 #[test]
-fn sweep_and_tune_db_record_their_studies() {
+fn sweep_tune_and_compare_db_record_their_studies() {
     let dir = tempfile::tempdir().unwrap();
     let db = dir.path().join("nb.sqlite");
     let run = |args: &[&str]| {
@@ -317,10 +317,33 @@ fn sweep_and_tune_db_record_their_studies() {
         "4",
     ]);
     let tuned: Value = serde_json::from_str(tuned.lines().last().unwrap()).unwrap();
+    let compared = run(&[
+        "compare",
+        "--candidate",
+        r#"pd={"damping": false}"#,
+        "--candidate",
+        r#"lm={"kbd": 40}"#,
+        "--runs",
+        "0",
+        "--motions",
+        "cubic@0,0",
+        "--duration",
+        "4",
+    ]);
+    let compared: Value = serde_json::from_str(compared.lines().last().unwrap()).unwrap();
     let store = notebook::Store::open(&db).unwrap();
     let (list, total) = store.list_studies(10, 0).unwrap();
-    assert_eq!(total, 2);
-    let (tune, sweep) = (&list[0], &list[1]);
+    assert_eq!(total, 3);
+    let (compare, tune, sweep) = (&list[0], &list[1], &list[2]);
+    assert_eq!(compare.record.kind, "compare");
+    assert_eq!(compare.record.answer, compared, "the comparison's line as printed");
+    assert_eq!(compare.record.runs, 2, "two candidates, nominal only, one motion");
+    assert!(
+        compare.record.request["command"]
+            .as_str()
+            .unwrap()
+            .contains("--candidate")
+    );
     // Issue 23: a one-axis sweep is a `sweep`, not a `grid`.
     assert_eq!(
         (tune.record.kind.as_str(), sweep.record.kind.as_str()),

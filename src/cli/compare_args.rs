@@ -1,6 +1,7 @@
 //! `compare` flags: the candidates (settings patches, default the five of
 //! [`crate::study::compare::DEFAULT_CANDIDATES`]), the Monte Carlo plants and the motion set,
-//! turned into a [`CompareSpec`]; and the command's driver (table, then the JSON answer).
+//! turned into a [`CompareSpec`]. The driver (table, JSON answer, notebook) is
+//! `study_run::compare`.
 
 use clap::Args;
 
@@ -38,6 +39,10 @@ pub struct CompareArgs {
     /// The motion set.
     #[command(flatten)]
     pub motion_set: MotionArgs,
+    /// Record the comparison in a run notebook too (as server jobs are): PATH, or no value for
+    /// the default one in the user's data directory.
+    #[arg(long, num_args = 0..=1, default_missing_value = "default", value_parser = crate::notebook::DbTarget::parse)]
+    pub db: Option<crate::notebook::DbTarget>,
     /// The base experiment (the candidates patch its settings).
     #[command(flatten)]
     pub experiment: ExperimentArgs,
@@ -66,18 +71,4 @@ impl CompareArgs {
             },
         })
     }
-}
-
-/// `compare`: runs it, prints the table, then the answer as one JSON line (the last line).
-pub fn run(base: &Experiment, spec: &CompareSpec) -> anyhow::Result<()> {
-    let r = compare::compare(base, spec).map_err(|e| anyhow::anyhow!("{e}"))?;
-    print!("{}", compare::table(&r));
-    for row in r.rows.iter().filter(|r| r.unavailable.is_none()) {
-        println!("# {} ({}):", row.candidate.name, row.candidate.label);
-        for c in row.commands.iter().chain(&row.sweep_command) {
-            println!("#   {c}");
-        }
-    }
-    println!("{}", serde_json::to_string(&r)?);
-    Ok(())
 }

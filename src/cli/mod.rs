@@ -28,7 +28,7 @@ use crate::telemetry::{RerunMode, RerunOptions};
 const MIN_RERUN_MEMORY_KB: u64 = 64;
 
 pub use analyze::analyze;
-pub use compare_args::{CompareArgs, run as compare};
+pub use compare_args::CompareArgs;
 pub use experiment_args::{AnalyzeArgs, ExperimentArgs, SimulateArgs, TrajectoryArg};
 pub use serve::serve;
 pub use settings_args::SettingsArgs;

@@ -1,6 +1,7 @@
-//! The `sweep`, `tune` and `merge` commands once their flags are checked: run the study with a
-//! progress bar on a terminal, print its JSON lines, and record it in the run notebook when
-//! asked (`--db`). Flag parsing is in `study_args`; the studies themselves in `crate::study`.
+//! The `sweep`, `tune`, `compare` and `merge` commands once their flags are checked: run the
+//! study with a progress bar on a terminal, print its JSON lines, and record it in the run
+//! notebook when asked (`--db`). Flag parsing is in `study_args` and `compare_args`; the
+//! studies themselves in `crate::study`.
 
 use std::io::{BufWriter, IsTerminal, Write};
 use std::path::{Path, PathBuf};
@@ -9,6 +10,7 @@ use anyhow::Context;
 
 use crate::experiment::Experiment;
 use crate::notebook::{Store, StudyRecord, StudySource};
+use crate::study::compare::{self, CompareSpec};
 use crate::study::job::JobKind;
 use crate::study::plan::Plan;
 use crate::study::shard::Shard;
@@ -90,6 +92,36 @@ pub fn tune(base: &Experiment, spec: &TuneSpec, db: Option<&Path>) -> anyhow::Re
             runs: result.evaluations,
             request: cli_request(base, serde_json::json!({"kind": JobKind::Tune.name()})),
             answer: serde_json::to_value(&result)?,
+        };
+        let id = store.insert_study(&record, &serde_json::Value::Array(Vec::new()))?;
+        eprintln!("recorded as study {id} in {}", store.path().display());
+    }
+    Ok(())
+}
+
+/// `compare`: runs it, prints the table, then the answer as one JSON line (the last line), and
+/// records it in the notebook at `db`.
+pub fn compare(base: &Experiment, spec: &CompareSpec, db: Option<&Path>) -> anyhow::Result<()> {
+    let mut store = open(db)?;
+    let started_at = crate::notebook::record::now_rfc3339();
+    let r = compare::compare(base, spec).map_err(|e| anyhow::anyhow!("{e}"))?;
+    print!("{}", compare::table(&r));
+    for row in r.rows.iter().filter(|r| r.unavailable.is_none()) {
+        println!("# {} ({}):", row.candidate.name, row.candidate.label);
+        for c in row.commands.iter().chain(&row.sweep_command) {
+            println!("#   {c}");
+        }
+    }
+    println!("{}", serde_json::to_string(&r)?);
+    if let Some(store) = store.as_mut() {
+        let kind = JobKind::Compare.name();
+        let record = StudyRecord {
+            started_at,
+            source: StudySource::Cli,
+            kind: kind.into(),
+            runs: r.evaluations,
+            request: cli_request(base, serde_json::json!({ "kind": kind })),
+            answer: serde_json::to_value(&r)?,
         };
         let id = store.insert_study(&record, &serde_json::Value::Array(Vec::new()))?;
         eprintln!("recorded as study {id} in {}", store.path().display());

@@ -94,6 +94,20 @@ try {
   console.log(`ok table: ${rows.map((r) => `${r.best ? "★" : ""}${r.name}`).join(", ")}; "${msg}"`);
   await shot("compare-1400.png");
 
+  // 3b. the Sweep panel's list of server jobs shows a comparison in this panel, not its own
+  await page.reload();
+  await page.waitForSelector("#cmp-run");
+  await page.click("#sw-jobs summary");
+  const showBtn = `#sw-job-list .sw-load[data-job="${id}"]`;
+  await page.waitForSelector(showBtn);
+  await page.click(showBtn);
+  await page.waitForSelector("#cmp-table tbody tr");
+  const shown = await page.$$eval("#cmp-table tbody tr", (trs) => trs.map((tr) => tr.dataset.name));
+  if (shown.join() !== want.map((w) => w.candidate.name).join()) throw new Error(`"show" gave rows ${shown}`);
+  const shownMsg = await page.textContent("#cmp-message");
+  if (!shownMsg.includes(`Job ${id} done`)) throw new Error(`after "show": "${shownMsg}"`);
+  console.log(`ok show from the job list: "${shownMsg}"`);
+
   // 4. narrow: no horizontal scroll of the page (the table scrolls in its card)
   await page.setViewportSize({ width: 420, height: 900 });
   await sleep(300);

@@ -50,6 +50,7 @@ const metrics = createMetricsView(state, stream.charts.base);
 const controls = createControls(state, {
   gainsAccepted: (g) => setGains(g),
   configAccepted: (cfg, reset) => { setConfig(cfg); if (reset) controls.showResetNotice(); },
+  showCompare: (j) => compare.show(j),
 });
 const run = createRunPanel(state, {
   setPath: stream.setPath,
@@ -60,6 +61,7 @@ const loopHealth = createLoopHealth($("loop-health"));
 const share = createShare(state, {
   gainsAccepted: (g) => setGains(g),
   configAccepted: (cfg, reset) => { setConfig(cfg); if (reset) controls.showResetNotice(); },
+  showCompare: (j) => compare.show(j),
 });
 
 const stability = createStability(state, {
@@ -108,6 +110,7 @@ const compare = createCompare();
 const sweeps = createSweeps(state, {
   gainsAccepted: (g) => setGains(g),
   configAccepted: (cfg, reset) => { setConfig(cfg); if (reset) controls.showResetNotice(); },
+  showCompare: (j) => compare.show(j),
 });
 
 // ---------------------------------------------------------------- state updates

@@ -8,7 +8,7 @@ import { $, el, gainText, showError } from "./util.js";
 
 const POLL_MS = 500; // fallback poll while our job runs (the stream says when there is news)
 
-/** Mounts the panel into `#compare-panel`. Returns {onProgress(msg)} (the stream's `sweep` frames). */
+/** Mounts the panel into `#compare-panel`. Returns {onProgress(msg)} (the stream's `sweep` frames) and show(job). */
 export function createCompare() {
   const root = $("compare-panel");
   let job = null; // {id, status, progress}
@@ -118,5 +118,16 @@ export function createCompare() {
     if (isFinal(msg.status)) fetchNow();
   }
 
-  return { onProgress };
+  /** Shows job `j` (a compare job of the Sweep panel's list): its answer, or follows it while it runs. */
+  function show(j) {
+    clearTimeout(pollTimer);
+    job = { id: j.id, status: j.status, progress: j.progress };
+    message.textContent = `Showing job ${j.id}.`;
+    out.replaceChildren();
+    update();
+    fetchNow();
+    root.scrollIntoView({ block: "start" });
+  }
+
+  return { onProgress, show };
 }

@@ -4,7 +4,7 @@ import { request } from "./protocol.js";
 import { isFinal } from "./sweep_words.js";
 import { el } from "./util.js";
 
-const KIND_WORDS = { grid: "sweep / grid", monte_carlo: "Monte Carlo", tune: "tune", compare: "compare (see Compare controllers)" };
+const KIND_WORDS = { grid: "sweep / grid", monte_carlo: "Monte Carlo", tune: "tune", compare: "compare (shown in Compare controllers)" };
 
 /**
  * The list (`box`, a closed <details>, read when opened; the panel places it). `show(j)` shows

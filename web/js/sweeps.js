@@ -11,7 +11,8 @@ import { $, el } from "./util.js";
 
 /**
  * Mounts the panel into `#sweeps-panel`. hooks: gainsAccepted(g), configAccepted(config, reset)
- * (the server's answers to an apply, as the other views store them).
+ * (the server's answers to an apply, as the other views store them), showCompare(job) (a compare
+ * job of the server's list, shown in the Compare panel).
  * Returns {onProgress(msg), setupRanges()}.
  */
 export function createSweeps(state, hooks) {
@@ -26,7 +27,8 @@ export function createSweeps(state, hooks) {
   const tune = createTuneAnswer(state, panel, applyValues);
   const view = createSweepResults(state, panel, tune, applyValues);
   const message = el("p", { class: "status-line", id: "sw-message", "aria-live": "polite" });
-  const jobList = createJobList(message, (j) => follower.load(j));
+  // A comparison is shown in its own panel, whose table reads it.
+  const jobList = createJobList(message, (j) => (j.kind === "compare" && hooks.showCompare ? hooks.showCompare(j) : follower.load(j)));
   const follower = createJobFollower(state, panel, { f, view, badge, message, jobList });
   root.append(head, intro, f.modeRow, f.form, message, view.out, jobList.box);
 

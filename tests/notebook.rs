@@ -336,8 +336,14 @@ fn sweep_tune_and_compare_db_record_their_studies() {
     assert_eq!(total, 3);
     let (compare, tune, sweep) = (&list[0], &list[1], &list[2]);
     assert_eq!(compare.record.kind, "compare");
-    assert_eq!(compare.record.answer, compared, "the comparison's line as printed");
-    assert_eq!(compare.record.runs, 2, "two candidates, nominal only, one motion");
+    assert_eq!(
+        compare.record.answer, compared,
+        "the comparison's line as printed"
+    );
+    assert_eq!(
+        compare.record.runs, 2,
+        "two candidates, nominal only, one motion"
+    );
     assert!(
         compare.record.request["command"]
             .as_str()

@@ -397,18 +397,31 @@ impl ClosedLoop {
     }
 
     /// Starts `kind` now from the current hold; if the arm is not at the trajectory's start, a
-    /// [`TRANSFER_DURATION`] cubic brings it there first. Returns the new motion.
+    /// [`TRANSFER_DURATION`] cubic brings it there first. Started while a motion still moves,
+    /// the transfer begins where that motion's reference is now, at its velocity (a
+    /// [`Trajectory::Hermite`]), so the reference never jumps. Returns the new motion.
     pub fn start_motion(&mut self, kind: TrajectoryKind) -> Motion {
         let hold = self.hold();
         let l = [self.config.plant.l1, self.config.plant.l2];
         let main = next_trajectory(kind, hold, l);
         let start = main.eval(0.0).q;
-        let far = (start[0] - hold[0]).abs().max((start[1] - hold[1]).abs()) > 1e-6;
-        let transfer = far.then_some(Trajectory::Cubic {
-            q0: hold,
-            qf: start,
-            tf: TRANSFER_DURATION,
-        });
+        let t = self.time() - self.motion.start_tick as f64 * DT;
+        let transfer = if t < self.motion.duration() {
+            let now = self.motion.eval(t);
+            Some(Trajectory::Hermite {
+                q0: now.q,
+                v0: now.qd,
+                qf: start,
+                tf: TRANSFER_DURATION,
+            })
+        } else {
+            let far = (start[0] - hold[0]).abs().max((start[1] - hold[1]).abs()) > 1e-6;
+            far.then_some(Trajectory::Cubic {
+                q0: hold,
+                qf: start,
+                tf: TRANSFER_DURATION,
+            })
+        };
         self.motion = Motion {
             kind: Some(kind),
             start_tick: self.tick,
@@ -629,6 +642,58 @@ fn check_divergence(s: &PlantState, tau: [f64; 2]) -> Option<Divergence> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A motion started while another moves takes over its reference where it is, at its
+    /// velocity: no jump, and the LQ laws (which a 1 rad reference step drove past 50 N m,
+    /// the divergence rule) ride it out as Lew & Moon does.
+    #[test]
+    fn a_motion_started_mid_motion_continues_the_reference() {
+        for law in [Law::LewMoon, Law::Lqg, Law::LqrIdeal] {
+            for kind in [TrajectoryKind::Cubic, TrajectoryKind::Circle] {
+                if (law, kind) == (Law::LqrIdeal, TrajectoryKind::Circle) {
+                    // lqr_ideal trips the torque rule on the circle however it starts.
+                    continue;
+                }
+                let mut config = LoopConfig::default();
+                config.controller.law = law;
+                let mut cl = ClosedLoop::holding(config, [0.0, 0.0]);
+                let g = Gains::default();
+                cl.start_motion(TrajectoryKind::Cubic);
+                let mut last = cl.tick(&g);
+                let mut steepest = 0.0_f64;
+                for k in 0..3500 {
+                    if k == 250 {
+                        // Half a second into the outbound cubic, moving.
+                        let now = cl.motion.eval(cl.time());
+                        assert!(now.qd[0] > 0.3, "{now:?}");
+                        cl.start_motion(kind);
+                    }
+                    let s = cl.tick(&g);
+                    let step = (s.q_d[0] - last.q_d[0])
+                        .abs()
+                        .max((s.q_d[1] - last.q_d[1]).abs());
+                    if k == 250 {
+                        // Before: a jump to the old motion's end, 0.5 rad here.
+                        assert!(
+                            step < 0.01,
+                            "{law:?} {kind:?}: the reference jumps {step} rad"
+                        );
+                    }
+                    steepest = steepest.max(step);
+                    last = s;
+                }
+                assert!(
+                    cl.divergence().is_none(),
+                    "{law:?} then {kind:?}: {:?}",
+                    cl.divergence()
+                );
+                assert!(
+                    steepest < 0.01,
+                    "{law:?} {kind:?}: {steepest} rad in one tick"
+                );
+            }
+        }
+    }
 
     #[test]
     fn a_live_shaper_change_shapes_the_next_motion() {

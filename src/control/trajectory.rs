@@ -55,6 +55,19 @@ pub enum Trajectory {
         /// Duration [s].
         tf: f64,
     },
+    /// Joint-space cubic from `q0` at velocity `v0` [rad/s] to rest at `qf` [rad] in `tf` [s]:
+    /// the transfer of a motion started while another one moves, continuous in position and
+    /// velocity with the reference it takes over from.
+    Hermite {
+        /// Start [rad].
+        q0: [f64; 2],
+        /// Start velocity [rad/s].
+        v0: [f64; 2],
+        /// End [rad].
+        qf: [f64; 2],
+        /// Duration [s].
+        tf: f64,
+    },
     /// Clockwise tip circle of spec §7.2 for links `l` = (l1, l2) [m].
     Circle {
         /// Link lengths used by the inverse kinematics [m].
@@ -94,7 +107,7 @@ impl Trajectory {
     pub fn duration(&self) -> f64 {
         match self {
             Self::Hold { .. } => 0.0,
-            Self::Cubic { tf, .. } => *tf,
+            Self::Cubic { tf, .. } | Self::Hermite { tf, .. } => *tf,
             Self::Circle { .. } => CIRCLE_DURATION,
         }
     }
@@ -116,6 +129,24 @@ impl Trajectory {
                     if moving {
                         r.qd[j] = d * v / tf;
                         r.qdd[j] = d * a / (tf * tf);
+                    }
+                }
+                r
+            }
+            Self::Hermite { q0, v0, qf, tf } => {
+                let mut r = Reference {
+                    q: if t >= tf { qf } else { q0 },
+                    ..Default::default()
+                };
+                if t > 0.0 && t < tf {
+                    for j in 0..2 {
+                        // q0 + v0 t + a2 t² + a3 t³ with q(tf) = qf, q̇(tf) = 0.
+                        let d = qf[j] - q0[j];
+                        let a2 = (3.0 * d - 2.0 * v0[j] * tf) / (tf * tf);
+                        let a3 = (v0[j] * tf - 2.0 * d) / (tf * tf * tf);
+                        r.q[j] = q0[j] + t * (v0[j] + t * (a2 + t * a3));
+                        r.qd[j] = v0[j] + t * (2.0 * a2 + 3.0 * a3 * t);
+                        r.qdd[j] = 2.0 * a2 + 6.0 * a3 * t;
                     }
                 }
                 r
@@ -197,6 +228,34 @@ fn circle(t: f64, l: [f64; 2]) -> Reference {
 mod tests {
     use super::*;
     use approx::assert_abs_diff_eq;
+
+    #[test]
+    fn the_hermite_transfer_starts_at_its_velocity_and_ends_at_rest() {
+        let h = Trajectory::Hermite {
+            q0: [0.3, -0.2],
+            v0: [1.2, -0.4],
+            qf: [1.0, 1.0],
+            tf: 1.5,
+        };
+        let e = 1e-6;
+        let (a, b) = (h.eval(e), h.eval(1.5 - e));
+        for j in 0..2 {
+            assert_abs_diff_eq!(a.q[j], [0.3, -0.2][j], epsilon = 1e-5);
+            assert_abs_diff_eq!(a.qd[j], [1.2, -0.4][j], epsilon = 1e-5);
+            assert_abs_diff_eq!(b.q[j], 1.0, epsilon = 1e-9);
+            assert_abs_diff_eq!(b.qd[j], 0.0, epsilon = 1e-5);
+        }
+        // Its velocity and acceleration are the derivatives of its position.
+        for t in [0.2, 0.7, 1.3] {
+            let (m, p, r) = (h.eval(t - e), h.eval(t + e), h.eval(t));
+            for j in 0..2 {
+                assert_abs_diff_eq!((p.q[j] - m.q[j]) / (2.0 * e), r.qd[j], epsilon = 1e-6);
+                assert_abs_diff_eq!((p.qd[j] - m.qd[j]) / (2.0 * e), r.qdd[j], epsilon = 1e-5);
+            }
+        }
+        assert_eq!(h.eval(2.0).q, [1.0, 1.0]);
+        assert_eq!(h.eval(2.0).qd, [0.0, 0.0]);
+    }
 
     const L: [f64; 2] = [0.285, 0.285];
 

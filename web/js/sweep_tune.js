@@ -34,7 +34,7 @@ export function createTuneAnswer(state, panel, apply) {
     const lim = t.limit || {};
     fact("Kbd limit", lim.limit ? `${fmtValue(lim.limit.kbd, 1)} 1/s (${String(lim.limit.source).replace(/_/g, " ")})` : "none found in the range");
     fact("margin", `${pct(lim.margin)} below the limit${ok(lim.kbd_max) ? ` → Kbd ≤ ${fmtValue(lim.kbd_max, 1)}` : ""}`);
-    fact("evaluations", `${t.evaluations} runs${t.limit_evaluations ? ` + ${t.limit_evaluations} for the limit` : ""}${t.robust_runs ? ` (${t.robust_runs} plants per point)` : ""}`);
+    fact("evaluations", `${t.evaluations} runs${t.limit_evaluations ? ` + ${t.limit_evaluations} for the limit` : ""}${t.robust_runs ? ` (up to ${t.robust_runs} plants per point: one that cannot win stops early)` : ""}`);
     if (b.request && b.request.tune && ok(b.request.tune.max_tau)) fact("max |τ| allowed", `${b.request.tune.max_tau} N m`);
     tuneApply.hidden = !t.best;
   }

@@ -531,8 +531,16 @@ fn robust(
         order
     };
     let mut order = order_of(best.map(|b| b.1));
-    // This grid's finished points: (position in `fresh`, objective, plants).
-    let mut found: Vec<(usize, f64, Vec<f64>)> = Vec::new();
+    // Each plant's objective (∞ for none) by plant index, of a point run on all its plants.
+    let plants_of = |s: &Staged| {
+        let mut plants = vec![0.0; n];
+        for x in &s.samples {
+            plants[x.0] = x.2;
+        }
+        plants
+    };
+    // This grid's finished points: (position in `fresh`, objective).
+    let mut found: Vec<(usize, f64)> = Vec::new();
     let mut st: Vec<Staged> = fresh
         .into_iter()
         .map(|point| Staged {
@@ -608,14 +616,10 @@ fn robust(
                     .collect();
                 let p95 = percentiles(&vals).p95;
                 if let Some(v) = p95 {
-                    let mut plants = vec![0.0; n];
-                    for x in &s.samples {
-                        plants[x.0] = x.2;
-                    }
                     if any.is_none_or(|a| v < a) {
-                        order = order_of(Some(&plants));
+                        order = order_of(Some(&plants_of(s)));
                     }
-                    found.push((i, v, plants));
+                    found.push((i, v));
                 }
                 s.decided = Some(p95);
             } else if staged
@@ -641,18 +645,15 @@ fn robust(
             }
         }
     }
-    let mut plants_of: std::collections::HashMap<usize, Vec<f64>> =
-        found.into_iter().map(|f| (f.0, f.2)).collect();
     Some(
         st.into_iter()
-            .enumerate()
-            .map(|(i, s)| Candidate {
+            .map(|s| Candidate {
+                plants: s.decided.flatten().map(|_| plants_of(&s)),
                 values: s.point.vary,
                 nominal: s
                     .nominal
                     .expect("every point's nominal runs in the first stage"),
                 objective: s.decided.flatten(),
-                plants: plants_of.remove(&i),
             })
             .collect(),
     )

@@ -163,7 +163,9 @@ checks.run(async () => {
     await c.click("#link-apply", { timeout: 3000 }); // the link asks before it changes the server
     const g = await until(async () => { const x = await getGains(); return x.kbd === 55 && x.kp[0] === 31 && x.kp[1] === 32 ? x : null; },
       3000, "the link's kp=31,32 kbd=55 on the server").catch(async (e) => { throw new Error(`${e.message}; server has ${JSON.stringify(await getGains())}`); });
-    if ((await c.inputValue("#kp2")) !== "32") throw new Error(`#kp2 shows ${await c.inputValue("#kp2")}`);
+    // the inputs follow the server's gains event, which may arrive just after the PATCH's answer
+    await c.waitForFunction(() => document.getElementById("kp2").value === "32", null, { timeout: 2000 })
+      .catch(async () => { throw new Error(`#kp2 shows ${await c.inputValue("#kp2")}`); });
     await c.fill("#kbd", "61");
     await c.press("#kbd", "Enter");
     await c.waitForFunction(() => /(^|[#&])kbd=61(&|$)/.test(location.hash), null, { timeout: 2000 })

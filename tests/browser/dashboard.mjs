@@ -88,16 +88,21 @@ checks.run(async () => {
   let a;
   await check("page loads, stream connected, no console errors", async () => {
     a = await openTab(BASE, { tag: "A" });
-    await sleep(1500); // let some frames of samples/metrics/loop arrive and render
+    await sleep(1500); // let some frames of samples/metrics/loop arrive and render (their console errors fail this check)
     const pill = await a.textContent("#conn-pill");
     if (pill !== "connected") throw new Error(`connection pill says "${pill}"`);
-    const rate = await a.textContent("#lh-rate");
-    if (rate === "—") throw new Error("loop health never filled in (no `loop` message rendered)");
+    // the loop message comes on its own clock: wait for it rather than expect it inside the 1.5 s
+    await a.waitForFunction(() => document.getElementById("lh-rate").textContent !== "—", null, { timeout: 5000 })
+      .catch(() => { throw new Error("loop health never filled in within 6.5 s (no `loop` message rendered)"); });
   });
 
   await check("ranges, marks and the default link come from GET /api/limits", async () => {
     // the unstable zone is the live analysis' limit at the hold posture (GET /api/analysis)
     const g = LIMITS.gains.kbd, stab = Number((await api("GET", "/api/analysis")).kbd_limit.toPrecision(4));
+    // the zone and the hint follow the live analysis (a stream message or the page's GET), which
+    // may come after the hello: until then they show the limits' approximate constant
+    await a.waitForFunction((v) => (document.querySelector('.gain[data-gain="kbd"] .unstable-zone')?.textContent || "").includes(v)
+      && document.getElementById("kbd-hint").textContent.includes(v), String(stab), { timeout: 5000 }).catch(() => { /* said below, with what is shown */ });
     const s = await a.evaluate(() => ({
       max: document.getElementById("kbd-slider").dataset.max, min: document.getElementById("kbd-slider").dataset.min,
       zone: document.querySelector('.gain[data-gain="kbd"] .unstable-zone')?.textContent || "",
@@ -173,31 +178,40 @@ checks.run(async () => {
     const hash = await c.evaluate(() => location.hash);
     if (!/kp=31,32/.test(hash)) throw new Error(`hash lost kp: "${hash}"`);
     // tab A followed through the gains event, too
-    await a.waitForFunction(() => document.getElementById("kbd").value === "61", null, { timeout: 2000 });
+    await a.waitForFunction(() => document.getElementById("kbd").value === "61", null, { timeout: 2000 })
+      .catch(async () => { throw new Error(`tab A shows kbd ${await a.inputValue("#kbd")} after tab C set 61`); });
     console.log(`     hash now ${hash}  (server ${JSON.stringify(g)})`);
     await c.close();
     pages.splice(pages.indexOf(c), 1);
     await api("PATCH", "/api/gains", DEFAULT_GAINS);
-    await a.waitForFunction((v) => document.getElementById("kbd").value === v, String(D.kbd), { timeout: 2000 });
+    await a.waitForFunction((v) => document.getElementById("kbd").value === v, String(D.kbd), { timeout: 2000 })
+      .catch(async () => { throw new Error(`tab A shows kbd ${await a.inputValue("#kbd")} after the defaults (kbd ${D.kbd}) were set`); });
   });
 
   let cubicPressed = 0;
   await check("cubic: base chart draws and the metrics panel fills in", async () => {
-    await a.click("#btn-cubic");
     cubicPressed = Date.now();
-    if (!(await a.isHidden("#run-error"))) throw new Error(`run error: ${await a.textContent("#run-error")}`);
+    const [resp] = await Promise.all([
+      a.waitForResponse((r) => /\/api\/motion$/.test(r.url()) && r.request().method() === "POST", { timeout: 5000 }),
+      a.click("#btn-cubic"),
+    ]);
+    if (!resp.ok()) throw new Error(`POST /api/motion → ${resp.status()} ${await resp.text()}`);
     const s0 = await canvasStats(a, "#chart-base");
-    await sleep(1000);
-    const s1 = await canvasStats(a, "#chart-base");
-    if (s1.sum === s0.sum) throw new Error("the base chart did not change in 1 s of motion");
+    // the chart redraws as the motion's samples arrive (a loaded machine may take longer than 1 s)
+    let s1 = s0;
+    await until(async () => { s1 = await canvasStats(a, "#chart-base"); return s1.sum !== s0.sum; }, 4000, "the base chart to change")
+      .catch(() => { throw new Error("the base chart did not change in 4 s of motion"); });
+    if (!(await a.isHidden("#run-error"))) throw new Error(`run error: ${await a.textContent("#run-error")}`);
     await until(async () => (await cellText(a, "peak", 2)) !== "—" && (await cellText(a, "peak", 3)) !== "—", 4000, "the peak cells (live and baseline)");
     const peakLive = Number(await cellText(a, "peak", 2));
     if (!(peakLive > 1 && peakLive < 100)) throw new Error(`live peak ${peakLive} mm is implausible`);
-    await sleep(2000); // ≈ 3 s after pressing
-    const s2 = await canvasStats(a, "#chart-base");
-    if (!(s2.blue > s1.blue && s2.blue > 300)) throw new Error(`live y_b trace did not grow (blue pixels ${s0.blue} → ${s1.blue} → ${s2.blue})`);
+    // the trace grows as the run goes on (≈ 3 s after pressing; a loaded machine draws later)
+    let s2 = s1;
+    await until(async () => { s2 = await canvasStats(a, "#chart-base"); return s2.blue > s1.blue && s2.blue > 300; }, 6000, "the live y_b trace to grow")
+      .catch(() => { throw new Error(`live y_b trace did not grow (blue pixels ${s0.blue} → ${s1.blue} → ${s2.blue})`); });
+    await a.waitForFunction(() => /cubic/.test(document.getElementById("metrics-status").textContent), null, { timeout: 3000 })
+      .catch(async () => { throw new Error(`metrics badge says "${await a.textContent("#metrics-status")}"`); });
     const status = await a.textContent("#metrics-status");
-    if (!/cubic/.test(status)) throw new Error(`metrics badge says "${status}"`);
     console.log(`     peak live ${peakLive} mm, baseline ${await cellText(a, "peak", 3)} mm; badge "${status}"`);
   });
 

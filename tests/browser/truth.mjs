@@ -155,7 +155,8 @@ checks.run(async () => {
 
   await check("a kick starts a comparison: badge, live and baseline metrics, the server's run = kick", async () => {
     await api("POST", "/api/reset");
-    await a.waitForFunction(() => document.getElementById("metrics-status").textContent === "no run yet", null, { timeout: 3000 });
+    await a.waitForFunction(() => document.getElementById("metrics-status").textContent === "no run yet", null, { timeout: 3000 })
+      .catch(async () => { throw new Error(`after the reset the badge says "${await a.textContent("#metrics-status")}"`); });
     await sleep(500);
     await a.click("#btn-kick");
     await a.waitForFunction(() => /^kick: live/.test(document.getElementById("metrics-status").textContent), null, { timeout: 3000 })
@@ -163,8 +164,10 @@ checks.run(async () => {
     await until(async () => (await cellText(a, "peak", 2)) !== "—" && (await cellText(a, "peak", 3)) !== "—", 3000, "peak cells of the kick");
     const m = await api("GET", "/api/metrics");
     if (m.run !== "kick" || typeof m.run_start_t !== "number") throw new Error(`server metrics run ${m.run}, start ${m.run_start_t}`);
+    // the run status follows the stream's kick event, which need not come before the metrics that fill the badge
+    await a.waitForFunction(() => /kick .* comparing/.test(document.getElementById("run-status").textContent), null, { timeout: 3000 })
+      .catch(async () => { throw new Error(`run status "${await a.textContent("#run-status")}"`); });
     const status = await a.textContent("#run-status");
-    if (!/kick .* comparing/.test(status)) throw new Error(`run status "${status}"`);
     console.log(`     badge "${await a.textContent("#metrics-status")}", peak live ${await cellText(a, "peak", 2)} mm vs ${await cellText(a, "peak", 3)} mm; "${status}"`);
   });
 

@@ -97,8 +97,10 @@ checks.run(async () => {
     const m = await expectRejected(a, "step-ticks", "2.5", () => a.press("#step-ticks", "Enter"), "#step-ticks-error");
     if (!/whole number/.test(m) || !m.includes(String(LIMITS.step_ticks.max))) throw new Error(`step 2.5: "${m}"`);
     // a good value still goes
+    // the request may leave after requestsDuring's 150 ms on a loaded machine: wait for it
+    const stepSent = a.waitForRequest((r) => r.method() === "POST" && new URL(r.url()).pathname === "/api/step", { timeout: 3000 }).catch(() => null);
     const sent = await requestsDuring(a, () => a.click("#btn-step"));
-    if (!sent.includes("POST /api/step")) throw new Error(`a good step sent ${sent.join(", ") || "nothing"}`);
+    if (!(await stepSent)) throw new Error(`a good step sent ${sent.join(", ") || "nothing"} within 3 s`);
     await api("POST", "/api/resume");
   });
 

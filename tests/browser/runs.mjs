@@ -26,6 +26,16 @@ const rowIds = () => page.$$eval("#runs-table tbody tr[data-run]", (trs) => trs.
 /** 1-based column of the header whose text starts with `label`. */
 const columnOf = (label) => page.$$eval("#runs-table thead th", (ths, l) => ths.findIndex((th) => th.textContent.trim().startsWith(l)) + 1, label);
 
+/**
+ * Waits until the live run started after `prevStart` (the `run_start_t` of GET /api/metrics before
+ * it) has run `s` seconds of simulated time; returns its metrics. Simulated, not wall-clock time:
+ * a loaded machine may run the loop late.
+ */
+const runFor = (s, prevStart, what) => until(async () => {
+  const m = await api("GET", "/api/metrics");
+  return typeof m.run_start_t === "number" && m.run_start_t !== prevStart && m.t_run_s >= s ? m : null;
+}, 15_000, what);
+
 /** Pixels of the base chart within ±30 per channel of `rgb`. */
 const pixelsOf = (rgb) => page.evaluate(([r, g, b]) => {
   const c = document.getElementById("chart-base");
@@ -96,9 +106,12 @@ checks.run(async () => {
     await page.waitForSelector("#runs-table .swatch");
     await boxes.nth(1).check();
     await until(async () => (await page.$$("#runs-table .swatch")).length === 2, 5000, "two swatches");
-    await sleep(500);
-    const red = await pixelsOf([214, 39, 40]), green = await pixelsOf([44, 160, 44]);
-    if (red - red0 < 50 || green - green0 < 50) throw new Error(`overlay pixels: red ${red0}→${red}, green ${green0}→${green}`);
+    // the chart draws the overlays in its next frame (web/js/frame.js), which a loaded machine may hold back
+    let red = red0, green = green0;
+    await until(async () => {
+      red = await pixelsOf([214, 39, 40]); green = await pixelsOf([44, 160, 44]);
+      return red - red0 >= 50 && green - green0 >= 50;
+    }, 5000, "both overlays drawn").catch(() => { throw new Error(`overlay pixels: red ${red0}→${red}, green ${green0}→${green}`); });
     await page.screenshot({ path: join(OUT, "runs-1400.png"), fullPage: true });
     console.log(`     overlay pixels red ${red}, green ${green} → ${join(OUT, "runs-1400.png")}`);
   });
@@ -137,8 +150,9 @@ checks.run(async () => {
   });
 
   await check("a live run that ends (here by a reset) appears in the table by itself", async () => {
+    const prev = (await api("GET", "/api/metrics")).run_start_t;
     await api("POST", "/api/motion", { trajectory: "cubic" });
-    await sleep(1200); // past the first metrics report
+    await runFor(1.2, prev, "the cubic to run 1.2 s (past its first metrics report)");
     await api("POST", "/api/reset");
     await page.waitForFunction(() => document.querySelectorAll("#runs-table tbody tr[data-run]").length === 4, null, { timeout: 10_000 });
     const r = (await api("GET", "/api/runs")).runs[0];
@@ -147,17 +161,18 @@ checks.run(async () => {
 
   await check("the verdict names the Kbd it judged and says when Kbd changed since", async () => {
     await api("PATCH", "/api/gains", { kbd: 20 });
+    const prev = (await api("GET", "/api/metrics")).run_start_t;
     await api("POST", "/api/motion", { trajectory: "cubic" });
     const headline = () => page.$eval("#headline", (h) => h.textContent);
     await until(async () => { const t = await headline(); return t.endsWith("(for Kbd 20)") ? t : null; }, 5000, "headline (for Kbd 20)");
-    await sleep(1200); // the cubic out is over: the arm holds (1,1)
+    const out = await runFor(1.2, prev, "the cubic out to be over (1.2 s of its 1 s): the arm holds (1,1)");
     await api("PATCH", "/api/gains", { kbd: 45 });
     const stale = await until(async () => { const t = await headline(); return t.includes("for Kbd 20; Kbd is now 45: run again to judge it") ? t : null; }, 5000, "headline names the change");
     console.log(`     ${stale}`);
     // the next motion is judged for the gains it starts with
     await api("POST", "/api/motion", { trajectory: "cubic" });
     await until(async () => { const t = await headline(); return t.endsWith("(for Kbd 45)") ? t : null; }, 5000, "headline (for Kbd 45)");
-    await sleep(1200);
+    await runFor(1.2, out.run_start_t, "the return cubic to run 1.2 s");
     await api("POST", "/api/reset");
   });
 

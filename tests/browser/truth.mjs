@@ -176,7 +176,9 @@ checks.run(async () => {
     await sleep(300);
     await api("PATCH", "/api/gains", { kp: [5, D.kp[1]], kd: D.kd, kbd: D.kbd });
     await api("POST", "/api/reset");
-    await sleep(300);
+    // the kick's verdict must be gone before a verdict is looked for (a late reset event would let it pass for the cubic's)
+    await a.waitForFunction(() => document.getElementById("metrics-status").textContent === "no run yet", null, { timeout: 3000 })
+      .catch(async () => { throw new Error(`after the reset the badge says "${await a.textContent("#metrics-status")}"`); });
     await a.click("#btn-cubic");
     const h = await until(async () => {
       const x = await a.evaluate(() => ({ text: document.getElementById("headline").textContent, cls: document.getElementById("headline").className }));

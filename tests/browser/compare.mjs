@@ -32,11 +32,18 @@ try {
   await page.waitForSelector("#cmp-run");
 
   // 1. a bad count: said by the field, nothing posted
+  // a POST would reach the job list only after its answer: watch the page's requests too
+  const posted = [];
+  const onReq = (r) => { if (r.url().endsWith("/api/sweeps") && r.method() === "POST") posted.push(r.url()); };
+  page.on("request", onReq);
   await page.fill("#cmp-runs", "2x");
   await page.click("#cmp-run");
   await until(async () => page.isVisible("#cmp-runs-err"), 5000, "the plants error to show");
   const errText = await page.textContent("#cmp-runs-err");
   if (!/not a number/.test(errText)) throw new Error(`plants error says: ${errText}`);
+  await sleep(300);
+  page.off("request", onReq);
+  if (posted.length) throw new Error(`a bad count was POSTed (${posted.length}×)`);
   if ((await jobIds()).length) throw new Error("a job was posted for a bad count");
   console.log(`ok bad count: "${errText}"`);
 

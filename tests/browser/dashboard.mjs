@@ -202,7 +202,13 @@ checks.run(async () => {
     await until(async () => { s1 = await canvasStats(a, "#chart-base"); return s1.sum !== s0.sum; }, 4000, "the base chart to change")
       .catch(() => { throw new Error("the base chart did not change in 4 s of motion"); });
     if (!(await a.isHidden("#run-error"))) throw new Error(`run error: ${await a.textContent("#run-error")}`);
-    await until(async () => (await cellText(a, "peak", 2)) !== "—" && (await cellText(a, "peak", 3)) !== "—", 4000, "the peak cells (live and baseline)");
+    // the peak is a running maximum: read it from a report ≥ 1 s into the run (what 1 s after pressing
+    // meant on an idle machine; a loaded one may show an earlier report then, with a peak still small)
+    await until(async () => {
+      const since = (await a.textContent("#metrics-status")).match(/([\d.]+) s since the start/);
+      return since && Number(since[1]) >= 1 && (await cellText(a, "peak", 2)) !== "—" && (await cellText(a, "peak", 3)) !== "—";
+    }, 5000, "the peak cells (live and baseline) of a report ≥ 1 s into the run")
+      .catch(async (e) => { throw new Error(`${e.message}: badge "${await a.textContent("#metrics-status")}", peak cells "${await cellText(a, "peak", 2)}", "${await cellText(a, "peak", 3)}"`); });
     const peakLive = Number(await cellText(a, "peak", 2));
     if (!(peakLive > 1 && peakLive < 100)) throw new Error(`live peak ${peakLive} mm is implausible`);
     // the trace grows as the run goes on (≈ 3 s after pressing; a loaded machine draws later)

@@ -155,12 +155,14 @@ export async function screenshotTabs(pages, out, prefix) {
 /**
  * Opens the dashboard at `url` in a new tab of `ctx`, watched by `checks` (tag: `tab<i>`) and
  * added to `pages`; resolves once the stream is connected and the first hello applied.
+ * `init`: a script (function) the tab runs before the page's own (page.addInitScript).
  */
-export async function openTab(ctx, checks, pages, url, { width = 1400, height = 900, tag = `tab${pages.length}` } = {}) {
+export async function openTab(ctx, checks, pages, url, { width = 1400, height = 900, tag = `tab${pages.length}`, init = null } = {}) {
   const page = await ctx.newPage();
   await page.setViewportSize({ width, height });
   checks.watch(page, tag);
   pages.push(page);
+  if (init) await page.addInitScript(init);
   await page.goto(url);
   await page.waitForFunction(() => document.getElementById("conn-pill")?.textContent === "connected", null, { timeout: 10_000 });
   // the first hello has been applied when the server read-outs are filled in

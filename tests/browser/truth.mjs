@@ -42,6 +42,24 @@ async function openSlowEchoTab() {
   return page;
 }
 
+/**
+ * An init script for tab A: it notes the Kbd of each stream `gains` event the page is handed
+ * (window.__kbdEchoes), so a check can wait for an echo instead of guessing how long it takes.
+ * The page's own code is unchanged; its onmessage runs in the same dispatch, after this listener.
+ */
+function noteKbdEchoes() {
+  const Ws = window.WebSocket;
+  window.__kbdEchoes = [];
+  window.WebSocket = class extends Ws {
+    constructor(...args) {
+      super(...args);
+      this.addEventListener("message", (ev) => {
+        try { const x = JSON.parse(ev.data); if (x.type === "event" && x.kind === "gains" && x.gains) window.__kbdEchoes.push(x.gains.kbd); } catch { /* not JSON */ }
+      });
+    }
+  };
+}
+
 checks.run(async () => {
   console.log(`truth checks against ${BASE}`);
   const launched = await launchPersistent("ad-chromium-", { viewport: { width: 1400, height: 900 }, args: CHROMIUM_ARGS });
@@ -62,7 +80,7 @@ checks.run(async () => {
 
   let a;
   await check("typed input: \"4o\" and an out-of-range Kd1 are rejected in the user's terms, nothing is sent", async () => {
-    a = await openTab(BASE, { tag: "A" });
+    a = await openTab(BASE, { tag: "A", init: noteKbdEchoes });
     const before = await getGains();
     await a.fill("#kd1", "4o");
     await a.press("#kd1", "Enter");
@@ -81,14 +99,19 @@ checks.run(async () => {
   });
 
   await check("keyboard burst: Home then 40 × ArrowRight on Kbd (no delay) ends with the server at the slider's 40", async () => {
+    const echoesFrom = await a.evaluate(() => window.__kbdEchoes.length);
     await a.focus("#kbd-slider");
     await a.keyboard.press("Home");
     for (let i = 0; i < 40; i++) await a.keyboard.press("ArrowRight");
     const slider = Number(await a.getAttribute("#kbd-slider", "data-value"));
     if (slider !== 40) throw new Error(`after Home + 40 × ArrowRight the slider is at ${slider}, not 40`);
+    // the server may still hold the default 40 while the burst's throttled PATCHes trail behind: wait
+    // for the echo of the burst's last change; the stream is in order, so every older echo came first
+    await a.waitForFunction((i) => window.__kbdEchoes.slice(i).includes(40), echoesFrom, { timeout: 5000 })
+      .catch(async () => { throw new Error(`no stream echo of the burst's 40 within 5 s (echoes since: ${JSON.stringify(await a.evaluate((i) => window.__kbdEchoes.slice(i), echoesFrom))}); server has ${JSON.stringify(await getGains())}`); });
     const g = await until(async () => { const x = await getGains(); return x.kbd === slider ? x : null; }, 3000, `GET /api/gains kbd == ${slider}`)
       .catch(async (e) => { throw new Error(`${e.message}; server has ${JSON.stringify(await getGains())}`); });
-    await sleep(500); // late echoes must not move it back
+    await sleep(500); // late echoes must not move it back (none can come after the one above; the window stays)
     const field = Number(await a.inputValue("#kbd")), again = (await getGains()).kbd;
     if (field !== 40 || again !== 40 || Number(await a.getAttribute("#kbd-slider", "data-value")) !== 40) {
       throw new Error(`settled at field ${field}, server ${again}`);
@@ -127,7 +150,9 @@ checks.run(async () => {
     await a.fill("#kbd", "41.123456");
     await a.press("#kbd", "Enter");
     await until(async () => (await getGains()).kbd === 41.123456, 3000, "the typed 41.123456 on the server");
-    await sleep(400); // its echo
+    // its echo: the stream's gains event (noteKbdEchoes)
+    await a.waitForFunction(() => window.__kbdEchoes.includes(41.123456), null, { timeout: 3000 })
+      .catch(async () => { throw new Error(`no stream echo of 41.123456 within 3 s (echoes: ${JSON.stringify(await a.evaluate(() => window.__kbdEchoes.slice(-5)))})`); });
     if ((await a.inputValue("#kbd")) !== "41.123456") throw new Error(`the typed 41.123456 reads "${await a.inputValue("#kbd")}" after its echo`);
     console.log(`     92.79912180370756 → "92.8" (server read-out "${server}"); typed 41.123456 kept`);
     await api("PATCH", "/api/gains", DEFAULT_GAINS);

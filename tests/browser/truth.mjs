@@ -220,11 +220,12 @@ checks.run(async () => {
 
   await check("30 s into the cubic the base chart shows the run from its start and its peak", async () => {
     const m = await until(async () => { const x = await api("GET", "/api/metrics"); return x.t_run_s >= 30 ? x : null; }, 30_000, "30 s into the run");
-    // a chart whose traces no longer move by a pixel redraws lazily (web/js/frame.js, ≤ 1 s)
+    // a chart whose traces no longer move by a pixel redraws lazily (web/js/frame.js, ≤ 1 s); waited
+    // for up to 5 s, not 2.5: a loaded 2-core CI machine may hold the redraw back
     const d = await until(async () => {
       const x = await a.evaluate(() => ({ ...document.getElementById("chart-base").dataset }));
       return Number(x.x1) >= m.run_start_t + 30 ? x : null;
-    }, 5000, "the base chart's window to reach 30 s into the run") // 5 s, not 2.5: a loaded 2-core CI machine may hold the lazy redraw back.catch(() => a.evaluate(() => ({ ...document.getElementById("chart-base").dataset })));
+    }, 5000, "the base chart's window to reach 30 s into the run").catch(() => a.evaluate(() => ({ ...document.getElementById("chart-base").dataset })));
     const x0 = Number(d.x0), x1 = Number(d.x1), ymin = Number(d.ymin), ymax = Number(d.ymax), peak = Number(d.peak), peakT = Number(d.peakT);
     const t0 = m.run_start_t, serverPeak = m.live.peak_base_excursion_m * 1000;
     if (!(x0 <= t0 && x1 >= t0 + 30)) throw new Error(`chart window ${x0}…${x1} s does not hold the run ${t0}…${t0 + 30} s`);

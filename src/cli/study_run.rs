@@ -12,6 +12,7 @@ use crate::experiment::Experiment;
 use crate::notebook::{Store, StudyRecord, StudySource};
 use crate::study::compare::{self, CompareSpec};
 use crate::study::job::JobKind;
+use crate::study::output::ResultRow;
 use crate::study::plan::Plan;
 use crate::study::shard::Shard;
 use crate::study::tune::TuneSpec;
@@ -44,6 +45,31 @@ fn cli_request(base: &Experiment, study: serde_json::Value) -> serde_json::Value
     })
 }
 
+/// Records a finished CLI study in the notebook and says so on stderr: its `kind`, the `runs`
+/// it made, its `request` (see [`cli_request`]), its `answer` (the line it printed last) and
+/// the rows of its runs (`results`, none for the tuner and the comparison).
+fn record(
+    store: &mut Store,
+    started_at: String,
+    kind: &str,
+    runs: usize,
+    request: serde_json::Value,
+    answer: &impl serde::Serialize,
+    results: &[ResultRow],
+) -> anyhow::Result<()> {
+    let record = StudyRecord {
+        started_at,
+        source: StudySource::Cli,
+        kind: kind.into(),
+        runs,
+        request,
+        answer: serde_json::to_value(answer)?,
+    };
+    let id = store.insert_study(&record, &serde_json::to_value(results)?)?;
+    eprintln!("recorded as study {id} in {}", store.path().display());
+    Ok(())
+}
+
 /// `sweep`: runs `plan` (the runs of `shard`, or all), prints a line per run and the summary
 /// line to stdout, and records the study in the notebook at `db`.
 pub fn sweep(plan: &Plan, shard: Option<Shard>, db: Option<&Path>) -> anyhow::Result<()> {
@@ -54,23 +80,27 @@ pub fn sweep(plan: &Plan, shard: Option<Shard>, db: Option<&Path>) -> anyhow::Re
     let mut rows = Vec::new();
     let summary = plan.execute_with(shard, &mut out, &|n| bar.inc(n as u64), &mut |o| {
         if store.is_some() {
-            rows.push(crate::study::output::ResultRow::of(o));
+            rows.push(ResultRow::of(o));
         }
     })?;
     bar.finish_and_clear();
     out.flush()?;
     if let Some(store) = store.as_mut() {
         let info = serde_json::to_value(plan.info())?;
-        let record = StudyRecord {
+        let kind = info["kind"]
+            .as_str()
+            .unwrap_or(JobKind::Grid.name())
+            .to_owned();
+        let request = cli_request(&plan.base, info);
+        record(
+            store,
             started_at,
-            source: StudySource::Cli,
-            kind: info["kind"].as_str().unwrap_or(JobKind::Grid.name()).into(),
-            runs: rows.len(),
-            request: cli_request(&plan.base, info),
-            answer: serde_json::to_value(&summary)?,
-        };
-        let id = store.insert_study(&record, &serde_json::to_value(&rows)?)?;
-        eprintln!("recorded as study {id} in {}", store.path().display());
+            &kind,
+            rows.len(),
+            request,
+            &summary,
+            &rows,
+        )?;
     }
     Ok(())
 }
@@ -85,16 +115,17 @@ pub fn tune(base: &Experiment, spec: &TuneSpec, db: Option<&Path>) -> anyhow::Re
     });
     println!("{}", serde_json::to_string(&result)?);
     if let Some(store) = store.as_mut() {
-        let record = StudyRecord {
+        let kind = JobKind::Tune.name();
+        let request = cli_request(base, serde_json::json!({ "kind": kind }));
+        record(
+            store,
             started_at,
-            source: StudySource::Cli,
-            kind: JobKind::Tune.name().into(),
-            runs: result.evaluations,
-            request: cli_request(base, serde_json::json!({"kind": JobKind::Tune.name()})),
-            answer: serde_json::to_value(&result)?,
-        };
-        let id = store.insert_study(&record, &serde_json::Value::Array(Vec::new()))?;
-        eprintln!("recorded as study {id} in {}", store.path().display());
+            kind,
+            result.evaluations,
+            request,
+            &result,
+            &[],
+        )?;
     }
     Ok(())
 }
@@ -115,16 +146,8 @@ pub fn compare(base: &Experiment, spec: &CompareSpec, db: Option<&Path>) -> anyh
     println!("{}", serde_json::to_string(&r)?);
     if let Some(store) = store.as_mut() {
         let kind = JobKind::Compare.name();
-        let record = StudyRecord {
-            started_at,
-            source: StudySource::Cli,
-            kind: kind.into(),
-            runs: r.evaluations,
-            request: cli_request(base, serde_json::json!({ "kind": kind })),
-            answer: serde_json::to_value(&r)?,
-        };
-        let id = store.insert_study(&record, &serde_json::Value::Array(Vec::new()))?;
-        eprintln!("recorded as study {id} in {}", store.path().display());
+        let request = cli_request(base, serde_json::json!({ "kind": kind }));
+        record(store, started_at, kind, r.evaluations, request, &r, &[])?;
     }
     Ok(())
 }

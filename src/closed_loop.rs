@@ -392,8 +392,14 @@ impl ClosedLoop {
 
     /// The posture the current motion ends in and holds (the next motion starts from it) [rad].
     pub fn hold(&self) -> [f64; 2] {
-        let t = self.time() - self.motion.start_tick as f64 * DT;
-        self.motion.eval(t.max(self.motion.duration())).q
+        self.motion
+            .eval(self.motion_time().max(self.motion.duration()))
+            .q
+    }
+
+    /// Time since the current motion started [s]: where its reference is at the next sample.
+    fn motion_time(&self) -> f64 {
+        self.time() - self.motion.start_tick as f64 * DT
     }
 
     /// Starts `kind` now from the current hold; if the arm is not at the trajectory's start, a
@@ -405,7 +411,7 @@ impl ClosedLoop {
         let l = [self.config.plant.l1, self.config.plant.l2];
         let main = next_trajectory(kind, hold, l);
         let start = main.eval(0.0).q;
-        let t = self.time() - self.motion.start_tick as f64 * DT;
+        let t = self.motion_time();
         let transfer = if t < self.motion.duration() {
             let now = self.motion.eval(t);
             Some(Trajectory::Hermite {
@@ -509,7 +515,7 @@ impl ClosedLoop {
     /// [`advance`](Self::advance) with the new state.
     pub fn control(&mut self, gains: &Gains) -> (Sample, Option<[f64; 2]>) {
         let t = self.time();
-        let reference = self.motion.eval(t - self.motion.start_tick as f64 * DT);
+        let reference = self.motion.eval(self.motion_time());
         let m = self.sensors.read(self.state.q(), self.state.y(), DT);
         let out = match self.config.controller.law {
             Law::LewMoon | Law::Scheduled => self.controller.step(&m, &reference, gains),

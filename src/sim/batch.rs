@@ -220,20 +220,12 @@ impl<const L: usize> PlantBatch<L> {
         v: &[Lanes<L>; 3],
         tau: &[Lanes<L>; 2],
     ) -> [Lanes<L>; 3] {
-        self.acceleration_at(&Trig::new(x), x, v, tau)
+        self.acceleration_at(&Trig::new(x), &self.coulomb(v), x, v, tau)
     }
 
-    /// Ẍ with the sines and cosines `t` of q1, q2 given. Per lane: one tanh pair and a
-    /// closed-form symmetric 3×3 solve (one division).
+    /// The Coulomb terms tanh(q̇_j / v_s) of both joints of every lane.
     #[inline(always)]
-    fn acceleration_at(
-        &self,
-        t: &Trig<L>,
-        x: &[Lanes<L>; 3],
-        v: &[Lanes<L>; 3],
-        tau: &[Lanes<L>; 2],
-    ) -> [Lanes<L>; 3] {
-        let (s1, c1, s2, c2) = (&t.s1, &t.c1, &t.s2, &t.c2);
+    fn coulomb(&self, v: &[Lanes<L>; 3]) -> [Lanes<L>; 2] {
         // The Coulomb tanh pair. Past |x| = 20 tanh is ±1 exactly, so when every lane is there
         // (a moving arm) no polynomial runs; when every value is within TANH_SMALL (an arm at
         // rest) only tanh's short series runs, when none is only its exponential form, and both
@@ -271,6 +263,22 @@ impl<const L: usize> PlantBatch<L> {
                 f2[l] = tanh_select(f2[l]);
             }
         }
+        [f1, f2]
+    }
+
+    /// Ẍ with the sines and cosines `t` of q1, q2 given. Per lane: one tanh pair and a
+    /// closed-form symmetric 3×3 solve (one division).
+    #[inline(always)]
+    fn acceleration_at(
+        &self,
+        t: &Trig<L>,
+        f: &[Lanes<L>; 2],
+        x: &[Lanes<L>; 3],
+        v: &[Lanes<L>; 3],
+        tau: &[Lanes<L>; 2],
+    ) -> [Lanes<L>; 3] {
+        let (s1, c1, s2, c2) = (&t.s1, &t.c1, &t.s2, &t.c2);
+        let (f1, f2) = (&f[0], &f[1]);
         let mut out = [[0.0; L]; 3];
         for l in 0..L {
             let (yd, q1d, q2d) = (v[0][l], v[1][l], v[2][l]);
@@ -339,16 +347,29 @@ impl<const L: usize> PlantBatch<L> {
     fn rk4_lanes(&self, s: &mut StateBatch<L>, tau: &[Lanes<L>; 2], h: f64) {
         let (x, v) = (s.x, s.v);
         let t0 = Trig::new(&x);
-        let k1v = self.acceleration_at(&t0, &x, &v, tau);
+        let k1v = self.acceleration_at(&t0, &self.coulomb(&v), &x, &v, tau);
         let k1x = v;
         let (x2, v2) = (axpy(&x, &k1x, 0.5 * h), axpy(&v, &k1v, 0.5 * h));
-        let k2v = self.acceleration_at(&t0.shifted(&x2, &k1x, 0.5 * h), &x2, &v2, tau);
+        let k2v = self.acceleration_at(
+            &t0.shifted(&x2, &k1x, 0.5 * h),
+            &self.coulomb(&v2),
+            &x2,
+            &v2,
+            tau,
+        );
         let k2x = v2;
         let (x3, v3) = (axpy(&x, &k2x, 0.5 * h), axpy(&v, &k2v, 0.5 * h));
-        let k3v = self.acceleration_at(&t0.shifted(&x3, &k2x, 0.5 * h), &x3, &v3, tau);
+        let k3v = self.acceleration_at(
+            &t0.shifted(&x3, &k2x, 0.5 * h),
+            &self.coulomb(&v3),
+            &x3,
+            &v3,
+            tau,
+        );
         let k3x = v3;
         let (x4, v4) = (axpy(&x, &k3x, h), axpy(&v, &k3v, h));
-        let k4v = self.acceleration_at(&t0.shifted(&x4, &k3x, h), &x4, &v4, tau);
+        let k4v =
+            self.acceleration_at(&t0.shifted(&x4, &k3x, h), &self.coulomb(&v4), &x4, &v4, tau);
         let k4x = v4;
         let w = h / 6.0;
         for i in 0..3 {

@@ -80,30 +80,6 @@ const INV_FACT: [f64; 19] = {
     c
 };
 
-/// e^u − 1 for 0 ≤ u ≤ 40 (tanh's range): u = k ln2 + r with |r| ≤ ln2/2, e^r − 1 by its
-/// Taylor series to r^14 (the remainder is below 2^−56 of it) evaluated by Estrin's scheme
-/// (a shallow tree instead of Horner's 13-deep chain: the chain's latency was the plant's
-/// largest cost), then 2^k (e^r − 1) + (2^k − 1). NaN gives NaN.
-#[inline(always)]
-fn expm1_pos(u: f64) -> f64 {
-    let t = u * LOG2_E + ROUND;
-    let k = t - ROUND;
-    let kb = t.to_bits() & 0x7ff;
-    let r = (u - k * LN2_HI) - k * LN2_LO;
-    let c = &INV_FACT;
-    let r2 = r * r;
-    let r4 = r2 * r2;
-    let r8 = r4 * r4;
-    // q(r) = 1/2! + r/3! + … + r^12/14!.
-    let q0 = (c[0] + c[1] * r) + (c[2] + c[3] * r) * r2;
-    let q1 = (c[4] + c[5] * r) + (c[6] + c[7] * r) * r2;
-    let q2 = (c[8] + c[9] * r) + (c[10] + c[11] * r) * r2;
-    let q = (q0 + q1 * r4) + (q2 + c[12] * r4) * r8;
-    let p = r + r2 * q;
-    let two_k = f64::from_bits((kb + 1023) << 52);
-    two_k * p + (two_k - 1.0)
-}
-
 /// Below this |x| [`tanh`] is its odd Taylor series (12 terms, no division): the Coulomb
 /// terms' usual case, an arm at rest within a few v_s.
 pub const TANH_SMALL: f64 = 0.25;
@@ -132,7 +108,7 @@ pub fn tanh_small(x: f64) -> f64 {
     let z2 = z * z;
     let z4 = z2 * z2;
     let z8 = z4 * z4;
-    // T(z) = t0 + t1 z + … + t10 z^10 by Estrin's scheme (see `expm1_pos`).
+    // T(z) = t0 + t1 z + … + t10 z^10 by Estrin's scheme (a shallow tree, not a 10-deep chain).
     let a = (t[0] + t[1] * z) + (t[2] + t[3] * z) * z2;
     let b = (t[4] + t[5] * z) + (t[6] + t[7] * z) * z2;
     let c = (t[8] + t[9] * z) + t[10] * z2;
@@ -152,16 +128,41 @@ pub fn tanh(x: f64) -> f64 {
     tanh_large(x)
 }
 
-/// What [`tanh`] returns above |x| = [`TANH_SMALL`] (any x is accepted), with one division.
+mod tanh_table;
+use tanh_table::TANH_TABLE;
+
+/// 1.5·2^49: adding it rounds a float of magnitude < 2^48 to a multiple of 1/8, which then
+/// sits in the low bits of the sum's representation.
+const ROUND_EIGHTH: f64 = 844_424_930_131_968.0;
+
+/// What [`tanh`] returns above |x| = [`TANH_SMALL`] (any x is accepted): |x| = k/8 + u with
+/// |u| ≤ 1/16, then c0 + u·P(u) with row k of a table of degree-10 polynomials (Estrin's scheme
+/// for P), no division: the reduction and the polynomial are a chain of ≈ 40 cycles where the
+/// e^u − 1 form took ≈ 75 (it sits on the critical path of every RK4 stage of a scalar run).
+/// ≤ 1.03 ulp from the exact tanh on [0.25, 20] (`tanh_table.py` measures it; the tests against
+/// libm). ±1 exactly from |x| ≥ 19.0625 (tanh rounds to 1 there); NaN gives NaN.
 #[inline(always)]
 pub fn tanh_large(x: f64) -> f64 {
     let a = x.abs();
-    let e = expm1_pos(if a > 20.0 { 40.0 } else { 2.0 * a });
-    let big = a > 0.55;
-    let q = (if big { 2.0 } else { e }) / (e + 2.0);
-    let t = if big { 1.0 - q } else { q };
-    let t = if a > 20.0 { 1.0 } else { t };
-    t.copysign(x)
+    // NaN fails the comparison and stays NaN (row 160 then, and a NaN u).
+    let a = if a > 20.0 { 20.0 } else { a };
+    let t = a + ROUND_EIGHTH;
+    let k8 = t - ROUND_EIGHTH;
+    let k = (t.to_bits().wrapping_sub(ROUND_EIGHTH.to_bits()) as usize).min(TANH_TABLE.len() - 1);
+    // Exact: k8 is within a factor of two of a (Sterbenz), or zero.
+    let u = a - k8;
+    let c = &TANH_TABLE[k];
+    let u2 = u * u;
+    let u4 = u2 * u2;
+    let u8 = u4 * u4;
+    // P(u) = c1 + c2 u + … + c10 u^9; c0 added last keeps the rounding of the large terms to two.
+    let p0 = c[1] + c[2] * u;
+    let p1 = c[3] + c[4] * u;
+    let p2 = c[5] + c[6] * u;
+    let p3 = c[7] + c[8] * u;
+    let p4 = c[9] + c[10] * u;
+    let p = (p0 + p1 * u2) + (p2 + p3 * u2) * u4 + p4 * u8;
+    (c[0] + u * p).copysign(x)
 }
 
 /// [`tanh`] without a branch (both forms evaluated, one selected): the same bits, but a loop

@@ -329,7 +329,7 @@ impl<const L: usize> PlantBatch<L> {
     /// `+ − × ÷` round exactly like the baseline SSE2 copy, so the result is the same bits.
     pub fn rk4(&self, s: &mut StateBatch<L>, tau: &[Lanes<L>; 2], h: f64) {
         #[cfg(target_arch = "x86_64")]
-        if L > 1 && std::arch::is_x86_feature_detected!("avx2") {
+        if std::arch::is_x86_feature_detected!("avx2") {
             // SAFETY: the CPU has AVX2 (detected just above), all `rk4_avx2` requires.
             unsafe { self.rk4_avx2(s, tau, h) };
             return;
@@ -386,7 +386,7 @@ impl<const L: usize> PlantBatch<L> {
     /// [`SUBSTEPS`] RK4 substeps (AVX2 where the CPU has it, as for [`rk4`](Self::rk4)).
     pub fn step(&self, s: &mut StateBatch<L>, tau: &[Lanes<L>; 2], dt: f64) {
         #[cfg(target_arch = "x86_64")]
-        if L > 1 && std::arch::is_x86_feature_detected!("avx2") {
+        if std::arch::is_x86_feature_detected!("avx2") {
             // SAFETY: the CPU has AVX2 (detected just above), all `step_avx2` requires.
             unsafe { self.step_avx2(s, tau, dt) };
             return;

@@ -1,13 +1,13 @@
 //! The transcendental functions every result depends on (`sin_cos`, `tan`, `atan2`, `acos`,
 //! `exp`, `ln`, `tanh`), in plain `+ − × ÷`, `sqrt` (IEEE-exact) and bit operations only: no libm
-//! call (glibc picks FMA variants of sin/cos/exp/atan at run time on some CPUs), no `mul_add`,
-//! no table. A neutral module: `sim` (the plant, scalar and every lane of a batch) and
+//! call (glibc picks FMA variants of sin/cos/exp/atan at run time on some CPUs), no `mul_add`
+//! (tanh reads its polynomial's coefficients from a constant table: loads are exact). A neutral module: `sim` (the plant, scalar and every lane of a batch) and
 //! `control` (kinematics, gravity terms, filter design) call the same code, so a result is
 //! bit-identical on any x86-64 and at any lane width, and LLVM vectorises it across lanes.
 //!
 //! Accuracy against libm (tested below): `sin_cos` within 1 ulp for |x| ≤ 7 rad and 2 ulp for
-//! |x| ≤ 1e5 rad (where the reduction by π/2 rounds once more); `tanh` within 3 ulp (2 on its series below |x| = 0.25; measured:
-//! the form E/(E + 2) rounds three times; libm's own error is up to 1 ulp); `atan2`
+//! |x| ≤ 1e5 rad (where the reduction by π/2 rounds once more); `tanh` within 2 ulp (its series below |x| = 0.25, a
+//! table of polynomials above, ≤ 1.03 ulp from the exact value; libm's own error is up to 1 ulp); `atan2`
 //! (fdlibm's reduction and kernel) within 1 ulp, `ln` within 1 ulp, `acos` and `exp` within 2 ulp, `tan` within
 //! 3 ulp.
 
@@ -140,7 +140,7 @@ const ROUND_EIGHTH: f64 = 844_424_930_131_968.0;
 /// for P), no division: the reduction and the polynomial are a chain of ≈ 40 cycles where the
 /// e^u − 1 form took ≈ 75 (it sits on the critical path of every RK4 stage of a scalar run).
 /// ≤ 1.03 ulp from the exact tanh on [0.25, 20] (`tanh_table.py` measures it; the tests against
-/// libm). ±1 exactly from |x| ≥ 19.0625 (tanh rounds to 1 there); NaN gives NaN.
+/// libm). ±1 exactly above |x| = 19.0625 (tanh rounds to 1 there); NaN gives NaN.
 #[inline(always)]
 pub fn tanh_large(x: f64) -> f64 {
     let a = x.abs();
@@ -433,7 +433,7 @@ mod tests {
     }
 
     #[test]
-    fn tanh_is_within_three_ulp_of_libm() {
+    fn tanh_is_within_two_ulp_of_libm() {
         let mut worst = 0;
         for (lo, hi, n) in [
             (-25.0, 25.0, 400_000),
@@ -443,8 +443,23 @@ mod tests {
             for x in args(lo, hi, n) {
                 let u = ulps(tanh(x), x.tanh());
                 worst = worst.max(u);
-                assert!(u <= 3, "tanh({x}) = {} vs libm {}", tanh(x), x.tanh());
+                assert!(u <= 2, "tanh({x}) = {} vs libm {}", tanh(x), x.tanh());
             }
+        }
+        // The edges between the table's rows (|x| = (2k + 1)/16) and their neighbours.
+        for k in 2..=160 {
+            let x = (2 * k + 1) as f64 / 16.0;
+            for x in [x.next_down(), x, x.next_up()] {
+                for x in [x, -x] {
+                    let u = ulps(tanh(x), x.tanh());
+                    worst = worst.max(u);
+                    assert!(u <= 2, "tanh({x}) = {} vs libm {}", tanh(x), x.tanh());
+                }
+            }
+        }
+        // Where tanh rounds to ±1 the table gives exactly ±1.
+        for x in [19.0625f64.next_up(), 19.5, 20.0, 20.0f64.next_up(), 700.0, f64::INFINITY] {
+            assert_eq!((tanh(x), tanh(-x)), (1.0, -1.0), "tanh(±{x})");
         }
         assert_eq!(tanh(-0.0).to_bits(), (-0.0f64).to_bits());
         assert_eq!((tanh(30.0), tanh(-1e300)), (1.0, -1.0));

@@ -13,7 +13,8 @@
 //! Cost per RK4 substep and lane: two `sin_cos` (at the step's start; the later stages shift
 //! them by the angle-sum identities and a short series of the shift), eight tanh (the Coulomb
 //! terms: ±1 when every lane's joint moves, a 12-term series when every lane is within
-//! 0.25 v_s, otherwise an e^u − 1 by Estrin's scheme), four cofactor solves. A batch-wide
+//! 0.25 v_s, otherwise a degree-10 polynomial read from a table by |q̇/v_s|; see `fmath::tanh_large`),
+//! four cofactor solves. A batch-wide
 //! branch picks the cheapest form every lane allows, and each form gives each lane the bits the
 //! per-lane rule gives it, so a lane's result never depends on its neighbours.
 
@@ -228,7 +229,7 @@ impl<const L: usize> PlantBatch<L> {
     fn coulomb(&self, v: &[Lanes<L>; 3]) -> [Lanes<L>; 2] {
         // The Coulomb tanh pair. Past |x| = 20 tanh is ±1 exactly, so when every lane is there
         // (a moving arm) no polynomial runs; when every value is within TANH_SMALL (an arm at
-        // rest) only tanh's short series runs, when none is only its exponential form, and both
+        // rest) only tanh's short series runs, when none is only its table form, and both
         // (one selected per value) only in a mixed batch. Either way each lane gets `tanh`'s
         // bits. Both joints in one loop: two independent chains to overlap.
         let mut f1 = [0.0; L];
@@ -325,7 +326,8 @@ impl<const L: usize> PlantBatch<L> {
     /// theirs from the angle-sum identities and a Taylor series of the small shift.
     ///
     /// Where the CPU has AVX2 a batch runs a copy of this code compiled for it (four f64 per
-    /// instruction instead of two); without FMA contraction, which Rust never does, its
+    /// instruction instead of two; a single lane, a scalar run, gains the three-operand VEX forms,
+    /// which need no register copies); without FMA contraction, which Rust never does, its
     /// `+ − × ÷` round exactly like the baseline SSE2 copy, so the result is the same bits.
     pub fn rk4(&self, s: &mut StateBatch<L>, tau: &[Lanes<L>; 2], h: f64) {
         #[cfg(target_arch = "x86_64")]

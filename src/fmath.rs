@@ -458,7 +458,14 @@ mod tests {
             }
         }
         // Where tanh rounds to ±1 the table gives exactly ±1.
-        for x in [19.0625f64.next_up(), 19.5, 20.0, 20.0f64.next_up(), 700.0, f64::INFINITY] {
+        for x in [
+            19.0625f64.next_up(),
+            19.5,
+            20.0,
+            20.0f64.next_up(),
+            700.0,
+            f64::INFINITY,
+        ] {
             assert_eq!((tanh(x), tanh(-x)), (1.0, -1.0), "tanh(±{x})");
         }
         assert_eq!(tanh(-0.0).to_bits(), (-0.0f64).to_bits());

@@ -1,6 +1,6 @@
 """Writes tanh_table.rs: the coefficient table of fmath::tanh_large, and checks it.
 
-Run: python3 src/fmath/tanh_table.py  (needs mpmath; takes about 10 s). It emulates the Rust
+Run: python3 src/fmath/tanh_table.py && cargo fmt  (needs mpmath; takes about 10 s). It emulates the Rust
 evaluation in IEEE doubles (Python floats) and prints the worst error against mpmath's tanh in
 ulps over 113 000 points of [0.25, 20].
 """

@@ -1,6 +1,6 @@
 """Writes tanh_table.rs: the coefficient table of fmath::tanh_large, and checks it.
 
-Run: python3 src/fmath/tanh_table.py && cargo fmt  (needs mpmath; takes about 10 s). It emulates the Rust
+Run: python3 src/fmath/tanh_table.py  (needs mpmath; takes about 10 s). It emulates the Rust
 evaluation in IEEE doubles (Python floats) and prints the worst error against mpmath's tanh in
 ulps over 113 000 points of [0.25, 20].
 """
@@ -93,6 +93,7 @@ if __name__ == "__main__":
     out = os.path.join(os.path.dirname(os.path.abspath(__file__)), "tanh_table.rs")
     with open(out, "w") as f:
         f.write(HEADER)
+        f.write("#[rustfmt::skip]\n")
         f.write(f"pub(super) const TANH_TABLE: [[f64; {DEG + 1}]; {ROWS}] = [\n")
         for r in rows:
             f.write("    [" + ", ".join(repr(x) if x != 0 else "0.0" for x in r) + "],\n")

@@ -13,7 +13,8 @@
 //! Cost per RK4 substep and lane: two `sin_cos` (at the step's start; the later stages shift
 //! them by the angle-sum identities and a short series of the shift), eight tanh (the Coulomb
 //! terms: ±1 when every lane's joint moves, a 12-term series when every lane is within
-//! 0.25 v_s, otherwise an e^u − 1 by Estrin's scheme), four cofactor solves. A batch-wide
+//! 0.25 v_s, otherwise a degree-10 polynomial read from a table by |q̇/v_s|; see `fmath::tanh_large`),
+//! four cofactor solves. A batch-wide
 //! branch picks the cheapest form every lane allows, and each form gives each lane the bits the
 //! per-lane rule gives it, so a lane's result never depends on its neighbours.
 
@@ -220,23 +221,15 @@ impl<const L: usize> PlantBatch<L> {
         v: &[Lanes<L>; 3],
         tau: &[Lanes<L>; 2],
     ) -> [Lanes<L>; 3] {
-        self.acceleration_at(&Trig::new(x), x, v, tau)
+        self.acceleration_at(&Trig::new(x), &self.coulomb(v), x, v, tau)
     }
 
-    /// Ẍ with the sines and cosines `t` of q1, q2 given. Per lane: one tanh pair and a
-    /// closed-form symmetric 3×3 solve (one division).
+    /// The Coulomb terms tanh(q̇_j / v_s) of both joints of every lane.
     #[inline(always)]
-    fn acceleration_at(
-        &self,
-        t: &Trig<L>,
-        x: &[Lanes<L>; 3],
-        v: &[Lanes<L>; 3],
-        tau: &[Lanes<L>; 2],
-    ) -> [Lanes<L>; 3] {
-        let (s1, c1, s2, c2) = (&t.s1, &t.c1, &t.s2, &t.c2);
+    fn coulomb(&self, v: &[Lanes<L>; 3]) -> [Lanes<L>; 2] {
         // The Coulomb tanh pair. Past |x| = 20 tanh is ±1 exactly, so when every lane is there
         // (a moving arm) no polynomial runs; when every value is within TANH_SMALL (an arm at
-        // rest) only tanh's short series runs, when none is only its exponential form, and both
+        // rest) only tanh's short series runs, when none is only its table form, and both
         // (one selected per value) only in a mixed batch. Either way each lane gets `tanh`'s
         // bits. Both joints in one loop: two independent chains to overlap.
         let mut f1 = [0.0; L];
@@ -271,6 +264,22 @@ impl<const L: usize> PlantBatch<L> {
                 f2[l] = tanh_select(f2[l]);
             }
         }
+        [f1, f2]
+    }
+
+    /// Ẍ with the sines and cosines `t` of q1, q2 given. Per lane: one tanh pair and a
+    /// closed-form symmetric 3×3 solve (one division).
+    #[inline(always)]
+    fn acceleration_at(
+        &self,
+        t: &Trig<L>,
+        f: &[Lanes<L>; 2],
+        x: &[Lanes<L>; 3],
+        v: &[Lanes<L>; 3],
+        tau: &[Lanes<L>; 2],
+    ) -> [Lanes<L>; 3] {
+        let (s1, c1, s2, c2) = (&t.s1, &t.c1, &t.s2, &t.c2);
+        let (f1, f2) = (&f[0], &f[1]);
         let mut out = [[0.0; L]; 3];
         for l in 0..L {
             let (yd, q1d, q2d) = (v[0][l], v[1][l], v[2][l]);
@@ -317,11 +326,12 @@ impl<const L: usize> PlantBatch<L> {
     /// theirs from the angle-sum identities and a Taylor series of the small shift.
     ///
     /// Where the CPU has AVX2 a batch runs a copy of this code compiled for it (four f64 per
-    /// instruction instead of two); without FMA contraction, which Rust never does, its
+    /// instruction instead of two; a single lane, a scalar run, gains the three-operand VEX forms,
+    /// which need no register copies); without FMA contraction, which Rust never does, its
     /// `+ − × ÷` round exactly like the baseline SSE2 copy, so the result is the same bits.
     pub fn rk4(&self, s: &mut StateBatch<L>, tau: &[Lanes<L>; 2], h: f64) {
         #[cfg(target_arch = "x86_64")]
-        if L > 1 && std::arch::is_x86_feature_detected!("avx2") {
+        if std::arch::is_x86_feature_detected!("avx2") {
             // SAFETY: the CPU has AVX2 (detected just above), all `rk4_avx2` requires.
             unsafe { self.rk4_avx2(s, tau, h) };
             return;
@@ -339,16 +349,29 @@ impl<const L: usize> PlantBatch<L> {
     fn rk4_lanes(&self, s: &mut StateBatch<L>, tau: &[Lanes<L>; 2], h: f64) {
         let (x, v) = (s.x, s.v);
         let t0 = Trig::new(&x);
-        let k1v = self.acceleration_at(&t0, &x, &v, tau);
+        let k1v = self.acceleration_at(&t0, &self.coulomb(&v), &x, &v, tau);
         let k1x = v;
         let (x2, v2) = (axpy(&x, &k1x, 0.5 * h), axpy(&v, &k1v, 0.5 * h));
-        let k2v = self.acceleration_at(&t0.shifted(&x2, &k1x, 0.5 * h), &x2, &v2, tau);
+        let k2v = self.acceleration_at(
+            &t0.shifted(&x2, &k1x, 0.5 * h),
+            &self.coulomb(&v2),
+            &x2,
+            &v2,
+            tau,
+        );
         let k2x = v2;
         let (x3, v3) = (axpy(&x, &k2x, 0.5 * h), axpy(&v, &k2v, 0.5 * h));
-        let k3v = self.acceleration_at(&t0.shifted(&x3, &k2x, 0.5 * h), &x3, &v3, tau);
+        let k3v = self.acceleration_at(
+            &t0.shifted(&x3, &k2x, 0.5 * h),
+            &self.coulomb(&v3),
+            &x3,
+            &v3,
+            tau,
+        );
         let k3x = v3;
         let (x4, v4) = (axpy(&x, &k3x, h), axpy(&v, &k3v, h));
-        let k4v = self.acceleration_at(&t0.shifted(&x4, &k3x, h), &x4, &v4, tau);
+        let k4v =
+            self.acceleration_at(&t0.shifted(&x4, &k3x, h), &self.coulomb(&v4), &x4, &v4, tau);
         let k4x = v4;
         let w = h / 6.0;
         for i in 0..3 {
@@ -365,7 +388,7 @@ impl<const L: usize> PlantBatch<L> {
     /// [`SUBSTEPS`] RK4 substeps (AVX2 where the CPU has it, as for [`rk4`](Self::rk4)).
     pub fn step(&self, s: &mut StateBatch<L>, tau: &[Lanes<L>; 2], dt: f64) {
         #[cfg(target_arch = "x86_64")]
-        if L > 1 && std::arch::is_x86_feature_detected!("avx2") {
+        if std::arch::is_x86_feature_detected!("avx2") {
             // SAFETY: the CPU has AVX2 (detected just above), all `step_avx2` requires.
             unsafe { self.step_avx2(s, tau, dt) };
             return;

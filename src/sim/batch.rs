@@ -452,5 +452,27 @@ mod tests {
                 assert_eq!(a.v[i][l].to_bits(), b.v[i][l].to_bits(), "v{i} lane {l}");
             }
         }
+        // A scalar run (one lane) takes the AVX2 copy too: the same bits as its SSE2 copy.
+        for l in 0..8 {
+            let one = PlantBatch::new(&[params[l]]);
+            let start = |s: &StateBatch<8>| StateBatch::<1> {
+                x: std::array::from_fn(|i| [s.x[i][l]]),
+                v: std::array::from_fn(|i| [s.v[i][l]]),
+            };
+            let (mut p, mut q) = (start(&a), start(&a));
+            let tau1 = [[tau[0][l]], [tau[1][l]]];
+            for _ in 0..200 {
+                one.step_lanes(&mut p, &tau1, 0.002);
+                // SAFETY: AVX2 was detected at the top of the test.
+                unsafe { one.step_avx2(&mut q, &tau1, 0.002) };
+            }
+            let bits = |s: &StateBatch<1>| {
+                s.x.iter()
+                    .chain(&s.v)
+                    .map(|c| c[0].to_bits())
+                    .collect::<Vec<_>>()
+            };
+            assert_eq!(bits(&p), bits(&q), "one lane, lane {l}'s plant");
+        }
     }
 }

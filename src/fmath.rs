@@ -131,38 +131,62 @@ pub fn tanh(x: f64) -> f64 {
 mod tanh_table;
 use tanh_table::TANH_TABLE;
 
+/// The coefficient rows of [`tanh_large`], each padded to 12 and the table aligned to 32 bytes,
+/// so that a row is three 32-byte vector loads (the AVX2 lane batches load rows so).
+#[repr(align(32))]
+pub struct TanhTable(pub [[f64; 12]; 161]);
+
 /// 1.5·2^49: adding it rounds a float of magnitude < 2^48 to a multiple of 1/8, which then
 /// sits in the low bits of the sum's representation.
 const ROUND_EIGHTH: f64 = 844_424_930_131_968.0;
 
-/// What [`tanh`] returns above |x| = [`TANH_SMALL`] (any x is accepted): |x| = k/8 + u with
-/// |u| ≤ 1/16, then c0 + u·P(u) with row k of a table of degree-10 polynomials (Estrin's scheme
-/// for P), no division: the reduction and the polynomial are a chain of ≈ 40 cycles where the
-/// e^u − 1 form took ≈ 75 (it sits on the critical path of every RK4 stage of a scalar run).
-/// ≤ 1.03 ulp from the exact tanh on [0.25, 20] (`tanh_table.py` measures it; the tests against
-/// libm). ±1 exactly above |x| = 19.0625 (tanh rounds to 1 there); NaN gives NaN.
+/// The first half of [`tanh_large`]: (u, k) with |x| (clamped to 20) = k/8 + u, |u| ≤ 1/16,
+/// and k the row of [`tanh_rows`] to evaluate at u. NaN gives a NaN u (and the last row).
 #[inline(always)]
-pub fn tanh_large(x: f64) -> f64 {
+pub fn tanh_reduce(x: f64) -> (f64, usize) {
     let a = x.abs();
-    // NaN fails the comparison and stays NaN (row 160 then, and a NaN u).
+    // NaN fails the comparison and stays NaN.
     let a = if a > 20.0 { 20.0 } else { a };
     let t = a + ROUND_EIGHTH;
     let k8 = t - ROUND_EIGHTH;
-    let k = (t.to_bits().wrapping_sub(ROUND_EIGHTH.to_bits()) as usize).min(TANH_TABLE.len() - 1);
+    let k = (t.to_bits().wrapping_sub(ROUND_EIGHTH.to_bits()) as usize).min(160);
     // Exact: k8 is within a factor of two of a (Sterbenz), or zero.
-    let u = a - k8;
-    let c = &TANH_TABLE[k];
+    (a - k8, k)
+}
+
+/// The table of [`tanh_large`]'s polynomials (row k for |x| near k/8).
+pub fn tanh_rows() -> &'static [[f64; 12]; 161] {
+    &TANH_TABLE.0
+}
+
+/// The second half of [`tanh_large`]: row `c` evaluated at `u`, with the sign of `x`.
+/// P(u) = c1 + c2 u + … + c10 u^9 by Estrin's scheme; c0 added last keeps the roundings at the
+/// result's magnitude to two.
+#[inline(always)]
+pub fn tanh_poly(x: f64, u: f64, c: impl Fn(usize) -> f64) -> f64 {
     let u2 = u * u;
     let u4 = u2 * u2;
     let u8 = u4 * u4;
-    // P(u) = c1 + c2 u + … + c10 u^9; c0 added last keeps the rounding of the large terms to two.
-    let p0 = c[1] + c[2] * u;
-    let p1 = c[3] + c[4] * u;
-    let p2 = c[5] + c[6] * u;
-    let p3 = c[7] + c[8] * u;
-    let p4 = c[9] + c[10] * u;
+    let p0 = c(1) + c(2) * u;
+    let p1 = c(3) + c(4) * u;
+    let p2 = c(5) + c(6) * u;
+    let p3 = c(7) + c(8) * u;
+    let p4 = c(9) + c(10) * u;
     let p = (p0 + p1 * u2) + (p2 + p3 * u2) * u4 + p4 * u8;
-    (c[0] + u * p).copysign(x)
+    (c(0) + u * p).copysign(x)
+}
+
+/// What [`tanh`] returns above |x| = [`TANH_SMALL`] (any x is accepted): |x| = k/8 + u with
+/// |u| ≤ 1/16, then c0 + u·P(u) with row k of a table of degree-10 polynomials, no division:
+/// the reduction and the polynomial are a chain of ≈ 40 cycles where the e^u − 1 form took
+/// ≈ 75 (it sits on the critical path of every RK4 stage of a scalar run). ≤ 1.03 ulp from
+/// the exact tanh on [0.25, 20] (`tanh_table.py` measures it; the tests against libm). ±1
+/// exactly above |x| = 19.0625 (tanh rounds to 1 there); NaN gives NaN.
+#[inline(always)]
+pub fn tanh_large(x: f64) -> f64 {
+    let (u, k) = tanh_reduce(x);
+    let row = &TANH_TABLE.0[k];
+    tanh_poly(x, u, |j| row[j])
 }
 
 /// [`tanh`] without a branch (both forms evaluated, one selected): the same bits, but a loop

@@ -22,7 +22,7 @@
 #![allow(clippy::needless_range_loop)]
 
 use super::params::{Derived, PlantParams};
-use crate::fmath::{TANH_SMALL, sin_cos, tanh_large, tanh_select, tanh_small};
+use crate::fmath::{TANH_SMALL, sin_cos, tanh_poly, tanh_reduce, tanh_rows, tanh_small};
 
 /// RK4 substeps per controller sample (spec §4: 10, i.e. h = 0.2 ms at 500 Hz).
 pub const SUBSTEPS: usize = 10;
@@ -190,6 +190,83 @@ fn axpy<const L: usize>(x: &[Lanes<L>; 3], dx: &[Lanes<L>; 3], f: f64) -> [Lanes
     std::array::from_fn(|i| std::array::from_fn(|l| x[i][l] + dx[i][l] * f))
 }
 
+/// `fmath::tanh_large` of every value of `f` (both joints of every lane): the reduction and
+/// the polynomial per lane as `tanh_large` does them, the coefficient rows fetched by [`rows`].
+#[inline(always)]
+fn tanh_large_lanes<const AVX2: bool, const L: usize>(f: &[Lanes<L>; 2]) -> [Lanes<L>; 2] {
+    let mut out = [[0.0; L]; 2];
+    for j in 0..2 {
+        let mut u = [0.0; L];
+        let mut k = [0usize; L];
+        for l in 0..L {
+            (u[l], k[l]) = tanh_reduce(f[j][l]);
+        }
+        let c = rows::<AVX2, L>(&k);
+        for l in 0..L {
+            out[j][l] = tanh_poly(f[j][l], u[l], |i| c[i][l]);
+        }
+    }
+    out
+}
+
+/// Coefficient i of row k[l] at `[i][l]`. The AVX2 copy of a batch of 4·n lanes loads each row
+/// as three 32-byte vectors and transposes them four lanes at a time (about a third of the
+/// instructions of loading the 44 values one by one); the same values either way.
+#[inline(always)]
+fn rows<const AVX2: bool, const L: usize>(k: &[usize; L]) -> [Lanes<L>; 12] {
+    #[cfg(target_arch = "x86_64")]
+    if AVX2 && L % 4 == 0 {
+        let mut c = [[0.0; L]; 12];
+        for q in 0..L / 4 {
+            // SAFETY: `AVX2` is true only below `rk4_avx2`/`step_avx2`, which run where the CPU
+            // has AVX2; the rows are 32-byte aligned and `tanh_reduce` keeps k ≤ 160.
+            let cols = unsafe { rows4_avx2([k[4 * q], k[4 * q + 1], k[4 * q + 2], k[4 * q + 3]]) };
+            for i in 0..12 {
+                c[i][4 * q..4 * q + 4].copy_from_slice(&cols[i]);
+            }
+        }
+        return c;
+    }
+    let t = tanh_rows();
+    std::array::from_fn(|i| std::array::from_fn(|l| t[k[l]][i]))
+}
+
+/// Rows k[0..4] of the tanh table as 12 columns of four lanes (a 4 × 4 transpose per third).
+///
+/// # Safety
+/// The CPU must have AVX; every k must index the table (≤ 160).
+#[cfg(target_arch = "x86_64")]
+#[inline(always)]
+unsafe fn rows4_avx2(k: [usize; 4]) -> [[f64; 4]; 12] {
+    use std::arch::x86_64::{
+        _mm256_load_pd, _mm256_permute2f128_pd, _mm256_storeu_pd, _mm256_unpackhi_pd,
+        _mm256_unpacklo_pd,
+    };
+    let t = tanh_rows();
+    let mut out = [[0.0; 4]; 12];
+    for g in 0..3 {
+        // SAFETY: (the caller's) AVX, rows 32-byte aligned with 12 = 3 × 4 values each.
+        unsafe {
+            let ld = |l: usize| _mm256_load_pd(t[k[l]].as_ptr().add(4 * g));
+            let (a, b, c, d) = (ld(0), ld(1), ld(2), ld(3));
+            let t0 = _mm256_unpacklo_pd(a, b); // a0 b0 a2 b2
+            let t1 = _mm256_unpackhi_pd(a, b); // a1 b1 a3 b3
+            let t2 = _mm256_unpacklo_pd(c, d);
+            let t3 = _mm256_unpackhi_pd(c, d);
+            let cols = [
+                _mm256_permute2f128_pd::<0x20>(t0, t2), // a0 b0 c0 d0
+                _mm256_permute2f128_pd::<0x20>(t1, t3), // a1 b1 c1 d1
+                _mm256_permute2f128_pd::<0x31>(t0, t2), // a2 b2 c2 d2
+                _mm256_permute2f128_pd::<0x31>(t1, t3), // a3 b3 c3 d3
+            ];
+            for (i, col) in cols.into_iter().enumerate() {
+                _mm256_storeu_pd(out[4 * g + i].as_mut_ptr(), col);
+            }
+        }
+    }
+    out
+}
+
 impl<const L: usize> PlantBatch<L> {
     /// The batch of the given plants; the caller validates each first.
     pub fn new(params: &[PlantParams; L]) -> Self {
@@ -221,12 +298,12 @@ impl<const L: usize> PlantBatch<L> {
         v: &[Lanes<L>; 3],
         tau: &[Lanes<L>; 2],
     ) -> [Lanes<L>; 3] {
-        self.acceleration_at(&Trig::new(x), &self.coulomb(v), x, v, tau)
+        self.acceleration_at(&Trig::new(x), &self.coulomb::<false>(v), x, v, tau)
     }
 
     /// The Coulomb terms tanh(q̇_j / v_s) of both joints of every lane.
     #[inline(always)]
-    fn coulomb(&self, v: &[Lanes<L>; 3]) -> [Lanes<L>; 2] {
+    fn coulomb<const AVX2: bool>(&self, v: &[Lanes<L>; 3]) -> [Lanes<L>; 2] {
         // The Coulomb tanh pair. Past |x| = 20 tanh is ±1 exactly, so when every lane is there
         // (a moving arm) no polynomial runs; when every value is within TANH_SMALL (an arm at
         // rest) only tanh's short series runs, when none is only its table form, and both
@@ -254,14 +331,21 @@ impl<const L: usize> PlantBatch<L> {
                 f2[l] = 1.0f64.copysign(f2[l]);
             }
         } else if none_small {
-            for l in 0..L {
-                f1[l] = tanh_large(f1[l]);
-                f2[l] = tanh_large(f2[l]);
-            }
+            [f1, f2] = tanh_large_lanes::<AVX2, L>(&[f1, f2]);
         } else {
+            let [g1, g2] = tanh_large_lanes::<AVX2, L>(&[f1, f2]);
             for l in 0..L {
-                f1[l] = tanh_select(f1[l]);
-                f2[l] = tanh_select(f2[l]);
+                // `tanh`'s rule per value: its series up to TANH_SMALL, the table above.
+                f1[l] = if f1[l].abs() <= TANH_SMALL {
+                    tanh_small(f1[l])
+                } else {
+                    g1[l]
+                };
+                f2[l] = if f2[l].abs() <= TANH_SMALL {
+                    tanh_small(f2[l])
+                } else {
+                    g2[l]
+                };
             }
         }
         [f1, f2]
@@ -336,25 +420,25 @@ impl<const L: usize> PlantBatch<L> {
             unsafe { self.rk4_avx2(s, tau, h) };
             return;
         }
-        self.rk4_lanes(s, tau, h);
+        self.rk4_lanes::<false>(s, tau, h);
     }
 
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2")]
     fn rk4_avx2(&self, s: &mut StateBatch<L>, tau: &[Lanes<L>; 2], h: f64) {
-        self.rk4_lanes(s, tau, h);
+        self.rk4_lanes::<true>(s, tau, h);
     }
 
     #[inline(always)]
-    fn rk4_lanes(&self, s: &mut StateBatch<L>, tau: &[Lanes<L>; 2], h: f64) {
+    fn rk4_lanes<const AVX2: bool>(&self, s: &mut StateBatch<L>, tau: &[Lanes<L>; 2], h: f64) {
         let (x, v) = (s.x, s.v);
         let t0 = Trig::new(&x);
-        let k1v = self.acceleration_at(&t0, &self.coulomb(&v), &x, &v, tau);
+        let k1v = self.acceleration_at(&t0, &self.coulomb::<AVX2>(&v), &x, &v, tau);
         let k1x = v;
         let (x2, v2) = (axpy(&x, &k1x, 0.5 * h), axpy(&v, &k1v, 0.5 * h));
         let k2v = self.acceleration_at(
             &t0.shifted(&x2, &k1x, 0.5 * h),
-            &self.coulomb(&v2),
+            &self.coulomb::<AVX2>(&v2),
             &x2,
             &v2,
             tau,
@@ -363,15 +447,20 @@ impl<const L: usize> PlantBatch<L> {
         let (x3, v3) = (axpy(&x, &k2x, 0.5 * h), axpy(&v, &k2v, 0.5 * h));
         let k3v = self.acceleration_at(
             &t0.shifted(&x3, &k2x, 0.5 * h),
-            &self.coulomb(&v3),
+            &self.coulomb::<AVX2>(&v3),
             &x3,
             &v3,
             tau,
         );
         let k3x = v3;
         let (x4, v4) = (axpy(&x, &k3x, h), axpy(&v, &k3v, h));
-        let k4v =
-            self.acceleration_at(&t0.shifted(&x4, &k3x, h), &self.coulomb(&v4), &x4, &v4, tau);
+        let k4v = self.acceleration_at(
+            &t0.shifted(&x4, &k3x, h),
+            &self.coulomb::<AVX2>(&v4),
+            &x4,
+            &v4,
+            tau,
+        );
         let k4x = v4;
         let w = h / 6.0;
         for i in 0..3 {
@@ -393,21 +482,21 @@ impl<const L: usize> PlantBatch<L> {
             unsafe { self.step_avx2(s, tau, dt) };
             return;
         }
-        self.step_lanes(s, tau, dt);
+        self.step_lanes::<false>(s, tau, dt);
     }
 
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2")]
     fn step_avx2(&self, s: &mut StateBatch<L>, tau: &[Lanes<L>; 2], dt: f64) {
-        self.step_lanes(s, tau, dt);
+        self.step_lanes::<true>(s, tau, dt);
     }
 
     /// The baseline x86-64 (SSE2) copy of [`step`](Self::step), whatever the CPU.
     #[inline(always)]
-    fn step_lanes(&self, s: &mut StateBatch<L>, tau: &[Lanes<L>; 2], dt: f64) {
+    fn step_lanes<const AVX2: bool>(&self, s: &mut StateBatch<L>, tau: &[Lanes<L>; 2], dt: f64) {
         let h = dt / SUBSTEPS as f64;
         for _ in 0..SUBSTEPS {
-            self.rk4_lanes(s, tau, h);
+            self.rk4_lanes::<AVX2>(s, tau, h);
         }
     }
 }
@@ -442,7 +531,7 @@ mod tests {
             std::array::from_fn(|l| -0.2 + 0.07 * l as f64),
         ];
         for _ in 0..200 {
-            batch.step_lanes(&mut a, &tau, 0.002);
+            batch.step_lanes::<false>(&mut a, &tau, 0.002);
             // SAFETY: AVX2 was detected at the top of the test.
             unsafe { batch.step_avx2(&mut b, &tau, 0.002) };
         }

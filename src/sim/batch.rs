@@ -215,7 +215,7 @@ fn tanh_large_lanes<const AVX2: bool, const L: usize>(f: &[Lanes<L>; 2]) -> [Lan
 #[inline(always)]
 fn rows<const AVX2: bool, const L: usize>(k: &[usize; L]) -> [Lanes<L>; 12] {
     #[cfg(target_arch = "x86_64")]
-    if AVX2 && L % 4 == 0 {
+    if AVX2 && L.is_multiple_of(4) {
         let mut c = [[0.0; L]; 12];
         for q in 0..L / 4 {
             // SAFETY: `AVX2` is true only below `rk4_avx2`/`step_avx2`, which run where the CPU
@@ -551,7 +551,7 @@ mod tests {
             let (mut p, mut q) = (start(&a), start(&a));
             let tau1 = [[tau[0][l]], [tau[1][l]]];
             for _ in 0..200 {
-                one.step_lanes(&mut p, &tau1, 0.002);
+                one.step_lanes::<false>(&mut p, &tau1, 0.002);
                 // SAFETY: AVX2 was detected at the top of the test.
                 unsafe { one.step_avx2(&mut q, &tau1, 0.002) };
             }

@@ -63,6 +63,12 @@ try {
     return t !== limit0 ? t : null;
   }, 10000, "the limit to follow M̂");
   const left1 = await until(async () => { const l = await zoneLeft(); return l && l !== left0 ? l : null; }, 5000, "the unstable zone to move with M̂");
+  // …and it is M̂'s new limit that moved it (not, say, a rescan of the simulated edges): the
+  // zone's caption names the limit the panel now shows
+  const newLimit = Number((limit1.match(/[0-9]+(\.[0-9]+)?/) || [])[0]);
+  const names = (cap) => (cap.match(/[0-9]+(\.[0-9]+)?/g) || []).map(Number).some((x) => Math.abs(x - newLimit) <= 0.01 * newLimit);
+  await until(async () => names((await page.textContent(".unstable-zone .zone-text")) || ""), 5000, `the zone's caption to name the new limit ${newLimit}`)
+    .catch(async (e) => { throw new Error(`${e.message}: caption "${await page.textContent(".unstable-zone .zone-text")}"`); });
   console.log(`ok M̂: limit ${limit0} → ${limit1}, zone left ${left0} → ${left1}`);
   await api("PATCH", "/api/config", { mhat: [0.028, 0.005] });
 

@@ -75,6 +75,14 @@ async function shot(name) {
 }
 
 async function liveGains() { return api("GET", "/api/gains"); }
+/** Moves the live Kbd off `kbd` (when it is there) and waits until the page shows it, so that an
+ *  "apply" button that sets `kbd` has something to change. */
+async function offLive(kbd) {
+  if ((await liveGains()).kbd !== kbd) return;
+  const other = kbd === 10 ? 20 : 10;
+  await api("PATCH", "/api/gains", { kbd: other });
+  await until(async () => Number(await page.inputValue("#kbd")) === other, 5000, `the page to show Kbd ${other}`);
+}
 
 try {
   page = await browser.newPage({ viewport: { width: 1400, height: 1000 } });
@@ -166,6 +174,8 @@ try {
   await until(async () => ((await page.getAttribute("#sweep-plot", "title")) || "").startsWith(`Kbd ${shownNum(pick.vary.kbd)} `), 3000, `hovering to show Kbd ${pick.vary.kbd}`);
   await clickPoint(pick.index);
   await until(async () => (await page.textContent("#sw-selected")).startsWith(`Kbd ${shownNum(pick.vary.kbd)} `), 3000, `the selection to show Kbd ${pick.vary.kbd}`);
+  // the apply must change the live Kbd, or the check below could pass without testing it
+  await offLive(pick.vary.kbd);
   await page.click("#sw-apply");
   await until(async () => (await liveGains()).kbd === pick.vary.kbd, 5000, `the live Kbd to become ${pick.vary.kbd}`);
   await until(async () => close(Number(await page.inputValue("#kbd")), pick.vary.kbd, 1e-6), 5000, "the Kbd control to follow");
@@ -222,6 +232,7 @@ try {
   if (!tune.tune || !tune.tune.best) throw new Error(`the tuner found nothing: ${JSON.stringify(tune.tune)}`);
   const expl = (await page.textContent("#sw-explanation")).trim();
   if (expl !== tune.tune.explanation) throw new Error(`explanation shown ${JSON.stringify(expl)}, API ${JSON.stringify(tune.tune.explanation)}`);
+  await offLive(tune.tune.best.kbd);
   await page.click("#sw-tune-apply");
   await until(async () => (await liveGains()).kbd === tune.tune.best.kbd, 5000, `the live Kbd to become ${tune.tune.best.kbd}`);
   await page.locator("#sweeps-panel").screenshot({ path: join(OUT, "sweeps-tune-1400.png") });

@@ -77,7 +77,9 @@ async fn phase(seconds: u64, threads: Option<usize>, with_job: bool) -> anyhow::
     // The loop runs a cubic back and forth meanwhile, as a user's session would.
     let mut job = None;
     if with_job {
-        let body = json!({"vary": [{"param": "kbd", "from": 0, "to": 150, "steps": 10000}], "duration": 30});
+        // 3 000 points × the default motion set's 3 motions = 9 000 runs of 30 s: inside a
+        // server job's 10 000-run cap, and longer than any phase.
+        let body = json!({"vary": [{"param": "kbd", "from": 0, "to": 150, "steps": 3000}], "duration": 30});
         let created = call(app, "POST", "/api/sweeps", Some(body)).await;
         job = created["id"].as_u64();
         anyhow::ensure!(job.is_some(), "the job was refused: {created}");

@@ -153,12 +153,14 @@ checks.run(async () => {
   });
 
   let b;
-  await check("two tabs stay in sync (Kbd typed in A shows in B within 2 s)", async () => {
+  await check("two tabs stay in sync (Kbd typed in A shows in B within 6 s, the delay printed)", async () => {
     b = await openTab(BASE, { tag: "B" });
     await a.fill("#kbd", "57");
+    const typed = Date.now();
     await a.press("#kbd", "Enter");
-    await b.waitForFunction(() => document.getElementById("kbd").value === "57", null, { timeout: 2000 })
+    await b.waitForFunction(() => document.getElementById("kbd").value === "57", null, { timeout: 6000 })
       .catch(async () => { throw new Error(`tab B shows kbd ${await b.inputValue("#kbd")}, server ${JSON.stringify(await getGains())}`); });
+    console.log(`     tab B showed it ${Date.now() - typed} ms after Enter in tab A`);
     await b.close();
     pages.splice(pages.indexOf(b), 1);
   });
@@ -166,25 +168,28 @@ checks.run(async () => {
   await check("URL hash round-trips the settings", async () => {
     const c = await openTab(`${BASE}#kp=31,32&kd=0.8,0.6&kbd=55&damping=1`, { tag: "hash" });
     await c.click("#link-apply", { timeout: 3000 }); // the link asks before it changes the server
+    const clicked = Date.now();
     const g = await until(async () => { const x = await getGains(); return x.kbd === 55 && x.kp[0] === 31 && x.kp[1] === 32 ? x : null; },
       3000, "the link's kp=31,32 kbd=55 on the server").catch(async (e) => { throw new Error(`${e.message}; server has ${JSON.stringify(await getGains())}`); });
-    // the inputs follow the server's gains event, which may arrive just after the PATCH's answer
-    await c.waitForFunction(() => document.getElementById("kp2").value === "32", null, { timeout: 2000 })
+    // the inputs follow the PATCH's answer or the server's gains event (a loaded CI machine running the debug
+    // server has taken over 2 s for that: CI run of 18 Dec, "#kp2 shows 32" read just after a 2 s wait)
+    await c.waitForFunction(() => document.getElementById("kp2").value === "32", null, { timeout: 6000 })
       .catch(async () => { throw new Error(`#kp2 shows ${await c.inputValue("#kp2")}`); });
+    const shownAfter = Date.now() - clicked;
     await c.fill("#kbd", "61");
     await c.press("#kbd", "Enter");
-    await c.waitForFunction(() => /(^|[#&])kbd=61(&|$)/.test(location.hash), null, { timeout: 2000 })
+    await c.waitForFunction(() => /(^|[#&])kbd=61(&|$)/.test(location.hash), null, { timeout: 6000 })
       .catch(async () => { throw new Error(`hash is "${await c.evaluate(() => location.hash)}"`); });
     const hash = await c.evaluate(() => location.hash);
     if (!/kp=31,32/.test(hash)) throw new Error(`hash lost kp: "${hash}"`);
     // tab A followed through the gains event, too
-    await a.waitForFunction(() => document.getElementById("kbd").value === "61", null, { timeout: 2000 })
+    await a.waitForFunction(() => document.getElementById("kbd").value === "61", null, { timeout: 6000 })
       .catch(async () => { throw new Error(`tab A shows kbd ${await a.inputValue("#kbd")} after tab C set 61`); });
-    console.log(`     hash now ${hash}  (server ${JSON.stringify(g)})`);
+    console.log(`     hash now ${hash}  (server ${JSON.stringify(g)}; #kp2 showed 32 ${shownAfter} ms after the click)`);
     await c.close();
     pages.splice(pages.indexOf(c), 1);
     await api("PATCH", "/api/gains", DEFAULT_GAINS);
-    await a.waitForFunction((v) => document.getElementById("kbd").value === v, String(D.kbd), { timeout: 2000 })
+    await a.waitForFunction((v) => document.getElementById("kbd").value === v, String(D.kbd), { timeout: 6000 })
       .catch(async () => { throw new Error(`tab A shows kbd ${await a.inputValue("#kbd")} after the defaults (kbd ${D.kbd}) were set`); });
   });
 

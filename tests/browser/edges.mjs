@@ -1,6 +1,8 @@
 // edges.mjs owns the headless-Chromium check of the simulated Kbd edge on the dashboard (issue
 // 19): with Kbd 90 set and the arm at (1,1), the pre-motion warning names the return cubic's
-// limit cycle in simulation (Kbd ≈ 77, below its linear limit 93.3), and the Kbd hint says so.
+// limit cycle in simulation (Kbd ≈ 77, below its linear limit 93.3), and the Kbd hint says so;
+// a tune judged on the first cubic only, whose answer is past that edge, says so and asks before
+// its apply (screenshot edges-tune-1400.png).
 //
 // usage: node tests/browser/edges.mjs BASE_URL OUT_DIR   (screenshot: edges-1400.png)
 
@@ -35,6 +37,40 @@ try {
   if (!/in simulation/.test(hint)) throw new Error(`the Kbd hint does not name the simulated edge: ${JSON.stringify(hint)}`);
   await page.screenshot({ path: join(OUT, "edges-1400.png") });
   console.log(`ok warning: ${JSON.stringify(warning)}; hint ${JSON.stringify(hint)}`);
+
+  // A tune judged on only the cubic (0,0) → (1,1) recommends a Kbd its own motion allows; past the
+  // dashboard's lowest edge (the return cubic's limit cycle), the answer says so and its apply asks.
+  // the edge the warning named (the edges reach the page by the stream only)
+  const binding = { kbd: Number(m[1]), motion: "cubic@1,1" };
+  const dialogs = [];
+  let acceptDialogs = false;
+  page.on("dialog", async (d) => { dialogs.push(d.message()); if (acceptDialogs) await d.accept(); else await d.dismiss(); });
+  await page.click('button[data-mode="tune"]');
+  await page.selectOption("#sw-param0", "kbd");
+  for (const [sel, v] of [["#sw-from0", Math.ceil(binding.kbd) + 1], ["#sw-to0", 94], ["#sw-rounds", 1], ["#sw-duration", 10]]) await page.fill(sel, String(v));
+  await page.setChecked("#sw-robust", false);
+  await page.selectOption("#sw-trajectory", "cubic");
+  const [resp] = await Promise.all([
+    page.waitForResponse((r) => r.url().endsWith("/api/sweeps") && r.request().method() === "POST"),
+    page.click("#sw-run"),
+  ]);
+  if (resp.status() !== 202) throw new Error(`the tune's POST → ${resp.status()} ${await resp.text()}`);
+  const { id } = await resp.json();
+  const job = await until(async () => { const j = await api("GET", `/api/sweeps/${id}`); return ["done", "failed", "cancelled"].includes(j.status) ? j : null; }, 240000, `tune job ${id}`);
+  const best = job.tune && job.tune.best;
+  if (!best || !(best.kbd >= binding.kbd)) throw new Error(`the tune's best ${JSON.stringify(best)} is not at or past the binding edge ${binding.kbd}`);
+  const note = await until(async () => ((await page.isVisible("#sw-tune-edge")) ? (await page.textContent("#sw-tune-edge")).trim() : null), 10000, "the tune's note on the dashboard's edge");
+  if (!note.includes("return cubic") || !note.includes("did not judge")) throw new Error(`note ${JSON.stringify(note)} names neither the return cubic nor what the tune judged`);
+  const before = (await api("GET", "/api/gains")).kbd;
+  await page.click("#sw-tune-apply");
+  await until(async () => dialogs.length === 1, 5000, "the apply to ask first");
+  await new Promise((r) => setTimeout(r, 500));
+  if ((await api("GET", "/api/gains")).kbd !== before) throw new Error("a declined apply changed the live Kbd");
+  acceptDialogs = true;
+  await page.click("#sw-tune-apply");
+  await until(async () => (await api("GET", "/api/gains")).kbd === best.kbd, 5000, `the live Kbd to become ${best.kbd} once accepted`);
+  await page.locator("#sweeps-panel").screenshot({ path: join(OUT, "edges-tune-1400.png") });
+  console.log(`ok tune on the cubic only: best Kbd ${best.kbd} ≥ binding ${binding.kbd} (${binding.motion}); note ${JSON.stringify(note)}; asked ${JSON.stringify(dialogs[0])}`);
   if (errors.length) throw new Error(errors.join("\n"));
 } catch (e) {
   console.error(`FAIL: ${e.message}`);

@@ -290,7 +290,14 @@ export function createStability(state, hooks) {
 
   return {
     onAnalysis(msg) { current = msg; if (!inFlight && !queued) preview = null; render(); },
-    onEdges(msg) { edges = msg; if (current) render(); },
+    onEdges(msg) {
+      edges = msg;
+      // the lowest edge of the dashboard's motions at the live settings (Kbd aside), for the
+      // tuner's apply; null while a scan runs
+      state.dashboardEdges = msg && !msg.computing && msg.edges ? msg.edges : null;
+      document.dispatchEvent(new CustomEvent("dashboard-edges"));
+      if (current) render();
+    },
     async refresh() {
       const r = await request("GET", "/api/analysis");
       if (r.ok && r.data) { current = r.data; render(); }

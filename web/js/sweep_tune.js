@@ -1,8 +1,8 @@
 // sweep_tune.js owns the tuner's answer in the Sweep & tune panel: its explanation as the API gives it, the facts (best values, objective, Kbd limit, margin, evaluations) and the button that applies the tuned values.
 
 import { fmtValue } from "./sweep_plots.js";
-import { isFinal, pct, withUnit } from "./sweep_words.js";
-import { el, ok } from "./util.js";
+import { isFinal, motionWords, pct, withUnit } from "./sweep_words.js";
+import { el, gainText, ok } from "./util.js";
 
 /**
  * The answer box (`box`, to be placed by the results view). `panel.job` is the job on show;
@@ -13,8 +13,36 @@ export function createTuneAnswer(state, panel, apply) {
   const explanation = el("p", { class: "headline sw-explanation", id: "sw-explanation" });
   const tuneFacts = el("dl", { class: "sw-facts", id: "sw-tune-facts" });
   const tuneApply = el("button", { type: "button", class: "btn btn-primary", id: "sw-tune-apply" }, "apply the tuned values");
-  tuneApply.addEventListener("click", () => { const job = panel.job; const t = job && job.body && job.body.tune; if (t && t.best) apply(t.best, "the tuned values"); });
-  tuneBox.append(explanation, tuneFacts, tuneApply);
+  const edgeNote = el("p", { class: "sw-edge-note", role: "alert", id: "sw-tune-edge", hidden: true });
+  tuneApply.addEventListener("click", () => {
+    const job = panel.job; const t = job && job.body && job.body.tune;
+    if (!t || !t.best) return;
+    // a tune judged on fewer motions than the dashboard runs may be past another one's edge
+    const past = pastDashboardEdge(t.best);
+    if (past && !window.confirm(`${edgeText(t.best.kbd, past)} Apply it anyway?`)) return;
+    apply(t.best, "the tuned values");
+  });
+  tuneBox.append(explanation, tuneFacts, edgeNote, tuneApply);
+
+  /**
+   * The lowest edge of the dashboard's motions (the server's scan at the live settings) that a
+   * tuned Kbd is at or past, or null: below it, no scan known, or the tune changes more than Kbd
+   * (the scan is for the live settings, so it cannot judge other values).
+   */
+  function pastDashboardEdge(best) {
+    const e = state.dashboardEdges, g = state.gains;
+    if (!e || !e.binding || !g || !g.damping || !ok(best.kbd)) return null;
+    if (Object.keys(best).some((k) => k !== "kbd")) return null;
+    return best.kbd >= e.binding.kbd ? e.binding : null;
+  }
+  const edgeText = (kbd, b) => `Kbd ${gainText(kbd)} is at or above ${gainText(b.kbd)}, where ${motionWords(b.motion)} — a motion the dashboard runs — ${b.source === "simulated" ? "ends in a limit cycle in simulation" : "is past its linear stability limit"}: the tune did not judge that motion.`;
+  function renderEdgeNote() {
+    const job = panel.job; const t = job && job.body && job.body.tune;
+    const past = t && t.best ? pastDashboardEdge(t.best) : null;
+    edgeNote.hidden = !past;
+    edgeNote.textContent = past ? edgeText(t.best.kbd, past) : "";
+  }
+  document.addEventListener("dashboard-edges", renderEdgeNote);
 
   function renderTune(b) {
     const t = b && b.tune;
@@ -23,6 +51,7 @@ export function createTuneAnswer(state, panel, apply) {
       explanation.textContent = b && isFinal(b.status) ? (b.error ? `Tuning failed: ${b.error}` : "Cancelled before an answer.") : "Tuning… (the answer appears when the search ends)";
       explanation.className = "headline neutral sw-explanation";
       tuneApply.hidden = true;
+      edgeNote.hidden = true;
       return;
     }
     explanation.textContent = t.explanation;
@@ -37,6 +66,7 @@ export function createTuneAnswer(state, panel, apply) {
     fact("evaluations", `${t.evaluations} runs${t.limit_evaluations ? ` + ${t.limit_evaluations} for the limit` : ""}${t.robust_runs ? ` (up to ${t.robust_runs} plants per point: one that cannot win stops early)` : ""}`);
     if (b.request && b.request.tune && ok(b.request.tune.max_tau)) fact("max |τ| allowed", `${b.request.tune.max_tau} N m`);
     tuneApply.hidden = !t.best;
+    renderEdgeNote();
   }
 
   return { box: tuneBox, render: renderTune };

@@ -16,3 +16,11 @@ export function unitOf(state, name) { const s = findSetting(state, name); return
 export function unitText(state, name) { const u = unitOf(state, name); return u ? `[${u}]` : ""; }
 /** "Kbd 80 1/s". */
 export const withUnit = (state, name, v) => `${labelOf(name)} ${gainText(v)}${unitOf(state, name) ? ` ${unitOf(state, name)}` : ""}`;
+
+/** A motion's name as the API gives it (`cubic`, `cubic@1,1`, `circle@0,0`) in words. */
+export function motionWords(name) {
+  const [kind, at] = String(name).split("@");
+  const [x, y] = (at || "0,0").split(",").map(Number);
+  if (kind === "cubic") return x === 1 && y === 1 ? "the return cubic (1,1) → (0,0)" : x === 0 && y === 0 ? "the cubic (0,0) → (1,1)" : `the cubic from (${x},${y})`;
+  return x === 0 && y === 0 ? `the ${kind}` : `the ${kind} from (${x},${y})`;
+}

@@ -1,6 +1,7 @@
 //! The stability analysis over HTTP and the stream: `GET /api/analysis` follows the applied
 //! settings and the hold posture, `POST /api/analysis` analyses a what-if without applying it,
-//! bad what-ifs are 422 naming the field, and a settings change pushes an `analysis` message.
+//! bad what-ifs are 422 naming the field, a settings change pushes an `analysis` message, and
+//! the dashboard motions' simulated edges are pushed and served by `GET /api/edges`.
 
 mod common;
 
@@ -16,6 +17,10 @@ use tokio_tungstenite::tungstenite::Message;
 async fn get_follows_the_settings_and_post_changes_nothing() {
     let srv = start();
     let app = &srv.app;
+    // the edge scan is off here: GET /api/edges says so with a null body, not an error
+    let (s, e, _) = call(app, "GET", "/api/edges", None).await;
+    assert_eq!(s, StatusCode::OK);
+    assert_eq!(e, json!({"computing": false, "edges": null}));
     let (s, a, _) = call(app, "GET", "/api/analysis", None).await;
     assert_eq!(s, StatusCode::OK);
     assert_eq!(a["posture"], json!([0.0, 0.0]), "the home posture");
@@ -156,6 +161,10 @@ async fn the_simulated_edges_of_the_dashboard_motions_are_pushed() {
         "return cubic: simulated {sim}, linear {lin}"
     );
     assert_eq!(edges["binding"]["motion"], "cubic@1,1", "{edges}");
+    // the same without a stream client: GET /api/edges
+    let (s, got, _) = call(&srv.app, "GET", "/api/edges", None).await;
+    assert_eq!(s, StatusCode::OK);
+    assert_eq!(got, json!({"computing": false, "edges": edges}));
     srv.stop().await.unwrap();
 }
 

@@ -149,6 +149,7 @@ q2_dot [rad/s],tau1 [N m],tau2 [N m],q1_d [rad],q2_d [rad],tip_x [m],tip_y [m],y
         "/api/history",
         "/api/stream",
         "/api/loop",
+        "/api/edges",
     ] {
         assert!(v["paths"].get(p).is_some(), "OpenAPI lacks {p}");
     }

@@ -39,7 +39,7 @@ pub enum EdgeSource {
 }
 
 /// The simulated limit of one motion.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, utoipa::ToSchema)]
 pub struct SimulatedEdge {
     /// The first Kbd whose run is growing, sustained or diverged [1/s].
     pub kbd: f64,
@@ -54,9 +54,10 @@ pub struct SimulatedEdge {
 }
 
 /// One motion's limits.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, utoipa::ToSchema)]
 pub struct MotionEdge {
     /// The motion.
+    #[schema(value_type = String, example = "cubic@1,1")]
     pub motion: Motion,
     /// Where it ends and holds [rad].
     pub end_posture: [f64; 2],
@@ -67,11 +68,12 @@ pub struct MotionEdge {
 }
 
 /// The lowest limit of the set.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, utoipa::ToSchema)]
 pub struct Binding {
     /// The limit [1/s].
     pub kbd: f64,
     /// The motion it belongs to.
+    #[schema(value_type = String, example = "cubic@1,1")]
     pub motion: Motion,
     /// Linear or simulated.
     pub source: EdgeSource,
@@ -81,7 +83,7 @@ pub struct Binding {
 }
 
 /// The limits of a motion set.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, utoipa::ToSchema)]
 pub struct Edges {
     /// Each motion's.
     pub motions: Vec<MotionEdge>,

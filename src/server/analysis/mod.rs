@@ -19,13 +19,15 @@ use wire::AnalysisBody;
 
 /// The analysis routes (under `/api`).
 pub(crate) fn routes() -> Router<AppState> {
-    Router::new().route("/analysis", get(get_analysis).post(post_analysis))
+    Router::new()
+        .route("/analysis", get(get_analysis).post(post_analysis))
+        .route("/edges", get(get_edges))
 }
 
 #[derive(OpenApi)]
 #[openapi(
-    paths(get_analysis, post_analysis),
-    components(schemas(AnalysisBody, wire::AnalysisRequestSchema))
+    paths(get_analysis, post_analysis, get_edges),
+    components(schemas(AnalysisBody, wire::AnalysisRequestSchema, wire::EdgesMsg))
 )]
 pub(crate) struct AnalysisDoc;
 
@@ -36,6 +38,19 @@ pub(crate) struct AnalysisDoc;
 async fn get_analysis(State(app): State<AppState>) -> Json<AnalysisBody> {
     let r = app.analyst.current(&app.settings, &app.hub).await;
     Json((*r).clone())
+}
+
+/// The Kbd edges of the dashboard's three motions for the settings in force (Kbd aside): each
+/// motion's linear limit at its end posture, its simulated limit (a limit cycle or growth in a
+/// 30 s quantised run) and the lowest of them (`binding`) — the stream's last `edges` message.
+/// `computing` while a scan runs (`edges` is then the previous settings'); `edges` is null before
+/// the first scan ends and when the scan is off (`serve --edges off`).
+#[utoipa::path(get, path = "/api/edges", responses((status = 200, body = wire::EdgesMsg)))]
+async fn get_edges(State(app): State<AppState>) -> Json<wire::EdgesMsg> {
+    Json(app.edges.latest().unwrap_or(wire::EdgesMsg {
+        computing: false,
+        edges: None,
+    }))
 }
 
 /// A what-if: the analysis of the current settings with a patch and/or at another posture,

@@ -194,8 +194,9 @@ impl utoipa::ToSchema for AnalysisRequestSchema {
 }
 
 /// The `edges` stream message: the simulated and linear edges of the dashboard's motions for
-/// the settings in force (Kbd aside), or `computing` while a scan runs.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+/// the settings in force (Kbd aside), or `computing` while a scan runs; also the body of
+/// `GET /api/edges`.
+#[derive(Debug, Clone, PartialEq, Serialize, utoipa::ToSchema)]
 pub struct EdgesMsg {
     /// A scan for the current settings is running; `edges` is then the previous settings'
     /// (or `null`).

@@ -394,3 +394,32 @@ fn every_point_runs_on_the_dashboard_cycle_by_default() {
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("--motions"));
 }
+
+/// `analyze --edges`: the simulated Kbd edges of the dashboard's motions (what `GET /api/edges`
+/// serves) beside the linear analysis; the return cubic binds, in simulation, below its linear
+/// limit (the encoder's limit cycle from Kbd ≈ 77).
+#[test]
+fn analyze_edges_gives_the_dashboard_motions_simulated_edges() {
+    let v: serde_json::Value =
+        serde_json::from_str(ok(&run(&["analyze", "--edges"])).lines().last().unwrap()).unwrap();
+    assert!(
+        v["kbd_limit"].is_number(),
+        "the analysis is still there: {v}"
+    );
+    let edges = &v["edges"];
+    let b = &edges["binding"];
+    assert_eq!(b["motion"], "cubic@1,1", "{edges}");
+    assert_eq!(b["source"], "simulated", "{edges}");
+    let (sim, lin) = (
+        b["kbd"].as_f64().unwrap(),
+        edges["motions"][1]["linear"].as_f64().unwrap(),
+    );
+    assert!(
+        sim < lin && sim > 60.0,
+        "return cubic: simulated {sim}, linear {lin}"
+    );
+    // without the flag, no scan and no key
+    let plain: serde_json::Value =
+        serde_json::from_str(ok(&run(&["analyze"])).lines().last().unwrap()).unwrap();
+    assert!(plain.get("edges").is_none());
+}

@@ -109,6 +109,10 @@ pub struct AnalyzeArgs {
     /// Root locus of Kbd: `FROM:TO:N` [1/s], N ≤ 400.
     #[arg(long, value_parser = locus)]
     pub locus: Option<crate::analysis::LocusGrid>,
+    /// Also scan the simulated Kbd edge of each dashboard motion (the `edges` key, as
+    /// `GET /api/edges` gives it: ≈ 130 quantised runs of 30 s on every core).
+    #[arg(long)]
+    pub edges: bool,
     /// The settings.
     #[command(flatten)]
     pub settings: SettingsArgs,

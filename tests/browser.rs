@@ -14,8 +14,8 @@ use std::time::{Duration, Instant};
 mod common;
 
 const CHROMIUM: &str = "/usr/bin/chromium";
-/// Longest a node script may run before it is killed (the scripts have their own budgets: 130 s for the dashboard and truth checks, 110 s for the Rerun viewer).
-const NODE_TIMEOUT: Duration = Duration::from_secs(150);
+/// Longest a node script may run before it is killed (the scripts have their own budgets: 130 s for the dashboard and truth checks, 110 s for the Rerun viewer; the edges check runs a tune and a sweep after its scan).
+const NODE_TIMEOUT: Duration = Duration::from_secs(300);
 
 /// The browser tests take turns: two Chromiums (one compiling the Rerun viewer's wasm) on a
 /// 2-core machine starve each other into timeouts.

@@ -2,7 +2,7 @@
 // 19): with Kbd 90 set and the arm at (1,1), the pre-motion warning names the return cubic's
 // limit cycle in simulation (Kbd ≈ 77, below its linear limit 93.3), and the Kbd hint says so;
 // a tune judged on the first cubic only, whose answer is past that edge, says so and asks before
-// its apply (screenshot edges-tune-1400.png).
+// its apply (screenshot edges-tune-1400.png); so does a sweep point's apply.
 //
 // usage: node tests/browser/edges.mjs BASE_URL OUT_DIR   (screenshot: edges-1400.png)
 
@@ -71,6 +71,38 @@ try {
   await until(async () => (await api("GET", "/api/gains")).kbd === best.kbd, 5000, `the live Kbd to become ${best.kbd} once accepted`);
   await page.locator("#sweeps-panel").screenshot({ path: join(OUT, "edges-tune-1400.png") });
   console.log(`ok tune on the cubic only: best Kbd ${best.kbd} ≥ binding ${binding.kbd} (${binding.motion}); note ${JSON.stringify(note)}; asked ${JSON.stringify(dialogs[0])}`);
+
+  // The same for a sweep on the first cubic only: its best point (pre-selected) is past the
+  // dashboard's edge though not its own motion's, so its apply asks too.
+  await api("PATCH", "/api/gains", { kbd: 40 });
+  await until(async () => Number(await page.inputValue("#kbd")) === 40, 5000, "the page to show Kbd 40");
+  await page.click('button[data-mode="sweep"]');
+  await page.selectOption("#sw-param0", "kbd");
+  for (const [sel, v] of [["#sw-from0", Math.ceil(binding.kbd) + 1], ["#sw-to0", 94], ["#sw-steps0", 3], ["#sw-duration", 10]]) await page.fill(sel, String(v));
+  await page.selectOption("#sw-trajectory", "cubic");
+  const [sresp] = await Promise.all([
+    page.waitForResponse((r) => r.url().endsWith("/api/sweeps") && r.request().method() === "POST"),
+    page.click("#sw-run"),
+  ]);
+  if (sresp.status() !== 202) throw new Error(`the sweep's POST → ${sresp.status()} ${await sresp.text()}`);
+  const sid = (await sresp.json()).id;
+  const sweep = await until(async () => { const j = await api("GET", `/api/sweeps/${sid}`); return ["done", "failed", "cancelled"].includes(j.status) ? j : null; }, 240000, `sweep job ${sid}`);
+  const sbest = sweep.summary && sweep.summary.best;
+  if (!sbest) throw new Error(`the sweep names no best point: ${JSON.stringify(sweep.summary)}`);
+  const row = sweep.results.find((r) => r.index === sbest.index);
+  if (row.past_edge) throw new Error(`the best point is past its own motion's edge: ${JSON.stringify(row)}`);
+  await until(async () => page.isVisible("#sw-apply"), 10000, "the selected point's apply");
+  acceptDialogs = false;
+  const asked = dialogs.length;
+  await page.click("#sw-apply");
+  await until(async () => dialogs.length === asked + 1, 5000, "the sweep point's apply to ask first");
+  if (!dialogs[asked].includes("this study did not judge")) throw new Error(`asked ${JSON.stringify(dialogs[asked])}`);
+  await new Promise((r) => setTimeout(r, 500));
+  if ((await api("GET", "/api/gains")).kbd !== 40) throw new Error("a declined point apply changed the live Kbd");
+  acceptDialogs = true;
+  await page.click("#sw-apply");
+  await until(async () => (await api("GET", "/api/gains")).kbd === row.vary.kbd, 5000, `the live Kbd to become ${row.vary.kbd} once accepted`);
+  console.log(`ok sweep on the cubic only: best point Kbd ${row.vary.kbd}; asked ${JSON.stringify(dialogs[asked])}`);
   if (errors.length) throw new Error(errors.join("\n"));
 } catch (e) {
   console.error(`FAIL: ${e.message}`);

@@ -1,7 +1,7 @@
 // sweep_results.js owns the Sweep & tune panel's results view: the plot of a 1-D sweep, grid or Monte Carlo (drawn by sweep_plots.js) with its legend and summary (the Monte Carlo percentile table included), and picking a result (click, hover, ◀ ▶) to apply it. The tuner's answer is sweep_tune.js's.
 
 import { METRICS, drawHeatmap, drawHistogram, drawLine, fmtValue, metricLabel, valueOf, verdictOf } from "./sweep_plots.js";
-import { STABILITY_WORDS, labelOf, pct, unitOf as unitOfIn, unitText as unitTextIn, withUnit as withUnitIn } from "./sweep_words.js";
+import { STABILITY_WORDS, dashboardEdgeText, labelOf, pastDashboardEdge, pct, unitOf as unitOfIn, unitText as unitTextIn, withUnit as withUnitIn } from "./sweep_words.js";
 import { el, ok } from "./util.js";
 
 /**
@@ -33,7 +33,10 @@ export function createSweepResults(state, panel, tune, apply) {
     const r = selectedRow();
     if (!r) return;
     // A point past a known Kbd limit is never pre-selected; applying one asks first.
-    if (r.past_edge && !window.confirm(`Point ${r.index} is past the ${r.past_edge === "simulated" ? "simulated" : "linear"} Kbd limit of a dashboard motion: it will oscillate. Apply it anyway?`)) return;
+    if (r.past_edge && !window.confirm(`Point ${r.index} is past the ${r.past_edge === "simulated" ? "simulated" : "linear"} Kbd limit of one of its motions: it will oscillate. Apply it anyway?`)) return;
+    // a study on fewer motions than the dashboard runs may be past another one's edge
+    const past = r.past_edge ? null : pastDashboardEdge(state, r.vary);
+    if (past && !window.confirm(`${dashboardEdgeText(r.vary.kbd, past, "this study")} Apply it anyway?`)) return;
     apply(r.vary, `point ${r.index}`);
   });
 

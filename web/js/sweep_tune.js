@@ -1,8 +1,8 @@
 // sweep_tune.js owns the tuner's answer in the Sweep & tune panel: its explanation as the API gives it, the facts (best values, objective, Kbd limit, margin, evaluations) and the button that applies the tuned values.
 
 import { fmtValue } from "./sweep_plots.js";
-import { isFinal, motionWords, pct, withUnit } from "./sweep_words.js";
-import { el, gainText, ok } from "./util.js";
+import { dashboardEdgeText, isFinal, pastDashboardEdge, pct, withUnit } from "./sweep_words.js";
+import { el, ok } from "./util.js";
 
 /**
  * The answer box (`box`, to be placed by the results view). `panel.job` is the job on show;
@@ -18,29 +18,17 @@ export function createTuneAnswer(state, panel, apply) {
     const job = panel.job; const t = job && job.body && job.body.tune;
     if (!t || !t.best) return;
     // a tune judged on fewer motions than the dashboard runs may be past another one's edge
-    const past = pastDashboardEdge(t.best);
-    if (past && !window.confirm(`${edgeText(t.best.kbd, past)} Apply it anyway?`)) return;
+    const past = pastDashboardEdge(state, t.best);
+    if (past && !window.confirm(`${dashboardEdgeText(t.best.kbd, past, "the tune")} Apply it anyway?`)) return;
     apply(t.best, "the tuned values");
   });
   tuneBox.append(explanation, tuneFacts, edgeNote, tuneApply);
 
-  /**
-   * The lowest edge of the dashboard's motions (the server's scan at the live settings) that a
-   * tuned Kbd is at or past, or null: below it, no scan known, or the tune changes more than Kbd
-   * (the scan is for the live settings, so it cannot judge other values).
-   */
-  function pastDashboardEdge(best) {
-    const e = state.dashboardEdges, g = state.gains;
-    if (!e || !e.binding || !g || !g.damping || !ok(best.kbd)) return null;
-    if (Object.keys(best).some((k) => k !== "kbd")) return null;
-    return best.kbd >= e.binding.kbd ? e.binding : null;
-  }
-  const edgeText = (kbd, b) => `Kbd ${gainText(kbd)} is at or above ${gainText(b.kbd)}, where ${motionWords(b.motion)} — a motion the dashboard runs — ${b.source === "simulated" ? "ends in a limit cycle in simulation" : "is past its linear stability limit"}: the tune did not judge that motion.`;
   function renderEdgeNote() {
     const job = panel.job; const t = job && job.body && job.body.tune;
-    const past = t && t.best ? pastDashboardEdge(t.best) : null;
+    const past = t && t.best ? pastDashboardEdge(state, t.best) : null;
     edgeNote.hidden = !past;
-    edgeNote.textContent = past ? edgeText(t.best.kbd, past) : "";
+    edgeNote.textContent = past ? dashboardEdgeText(t.best.kbd, past, "the tune") : "";
   }
   document.addEventListener("dashboard-edges", renderEdgeNote);
 

@@ -115,11 +115,15 @@ fn plant_substep(b: divan::Bencher, regime: usize) {
 }
 
 #[divan::bench(args = [0, 1, 2])]
-fn plant_substep_4_lanes(b: divan::Bencher, regime: usize) {
+fn plant_substep_batch(b: divan::Bencher, regime: usize) {
     let p = PlantBatch::new(&[PlantParams::default(); LANES]);
     let [w1, w2] = REGIMES[regime].1;
     let s = StateBatch::<LANES> {
-        x: [[0.01; LANES], [0.4, 0.5, 0.6, 0.7], [0.9; LANES]],
+        x: [
+            [0.01; LANES],
+            std::array::from_fn(|l| 0.4 + 0.1 * (l % 4) as f64),
+            [0.9; LANES],
+        ],
         v: [[0.02; LANES], [w1; LANES], [w2; LANES]],
     };
     let tau = [[0.1; LANES], [-0.05; LANES]];

@@ -7,8 +7,8 @@
 //! each other (and glibc picks an FMA variant on some CPUs), and the encoders' quantiser turns
 //! an ulp into a count now and then, so a batched run, or a run on another node, would no longer
 //! equal the scalar run. Here sin_cos and tanh are `crate::fmath`'s plain arithmetic, the same for
-//! one lane or eight, vectorised with the rest; an AVX2 copy of the lane loop is chosen at run
-//! time where the CPU has it.
+//! one lane or eight, vectorised with the rest; an AVX2 copy of the lane loop (and for batches,
+//! an AVX-512F one) is chosen at run time where the CPU has it.
 //!
 //! Cost per RK4 substep and lane: two `sin_cos` (at the step's start; the later stages shift
 //! them by the angle-sum identities and a short series of the shift), eight tanh (the Coulomb
@@ -27,8 +27,13 @@ use crate::fmath::{TANH_SMALL, sin_cos, tanh_poly, tanh_reduce, tanh_rows, tanh_
 /// RK4 substeps per controller sample (spec §4: 10, i.e. h = 0.2 ms at 500 Hz).
 pub const SUBSTEPS: usize = 10;
 
-/// Lanes per batch used by the sweeps (four f64 = one AVX2 register).
-pub const LANES: usize = 4;
+/// Lanes per batch used by the sweeps: eight f64, one AVX-512 register or two AVX2 ones (on
+/// AVX2 eight lanes ran as fast as four; with AVX-512 a sweep is ≈ 28 % faster than eight AVX2
+/// lanes, docs/performance.md).
+pub const LANES: usize = 8;
+
+/// Batches of at least this many lanes take the AVX-512 copy where the CPU has it.
+const AVX512_MIN_LANES: usize = 4;
 
 /// Generalised positions and velocities of `L` plants: `x[i][l]` is coordinate i (y, q1, q2)
 /// of lane l [m, rad, rad]; `v[i][l]` its rate [m/s, rad/s, rad/s].
@@ -474,8 +479,16 @@ impl<const L: usize> PlantBatch<L> {
     }
 
     /// Advances every lane one controller sample of `dt` [s] with zero-order-hold torques, in
-    /// [`SUBSTEPS`] RK4 substeps (AVX2 where the CPU has it, as for [`rk4`](Self::rk4)).
+    /// [`SUBSTEPS`] RK4 substeps (AVX2 where the CPU has it, as for [`rk4`](Self::rk4); a batch
+    /// of four lanes or more takes an AVX-512F copy where the CPU has that: the same code, the
+    /// same `+ − × ÷` without contraction, so the same bits — the test below compares them).
     pub fn step(&self, s: &mut StateBatch<L>, tau: &[Lanes<L>; 2], dt: f64) {
+        #[cfg(target_arch = "x86_64")]
+        if L >= AVX512_MIN_LANES && std::arch::is_x86_feature_detected!("avx512f") {
+            // SAFETY: the CPU has AVX-512F (detected just above), all `step_avx512` requires.
+            unsafe { self.step_avx512(s, tau, dt) };
+            return;
+        }
         #[cfg(target_arch = "x86_64")]
         if std::arch::is_x86_feature_detected!("avx2") {
             // SAFETY: the CPU has AVX2 (detected just above), all `step_avx2` requires.
@@ -483,6 +496,12 @@ impl<const L: usize> PlantBatch<L> {
             return;
         }
         self.step_lanes::<false>(s, tau, dt);
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx512f")]
+    fn step_avx512(&self, s: &mut StateBatch<L>, tau: &[Lanes<L>; 2], dt: f64) {
+        self.step_lanes::<true>(s, tau, dt);
     }
 
     #[cfg(target_arch = "x86_64")]
@@ -507,7 +526,7 @@ mod tests {
 
     #[test]
     #[cfg(target_arch = "x86_64")]
-    fn avx2_lanes_give_the_baseline_bits() {
+    fn avx2_and_avx512_lanes_give_the_baseline_bits() {
         if !std::arch::is_x86_feature_detected!("avx2") {
             eprintln!("SKIP: this CPU has no AVX2");
             return;
@@ -530,16 +549,37 @@ mod tests {
             std::array::from_fn(|l| 0.3 - 0.1 * l as f64),
             std::array::from_fn(|l| -0.2 + 0.07 * l as f64),
         ];
+        let avx512 = std::arch::is_x86_feature_detected!("avx512f");
+        let mut c = a;
         for _ in 0..200 {
             batch.step_lanes::<false>(&mut a, &tau, 0.002);
             // SAFETY: AVX2 was detected at the top of the test.
             unsafe { batch.step_avx2(&mut b, &tau, 0.002) };
+            if avx512 {
+                // SAFETY: AVX-512F was detected just above.
+                unsafe { batch.step_avx512(&mut c, &tau, 0.002) };
+            }
         }
         for i in 0..3 {
             for l in 0..8 {
                 assert_eq!(a.x[i][l].to_bits(), b.x[i][l].to_bits(), "x{i} lane {l}");
                 assert_eq!(a.v[i][l].to_bits(), b.v[i][l].to_bits(), "v{i} lane {l}");
+                if avx512 {
+                    assert_eq!(
+                        a.x[i][l].to_bits(),
+                        c.x[i][l].to_bits(),
+                        "AVX-512 x{i} lane {l}"
+                    );
+                    assert_eq!(
+                        a.v[i][l].to_bits(),
+                        c.v[i][l].to_bits(),
+                        "AVX-512 v{i} lane {l}"
+                    );
+                }
             }
+        }
+        if !avx512 {
+            eprintln!("this CPU has no AVX-512F: its copy was not compared");
         }
         // A scalar run (one lane) takes the AVX2 copy too: the same bits as its SSE2 copy.
         for l in 0..8 {

@@ -133,7 +133,7 @@ pub fn run_motions(
     cancelled: &(dyn Fn() -> bool + Sync),
 ) -> Option<Vec<Outcome>> {
     let k = set.motions.len();
-    // Motion-major order: a lane batch holds one motion of four points, whose lanes move alike
+    // Motion-major order: a lane batch holds one motion of several points, whose lanes move alike
     // (the plant's fast paths need every lane in the same regime) and end together.
     let expanded: Vec<Point> = set
         .motions
@@ -228,13 +228,23 @@ fn motion_end(e: &Experiment) -> f64 {
     e.closed_loop().1.duration()
 }
 
-/// Up to [`LANES`] points in one lockstep batch (a short chunk is padded with copies of its
-/// first point, whose results are dropped).
+/// Up to [`LANES`] points in one lockstep batch; a chunk of at most half as many (the tail of a
+/// study, a staged tuner's small rounds) runs in a batch half as wide. A lane's bits never
+/// depend on the batch width, so neither do the results.
 fn run_batch(chunk: &[Point]) -> Vec<Outcome> {
-    let exps: [Experiment; LANES] =
+    if chunk.len() <= LANES / 2 {
+        run_batch_of::<{ LANES / 2 }>(chunk)
+    } else {
+        run_batch_of::<LANES>(chunk)
+    }
+}
+
+/// Up to `L` points in one lockstep batch (a short chunk is padded with copies of its first
+/// point, whose results are dropped).
+fn run_batch_of<const L: usize>(chunk: &[Point]) -> Vec<Outcome> {
+    let exps: [Experiment; L] =
         std::array::from_fn(|l| chunk.get(l).unwrap_or(&chunk[0]).experiment);
-    let mut env: [Envelope; LANES] =
-        std::array::from_fn(|l| Envelope::new(motion_end(&exps[l]), DT));
+    let mut env: [Envelope; L] = std::array::from_fn(|l| Envelope::new(motion_end(&exps[l]), DT));
     let reports = crate::lockstep::run(&exps, |l, s| env[l].push(s.t, s.y));
     chunk
         .iter()

@@ -1,7 +1,7 @@
-//! Benchmarks (divan): one plant substep (scalar and a 4-lane batch) in each friction regime
+//! Benchmarks (divan): one plant substep (scalar and a `LANES`-lane batch) in each friction regime
 //! (arg 0 moving, 1 holding, 2 resting; see `REGIMES`), one controller tick, and
 //! a whole 30 s closed-loop run; then simulated-seconds-per-wall-second figures printed at the
-//! end: the scalar run, a 4-lane lockstep batch, and a 400-run sweep on every core.
+//! end: the scalar run, a `LANES`-lane lockstep batch, and a 400-run sweep on every core.
 
 use std::hint::black_box;
 use std::time::Instant;
@@ -34,11 +34,11 @@ fn main() {
         e.duration,
         wall
     );
-    // Four different runs (Kbd 0, 40, 80, 120) in one lane batch, one core.
+    // Different runs (Kbd 0 … 120, inside the stability limit) in one lane batch, one core.
     println!("lane loop: {}", lane_loop());
     let lanes: [Experiment; LANES] = std::array::from_fn(|l| {
         let mut x = Experiment::default();
-        x.settings.gains.kbd = 40.0 * l as f64;
+        x.settings.gains.kbd = 120.0 * l as f64 / (LANES - 1) as f64;
         x
     });
     let batches = 2;
@@ -81,7 +81,9 @@ fn main() {
 /// Which copy of the lane loop `PlantBatch` picks on this CPU.
 #[cfg(target_arch = "x86_64")]
 fn lane_loop() -> &'static str {
-    if std::arch::is_x86_feature_detected!("avx2") {
+    if std::arch::is_x86_feature_detected!("avx512f") {
+        "AVX-512F for batches, AVX2 for one lane (chosen at run time)"
+    } else if std::arch::is_x86_feature_detected!("avx2") {
         "AVX2 (chosen at run time)"
     } else {
         "baseline SSE2"

@@ -32,8 +32,8 @@ const columnOf = (label) => page.$$eval("#runs-table thead th", (ths, l) => ths.
  * a loaded machine may run the loop late.
  */
 const runFor = (s, prevStart, what) => until(async () => {
-  const m = await api("GET", "/api/metrics");
-  return typeof m.run_start_t === "number" && m.run_start_t !== prevStart && m.t_run_s >= s ? m : null;
+  const m = await api("GET", "/api/metrics"); // null until the loop's first report after a reset
+  return m && typeof m.run_start_t === "number" && m.run_start_t !== prevStart && m.t_run_s >= s ? m : null;
 }, 15_000, what);
 
 /** Pixels of the base chart within ±30 per channel of `rgb`. */
@@ -150,7 +150,7 @@ checks.run(async () => {
   });
 
   await check("a live run that ends (here by a reset) appears in the table by itself", async () => {
-    const prev = (await api("GET", "/api/metrics")).run_start_t;
+    const prev = (await api("GET", "/api/metrics"))?.run_start_t ?? null;
     await api("POST", "/api/motion", { trajectory: "cubic" });
     await runFor(1.2, prev, "the cubic to run 1.2 s (past its first metrics report)");
     await api("POST", "/api/reset");
@@ -161,7 +161,7 @@ checks.run(async () => {
 
   await check("the verdict names the Kbd it judged and says when Kbd changed since", async () => {
     await api("PATCH", "/api/gains", { kbd: 20 });
-    const prev = (await api("GET", "/api/metrics")).run_start_t;
+    const prev = (await api("GET", "/api/metrics"))?.run_start_t ?? null;
     await api("POST", "/api/motion", { trajectory: "cubic" });
     const headline = () => page.$eval("#headline", (h) => h.textContent);
     await until(async () => { const t = await headline(); return t.endsWith("(for Kbd 20)") ? t : null; }, 5000, "headline (for Kbd 20)");

@@ -1,4 +1,4 @@
-// sweep_tune.js owns the tuner's answer in the Sweep & tune panel: its explanation as the API gives it, the facts (best values, objective, Kbd limit, margin, evaluations) and the button that applies the tuned values.
+// sweep_tune.js owns the tuner's answer in the Sweep & tune panel: its explanation as the API gives it, the facts (best values, objective, Kbd limit, margin, evaluations), the warning when the answer is past an edge of a dashboard motion it did not judge, and the button that applies the tuned values (asking first then).
 
 import { fmtValue } from "./sweep_plots.js";
 import { dashboardEdgeText, isFinal, pastDashboardEdge, pct, withUnit } from "./sweep_words.js";

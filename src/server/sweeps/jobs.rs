@@ -621,7 +621,9 @@ impl Jobs {
         pool: &rayon::ThreadPool,
         cancelled: &(dyn Fn() -> bool + Sync),
     ) -> Option<()> {
-        let chunk = self.threads * LANES * 2;
+        // One lane batch per thread per motion: results arrive in steps of 2 × LANES points on
+        // two threads (a 31-point sweep fills its plot in two steps, not at once).
+        let chunk = self.threads * LANES;
         let n = plan.runs();
         let mut rows = Vec::with_capacity(n);
         let mut last = Instant::now();

@@ -13,7 +13,7 @@ use active_damping::control::{
 use active_damping::experiment::Experiment;
 use active_damping::lockstep;
 use active_damping::sim::{
-    LANES, Plant, PlantBatch, PlantParams, PlantState, SUBSTEPS, StateBatch,
+    LANES, LaneLoop, Plant, PlantBatch, PlantParams, PlantState, SUBSTEPS, StateBatch,
 };
 use active_damping::study::{self, Point};
 
@@ -35,7 +35,11 @@ fn main() {
         wall
     );
     // Different runs (Kbd 0 … 120, inside the stability limit) in one lane batch, one core.
-    println!("lane loop: {}", lane_loop());
+    println!(
+        "lane loop: {} for one lane, {} for {LANES} (chosen at run time)",
+        LaneLoop::chosen(1).name(),
+        LaneLoop::chosen(LANES).name()
+    );
     let lanes: [Experiment; LANES] = std::array::from_fn(|l| {
         let mut x = Experiment::default();
         x.settings.gains.kbd = 120.0 * l as f64 / (LANES - 1) as f64;
@@ -76,23 +80,6 @@ fn main() {
         n as f64 * 10.0 / wall,
         wall
     );
-}
-
-/// Which copy of the lane loop `PlantBatch` picks on this CPU.
-#[cfg(target_arch = "x86_64")]
-fn lane_loop() -> &'static str {
-    if std::arch::is_x86_feature_detected!("avx512f") {
-        "AVX-512F for batches, AVX2 for one lane (chosen at run time)"
-    } else if std::arch::is_x86_feature_detected!("avx2") {
-        "AVX2 (chosen at run time)"
-    } else {
-        "baseline SSE2"
-    }
-}
-
-#[cfg(not(target_arch = "x86_64"))]
-fn lane_loop() -> &'static str {
-    "portable"
 }
 
 /// Joint rates [rad/s] of the three friction regimes a run passes through: both Coulomb tanh

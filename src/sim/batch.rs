@@ -223,8 +223,9 @@ fn rows<const AVX2: bool, const L: usize>(k: &[usize; L]) -> [Lanes<L>; 12] {
     if AVX2 && L.is_multiple_of(4) {
         let mut c = [[0.0; L]; 12];
         for q in 0..L / 4 {
-            // SAFETY: `AVX2` is true only below `rk4_avx2`/`step_avx2`, which run where the CPU
-            // has AVX2; the rows are 32-byte aligned and `tanh_reduce` keeps k ≤ 160.
+            // SAFETY: `AVX2` is true only below the `substeps_avx*` copies, which run where the
+            // CPU has AVX2 (or AVX-512F, which implies it); the rows are 32-byte aligned and
+            // `tanh_reduce` keeps k ≤ 160.
             let cols = unsafe { rows4_avx2([k[4 * q], k[4 * q + 1], k[4 * q + 2], k[4 * q + 3]]) };
             for i in 0..12 {
                 c[i][4 * q..4 * q + 4].copy_from_slice(&cols[i]);
@@ -414,24 +415,11 @@ impl<const L: usize> PlantBatch<L> {
     /// angles differ from it by at most h·|q̇| (≤ 0.02 rad inside the divergence limits), get
     /// theirs from the angle-sum identities and a Taylor series of the small shift.
     ///
-    /// Where the CPU has AVX2 a batch runs a copy of this code compiled for it (four f64 per
-    /// instruction instead of two; a single lane, a scalar run, gains the three-operand VEX forms,
-    /// which need no register copies); without FMA contraction, which Rust never does, its
-    /// `+ − × ÷` round exactly like the baseline SSE2 copy, so the result is the same bits.
+    /// The copy of the lane loop [`LaneLoop::chosen`] names runs it (AVX-512F, AVX2 or SSE2);
+    /// without FMA contraction, which Rust never does, their `+ − × ÷` round alike, so the
+    /// result is the same bits.
     pub fn rk4(&self, s: &mut StateBatch<L>, tau: &[Lanes<L>; 2], h: f64) {
-        #[cfg(target_arch = "x86_64")]
-        if std::arch::is_x86_feature_detected!("avx2") {
-            // SAFETY: the CPU has AVX2 (detected just above), all `rk4_avx2` requires.
-            unsafe { self.rk4_avx2(s, tau, h) };
-            return;
-        }
-        self.rk4_lanes::<false>(s, tau, h);
-    }
-
-    #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx2")]
-    fn rk4_avx2(&self, s: &mut StateBatch<L>, tau: &[Lanes<L>; 2], h: f64) {
-        self.rk4_lanes::<true>(s, tau, h);
+        self.substeps(s, tau, h, 1);
     }
 
     #[inline(always)]
@@ -479,43 +467,108 @@ impl<const L: usize> PlantBatch<L> {
     }
 
     /// Advances every lane one controller sample of `dt` [s] with zero-order-hold torques, in
-    /// [`SUBSTEPS`] RK4 substeps (AVX2 where the CPU has it, as for [`rk4`](Self::rk4); a batch
-    /// of four lanes or more takes an AVX-512F copy where the CPU has that: the same code, the
-    /// same `+ − × ÷` without contraction, so the same bits — the test below compares them).
+    /// [`SUBSTEPS`] RK4 substeps.
     pub fn step(&self, s: &mut StateBatch<L>, tau: &[Lanes<L>; 2], dt: f64) {
-        #[cfg(target_arch = "x86_64")]
-        if L >= AVX512_MIN_LANES && std::arch::is_x86_feature_detected!("avx512f") {
-            // SAFETY: the CPU has AVX-512F (detected just above), all `step_avx512` requires.
-            unsafe { self.step_avx512(s, tau, dt) };
-            return;
+        self.substeps(s, tau, dt / SUBSTEPS as f64, SUBSTEPS);
+    }
+
+    /// `n` RK4 steps of `h` [s] in the copy of the lane loop [`LaneLoop::chosen`] names: the same
+    /// code compiled for each, the same `+ − × ÷` without contraction, so the same bits (the
+    /// test below compares them).
+    fn substeps(&self, s: &mut StateBatch<L>, tau: &[Lanes<L>; 2], h: f64, n: usize) {
+        match LaneLoop::chosen(L) {
+            #[cfg(target_arch = "x86_64")]
+            // SAFETY: `chosen` names this copy only where the CPU has AVX-512F.
+            LaneLoop::Avx512 => unsafe { self.substeps_avx512(s, tau, h, n) },
+            #[cfg(target_arch = "x86_64")]
+            // SAFETY: `chosen` names this copy only where the CPU has AVX-512F and VL.
+            LaneLoop::Avx512Vl => unsafe { self.substeps_avx512vl(s, tau, h, n) },
+            #[cfg(target_arch = "x86_64")]
+            // SAFETY: `chosen` names this copy only where the CPU has AVX2.
+            LaneLoop::Avx2 => unsafe { self.substeps_avx2(s, tau, h, n) },
+            _ => self.substeps_lanes::<false>(s, tau, h, n),
         }
-        #[cfg(target_arch = "x86_64")]
-        if std::arch::is_x86_feature_detected!("avx2") {
-            // SAFETY: the CPU has AVX2 (detected just above), all `step_avx2` requires.
-            unsafe { self.step_avx2(s, tau, dt) };
-            return;
-        }
-        self.step_lanes::<false>(s, tau, dt);
     }
 
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx512f")]
-    fn step_avx512(&self, s: &mut StateBatch<L>, tau: &[Lanes<L>; 2], dt: f64) {
-        self.step_lanes::<true>(s, tau, dt);
+    fn substeps_avx512(&self, s: &mut StateBatch<L>, tau: &[Lanes<L>; 2], h: f64, n: usize) {
+        self.substeps_lanes::<true>(s, tau, h, n);
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx512f,avx512vl")]
+    fn substeps_avx512vl(&self, s: &mut StateBatch<L>, tau: &[Lanes<L>; 2], h: f64, n: usize) {
+        self.substeps_lanes::<true>(s, tau, h, n);
     }
 
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2")]
-    fn step_avx2(&self, s: &mut StateBatch<L>, tau: &[Lanes<L>; 2], dt: f64) {
-        self.step_lanes::<true>(s, tau, dt);
+    fn substeps_avx2(&self, s: &mut StateBatch<L>, tau: &[Lanes<L>; 2], h: f64, n: usize) {
+        self.substeps_lanes::<true>(s, tau, h, n);
     }
 
-    /// The baseline x86-64 (SSE2) copy of [`step`](Self::step), whatever the CPU.
+    /// The baseline x86-64 (SSE2) copy, whatever the CPU (`AVX2` false), and the body of the
+    /// others (`AVX2` true: the tanh rows loaded as 32-byte vectors).
     #[inline(always)]
-    fn step_lanes<const AVX2: bool>(&self, s: &mut StateBatch<L>, tau: &[Lanes<L>; 2], dt: f64) {
-        let h = dt / SUBSTEPS as f64;
-        for _ in 0..SUBSTEPS {
+    fn substeps_lanes<const AVX2: bool>(
+        &self,
+        s: &mut StateBatch<L>,
+        tau: &[Lanes<L>; 2],
+        h: f64,
+        n: usize,
+    ) {
+        for _ in 0..n {
             self.rk4_lanes::<AVX2>(s, tau, h);
+        }
+    }
+}
+
+/// Which compiled copy of the lane loop a batch of a given width runs on this CPU.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum LaneLoop {
+    /// AVX-512F: a batch of [`AVX512_MIN_LANES`] lanes or more, one 512-bit register per eight.
+    Avx512,
+    /// AVX-512F and VL for a narrower batch (a scalar run): scalar and 128-bit operations as in
+    /// the AVX2 copy, but 32 vector registers instead of 16, so fewer of the RK4 stages' values
+    /// are spilled to the stack (a single run ≈ 6 % faster, docs/performance.md).
+    Avx512Vl,
+    /// AVX2: four f64 per instruction instead of two; a single lane gains the three-operand
+    /// VEX forms, which need no register copies.
+    Avx2,
+    /// The baseline x86-64 (SSE2) copy, or the portable one off x86-64.
+    Baseline,
+}
+
+impl LaneLoop {
+    /// The copy a batch of `lanes` lanes runs here (detected at run time; cached by std).
+    pub fn chosen(lanes: usize) -> Self {
+        #[cfg(target_arch = "x86_64")]
+        {
+            use std::arch::is_x86_feature_detected as has;
+            if has!("avx512f") {
+                if lanes >= AVX512_MIN_LANES {
+                    return Self::Avx512;
+                }
+                if has!("avx512vl") {
+                    return Self::Avx512Vl;
+                }
+            }
+            if has!("avx2") {
+                return Self::Avx2;
+            }
+        }
+        let _ = lanes;
+        Self::Baseline
+    }
+
+    /// Its name, for the benchmarks' output.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Avx512 => "AVX-512F",
+            Self::Avx512Vl => "AVX-512F+VL (scalar, 32 registers)",
+            Self::Avx2 => "AVX2",
+            Self::Baseline => "baseline",
         }
     }
 }
@@ -527,6 +580,7 @@ mod tests {
     #[test]
     #[cfg(target_arch = "x86_64")]
     fn avx2_and_avx512_lanes_give_the_baseline_bits() {
+        const H: f64 = 0.002 / SUBSTEPS as f64;
         if !std::arch::is_x86_feature_detected!("avx2") {
             eprintln!("SKIP: this CPU has no AVX2");
             return;
@@ -552,12 +606,12 @@ mod tests {
         let avx512 = std::arch::is_x86_feature_detected!("avx512f");
         let mut c = a;
         for _ in 0..200 {
-            batch.step_lanes::<false>(&mut a, &tau, 0.002);
+            batch.substeps_lanes::<false>(&mut a, &tau, H, SUBSTEPS);
             // SAFETY: AVX2 was detected at the top of the test.
-            unsafe { batch.step_avx2(&mut b, &tau, 0.002) };
+            unsafe { batch.substeps_avx2(&mut b, &tau, H, SUBSTEPS) };
             if avx512 {
                 // SAFETY: AVX-512F was detected just above.
-                unsafe { batch.step_avx512(&mut c, &tau, 0.002) };
+                unsafe { batch.substeps_avx512(&mut c, &tau, H, SUBSTEPS) };
             }
         }
         for i in 0..3 {
@@ -579,21 +633,27 @@ mod tests {
             }
         }
         if !avx512 {
-            eprintln!("this CPU has no AVX-512F: its copy was not compared");
+            eprintln!("this CPU has no AVX-512F: its copies were not compared");
         }
-        // A scalar run (one lane) takes the AVX2 copy too: the same bits as its SSE2 copy.
+        // A scalar run (one lane) takes the AVX2 copy, or the AVX-512VL one: the same bits as
+        // its SSE2 copy.
+        let vl = avx512 && std::arch::is_x86_feature_detected!("avx512vl");
         for l in 0..8 {
             let one = PlantBatch::new(&[params[l]]);
             let start = |s: &StateBatch<8>| StateBatch::<1> {
                 x: std::array::from_fn(|i| [s.x[i][l]]),
                 v: std::array::from_fn(|i| [s.v[i][l]]),
             };
-            let (mut p, mut q) = (start(&a), start(&a));
+            let (mut p, mut q, mut r) = (start(&a), start(&a), start(&a));
             let tau1 = [[tau[0][l]], [tau[1][l]]];
             for _ in 0..200 {
-                one.step_lanes::<false>(&mut p, &tau1, 0.002);
+                one.substeps_lanes::<false>(&mut p, &tau1, H, SUBSTEPS);
                 // SAFETY: AVX2 was detected at the top of the test.
-                unsafe { one.step_avx2(&mut q, &tau1, 0.002) };
+                unsafe { one.substeps_avx2(&mut q, &tau1, H, SUBSTEPS) };
+                if vl {
+                    // SAFETY: AVX-512F and VL were detected above.
+                    unsafe { one.substeps_avx512vl(&mut r, &tau1, H, SUBSTEPS) };
+                }
             }
             let bits = |s: &StateBatch<1>| {
                 s.x.iter()
@@ -602,6 +662,9 @@ mod tests {
                     .collect::<Vec<_>>()
             };
             assert_eq!(bits(&p), bits(&q), "one lane, lane {l}'s plant");
+            if vl {
+                assert_eq!(bits(&p), bits(&r), "one lane AVX-512VL, lane {l}'s plant");
+            }
         }
     }
 }

@@ -7,6 +7,6 @@ mod params;
 
 /// The plant's sin/cos/tanh live in the neutral [`crate::fmath`], shared with `control`.
 pub use crate::fmath;
-pub use batch::{LANES, PlantBatch, SUBSTEPS, StateBatch};
+pub use batch::{LANES, LaneLoop, PlantBatch, SUBSTEPS, StateBatch};
 pub use dynamics::{Plant, PlantState};
 pub use params::{ParamError, PlantParams};

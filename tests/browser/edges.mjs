@@ -91,6 +91,15 @@ try {
   if (!sbest) throw new Error(`the sweep names no best point: ${JSON.stringify(sweep.summary)}`);
   const row = sweep.results.find((r) => r.index === sbest.index);
   if (row.past_edge) throw new Error(`the best point is past its own motion's edge: ${JSON.stringify(row)}`);
+  // the summary says its best is no safe pick for the dashboard, naming the binding motion
+  const bestNote = await until(async () => ((await page.isVisible("#sw-best-edge")) ? (await page.textContent("#sw-best-edge")).trim() : null), 10000, "the sweep summary's note on the dashboard's edge");
+  for (const want of ["Not a safe pick for the dashboard", "return cubic", "this sweep did not judge"]) {
+    if (!bestNote.includes(want)) throw new Error(`the sweep's edge note ${JSON.stringify(bestNote)} lacks ${JSON.stringify(want)}`);
+  }
+  const line = (await page.textContent("#sw-summary-line")).trim();
+  if (!line.startsWith("best on this sweep's motions only")) throw new Error(`the summary calls a point past the dashboard's edge plain best: ${JSON.stringify(line)}`);
+  await page.locator("#sw-out").screenshot({ path: join(OUT, "edges-sweep-1400.png") });
+  console.log(`ok sweep summary: ${bestNote}`);
   await until(async () => page.isVisible("#sw-apply"), 10000, "the selected point's apply");
   acceptDialogs = false;
   const asked = dialogs.length;

@@ -57,6 +57,8 @@ export function createSweepResults(state, panel, tune, apply) {
   // hover: the values as the tooltip (a click picks the point for "apply")
   canvas.addEventListener("mousemove", (ev) => { const h = hitAt(ev); canvas.title = h ? describe(h.row) : ""; });
   window.addEventListener("resize", () => { if (panel.job) render(); });
+  // the live edge scan decides whether the best point is past a dashboard motion's edge
+  document.addEventListener("dashboard-edges", () => { if (panel.job) render(); });
 
   const rowsByIndex = () => [...panel.job.results].sort((a, b) => a.index - b.index);
   const selectedRow = () => (panel.job && panel.job.selected !== null ? panel.job.results.find((r) => r.index === panel.job.selected) || null : null);
@@ -142,11 +144,14 @@ export function createSweepResults(state, panel, tune, apply) {
     p.push(el("p", { id: "sw-counts" }, `${n} of ${job.progress.total} runs: ${n - unstable - notSettled} settled, ${notSettled} did not settle, ${unstable} unstable.`));
     if (s) {
       const parts = [];
-      if (s.best) parts.push(`best ${withUnit(a.param, s.best_value)}: settles in ${fmtValue(s.best_settling_time_s, 2)} s`);
+      // best on this sweep's motions, but past the edge of another motion the dashboard runs?
+      const past = s.best && a.param === "kbd" ? pastDashboardEdge(state, { kbd: s.best_value }) : null;
+      if (s.best) parts.push(`${past ? "best on this sweep's motions only" : "best"} ${withUnit(a.param, s.best_value)}: settles in ${fmtValue(s.best_settling_time_s, 2)} s`);
       parts.push(ok(s.stability_limit) ? `unstable from ${withUnit(a.param, s.stability_limit)} (judged from the runs)` : "no unstable run in the range");
       if (ok(s.first_not_settled)) parts.push(`first not settled at ${fmtValue(s.first_not_settled, 4)}`);
       if (job.body.kbd_limit && a.param === "kbd") parts.push(`linear analysis: Kbd limit ${fmtValue(job.body.kbd_limit.kbd, 1)} 1/s at the motion's end posture`);
       p.push(el("p", { class: "sw-line", id: "sw-summary-line" }, parts.join(" · ")));
+      if (past) p.push(el("p", { class: "sw-edge-note", role: "alert", id: "sw-best-edge" }, `Not a safe pick for the dashboard: ${dashboardEdgeText(s.best_value, past, "this sweep")}`));
     }
     return p;
   }

@@ -61,14 +61,14 @@ pub fn start(
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(threads)
         .thread_name(|i| format!("edges-{i}"))
-        .start_handler(|_| crate::server::sweeps::jobs::below_the_loop())
+        .start_handler(|_| crate::server::sweeps::jobs::worker::below_the_loop())
         .build()
         .map_err(std::io::Error::other)?;
     let w = watch.clone();
     std::thread::Builder::new()
         .name("edges".into())
         .spawn(move || {
-            crate::server::sweeps::jobs::below_the_loop();
+            crate::server::sweeps::jobs::worker::below_the_loop();
             let mut done: Option<Settings> = None;
             while !stop() {
                 std::thread::sleep(POLL);

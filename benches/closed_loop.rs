@@ -21,7 +21,8 @@ fn main() {
     divan::main();
     // Side-by-side figures in one process: simulated seconds per wall second.
     let e = Experiment::default();
-    let runs = 8;
+    // 60 runs (≈ 1.2 s): 8 (0.17 s) moved by ±10 % with the VM host's noise.
+    let runs = 60;
     let start = Instant::now();
     for _ in 0..runs {
         black_box(e.run(|_| {}));

@@ -12,6 +12,7 @@ use crate::server::realtime::frames::Frame;
 use crate::server::realtime::handoff::SettingsIn;
 use crate::server::realtime::hub::Hub;
 use crate::server::stream::wire::StreamMsg;
+use crate::server::sweeps::jobs::worker;
 use crate::settings::Settings;
 use crate::study::edge;
 use crate::study::motion::MotionSet;
@@ -58,17 +59,12 @@ pub fn start(
     stop: impl Fn() -> bool + Send + Sync + 'static,
 ) -> std::io::Result<Arc<EdgeWatch>> {
     let watch = Arc::new(EdgeWatch::default());
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(threads)
-        .thread_name(|i| format!("edges-{i}"))
-        .start_handler(|_| crate::server::sweeps::jobs::worker::below_the_loop())
-        .build()
-        .map_err(std::io::Error::other)?;
+    let pool = worker::pool_below_the_loop(threads, "edges")?;
     let w = watch.clone();
     std::thread::Builder::new()
         .name("edges".into())
         .spawn(move || {
-            crate::server::sweeps::jobs::worker::below_the_loop();
+            worker::below_the_loop();
             let mut done: Option<Settings> = None;
             while !stop() {
                 std::thread::sleep(POLL);

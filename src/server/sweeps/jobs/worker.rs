@@ -20,12 +20,7 @@ use crate::study::tune::tune_cancellable;
 impl Jobs {
     /// Starts the worker thread and its pool.
     pub fn start_worker(self: &Arc<Self>) -> std::io::Result<std::thread::JoinHandle<()>> {
-        let pool = rayon::ThreadPoolBuilder::new()
-            .num_threads(self.threads)
-            .thread_name(|i| format!("sweep-{i}"))
-            .start_handler(|_| below_the_loop())
-            .build()
-            .map_err(std::io::Error::other)?;
+        let pool = pool_below_the_loop(self.threads, "sweep")?;
         let jobs = self.clone();
         std::thread::Builder::new()
             .name("sweep-jobs".into())
@@ -230,6 +225,19 @@ impl Jobs {
         job.state().summary = Some(summarize(&plan.info(), None, &rows));
         Some(())
     }
+}
+
+/// A pool of `threads` threads named `name-i`, each [`below_the_loop`].
+pub(crate) fn pool_below_the_loop(
+    threads: usize,
+    name: &'static str,
+) -> std::io::Result<rayon::ThreadPool> {
+    rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .thread_name(move |i| format!("{name}-{i}"))
+        .start_handler(|_| below_the_loop())
+        .build()
+        .map_err(std::io::Error::other)
 }
 
 /// Puts the calling thread below every normal thread: `SCHED_IDLE` (runs only on a core

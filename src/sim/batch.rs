@@ -7,8 +7,9 @@
 //! each other (and glibc picks an FMA variant on some CPUs), and the encoders' quantiser turns
 //! an ulp into a count now and then, so a batched run, or a run on another node, would no longer
 //! equal the scalar run. Here sin_cos and tanh are `crate::fmath`'s plain arithmetic, the same for
-//! one lane or eight, vectorised with the rest; an AVX2 copy of the lane loop (and for batches,
-//! an AVX-512F one) is chosen at run time where the CPU has it.
+//! one lane or eight, vectorised with the rest; an AVX2 copy of the lane loop (for batches an
+//! AVX-512F one, for a single lane an AVX-512F+VL one) is chosen at run time where the CPU has it
+//! ([`LaneLoop`]).
 //!
 //! Cost per RK4 substep and lane: two `sin_cos` (at the step's start; the later stages shift
 //! them by the angle-sum identities and a short series of the shift), eight tanh (the Coulomb
@@ -531,7 +532,7 @@ pub enum LaneLoop {
     Avx512,
     /// AVX-512F and VL for a narrower batch (a scalar run): scalar and 128-bit operations as in
     /// the AVX2 copy, but 32 vector registers instead of 16, so fewer of the RK4 stages' values
-    /// are spilled to the stack (a single run ≈ 6 % faster, docs/performance.md).
+    /// are spilled to the stack (a single run 4–10 % faster, docs/performance.md).
     Avx512Vl,
     /// AVX2: four f64 per instruction instead of two; a single lane gains the three-operand
     /// VEX forms, which need no register copies.
@@ -568,7 +569,7 @@ impl LaneLoop {
             Self::Avx512 => "AVX-512F",
             Self::Avx512Vl => "AVX-512F+VL (scalar, 32 registers)",
             Self::Avx2 => "AVX2",
-            Self::Baseline => "baseline",
+            Self::Baseline => "baseline (SSE2; portable off x86-64)",
         }
     }
 }

@@ -86,7 +86,8 @@ fn main() {
 /// Joint rates [rad/s] of the three friction regimes a run passes through: both Coulomb tanh
 /// saturated (|q̇| > 20 v_s, the arm moving), one within a quarter of v_s and one not (an arm
 /// holding its posture with the encoders' limit cycle, most of a run), and both within a
-/// quarter of v_s (at rest).
+/// quarter of v_s (at rest). Since every |q̇| below 20 v_s takes the same table form, the last
+/// two differ only in the rows they read.
 const REGIMES: [(&str, [f64; 2]); 3] = [
     ("moving", [1.0, -0.5]),
     ("holding", [0.01, -0.004]),

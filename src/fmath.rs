@@ -6,10 +6,10 @@
 //! bit-identical on any x86-64 and at any lane width, and LLVM vectorises it across lanes.
 //!
 //! Accuracy against libm (tested below): `sin_cos` within 1 ulp for |x| ≤ 7 rad and 2 ulp for
-//! |x| ≤ 1e5 rad (where the reduction by π/2 rounds once more); `tanh` within 2 ulp (its series below |x| = 0.25, a
-//! table of polynomials above, ≤ 1.03 ulp from the exact value; libm's own error is up to 1 ulp); `atan2`
-//! (fdlibm's reduction and kernel) within 1 ulp, `ln` within 1 ulp, `acos` and `exp` within 2 ulp, `tan` within
-//! 3 ulp.
+//! |x| ≤ 1e5 rad (where the reduction by π/2 rounds once more); `tanh` within 3 ulp (a table of
+//! degree-7 polynomials, ≤ 1.26 ulp from the exact value; glibc's own error is up to 2.1 ulp);
+//! `atan2` (fdlibm's reduction and kernel) within 1 ulp, `ln` within 1 ulp, `acos` and `exp`
+//! within 2 ulp, `tan` within 3 ulp.
 
 use std::f64::consts::{FRAC_2_PI, LOG2_E};
 
@@ -80,122 +80,66 @@ const INV_FACT: [f64; 19] = {
     c
 };
 
-/// Below this |x| [`tanh`] is its odd Taylor series (12 terms, no division): the Coulomb
-/// terms' usual case, an arm at rest within a few v_s.
-pub const TANH_SMALL: f64 = 0.25;
-
-/// tanh's Taylor coefficients 2^{2n}(2^{2n} − 1) B_{2n} / (2n)! for n = 2…12 (of x³ … x²³),
-/// rounded from the exact fractions; the next term is below 2^−56 x for |x| ≤ 0.25.
-const TANH_T: [f64; 11] = [
-    -0.333_333_333_333_333_3,
-    0.133_333_333_333_333_33,
-    -0.053_968_253_968_253_97,
-    0.021_869_488_536_155_203,
-    -0.008_863_235_529_902_197,
-    0.003_592_128_036_572_481,
-    -0.001_455_834_387_051_318_3,
-    0.000_590_027_440_945_586,
-    -0.000_239_129_114_243_552_48,
-    9.691_537_956_929_451e-5,
-    -3.927_832_388_331_683e-5,
-];
-
-/// tanh x for |x| ≤ [`TANH_SMALL`] (what [`tanh`] returns there): x + x·z·T(z), z = x².
-#[inline(always)]
-pub fn tanh_small(x: f64) -> f64 {
-    let t = &TANH_T;
-    let z = x * x;
-    let z2 = z * z;
-    let z4 = z2 * z2;
-    let z8 = z4 * z4;
-    // T(z) = t0 + t1 z + … + t10 z^10 by Estrin's scheme (a shallow tree, not a 10-deep chain).
-    let a = (t[0] + t[1] * z) + (t[2] + t[3] * z) * z2;
-    let b = (t[4] + t[5] * z) + (t[6] + t[7] * z) * z2;
-    let c = (t[8] + t[9] * z) + t[10] * z2;
-    let q = (a + b * z4) + c * z8;
-    // copysign keeps tanh(−0) = −0 (x·(z·q) is +0 there).
-    (x + x * (z * q)).copysign(x)
-}
-
-/// tanh x: the series [`tanh_small`] up to |x| = [`TANH_SMALL`]; ±1 past |x| = 20 (where tanh
-/// rounds to ±1); otherwise from e^{2|x|} − 1 = E, as E/(E + 2) below |x| = 0.55 and
-/// 1 − 2/(E + 2) above. NaN gives NaN.
+/// tanh x from a table of polynomials, no division and no exponential: |x| (clamped to 20)
+/// = k/32 + u with |u| ≤ 1/64 ([`tanh_reduce`]), then c0 + u·P(u) with row k's degree-7
+/// polynomial ([`tanh_poly`]); row 0 is u·P(u), so tiny |x| keep their relative accuracy and
+/// tanh(±0) = ±0. ≤ 1.26 ulp from the exact tanh on [0, 20] (`tanh_table.py` measures it; the
+/// tests against libm), ±1 exactly above |x| = 19.0625 (tanh rounds to ±1 there), NaN gives
+/// NaN. One form for every |x| (the Coulomb terms' whole range), about 25 operations: the
+/// batches need no per-lane choice between forms.
 #[inline(always)]
 pub fn tanh(x: f64) -> f64 {
-    if x.abs() <= TANH_SMALL {
-        return tanh_small(x);
-    }
-    tanh_large(x)
-}
-
-mod tanh_table;
-use tanh_table::TANH_TABLE;
-
-/// The coefficient rows of [`tanh_large`], each padded to 12 and the table aligned to 32 bytes,
-/// so that a row is three 32-byte vector loads (the AVX2 lane batches load rows so).
-#[repr(align(32))]
-pub struct TanhTable(pub [[f64; 12]; 161]);
-
-/// 1.5·2^49: adding it rounds a float of magnitude < 2^48 to a multiple of 1/8, which then
-/// sits in the low bits of the sum's representation.
-const ROUND_EIGHTH: f64 = 844_424_930_131_968.0;
-
-/// The first half of [`tanh_large`]: (u, k) with |x| (clamped to 20) = k/8 + u, |u| ≤ 1/16,
-/// and k the row of [`tanh_rows`] to evaluate at u. NaN gives a NaN u (and the last row).
-#[inline(always)]
-pub fn tanh_reduce(x: f64) -> (f64, usize) {
-    let a = x.abs();
-    // NaN fails the comparison and stays NaN.
-    let a = if a > 20.0 { 20.0 } else { a };
-    let t = a + ROUND_EIGHTH;
-    let k8 = t - ROUND_EIGHTH;
-    let k = (t.to_bits().wrapping_sub(ROUND_EIGHTH.to_bits()) as usize).min(160);
-    // Exact: k8 is within a factor of two of a (Sterbenz), or zero.
-    (a - k8, k)
-}
-
-/// The table of [`tanh_large`]'s polynomials (row k for |x| near k/8).
-pub fn tanh_rows() -> &'static [[f64; 12]; 161] {
-    &TANH_TABLE.0
-}
-
-/// The second half of [`tanh_large`]: row `c` evaluated at `u`, with the sign of `x`.
-/// P(u) = c1 + c2 u + … + c10 u^9 by Estrin's scheme; c0 added last keeps the roundings at the
-/// result's magnitude to two.
-#[inline(always)]
-pub fn tanh_poly(x: f64, u: f64, c: impl Fn(usize) -> f64) -> f64 {
-    let u2 = u * u;
-    let u4 = u2 * u2;
-    let u8 = u4 * u4;
-    let p0 = c(1) + c(2) * u;
-    let p1 = c(3) + c(4) * u;
-    let p2 = c(5) + c(6) * u;
-    let p3 = c(7) + c(8) * u;
-    let p4 = c(9) + c(10) * u;
-    let p = (p0 + p1 * u2) + (p2 + p3 * u2) * u4 + p4 * u8;
-    (c(0) + u * p).copysign(x)
-}
-
-/// What [`tanh`] returns above |x| = [`TANH_SMALL`] (any x is accepted): |x| = k/8 + u with
-/// |u| ≤ 1/16, then c0 + u·P(u) with row k of a table of degree-10 polynomials, no division:
-/// the reduction and the polynomial are a chain of ≈ 40 cycles where the e^u − 1 form took
-/// ≈ 75 (it sits on the critical path of every RK4 stage of a scalar run). ≤ 1.03 ulp from
-/// the exact tanh on [0.25, 20] (`tanh_table.py` measures it; the tests against libm). ±1
-/// exactly above |x| = 19.0625 (tanh rounds to 1 there); NaN gives NaN.
-#[inline(always)]
-pub fn tanh_large(x: f64) -> f64 {
     let (u, k) = tanh_reduce(x);
     let row = &TANH_TABLE.0[k];
     tanh_poly(x, u, |j| row[j])
 }
 
-/// [`tanh`] without a branch (both forms evaluated, one selected): the same bits, but a loop
-/// over lanes of it vectorises.
+mod tanh_table;
+use tanh_table::TANH_TABLE;
+
+/// Rows of the tanh table.
+pub const TANH_ROWS: usize = 641;
+
+/// The coefficient rows of [`tanh`], eight per row and the table aligned to 64 bytes, so that a
+/// row is one 64-byte line (two 32-byte vector loads; the AVX2 lane batches load rows so).
+#[repr(align(64))]
+pub struct TanhTable(pub [[f64; 8]; TANH_ROWS]);
+
+/// 1.5·2^47: adding it rounds a float of magnitude < 2^46 to a multiple of 1/32, which then
+/// sits in the low bits of the sum's representation.
+const ROUND_ROW: f64 = 211_106_232_532_992.0;
+
+/// The first half of [`tanh`]: (u, k) with |x| (clamped to 20) = k/32 + u, |u| ≤ 1/64, and k
+/// the row of [`tanh_rows`] to evaluate at u. NaN gives a NaN u (and the last row).
 #[inline(always)]
-pub fn tanh_select(x: f64) -> f64 {
-    let small = tanh_small(x);
-    let large = tanh_large(x);
-    if x.abs() <= TANH_SMALL { small } else { large }
+pub fn tanh_reduce(x: f64) -> (f64, usize) {
+    let a = x.abs();
+    // NaN fails the comparison and stays NaN.
+    let a = if a > 20.0 { 20.0 } else { a };
+    let t = a + ROUND_ROW;
+    let kr = t - ROUND_ROW;
+    let k = (t.to_bits().wrapping_sub(ROUND_ROW.to_bits()) as usize).min(TANH_ROWS - 1);
+    // Exact: kr is within a factor of two of a (Sterbenz), or zero.
+    (a - kr, k)
+}
+
+/// The table of [`tanh`]'s polynomials (row k for |x| near k/32).
+pub fn tanh_rows() -> &'static [[f64; 8]; TANH_ROWS] {
+    &TANH_TABLE.0
+}
+
+/// The second half of [`tanh`]: row `c` evaluated at `u`, with the sign of `x`.
+/// P(u) = c1 + c2 u + … + c7 u^6 by Estrin's scheme; c0 added last keeps the roundings at the
+/// result's magnitude to two.
+#[inline(always)]
+pub fn tanh_poly(x: f64, u: f64, c: impl Fn(usize) -> f64) -> f64 {
+    let u2 = u * u;
+    let u4 = u2 * u2;
+    let p0 = c(1) + c(2) * u;
+    let p1 = c(3) + c(4) * u;
+    let p2 = c(5) + c(6) * u;
+    let p = (p0 + p1 * u2) + (p2 + c(7) * u2) * u4;
+    (c(0) + u * p).copysign(x)
 }
 
 /// tan x = sin x / cos x (one more rounding than libm's kernel; used at design time only).
@@ -456,28 +400,32 @@ mod tests {
         assert!(sin_cos(f64::NAN).0.is_nan() && sin_cos(f64::INFINITY).1.is_nan());
     }
 
+    /// Against libm within 3 ulp: ours is ≤ 1.26 ulp from the exact tanh (`tanh_table.py`
+    /// measures it against mpmath), but glibc's tanh is itself up to 2 ulp off (2.12 ulp at
+    /// x = 0.233905, 1.79 at 0.548109, where ours is 0.88 and 1.21), so the two differ by 3.
     #[test]
-    fn tanh_is_within_two_ulp_of_libm() {
+    fn tanh_is_within_three_ulp_of_libm() {
         let mut worst = 0;
         for (lo, hi, n) in [
             (-25.0, 25.0, 400_000),
             (-1.0, 1.0, 200_000),
             (-1e-6, 1e-6, 20_000),
+            (-1e-300, 1e-300, 2_000),
         ] {
             for x in args(lo, hi, n) {
                 let u = ulps(tanh(x), x.tanh());
                 worst = worst.max(u);
-                assert!(u <= 2, "tanh({x}) = {} vs libm {}", tanh(x), x.tanh());
+                assert!(u <= 3, "tanh({x}) = {} vs libm {}", tanh(x), x.tanh());
             }
         }
-        // The edges between the table's rows (|x| = (2k + 1)/16) and their neighbours.
-        for k in 2..=160 {
-            let x = (2 * k + 1) as f64 / 16.0;
+        // The edges between the table's rows (|x| = (2k + 1)/64) and their neighbours.
+        for k in 0..TANH_ROWS {
+            let x = (2 * k + 1) as f64 / 64.0;
             for x in [x.next_down(), x, x.next_up()] {
                 for x in [x, -x] {
                     let u = ulps(tanh(x), x.tanh());
                     worst = worst.max(u);
-                    assert!(u <= 2, "tanh({x}) = {} vs libm {}", tanh(x), x.tanh());
+                    assert!(u <= 3, "tanh({x}) = {} vs libm {}", tanh(x), x.tanh());
                 }
             }
         }
@@ -597,13 +545,7 @@ mod tests {
         );
         assert!(exp(f64::NAN).is_nan());
         worst_ulps("tan", args(-1.5, 1.5, 400_000), tan, |x| x.tan(), 3);
-        worst_ulps(
-            "tanh series",
-            args(-TANH_SMALL, TANH_SMALL, 400_000),
-            tanh,
-            |x| x.tanh(),
-            2,
-        );
+        worst_ulps("tanh", args(-0.25, 0.25, 400_000), tanh, |x| x.tanh(), 3);
         worst_ulps("ln", args(1e-6, 10.0, 400_000), ln, |x| x.ln(), 1);
         worst_ulps("ln", args(0.9, 1.1, 200_000), ln, |x| x.ln(), 1);
         worst_ulps("ln", args(1.0, 1e300, 200_000), ln, |x| x.ln(), 1);

@@ -13,8 +13,8 @@
 //!
 //! Cost per RK4 substep and lane: two `sin_cos` (at the step's start; the later stages shift
 //! them by the angle-sum identities and a short series of the shift), eight tanh (the Coulomb
-//! terms: ±1 when every lane's joint moves, a 12-term series when every lane is within
-//! 0.25 v_s, otherwise a degree-10 polynomial read from a table by |q̇/v_s|; see `fmath::tanh_large`),
+//! terms: ±1 when every lane's joints move faster than 20 v_s, otherwise a degree-7 polynomial
+//! read from a table by |q̇/v_s|; see `fmath::tanh`),
 //! four cofactor solves. A batch-wide
 //! branch picks the cheapest form every lane allows, and each form gives each lane the bits the
 //! per-lane rule gives it, so a lane's result never depends on its neighbours.
@@ -23,7 +23,7 @@
 #![allow(clippy::needless_range_loop)]
 
 use super::params::{Derived, PlantParams};
-use crate::fmath::{TANH_SMALL, sin_cos, tanh_poly, tanh_reduce, tanh_rows, tanh_small};
+use crate::fmath::{sin_cos, tanh_poly, tanh_reduce, tanh_rows};
 
 /// RK4 substeps per controller sample (spec §4: 10, i.e. h = 0.2 ms at 500 Hz).
 pub const SUBSTEPS: usize = 10;
@@ -196,10 +196,10 @@ fn axpy<const L: usize>(x: &[Lanes<L>; 3], dx: &[Lanes<L>; 3], f: f64) -> [Lanes
     std::array::from_fn(|i| std::array::from_fn(|l| x[i][l] + dx[i][l] * f))
 }
 
-/// `fmath::tanh_large` of every value of `f` (both joints of every lane): the reduction and
-/// the polynomial per lane as `tanh_large` does them, the coefficient rows fetched by [`rows`].
+/// `fmath::tanh` of every value of `f` (both joints of every lane): the reduction and the
+/// polynomial per lane as `tanh` does them, the coefficient rows fetched by [`rows`].
 #[inline(always)]
-fn tanh_large_lanes<const AVX2: bool, const L: usize>(f: &[Lanes<L>; 2]) -> [Lanes<L>; 2] {
+fn tanh_lanes<const AVX2: bool, const L: usize>(f: &[Lanes<L>; 2]) -> [Lanes<L>; 2] {
     let mut out = [[0.0; L]; 2];
     for j in 0..2 {
         let mut u = [0.0; L];
@@ -216,19 +216,19 @@ fn tanh_large_lanes<const AVX2: bool, const L: usize>(f: &[Lanes<L>; 2]) -> [Lan
 }
 
 /// Coefficient i of row k[l] at `[i][l]`. The AVX2 copy of a batch of 4·n lanes loads each row
-/// as three 32-byte vectors and transposes them four lanes at a time (about a third of the
-/// instructions of loading the 44 values one by one); the same values either way.
+/// (one 64-byte line) as two 32-byte vectors and transposes them four lanes at a time (fewer
+/// instructions than loading the 32 values one by one); the same values either way.
 #[inline(always)]
-fn rows<const AVX2: bool, const L: usize>(k: &[usize; L]) -> [Lanes<L>; 12] {
+fn rows<const AVX2: bool, const L: usize>(k: &[usize; L]) -> [Lanes<L>; 8] {
     #[cfg(target_arch = "x86_64")]
     if AVX2 && L.is_multiple_of(4) {
-        let mut c = [[0.0; L]; 12];
+        let mut c = [[0.0; L]; 8];
         for q in 0..L / 4 {
             // SAFETY: `AVX2` is true only below the `substeps_avx*` copies, which run where the
             // CPU has AVX2 (or AVX-512F, which implies it); the rows are 32-byte aligned and
-            // `tanh_reduce` keeps k ≤ 160.
+            // `tanh_reduce` keeps k < TANH_ROWS.
             let cols = unsafe { rows4_avx2([k[4 * q], k[4 * q + 1], k[4 * q + 2], k[4 * q + 3]]) };
-            for i in 0..12 {
+            for i in 0..8 {
                 c[i][4 * q..4 * q + 4].copy_from_slice(&cols[i]);
             }
         }
@@ -238,21 +238,21 @@ fn rows<const AVX2: bool, const L: usize>(k: &[usize; L]) -> [Lanes<L>; 12] {
     std::array::from_fn(|i| std::array::from_fn(|l| t[k[l]][i]))
 }
 
-/// Rows k[0..4] of the tanh table as 12 columns of four lanes (a 4 × 4 transpose per third).
+/// Rows k[0..4] of the tanh table as 8 columns of four lanes (a 4 × 4 transpose per half).
 ///
 /// # Safety
-/// The CPU must have AVX; every k must index the table (≤ 160).
+/// The CPU must have AVX; every k must index the table (< `fmath::TANH_ROWS`).
 #[cfg(target_arch = "x86_64")]
 #[inline(always)]
-unsafe fn rows4_avx2(k: [usize; 4]) -> [[f64; 4]; 12] {
+unsafe fn rows4_avx2(k: [usize; 4]) -> [[f64; 4]; 8] {
     use std::arch::x86_64::{
         _mm256_load_pd, _mm256_permute2f128_pd, _mm256_storeu_pd, _mm256_unpackhi_pd,
         _mm256_unpacklo_pd,
     };
     let t = tanh_rows();
-    let mut out = [[0.0; 4]; 12];
-    for g in 0..3 {
-        // SAFETY: (the caller's) AVX, rows 32-byte aligned with 12 = 3 × 4 values each.
+    let mut out = [[0.0; 4]; 8];
+    for g in 0..2 {
+        // SAFETY: (the caller's) AVX, rows 64-byte aligned with 8 = 2 × 4 values each.
         unsafe {
             let ld = |l: usize| _mm256_load_pd(t[k[l]].as_ptr().add(4 * g));
             let (a, b, c, d) = (ld(0), ld(1), ld(2), ld(3));
@@ -312,48 +312,24 @@ impl<const L: usize> PlantBatch<L> {
     #[inline(always)]
     fn coulomb<const AVX2: bool>(&self, v: &[Lanes<L>; 3]) -> [Lanes<L>; 2] {
         // The Coulomb tanh pair. Past |x| = 20 tanh is ±1 exactly, so when every lane is there
-        // (a moving arm) no polynomial runs; when every value is within TANH_SMALL (an arm at
-        // rest) only tanh's short series runs, when none is only its table form, and both
-        // (one selected per value) only in a mixed batch. Either way each lane gets `tanh`'s
-        // bits. Both joints in one loop: two independent chains to overlap.
+        // (a moving arm) no polynomial runs; otherwise every value takes tanh's one form (its
+        // table row's polynomial, which also gives ±1 past 20). Either way each lane gets
+        // `tanh`'s bits. Both joints in one loop: two independent chains to overlap.
         let mut f1 = [0.0; L];
         let mut f2 = [0.0; L];
-        let (mut small, mut none_small, mut saturated) = (true, true, true);
+        let mut saturated = true;
         for l in 0..L {
             f1[l] = v[1][l] * self.inv_v_s[l];
             f2[l] = v[2][l] * self.inv_v_s[l];
-            let (a1, a2) = (f1[l].abs(), f2[l].abs());
-            small &= a1 <= TANH_SMALL && a2 <= TANH_SMALL;
-            none_small &= a1 > TANH_SMALL && a2 > TANH_SMALL;
-            saturated &= a1 > 20.0 && a2 > 20.0;
+            saturated &= f1[l].abs() > 20.0 && f2[l].abs() > 20.0;
         }
-        if small {
-            for l in 0..L {
-                f1[l] = tanh_small(f1[l]);
-                f2[l] = tanh_small(f2[l]);
-            }
-        } else if saturated {
+        if saturated {
             for l in 0..L {
                 f1[l] = 1.0f64.copysign(f1[l]);
                 f2[l] = 1.0f64.copysign(f2[l]);
             }
-        } else if none_small {
-            [f1, f2] = tanh_large_lanes::<AVX2, L>(&[f1, f2]);
         } else {
-            let [g1, g2] = tanh_large_lanes::<AVX2, L>(&[f1, f2]);
-            for l in 0..L {
-                // `tanh`'s rule per value: its series up to TANH_SMALL, the table above.
-                f1[l] = if f1[l].abs() <= TANH_SMALL {
-                    tanh_small(f1[l])
-                } else {
-                    g1[l]
-                };
-                f2[l] = if f2[l].abs() <= TANH_SMALL {
-                    tanh_small(f2[l])
-                } else {
-                    g2[l]
-                };
-            }
+            [f1, f2] = tanh_lanes::<AVX2, L>(&[f1, f2]);
         }
         [f1, f2]
     }

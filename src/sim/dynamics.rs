@@ -413,7 +413,7 @@ mod tests {
     #[allow(clippy::needless_range_loop)]
     fn a_batch_lane_is_bit_identical_to_the_scalar_plant() {
         // Four different plants, four different states, one batch; the velocities as given,
-        // then near rest (every lane on tanh's series), then mixed (one lane off the series).
+        // then near rest (every lane's tanh in the table's first rows), then mixed (one lane not).
         let params: [PlantParams; 4] = std::array::from_fn(|l| PlantParams {
             base_stiffness: 30.0 + 5.0 * l as f64,
             base_mass: 3.0 + 0.5 * l as f64,

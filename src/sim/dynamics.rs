@@ -395,6 +395,12 @@ mod tests {
                 let (n, o) = (p.rk4(&s, tau, h), old_rk4(&p, &s, tau, h));
                 assert!((n.x - o.x).amax() < 1e-12, "{s:?}: {n:?} vs {o:?}");
                 assert!((n.v - o.v).amax() < 1e-12 * n.v.amax().max(1.0));
+                // A whole sample: `step`'s later substeps move the first one's sines and
+                // cosines instead of calling `sin_cos` again.
+                let n = p.step(&s, tau, 0.002);
+                let o = (0..SUBSTEPS).fold(s, |st, _| old_rk4(&p, &st, tau, h));
+                assert!((n.x - o.x).amax() < 1e-11, "{s:?}: {n:?} vs {o:?}");
+                assert!((n.v - o.v).amax() < 1e-11 * n.v.amax().max(1.0));
             }
         }
     }

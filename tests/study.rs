@@ -144,6 +144,28 @@ fn shards_merge_to_the_unsharded_output(study: &[&str]) {
     let out = run(&merge[..4]);
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("missing"));
+    // A shard from another build (another engine fingerprint) is refused, and names both.
+    let summary: serde_json::Value = serde_json::from_str(whole.lines().last().unwrap()).unwrap();
+    let engine = summary["study"]["engine"].as_str().unwrap().to_owned();
+    assert!(engine.len() == 16 && engine.chars().all(|c| c.is_ascii_hexdigit()));
+    let text = std::fs::read_to_string(&files[0]).unwrap();
+    let key = format!("\"engine\":\"{engine}\"");
+    assert!(
+        text.contains(&key),
+        "the shard's summary records the engine"
+    );
+    std::fs::write(
+        &files[0],
+        text.replace(&key, "\"engine\":\"0123456789abcdef\""),
+    )
+    .unwrap();
+    let out = run(&merge);
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("another build") && err.contains("0123456789abcdef") && err.contains(&engine),
+        "{err}"
+    );
     let _ = std::fs::remove_dir_all(&dir);
 }
 

@@ -30,6 +30,15 @@ pub fn merge(inputs: &[(String, String)]) -> Result<String, String> {
                     .map_err(|e| format!("{}: summary without a study: {e}", at()))?;
                 match &study {
                     None => study = Some(s),
+                    Some(first) if first.engine != s.engine => {
+                        return Err(format!(
+                            "{}: a shard run by another build (engine {} where the first has {}): \
+                             its results' bits differ; rerun every shard with one build",
+                            at(),
+                            shown(&s.engine),
+                            shown(&first.engine)
+                        ));
+                    }
                     Some(first) if *first != s => {
                         return Err(format!("{}: a shard of a different study", at()));
                     }
@@ -96,4 +105,13 @@ pub fn merge(inputs: &[(String, String)]) -> Result<String, String> {
     out.push_str(&serde_json::to_string(&summary).map_err(|e| e.to_string())?);
     out.push('\n');
     Ok(out)
+}
+
+/// An engine fingerprint as the refusal names it.
+fn shown(engine: &str) -> &str {
+    if engine.is_empty() {
+        "unrecorded (an older build)"
+    } else {
+        engine
+    }
 }

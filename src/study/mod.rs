@@ -16,10 +16,12 @@
 //! | [`tune`] | the auto-tuner |
 //! | [`motion`] | motion sets: the motions each point runs, and their aggregate |
 //! | [`edge`] | the binding Kbd edge over a motion set: linear and simulated |
+//! | [`engine`] | the engine fingerprint that keeps shards of different builds apart |
 //! | [`job`] | a server job: its kind, validated work, normalised request and budget |
 
 pub mod compare;
 pub mod edge;
+pub mod engine;
 pub mod grid;
 pub mod job;
 pub mod merge;

@@ -5,6 +5,7 @@
 use std::io::Write;
 
 use super::edge::{Edges, edges, linear_edges};
+use super::engine;
 use super::grid::{self, Axis, StudyError};
 use super::monte_carlo::{MonteCarlo, Target};
 use super::motion::MotionSet;
@@ -136,12 +137,14 @@ impl Plan {
                 runs: self.runs(),
                 vary: axes.clone(),
                 monte_carlo: None,
+                engine: engine::fingerprint().to_owned(),
             },
             Design::MonteCarlo(mc, _) => StudyInfo {
                 kind: Kind::MonteCarlo,
                 runs: self.runs(),
                 vary: Vec::new(),
                 monte_carlo: Some(mc.clone()),
+                engine: engine::fingerprint().to_owned(),
             },
         }
     }

@@ -37,6 +37,10 @@ pub struct StudyInfo {
     /// The Monte Carlo settings (Monte Carlo only).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub monte_carlo: Option<MonteCarlo>,
+    /// The fingerprint of the engine that ran it ([`super::engine::fingerprint`]), so that
+    /// shards of different builds are not merged; empty in outputs written before it existed.
+    #[serde(default)]
+    pub engine: String,
 }
 
 /// p50, p95 and worst (largest) of a metric, nearest-rank; `None` where that rank is a run
